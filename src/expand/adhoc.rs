@@ -1,0 +1,119 @@
+//! `adhoc` (paper §3.1): from each point, grow a cross-based support window (Zhang et al. 2009):
+//! a vertical arm up and down from the centre, then a horizontal arm left and right from every
+//! pixel of it, each arm stopping where the colour difference (max over R, G, B) to the centre
+//! pixel exceeds the threshold or the arm reaches L. Confidence falls with the distance to the
+//! source (§5.4); patches merge by Eq. 1 / Eq. 2.
+
+use image::RgbImage;
+
+use super::aggregate::aggregate;
+use super::{check_sizes, inverse_distance, Expander, Expansion};
+use crate::signal::SparseSignal;
+use crate::Result;
+
+pub struct Adhoc {
+    pub radius: usize,
+    pub threshold: f32,
+    pub falloff_px: f32,
+}
+
+#[inline]
+fn max_diff(a: &[u8], b: &[u8]) -> u8 {
+    a[0].abs_diff(b[0])
+        .max(a[1].abs_diff(b[1]))
+        .max(a[2].abs_diff(b[2]))
+}
+
+impl Expander for Adhoc {
+    fn name(&self) -> &'static str {
+        "adhoc"
+    }
+    fn expand(&self, image: &RgbImage, signal: &SparseSignal) -> Result<Expansion> {
+        check_sizes(image, signal)?;
+        let (w, h) = (signal.width, signal.height);
+        let px = image.as_raw();
+        let rgb = |x: usize, y: usize| &px[(y * w + x) * 3..(y * w + x) * 3 + 3];
+        let l = self.radius;
+        // Differences are integers: "≤ threshold" on the floor of the threshold.
+        let tau = self.threshold.floor().clamp(0.0, 255.0) as u8;
+        // Confidence by offset, computed once: (2L+1)² entries.
+        let side = 2 * l + 1;
+        let conf: Vec<f32> = (0..side * side)
+            .map(|k| {
+                let dx = (k % side) as f32 - l as f32;
+                let dy = (k / side) as f32 - l as f32;
+                inverse_distance((dx * dx + dy * dy).sqrt(), self.falloff_px)
+            })
+            .collect();
+        Ok(aggregate(signal, |p, acc| {
+            let (cx, cy) = (p.x as usize, p.y as usize);
+            let c0 = rgb(cx, cy);
+            let ok = |x: usize, y: usize| max_diff(rgb(x, y), c0) <= tau;
+            let mut top = cy;
+            while top > 0 && cy - (top - 1) <= l && ok(cx, top - 1) {
+                top -= 1;
+            }
+            let mut bottom = cy;
+            while bottom + 1 < h && bottom + 1 - cy <= l && ok(cx, bottom + 1) {
+                bottom += 1;
+            }
+            for y in top..=bottom {
+                let mut left = cx;
+                while left > 0 && cx - (left - 1) <= l && ok(left - 1, y) {
+                    left -= 1;
+                }
+                let mut right = cx;
+                while right + 1 < w && right + 1 - cx <= l && ok(right + 1, y) {
+                    right += 1;
+                }
+                let row = (y + l - cy) * side;
+                for x in left..=right {
+                    acc.add(y * w + x, p.value, conf[row + x + l - cx]);
+                }
+            }
+        }))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::signal::SparsePoint;
+
+    /// Left half dark, right half bright: expansion must not cross the colour edge.
+    #[test]
+    fn stops_at_colour_edges_and_at_l() {
+        let img = RgbImage::from_fn(30, 20, |x, _| {
+            if x < 15 {
+                image::Rgb([20, 20, 20])
+            } else {
+                image::Rgb([200, 200, 200])
+            }
+        });
+        let s = SparseSignal {
+            width: 30,
+            height: 20,
+            points: vec![SparsePoint {
+                x: 12,
+                y: 10,
+                value: 3.0,
+            }],
+            source: "t".into(),
+        };
+        let e = Adhoc {
+            radius: 5,
+            threshold: 20.0,
+            falloff_px: 2.0,
+        }
+        .expand(&img, &s)
+        .unwrap();
+        for y in 0..20usize {
+            for x in 0..30usize {
+                let inside = x < 15 && x.abs_diff(12) <= 5 && y.abs_diff(10) <= 5;
+                assert_eq!(e.confidence.get(x, y) > 0.0, inside, "({x},{y})");
+            }
+        }
+        assert_eq!(e.value.get(14, 12), 3.0);
+        assert!(e.confidence.get(14, 10) < e.confidence.get(13, 10));
+    }
+}

@@ -1,0 +1,97 @@
+//! `nearest`: each pixel takes the value of its nearest point (Euclidean, a k-d tree from
+//! `kiddo`) when that point's (2L+1)² patch contains it; C falls with the distance.
+//! No image is used: the reference every image-guided expansion must beat.
+
+use image::RgbImage;
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use rayon::prelude::*;
+
+use super::{check_sizes, inverse_distance, Expander, Expansion};
+use crate::signal::SparseSignal;
+use crate::{Map, Result};
+
+pub struct Nearest {
+    pub radius: usize,
+    pub falloff_px: f32,
+}
+
+impl Expander for Nearest {
+    fn name(&self) -> &'static str {
+        "nearest"
+    }
+    fn expand(&self, image: &RgbImage, signal: &SparseSignal) -> Result<Expansion> {
+        check_sizes(image, signal)?;
+        let (w, h) = (signal.width, signal.height);
+        let coords: Vec<[f32; 2]> = signal
+            .points
+            .iter()
+            .map(|p| [p.x as f32, p.y as f32])
+            .collect();
+        let tree: ImmutableKdTree<f32, 2> = ImmutableKdTree::new_from_slice(&coords);
+        let mut value = Map::invalid(w, h);
+        let mut confidence = Map::filled(w, h, 0.0);
+        let l = self.radius as f32;
+        value
+            .data
+            .par_chunks_mut(w)
+            .zip(confidence.data.par_chunks_mut(w))
+            .enumerate()
+            .for_each(|(y, (vrow, crow))| {
+                for x in 0..w {
+                    let nn = tree.nearest_one::<SquaredEuclidean>(&[x as f32, y as f32]);
+                    let p = &signal.points[nn.item as usize];
+                    let dx = (p.x as f32 - x as f32).abs();
+                    let dy = (p.y as f32 - y as f32).abs();
+                    if dx <= l && dy <= l {
+                        vrow[x] = p.value;
+                        crow[x] = inverse_distance(nn.distance.sqrt(), self.falloff_px);
+                    }
+                }
+            });
+        Ok(Expansion {
+            value,
+            confidence,
+            patches: signal.points.len(),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::signal::SparsePoint;
+
+    #[test]
+    fn takes_the_nearest_value_within_l() {
+        let s = SparseSignal {
+            width: 20,
+            height: 3,
+            points: vec![
+                SparsePoint {
+                    x: 2,
+                    y: 1,
+                    value: 5.0,
+                },
+                SparsePoint {
+                    x: 8,
+                    y: 1,
+                    value: 9.0,
+                },
+            ],
+            source: "t".into(),
+        };
+        let e = Nearest {
+            radius: 4,
+            falloff_px: 2.0,
+        }
+        .expand(&RgbImage::new(20, 3), &s)
+        .unwrap();
+        assert_eq!(e.value.get(4, 1), 5.0);
+        assert_eq!(e.value.get(6, 0), 9.0);
+        assert_eq!(e.confidence.get(2, 1), 1.0);
+        assert!((e.confidence.get(4, 1) - 0.5).abs() < 1e-6);
+        // Beyond L of every point: nothing.
+        assert!(e.value.get(13, 1).is_nan());
+        assert_eq!(e.confidence.get(13, 1), 0.0);
+    }
+}

@@ -1,0 +1,24 @@
+//! Guidance: how the expanded signal corrects a depth estimate.
+
+pub mod output;
+
+use serde::{Deserialize, Serialize};
+
+/// Where guidance is applied.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum GuidanceKind {
+    /// No fusion: the expanded signal G_exp itself, evaluated where C > 0.
+    None,
+    /// Output guidance, paper Eq. 3: D_out = G_exp·C + D·(1−C) on a base estimate D.
+    Output,
+}
+
+impl GuidanceKind {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            GuidanceKind::None => "none",
+            GuidanceKind::Output => "output",
+        }
+    }
+}

@@ -1,0 +1,22 @@
+//! superdense — sparse depth signal expansion (S³, CVPR 2021) as a library.
+//!
+//! Data flows one way:
+//! [`scene`] → [`signal`] → [`expand`] → [`guide`] → [`metrics`] / [`export`],
+//! tied together by [`pipeline`]. Nothing here depends on a GUI.
+
+// `!(x > 0.0)` is how NaN is rejected together with the bad values; index loops over several
+// parallel pixel arrays read clearer than zipped iterators.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
+
+pub mod error;
+pub mod expand;
+pub mod export;
+pub mod guide;
+pub mod map;
+pub mod metrics;
+pub mod pipeline;
+pub mod scene;
+pub mod signal;
+
+pub use error::{Error, Result};
+pub use map::Map;

@@ -1,0 +1,403 @@
+//! The CLI, as a user runs it, on the bundled sample and (when present) the shared KITTI frames.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_superdense"))
+}
+
+fn run(args: &[&str]) -> Output {
+    bin()
+        .args(args)
+        .output()
+        .expect("the superdense binary runs")
+}
+
+fn ok(args: &[&str]) -> Output {
+    let o = run(args);
+    assert!(
+        o.status.success(),
+        "superdense {args:?} failed: {}\n{}",
+        String::from_utf8_lossy(&o.stderr),
+        String::from_utf8_lossy(&o.stdout)
+    );
+    o
+}
+
+fn json(dir: &Path) -> Value {
+    let text = std::fs::read_to_string(dir.join("metrics.json")).expect("metrics.json written");
+    serde_json::from_str(&text).expect("metrics.json parses")
+}
+
+fn shared(rel: &str) -> Option<PathBuf> {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/data")
+        .join(rel);
+    p.exists().then_some(p)
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+#[test]
+fn uniform_sample_lands_on_fifteen_percent_of_valid_gt() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("run");
+    ok(&["run", "--expansion", "none", "--out", s(&out)]);
+    let j = json(&out);
+    assert_eq!(j["scene"]["width"], 741);
+    assert_eq!(j["scene"]["representation"], "disparity");
+    let f = j["sparse"]["density_of_valid_gt"].as_f64().unwrap();
+    assert!((f - 0.15).abs() <= 0.005, "drew {f} of valid GT");
+    // The raw signal drawn from the GT is exact at its own pixels.
+    let all = &j["runs"][0]["metrics"]["all"];
+    assert_eq!(all["avg"].as_f64(), Some(0.0));
+    for f in [
+        "sparse_over_left.png",
+        "expanded.png",
+        "confidence.png",
+        "output.png",
+        "gt.png",
+        "error.png",
+        "expanded.npy",
+        "confidence.npy",
+        "output.npy",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+}
+
+/// Ad-hoc and SLIC raise the density at least 5× on the sample at 15 %, and their confident
+/// expanded pixels (C > 0.5, source points excluded) stay within 1 px mean error. The bound:
+/// OpenCV SGBM on this scene scores 1.56 px Avg (shared/design/peer-numbers.md), so an
+/// expansion whose confident pixels were worse than 1 px could not improve a stereo estimate
+/// through output guidance. Measured here: ad-hoc 0.14 px, SLIC 0.60 px.
+#[test]
+fn adhoc_and_slic_densify_and_stay_accurate() {
+    let d = tempfile::tempdir().unwrap();
+    for method in ["adhoc", "slic"] {
+        let out = d.path().join(method);
+        ok(&["run", "--expansion", method, "--out", s(&out)]);
+        let j = json(&out);
+        let sparse = j["sparse"]["density"].as_f64().unwrap();
+        let e = &j["runs"][0]["expanded"];
+        let dens = e["density"].as_f64().unwrap();
+        assert!(dens >= 5.0 * sparse, "{method}: {dens} vs sparse {sparse}");
+        let err = e["avg_error_confident"].as_f64().unwrap();
+        assert!(err < 1.0, "{method}: confident error {err} px");
+        assert!(e["patches"].as_u64().unwrap() > 10_000);
+    }
+}
+
+/// Output guidance on a base estimate that is off by a constant 3 px everywhere: every
+/// expansion must pull D_out towards the GT, and the expansions must do so on more pixels
+/// than the raw signal.
+#[test]
+fn output_guidance_improves_a_biased_base() {
+    let d = tempfile::tempdir().unwrap();
+    // The bundled GT shifted by 3 px, written as PFM through the CLI's own writer.
+    let base = d.path().join("base.pfm");
+    let gt = superdense::scene::load_scene(&Default::default())
+        .unwrap()
+        .gt
+        .unwrap();
+    superdense::scene::formats::write_map(&base, &gt.map_valid(|v| v + 3.0)).unwrap();
+    let out = d.path().join("cmp");
+    let o = ok(&["compare", "--base", s(&base), "--out", s(&out)]);
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert!(table.contains("base D"), "{table}");
+    let j = json(&out);
+    let base_avg = j["base"]["metrics"]["all"]["avg"].as_f64().unwrap();
+    assert!((base_avg - 3.0).abs() < 1e-3, "{base_avg}");
+    let runs = j["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 8, "4 expansions × (none, output)");
+    let avg = |e: &str| {
+        runs.iter()
+            .find(|r| r["expansion"] == e && r["guidance"] == "output")
+            .map(|r| r["metrics"]["all"]["avg"].as_f64().unwrap())
+            .unwrap()
+    };
+    for e in ["none", "nearest", "adhoc", "slic"] {
+        assert!(avg(e) < base_avg, "{e}: {} vs base {base_avg}", avg(e));
+    }
+    for e in ["nearest", "adhoc", "slic"] {
+        assert!(
+            avg(e) < avg("none"),
+            "{e} {} must beat the raw signal {}",
+            avg(e),
+            avg("none")
+        );
+    }
+    let improved = &runs
+        .iter()
+        .find(|r| r["expansion"] == "adhoc" && r["guidance"] == "output")
+        .unwrap()["improved_vs_base"];
+    assert!(improved[">0"].as_f64().unwrap() > 50.0, "{improved}");
+    for f in ["table.md", "table.csv", "table.tex"] {
+        assert!(out.join(f).is_file());
+    }
+    assert!(std::fs::read_to_string(out.join("table.tex"))
+        .unwrap()
+        .contains("\\begin{tabular}"));
+}
+
+#[test]
+fn compare_without_base_lists_every_expansion() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("cmp");
+    ok(&[
+        "compare",
+        "--sample",
+        "uniform:0.02",
+        "--seed",
+        "7",
+        "--out",
+        s(&out),
+    ]);
+    let j = json(&out);
+    let names: Vec<&str> = j["runs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["expansion"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["none", "nearest", "adhoc", "slic"]);
+    let csv = std::fs::read_to_string(out.join("table.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 5);
+}
+
+#[test]
+fn scale_resizes_the_scene() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("half");
+    ok(&[
+        "run",
+        "--scale",
+        "0.5",
+        "--expansion",
+        "nearest",
+        "--out",
+        s(&out),
+    ]);
+    let j = json(&out);
+    assert_eq!(j["scene"]["width"], 371);
+    assert_eq!(j["scene"]["height"], 250);
+}
+
+#[test]
+fn lines_and_radar_signals() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("lines");
+    ok(&[
+        "run",
+        "--sample",
+        "lines:8",
+        "--expansion",
+        "adhoc",
+        "--out",
+        s(&out),
+    ]);
+    let pts = json(&out)["sparse"]["points"].as_u64().unwrap();
+    assert!(pts > 8 * 500 && pts <= 8 * 741, "{pts}");
+    let out = d.path().join("radar");
+    ok(&[
+        "run",
+        "--sample",
+        "radar:40",
+        "--expansion",
+        "slic",
+        "--out",
+        s(&out),
+    ]);
+    let pts = json(&out)["sparse"]["points"].as_u64().unwrap();
+    assert!((30..=40).contains(&pts), "{pts}");
+}
+
+#[test]
+fn sparse_file_round_trips_as_kitti_png() {
+    let d = tempfile::tempdir().unwrap();
+    let first = d.path().join("a");
+    ok(&[
+        "run",
+        "--sample",
+        "uniform:0.05",
+        "--seed",
+        "3",
+        "--expansion",
+        "none",
+        "--out",
+        s(&first),
+    ]);
+    let n = json(&first)["sparse"]["points"].as_u64().unwrap();
+    // The raw expansion is the signal itself: write it as a KITTI PNG and read it back.
+    let m = superdense::scene::formats::npy::read_npy(&first.join("expanded.npy")).unwrap();
+    let png = d.path().join("sparse.png");
+    superdense::scene::formats::write_map(&png, &m).unwrap();
+    let second = d.path().join("b");
+    ok(&[
+        "run",
+        "--sparse",
+        s(&png),
+        "--expansion",
+        "none",
+        "--out",
+        s(&second),
+    ]);
+    let j = json(&second);
+    assert_eq!(j["sparse"]["points"].as_u64().unwrap(), n);
+    // KITTI PNG quantises to 1/256 px.
+    assert!(j["runs"][0]["metrics"]["all"]["avg"].as_f64().unwrap() < 1.0 / 256.0);
+}
+
+fn expect_bad_input(args: &[&str], out: &Path, needle: &str) {
+    let o = run(args);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+    assert!(
+        err.contains(needle),
+        "{args:?}: message must name {needle:?}: {err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(!out.exists(), "{args:?} left {}", out.display());
+}
+
+#[test]
+fn bad_input_names_the_file_exits_2_and_writes_nothing() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("never");
+    let o = s(&out);
+    let sample = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/sample");
+    // Truncated PNG.
+    let bytes = std::fs::read(sample.join("motorcycle_left.png")).unwrap();
+    let trunc = d.path().join("truncated.png");
+    std::fs::write(&trunc, &bytes[..bytes.len() / 3]).unwrap();
+    expect_bad_input(
+        &[
+            "run",
+            "--left",
+            s(&trunc),
+            "--sample",
+            "uniform:0.1",
+            "--out",
+            o,
+        ],
+        &out,
+        "truncated.png",
+    );
+    // Mismatched sizes.
+    let small = d.path().join("small.png");
+    image::RgbImage::new(64, 48).save(&small).unwrap();
+    expect_bad_input(
+        &["run", "--right", s(&small), "--out", o],
+        &out,
+        "small.png",
+    );
+    // All-invalid GT.
+    let nan = d.path().join("allnan.pfm");
+    superdense::scene::formats::write_map(&nan, &superdense::Map::invalid(741, 500)).unwrap();
+    expect_bad_input(&["run", "--gt", s(&nan), "--out", o], &out, "allnan.pfm");
+    // Zero sparse points (a sparse map of NaN).
+    expect_bad_input(
+        &["run", "--sparse", s(&nan), "--out", o],
+        &out,
+        "zero points",
+    );
+    // A calib without what LiDAR projection needs.
+    let velo = d.path().join("scan.bin");
+    std::fs::write(&velo, [0u8; 32]).unwrap();
+    expect_bad_input(
+        &[
+            "run",
+            "--lidar",
+            s(&velo),
+            "--calib",
+            s(&sample.join("calib.txt")),
+            "--out",
+            o,
+        ],
+        &out,
+        "R0_rect",
+    );
+    // Truncated LiDAR scan.
+    std::fs::write(&velo, [0u8; 30]).unwrap();
+    expect_bad_input(&["run", "--lidar", s(&velo), "--out", o], &out, "scan.bin");
+    // A file that does not exist, and an unknown map format.
+    expect_bad_input(
+        &["run", "--gt", "/nonexistent/gt.pfm", "--out", o],
+        &out,
+        "/nonexistent/gt.pfm",
+    );
+    let txt = d.path().join("gt.txt");
+    std::fs::write(&txt, "1 2 3").unwrap();
+    expect_bad_input(&["run", "--gt", s(&txt), "--out", o], &out, "gt.txt");
+    // Output guidance without a base.
+    expect_bad_input(&["run", "--guidance", "output", "--out", o], &out, "--base");
+    // A malformed calib.
+    let cal = d.path().join("calib.txt");
+    std::fs::write(&cal, "cam0=[1 0 0; 0 1 0; 0 0 1]\n").unwrap();
+    expect_bad_input(&["run", "--calib", s(&cal), "--out", o], &out, "baseline");
+}
+
+#[test]
+fn kitti_velodyne_projects_to_four_percent() {
+    let Some(dir) = shared("kitti_object_000000") else {
+        eprintln!("skipped: ../shared/data/kitti_object_000000 not present");
+        return;
+    };
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("lidar");
+    ok(&["run", s(&dir), "--expansion", "adhoc", "--out", s(&out)]);
+    let j = json(&out);
+    assert_eq!(j["scene"]["representation"], "depth");
+    assert!(
+        j["runs"][0]["metrics"].is_null(),
+        "no GT in this frame: metrics null"
+    );
+    let dens = j["sparse"]["density"].as_f64().unwrap();
+    assert!(
+        (0.04..=0.045).contains(&dens),
+        "projected LiDAR density {dens}"
+    );
+    assert!(out.join("expanded.png").is_file() && !out.join("error.png").exists());
+    // Four beams by elevation slicing: far fewer points, still on lines.
+    let out4 = d.path().join("lines4");
+    ok(&[
+        "run",
+        s(&dir),
+        "--sample",
+        "lines:4",
+        "--expansion",
+        "none",
+        "--out",
+        s(&out4),
+    ]);
+    let n4 = json(&out4)["sparse"]["points"].as_u64().unwrap();
+    let n = j["sparse"]["points"].as_u64().unwrap();
+    assert!(n4 > 200 && n4 * 10 < n, "{n4} of {n}");
+}
+
+#[test]
+fn kitti_stereo_frame_loads() {
+    let Some(dir) = shared("kitti2015_000046") else {
+        eprintln!("skipped: ../shared/data/kitti2015_000046 not present");
+        return;
+    };
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("k");
+    ok(&["run", s(&dir), "--expansion", "nearest", "--out", s(&out)]);
+    let j = json(&out);
+    assert_eq!(j["scene"]["width"], 1242);
+    assert_eq!(j["scene"]["height"], 375);
+    let pts = j["sparse"]["points"].as_f64().unwrap();
+    // 15 % of the 11.8 % valid GT pixels.
+    let frac = pts / (1242.0 * 375.0);
+    assert!((frac - 0.15 * 0.118).abs() < 0.002, "{frac}");
+    assert!(
+        j["runs"][0]["metrics"]["all"]["rmse"].is_null(),
+        "no calib: no depth metrics"
+    );
+}
