@@ -444,10 +444,14 @@ fn bench(a: BenchArgs) -> Result<()> {
         iterations: params.slic_iterations,
         enforce_connectivity: true,
     };
-    time("slic segmentation only", &|| {
-        std::hint::black_box(superdense::expand::slic::slic(&scene.left, &slic_params));
-        Ok(())
-    })?;
+    let segments = superdense::expand::slic::slic(&scene.left, &slic_params).count;
+    time(
+        &format!("slic segmentation only ({segments} segments)"),
+        &|| {
+            std::hint::black_box(superdense::expand::slic::slic(&scene.left, &slic_params));
+            Ok(())
+        },
+    )?;
     for kind in ExpansionKind::ALL {
         time(&format!("expand {}", kind.as_str()), &|| {
             std::hint::black_box(ev.expand(kind, &params)?);

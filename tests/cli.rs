@@ -401,3 +401,59 @@ fn kitti_stereo_frame_loads() {
         "no calib: no depth metrics"
     );
 }
+
+#[test]
+fn middlebury_and_kitti_folder_layouts_are_detected() {
+    let d = tempfile::tempdir().unwrap();
+    let sample = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/sample");
+    // A Middlebury folder: im0.png, im1.png, disp0GT.pfm, calib.txt.
+    let mb = d.path().join("Motorcycle-perfect");
+    std::fs::create_dir(&mb).unwrap();
+    std::fs::copy(sample.join("motorcycle_left.png"), mb.join("im0.png")).unwrap();
+    std::fs::copy(sample.join("motorcycle_right.png"), mb.join("im1.png")).unwrap();
+    std::fs::copy(sample.join("calib.txt"), mb.join("calib.txt")).unwrap();
+    let gt =
+        superdense::scene::formats::npy::read_npz(&sample.join("motorcycle_disp.npz")).unwrap();
+    superdense::scene::formats::write_map(&mb.join("disp0GT.pfm"), &gt).unwrap();
+    let out = d.path().join("mb");
+    ok(&["run", s(&mb), "--expansion", "none", "--out", s(&out)]);
+    let j = json(&out);
+    assert_eq!(j["scene"]["name"], "Motorcycle-perfect");
+    assert_eq!(j["scene"]["has_calib"], true);
+    assert_eq!(j["scene"]["max_disp"], 64);
+    // With the calib, depth metrics are there too.
+    assert!(j["runs"][0]["metrics"]["all"]["rmse"].is_number());
+
+    // A KITTI stereo folder built from the shared frame, when present.
+    let Some(k) = shared("kitti2015_000046") else {
+        return;
+    };
+    let ks = d.path().join("kitti");
+    for (sub, file) in [
+        ("image_2", "image_2_000046_10.png"),
+        ("image_3", "image_3_000046_10.png"),
+        ("disp_occ_0", "disp_occ_0_000046_10.png"),
+    ] {
+        std::fs::create_dir_all(ks.join(sub)).unwrap();
+        std::fs::copy(k.join(file), ks.join(sub).join("000046_10.png")).unwrap();
+    }
+    let out = d.path().join("ks");
+    ok(&[
+        "run",
+        s(&ks),
+        "--focal",
+        "721.5377",
+        "--baseline",
+        "0.5372",
+        "--expansion",
+        "none",
+        "--out",
+        s(&out),
+    ]);
+    let j = json(&out);
+    assert_eq!(j["scene"]["has_right"], true);
+    assert!(
+        j["runs"][0]["metrics"]["all"]["delta1"].is_number(),
+        "--focal/--baseline give depth metrics"
+    );
+}

@@ -7,7 +7,7 @@
 use image::RgbImage;
 
 use super::aggregate::aggregate;
-use super::{check_sizes, inverse_distance, Expander, Expansion};
+use super::{check_sizes, Expander, Expansion, PatchConfidence};
 use crate::signal::SparseSignal;
 use crate::Result;
 
@@ -36,15 +36,7 @@ impl Expander for Adhoc {
         let l = self.radius;
         // Differences are integers: "≤ threshold" on the floor of the threshold.
         let tau = self.threshold.floor().clamp(0.0, 255.0) as u8;
-        // Confidence by offset, computed once: (2L+1)² entries.
-        let side = 2 * l + 1;
-        let conf: Vec<f32> = (0..side * side)
-            .map(|k| {
-                let dx = (k % side) as f32 - l as f32;
-                let dy = (k / side) as f32 - l as f32;
-                inverse_distance((dx * dx + dy * dy).sqrt(), self.falloff_px)
-            })
-            .collect();
+        let conf = PatchConfidence::new(l, self.falloff_px);
         Ok(aggregate(signal, |p, acc| {
             let (cx, cy) = (p.x as usize, p.y as usize);
             let c0 = rgb(cx, cy);
@@ -66,9 +58,8 @@ impl Expander for Adhoc {
                 while right + 1 < w && right + 1 - cx <= l && ok(right + 1, y) {
                     right += 1;
                 }
-                let row = (y + l - cy) * side;
                 for x in left..=right {
-                    acc.add(y * w + x, p.value, conf[row + x + l - cx]);
+                    acc.add(y * w + x, p.value, conf.at(x, y, cx, cy));
                 }
             }
         }))

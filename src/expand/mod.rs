@@ -138,6 +138,38 @@ pub fn inverse_distance(d_px: f32, falloff_px: f32) -> f32 {
     1.0 / (1.0 + d_px / falloff_px)
 }
 
+/// Inverse-distance confidence for every offset of a (2L+1)² patch, computed once per run.
+pub struct PatchConfidence {
+    radius: usize,
+    side: usize,
+    table: Vec<f32>,
+}
+
+impl PatchConfidence {
+    pub fn new(radius: usize, falloff_px: f32) -> Self {
+        let side = 2 * radius + 1;
+        let l = radius as f32;
+        let table = (0..side * side)
+            .map(|k| {
+                let dx = (k % side) as f32 - l;
+                let dy = (k / side) as f32 - l;
+                inverse_distance((dx * dx + dy * dy).sqrt(), falloff_px)
+            })
+            .collect();
+        PatchConfidence {
+            radius,
+            side,
+            table,
+        }
+    }
+
+    /// Confidence at pixel (x, y) of the patch centred on (cx, cy); |x − cx|, |y − cy| ≤ L.
+    #[inline]
+    pub fn at(&self, x: usize, y: usize, cx: usize, cy: usize) -> f32 {
+        self.table[(y + self.radius - cy) * self.side + x + self.radius - cx]
+    }
+}
+
 /// The expander for a kind.
 pub fn make_expander(kind: ExpansionKind, params: &ExpandParams) -> Result<Box<dyn Expander>> {
     params.validate()?;

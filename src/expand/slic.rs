@@ -12,7 +12,7 @@ use image::RgbImage;
 use rayon::prelude::*;
 
 use super::aggregate::aggregate;
-use super::{check_sizes, inverse_distance, Expander, Expansion};
+use super::{check_sizes, Expander, Expansion, PatchConfidence};
 use crate::signal::SparseSignal;
 use crate::Result;
 
@@ -336,16 +336,15 @@ pub fn expand_with_superpixels(
     falloff_px: f32,
 ) -> Expansion {
     let (w, h) = (sp.width, sp.height);
-    let l = radius as i64;
+    let conf = PatchConfidence::new(radius, falloff_px);
     aggregate(signal, |p, acc| {
-        let (cx, cy) = (p.x as i64, p.y as i64);
-        let own = sp.labels[p.y as usize * w + p.x as usize];
-        for y in (cy - l).max(0)..=(cy + l).min(h as i64 - 1) {
-            for x in (cx - l).max(0)..=(cx + l).min(w as i64 - 1) {
-                let i = y as usize * w + x as usize;
+        let (cx, cy) = (p.x as usize, p.y as usize);
+        let own = sp.labels[cy * w + cx];
+        for y in cy.saturating_sub(radius)..=(cy + radius).min(h - 1) {
+            for x in cx.saturating_sub(radius)..=(cx + radius).min(w - 1) {
+                let i = y * w + x;
                 if sp.labels[i] == own {
-                    let d = (((x - cx).pow(2) + (y - cy).pow(2)) as f32).sqrt();
-                    acc.add(i, p.value, inverse_distance(d, falloff_px));
+                    acc.add(i, p.value, conf.at(x, y, cx, cy));
                 }
             }
         }

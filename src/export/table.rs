@@ -45,6 +45,7 @@ impl Table {
                 .replace('#', "\\#")
                 .replace('>', "$>$")
                 .replace('δ', "$\\delta$")
+                .replace('–', "--")
         };
         let cols = format!("l{}", "c".repeat(self.header.len().saturating_sub(1)));
         let mut s = format!("\\begin{{tabular}}{{{cols}}}\n");

@@ -86,22 +86,23 @@ impl Scene {
         }
         let w = ((self.width() as f64) * f).round() as usize;
         let h = ((self.height() as f64) * f).round() as usize;
+        if w > 20_000 || h > 20_000 {
+            return Err(Error::input(
+                "--scale",
+                format!("{f} makes a {w}x{h} scene (at most 20000 px a side)"),
+            ));
+        }
         if w < 8 || h < 8 {
             return Err(Error::input(
                 "--scale",
                 format!("{f} leaves only {w}x{h} pixels"),
             ));
         }
-        let resize = |img: &RgbImage| {
-            image::imageops::resize(
-                img,
-                w as u32,
-                h as u32,
-                image::imageops::FilterType::Triangle,
-            )
-        };
-        self.left = resize(&self.left);
-        self.right = self.right.as_ref().map(resize);
+        let filter = image::imageops::FilterType::Triangle;
+        self.left = image::imageops::resize(&self.left, w as u32, h as u32, filter);
+        if let Some(r) = &self.right {
+            self.right = Some(image::imageops::resize(r, w as u32, h as u32, filter));
+        }
         let value_scale = match self.representation {
             Representation::Disparity => f as f32,
             Representation::Depth => 1.0,
