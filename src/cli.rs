@@ -1,6 +1,6 @@
 //! Argument parsing and the subcommands. Errors are handled once, in `main`.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
@@ -8,12 +8,14 @@ use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use superdense::expand::{ExpandParams, ExpansionKind};
-use superdense::export::{table::Table, write_atomic};
+use superdense::export::{self, figure, table::Table, write_atomic, Staging};
+use superdense::guide::gsm::{GsmParams, Shift};
 use superdense::guide::GuidanceKind;
 use superdense::metrics::{MetricSet, RegionParams};
-use superdense::pipeline::{EvalParams, Evaluator, Report, RunRecord};
+use superdense::pipeline::{EvalParams, Evaluator, Report, RunRecord, Slices};
 use superdense::scene::{load_scene, Representation, Scene, SceneSpec};
 use superdense::signal::{build_signal, SampleSpec, SparseSignal};
+use superdense::stereo::{self, CostKind, StereoParams};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -32,7 +34,9 @@ pub enum Command {
     Run(RunArgs),
     /// Every expansion × every available guidance: metrics.json and table.md/.csv/.tex in --out.
     Compare(CompareArgs),
-    /// Times each expansion on a scene (median of --repeat runs).
+    /// Cost-volume slices along a row and cost curves at a pixel (raw, GSM, S³; before and after aggregation).
+    Slice(SliceArgs),
+    /// Times each expansion and the stereo matcher on a scene (median of --repeat runs).
     Bench(BenchArgs),
 }
 
@@ -156,6 +160,84 @@ impl EvalArgs {
     }
 }
 
+/// The stereo matcher (the default base estimate D and the volume GSM guides).
+#[derive(Args, Debug, Clone)]
+pub struct StereoArgs {
+    /// Census window, WxH (odd × odd, at most 65 pixels).
+    #[arg(long, default_value = "9x7", value_parser = parse_window)]
+    pub census: (usize, usize),
+    /// Matching cost.
+    #[arg(long, value_enum, default_value_t = CostKind::AdCensus)]
+    pub cost: CostKind,
+    /// SGM aggregation paths: 4 or 8.
+    #[arg(long, default_value_t = StereoParams::default().paths)]
+    pub paths: u8,
+    /// SGM penalty for ±1 px disparity changes (cost units, 0–255 scale).
+    #[arg(long, default_value_t = StereoParams::default().p1)]
+    pub p1: u16,
+    /// SGM penalty for larger jumps (divided by 1 + |ΔI|/16 across intensity edges).
+    #[arg(long, default_value_t = StereoParams::default().p2)]
+    pub p2: u16,
+    /// No parabolic sub-pixel refinement.
+    #[arg(long)]
+    pub no_subpixel: bool,
+    /// No left–right consistency check.
+    #[arg(long)]
+    pub no_lr_check: bool,
+    /// Largest |d_L − d_R| (px) that passes the consistency check.
+    #[arg(long, default_value_t = StereoParams::default().lr_tolerance)]
+    pub lr_tolerance: f32,
+    /// Leave rejected pixels empty instead of filling them (KITTI background interpolation).
+    #[arg(long)]
+    pub no_fill: bool,
+    /// Do not run the matcher (no default base D, no GSM guidance).
+    #[arg(long)]
+    pub no_stereo: bool,
+    /// GSM / S³ Gaussian height h.
+    #[arg(long, default_value_t = GsmParams::default().height)]
+    pub gsm_h: f32,
+    /// GSM / S³ Gaussian width w (px of disparity).
+    #[arg(long, default_value_t = GsmParams::default().width)]
+    pub gsm_w: f32,
+    /// S³ shift s: a number in [0, 1], or `1-c` (s = 1 − C; equals GSM for the raw signal).
+    #[arg(long, default_value = "1-c", value_parser = parse_shift)]
+    pub gsm_s: Shift,
+}
+
+fn parse_window(s: &str) -> Result<(usize, usize), String> {
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("'{s}': expected WxH, e.g. 9x7"))?;
+    let w = w.parse().map_err(|_| format!("'{w}' is not a width"))?;
+    let h = h.parse().map_err(|_| format!("'{h}' is not a height"))?;
+    Ok((w, h))
+}
+
+fn parse_shift(s: &str) -> Result<Shift, String> {
+    if s.eq_ignore_ascii_case("1-c") {
+        return Ok(Shift::OneMinusC);
+    }
+    s.parse::<f32>().map(Shift::Constant).map_err(|_| format!("'{s}': expected a number or 1-c"))
+}
+
+impl StereoArgs {
+    fn params(&self) -> Option<StereoParams> {
+        (!self.no_stereo).then(|| StereoParams {
+            census_w: self.census.0,
+            census_h: self.census.1,
+            cost: self.cost,
+            paths: self.paths,
+            p1: self.p1,
+            p2: self.p2,
+            subpixel: !self.no_subpixel,
+            lr_check: !self.no_lr_check,
+            lr_tolerance: self.lr_tolerance,
+            fill: !self.no_fill,
+        })
+    }
+    fn gsm(&self) -> GsmParams {
+        GsmParams { height: self.gsm_h, width: self.gsm_w, shift: self.gsm_s }
+    }
+}
+
 #[derive(Args, Debug)]
 pub struct RunArgs {
     #[command(flatten)]
@@ -171,6 +253,8 @@ pub struct RunArgs {
     pub expand: ExpandArgs,
     #[command(flatten)]
     pub eval: EvalArgs,
+    #[command(flatten)]
+    pub stereo: StereoArgs,
 }
 
 #[derive(Args, Debug)]
@@ -184,6 +268,30 @@ pub struct CompareArgs {
     pub expand: ExpandArgs,
     #[command(flatten)]
     pub eval: EvalArgs,
+    #[command(flatten)]
+    pub stereo: StereoArgs,
+}
+
+#[derive(Args, Debug)]
+pub struct SliceArgs {
+    #[command(flatten)]
+    pub scene: SceneArgs,
+    /// Image row of the x–d slices.
+    #[arg(long)]
+    pub row: usize,
+    /// Pixel of the cost curves (default: the middle of the row).
+    #[arg(long)]
+    pub x: Option<usize>,
+    /// The expansion that drives the S³-guided volume.
+    #[arg(long, value_enum, default_value_t = ExpansionKind::Adhoc)]
+    pub expansion: ExpansionKind,
+    /// Output folder (created if missing).
+    #[arg(long)]
+    pub out: PathBuf,
+    #[command(flatten)]
+    pub expand: ExpandArgs,
+    #[command(flatten)]
+    pub stereo: StereoArgs,
 }
 
 #[derive(Args, Debug)]
@@ -193,8 +301,20 @@ pub struct BenchArgs {
     /// Timed runs per method (after one warm-up).
     #[arg(long, default_value_t = 10)]
     pub repeat: usize,
+    /// What to time.
+    #[arg(long, value_enum, default_value_t = BenchWhat::All)]
+    pub what: BenchWhat,
     #[command(flatten)]
     pub expand: ExpandArgs,
+    #[command(flatten)]
+    pub stereo: StereoArgs,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum BenchWhat {
+    All,
+    Expand,
+    Stereo,
 }
 
 impl SceneArgs {
@@ -231,6 +351,7 @@ pub fn dispatch(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Run(a) => run(a),
         Command::Compare(a) => compare(a),
+        Command::Slice(a) => slice(a),
         Command::Bench(a) => bench(a),
     }
 }
@@ -248,35 +369,34 @@ fn describe(scene: &Scene, signal: &SparseSignal) {
     );
 }
 
-fn create_dir(dir: &Path) -> Result<()> {
-    std::fs::create_dir_all(dir)
-        .map_err(|e| superdense::Error::write(dir, e))
-        .with_context(|| "cannot create the output folder".to_string())
+fn report_json(report: &Report) -> Result<Vec<u8>> {
+    serde_json::to_vec_pretty(report).context("cannot encode metrics.json")
 }
 
-fn write_report(dir: &Path, report: &Report) -> Result<()> {
-    let json = serde_json::to_vec_pretty(report).context("cannot encode metrics.json")?;
-    write_atomic(&dir.join("metrics.json"), &json)?;
-    Ok(())
+fn spinner(msg: &str) -> ProgressBar {
+    let bar = ProgressBar::new_spinner();
+    bar.set_message(msg.to_string());
+    bar.enable_steady_tick(std::time::Duration::from_millis(120));
+    bar
 }
 
 fn run(a: RunArgs) -> Result<()> {
     let (scene, signal) = a.scene.load()?;
     let params = a.expand.params();
-    let ev = Evaluator::new(&scene, &signal, a.eval.params())?;
+    params.validate()?;
     describe(&scene, &signal);
+    let bar = spinner("stereo matching");
+    let ev = Evaluator::new(&scene, &signal, a.eval.params(), a.stereo.params(), a.stereo.gsm());
+    bar.finish_and_clear();
+    let ev = ev?;
     let out = ev.run(a.expansion, a.guidance, &params)?;
-    create_dir(&a.out)?;
-    let files = ev.write_run(&a.out, &out)?;
     let report = ev.report(&params, vec![out.record.clone()]);
-    write_report(&a.out, &report)?;
-    let t = comparison_table(&report);
-    println!("{}", t.markdown());
-    eprintln!(
-        "wrote metrics.json, {} into {}",
-        files.join(", "),
-        a.out.display()
-    );
+    let stage = Staging::new(&a.out)?;
+    let files = ev.write_run(stage.folder(), &out)?;
+    write_atomic(&stage.path("metrics.json"), &report_json(&report)?)?;
+    stage.commit()?;
+    println!("{}", comparison_table(&report).markdown());
+    eprintln!("wrote metrics.json, {} into {}", files.join(", "), a.out.display());
     Ok(())
 }
 
@@ -284,14 +404,14 @@ fn compare(a: CompareArgs) -> Result<()> {
     let (scene, signal) = a.scene.load()?;
     let params = a.expand.params();
     params.validate()?;
-    let ev = Evaluator::new(&scene, &signal, a.eval.params())?;
     describe(&scene, &signal);
+    let bar = spinner("stereo matching");
+    let ev = Evaluator::new(&scene, &signal, a.eval.params(), a.stereo.params(), a.stereo.gsm());
+    bar.finish_and_clear();
+    let ev = ev?;
     let guidances = ev.available_guidance();
     let bar = ProgressBar::new((ExpansionKind::ALL.len() * guidances.len()) as u64);
-    bar.set_style(
-        ProgressStyle::with_template("{bar:30} {pos}/{len} {msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
+    bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()));
     let mut runs = Vec::new();
     for kind in ExpansionKind::ALL {
         bar.set_message(format!("expanding: {}", kind.as_str()));
@@ -305,30 +425,27 @@ fn compare(a: CompareArgs) -> Result<()> {
         }
     }
     bar.finish_and_clear();
+    // Table 6 layout: grouped by guidance, expansions in order within each group.
+    runs.sort_by_key(|r| (guidances.iter().position(|g| g.as_str() == r.guidance), ExpansionKind::ALL.iter().position(|e| e.as_str() == r.expansion)));
     let report = ev.report(&params, runs);
     let table = comparison_table(&report);
-    create_dir(&a.out)?;
-    write_report(&a.out, &report)?;
-    write_atomic(&a.out.join("table.md"), table.markdown().as_bytes())?;
-    write_atomic(&a.out.join("table.csv"), table.csv().as_bytes())?;
-    write_atomic(&a.out.join("table.tex"), table.latex().as_bytes())?;
+    let stage = Staging::new(&a.out)?;
+    write_atomic(&stage.path("metrics.json"), &report_json(&report)?)?;
+    write_atomic(&stage.path("table.md"), table.markdown().as_bytes())?;
+    write_atomic(&stage.path("table.csv"), table.csv().as_bytes())?;
+    write_atomic(&stage.path("table.tex"), table.latex().as_bytes())?;
+    stage.commit()?;
     println!("{}", table.markdown());
-    eprintln!(
-        "wrote metrics.json, table.md, table.csv, table.tex into {}",
-        a.out.display()
-    );
+    eprintln!("wrote metrics.json, table.md, table.csv, table.tex into {}", a.out.display());
     Ok(())
 }
 
 fn f(v: Option<f64>, digits: usize) -> String {
-    v.map(|v| format!("{v:.digits$}"))
-        .unwrap_or_else(|| "–".into())
+    v.map(|v| format!("{v:.digits$}")).unwrap_or_else(|| "–".into())
 }
 
 fn metric_cells(m: Option<&MetricSet>) -> Vec<String> {
-    let Some(m) = m else {
-        return vec!["–".into(); 9];
-    };
+    let Some(m) = m else { return vec!["–".into(); 9] };
     vec![
         format!("{:.1}", 100.0 * m.coverage),
         f(m.avg, 3),
@@ -342,83 +459,157 @@ fn metric_cells(m: Option<&MetricSet>) -> Vec<String> {
     ]
 }
 
-/// The paper's Table 6 layout: a row per expansion (and guidance), error columns over `all`,
-/// then the `edges` region and the expanded signal's own statistics.
+/// The paper's Table 6 layout: a row per guidance × expansion with error columns over `all`,
+/// the `edges` region, the comparison with `nearest` under the same guidance, the % of pixels
+/// improved against the base, and the expanded signal's own statistics.
 pub fn comparison_table(report: &Report) -> Table {
     let unit = report.scene.unit;
     let header = [
-        "Expansion",
-        "Guidance",
-        "Coverage (%)",
-        "Avg",
-        ">1 (%)",
-        ">2 (%)",
-        ">3 (%)",
-        ">4 (%)",
-        ">5 (%)",
-        "D1 (%)",
-        "RMSE (m)",
-        "Avg edges",
-        ">3 edges (%)",
-        "Expanded density (%)",
-        "Conf. density (%)",
-        "Conf. err",
-        "Expand ms",
+        "Expansion".to_string(),
+        "Guidance".into(),
+        "Coverage (%)".into(),
+        format!("Avg ({unit})"),
+        ">1 (%)".into(),
+        ">2 (%)".into(),
+        ">3 (%)".into(),
+        ">4 (%)".into(),
+        ">5 (%)".into(),
+        "D1 (%)".into(),
+        "RMSE (m)".into(),
+        "Avg edges".into(),
+        ">3 edges (%)".into(),
+        "ΔAvg vs nearest".into(),
+        format!("Improved >1 {unit} (%)"),
+        "Expanded density (%)".into(),
+        "Conf. density (%)".into(),
+        format!("Conf. err ({unit})"),
+        "Expand ms".into(),
+        "Guide ms".into(),
     ];
     let mut rows = Vec::new();
     if let Some(base) = &report.base {
-        let mut r = vec!["base D".into(), "(no correction)".into()];
-        r.extend(metric_cells(base.metrics.as_ref().map(|m| &m.all)));
-        r.push(f(base.metrics.as_ref().and_then(|m| m.edges.avg), 3));
-        r.push(f(base.metrics.as_ref().and_then(|m| m.edges.bad3), 2));
-        r.extend(["–".into(), "–".into(), "–".into(), "–".into()]);
+        let m = base.metrics.as_ref();
+        let mut r = vec![format!("base D ({})", base.source), "(no correction)".into()];
+        r.extend(metric_cells(m.map(|m| &m.all)));
+        r.push(f(m.and_then(|m| m.edges.avg), 3));
+        r.push(f(m.and_then(|m| m.edges.bad3), 2));
+        r.extend(["–", "–", "–", "–", "–", "–"].map(String::from));
+        r.push(format!("{:.1}", base.time_ms));
         rows.push(r);
     }
+    let avg = |r: &RunRecord| r.metrics.as_ref().and_then(|m| m.all.avg);
     for run in &report.runs {
-        rows.push(run_row(run));
+        let nearest = report.runs.iter().find(|r| r.expansion == "nearest" && r.guidance == run.guidance).and_then(avg);
+        let delta = match (avg(run), nearest) {
+            (Some(a), Some(n)) if run.expansion != "nearest" => format!("{:+.3}", a - n),
+            _ => "–".into(),
+        };
+        rows.push(run_row(run, delta));
     }
-    let mut header: Vec<String> = header.iter().map(|s| s.to_string()).collect();
-    header[3] = format!("Avg ({unit})");
-    header[15] = format!("Conf. err ({unit})");
-    Table { header, rows }
+    Table { header: header.to_vec(), rows }
 }
 
-fn run_row(run: &RunRecord) -> Vec<String> {
+fn run_row(run: &RunRecord, delta_vs_nearest: String) -> Vec<String> {
     let m = run.metrics.as_ref();
     let mut r = vec![run.expansion.to_string(), run.guidance.to_string()];
     r.extend(metric_cells(m.map(|m| &m.all)));
     r.push(f(m.and_then(|m| m.edges.avg), 3));
     r.push(f(m.and_then(|m| m.edges.bad3), 2));
+    r.push(delta_vs_nearest);
+    r.push(f(run.improved_vs_base.as_ref().and_then(|i| i.get(">1").copied()), 2));
     r.push(format!("{:.2}", 100.0 * run.expanded.density));
     r.push(format!("{:.2}", 100.0 * run.expanded.confident_density));
     r.push(f(run.expanded.avg_error_confident, 3));
     r.push(format!("{:.1}", run.timings_ms.expansion));
+    r.push(format!("{:.1}", run.timings_ms.guidance));
     r
+}
+
+fn slice(a: SliceArgs) -> Result<()> {
+    let (scene, signal) = a.scene.load()?;
+    let params = a.expand.params();
+    params.validate()?;
+    describe(&scene, &signal);
+    let stereo_params = a.stereo.params().unwrap_or_default();
+    let ev = Evaluator::new(&scene, &signal, EvalParams::default(), Some(stereo_params), a.stereo.gsm())?;
+    let x = a.x.unwrap_or(scene.width() / 2);
+    let bar = spinner("aggregating raw, GSM and S³ volumes");
+    let s = ev.slices(a.expansion, &params, a.row, x);
+    bar.finish_and_clear();
+    let s = s?;
+    let stage = Staging::new(&a.out)?;
+    let mut files = Vec::new();
+    for v in &s.volumes {
+        for (kind, row) in [("cost", &v.cost_row), ("aggregated", &v.agg_row)] {
+            let name = format!("slice_{}_{}.png", v.name, kind);
+            let img = figure::render_slice(row, s.ndisp, &s.gt_row, &s.hint_row, x);
+            export::write_png(&stage.path(&name), &img)?;
+            files.push(name);
+        }
+    }
+    write_atomic(&stage.path("curves.csv"), curves_csv(&s).as_bytes())?;
+    stage.commit()?;
+    eprintln!(
+        "row {}, x {}: GT {}, {} hint {} (C {:.2}); wrote {} and curves.csv into {}",
+        s.row,
+        s.x,
+        s.gt_row[x],
+        s.expansion,
+        s.hint_row[x],
+        s.conf_row[x],
+        files.join(", "),
+        a.out.display()
+    );
+    Ok(())
+}
+
+/// Cost curves at the chosen pixel, one row per disparity.
+fn curves_csv(s: &Slices) -> String {
+    let mut t = Table {
+        header: vec!["d".into()],
+        rows: (0..s.ndisp).map(|d| vec![d.to_string()]).collect(),
+    };
+    for v in &s.volumes {
+        t.header.push(v.name.to_string());
+        t.header.push(format!("{}_aggregated", v.name));
+        for (d, r) in t.rows.iter_mut().enumerate() {
+            r.push(v.curve[d].to_string());
+            r.push(v.agg_curve[d].to_string());
+        }
+    }
+    format!(
+        "# row {}, x {}, gt_disparity {}, {}_hint {}, confidence {}\n{}",
+        s.row,
+        s.x,
+        s.gt_row[s.x],
+        s.expansion,
+        s.hint_row[s.x],
+        s.conf_row[s.x],
+        t.csv()
+    )
+}
+
+/// Peak resident memory of this process (Linux `VmHWM`), MiB.
+fn peak_rss_mib() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let kb: f64 = s.lines().find(|l| l.starts_with("VmHWM:"))?.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
 }
 
 fn bench(a: BenchArgs) -> Result<()> {
     let (scene, signal) = a.scene.load()?;
     let params = a.expand.params();
     params.validate()?;
-    let ev = Evaluator::new(&scene, &signal, EvalParams::default())?;
+    let ev = Evaluator::new(&scene, &signal, EvalParams::default(), None, a.stereo.gsm())?;
     describe(&scene, &signal);
     let repeat = a.repeat.max(1);
     let threads = rayon::current_num_threads();
     let mut table = Table {
-        header: [
-            "method",
-            "image",
-            "points",
-            "threads",
-            "median ms",
-            "min ms",
-            "max ms",
-        ]
-        .map(String::from)
-        .to_vec(),
+        header: ["method", "image", "points / disparities", "threads", "median ms", "min ms", "max ms"].map(String::from).to_vec(),
         rows: Vec::new(),
     };
-    let mut time = |name: &str, f: &dyn Fn() -> Result<()>| -> Result<()> {
+    let size = format!("{}x{}", scene.width(), scene.height());
+    let mut time = |name: &str, what: String, f: &dyn Fn() -> Result<()>| -> Result<()> {
         f()?;
         let mut ts: Vec<f64> = (0..repeat)
             .map(|_| {
@@ -429,8 +620,8 @@ fn bench(a: BenchArgs) -> Result<()> {
         ts.sort_by(f64::total_cmp);
         table.rows.push(vec![
             name.into(),
-            format!("{}x{}", scene.width(), scene.height()),
-            signal.points.len().to_string(),
+            size.clone(),
+            what,
             threads.to_string(),
             format!("{:.2}", ts[ts.len() / 2]),
             format!("{:.2}", ts[0]),
@@ -438,26 +629,52 @@ fn bench(a: BenchArgs) -> Result<()> {
         ]);
         Ok(())
     };
-    let slic_params = superdense::expand::slic::SlicParams {
-        segments: params.slic_segments,
-        compactness: params.slic_compactness,
-        iterations: params.slic_iterations,
-        enforce_connectivity: true,
-    };
-    let segments = superdense::expand::slic::slic(&scene.left, &slic_params).count;
-    time(
-        &format!("slic segmentation only ({segments} segments)"),
-        &|| {
+    let points = signal.points.len().to_string();
+    if a.what != BenchWhat::Stereo {
+        let slic_params = superdense::expand::slic::SlicParams {
+            segments: params.slic_segments,
+            compactness: params.slic_compactness,
+            iterations: params.slic_iterations,
+            enforce_connectivity: true,
+        };
+        let segments = superdense::expand::slic::slic(&scene.left, &slic_params).count;
+        time(&format!("slic segmentation only ({segments} segments)"), points.clone(), &|| {
             std::hint::black_box(superdense::expand::slic::slic(&scene.left, &slic_params));
             Ok(())
-        },
-    )?;
-    for kind in ExpansionKind::ALL {
-        time(&format!("expand {}", kind.as_str()), &|| {
-            std::hint::black_box(ev.expand(kind, &params)?);
+        })?;
+        for kind in ExpansionKind::ALL {
+            time(&format!("expand {}", kind.as_str()), points.clone(), &|| {
+                std::hint::black_box(ev.expand(kind, &params)?);
+                Ok(())
+            })?;
+        }
+    }
+    if a.what != BenchWhat::Expand {
+        let sp = a.stereo.params().unwrap_or_default();
+        sp.validate()?;
+        let right = scene.right.as_ref().ok_or_else(|| superdense::Error::input("bench", "the stereo benchmark needs a right image"))?;
+        let ndisp = scene.max_disp.ok_or_else(|| superdense::Error::input("--max-disp", "needed for the stereo benchmark"))? as usize;
+        stereo::check_pair(&scene.left, right, ndisp)?;
+        let nd = ndisp.to_string();
+        time(&format!("stereo matching cost ({:?} {}x{})", sp.cost, sp.census_w, sp.census_h), nd.clone(), &|| {
+            std::hint::black_box(stereo::cost::matching_cost(&scene.left, right, ndisp, &sp));
+            Ok(())
+        })?;
+        let cv = stereo::cost::matching_cost(&scene.left, right, ndisp, &sp);
+        let gray = stereo::gray(&scene.left);
+        time(&format!("stereo SGM aggregation ({} paths)", sp.paths), nd.clone(), &|| {
+            std::hint::black_box(stereo::sgm::aggregate(&cv, &gray, &sp));
+            Ok(())
+        })?;
+        drop(cv);
+        time("stereo full matcher (cost + SGM + WTA + LR + fill)", nd, &|| {
+            std::hint::black_box(stereo::match_pair(&scene.left, right, ndisp, &sp)?);
             Ok(())
         })?;
     }
     println!("{}", table.markdown());
+    if let Some(mib) = peak_rss_mib() {
+        println!("peak resident memory of this process: {mib:.0} MiB");
+    }
     Ok(())
 }

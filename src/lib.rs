@@ -15,6 +15,7 @@ pub mod guide;
 pub mod map;
 pub mod metrics;
 pub mod pipeline;
+pub mod stereo;
 pub mod scene;
 pub mod signal;
 

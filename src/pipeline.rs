@@ -4,14 +4,17 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::Instant;
 
+use image::RgbImage;
 use serde::Serialize;
 
 use crate::expand::{make_expander, ExpandParams, Expansion, ExpansionKind};
 use crate::export::{self, figure};
+use crate::guide::gsm::{self, GsmParams};
 use crate::guide::{output, GuidanceKind};
 use crate::metrics::{evaluate_regions, improved_percent, RegionMetrics, RegionParams, Regions};
-use crate::scene::{formats, Scene};
+use crate::scene::{formats, Calib, Representation, Scene};
 use crate::signal::{SignalInfo, SparseSignal};
+use crate::stereo::{self, cost, sgm, StereoParams, StereoResult, Volume};
 use crate::{Error, Map, Result};
 
 /// How results are evaluated.
@@ -24,14 +27,28 @@ pub struct EvalParams {
 
 impl Default for EvalParams {
     fn default() -> Self {
-        EvalParams {
-            regions: RegionParams::default(),
-            conf_threshold: 0.5,
-        }
+        EvalParams { regions: RegionParams::default(), conf_threshold: 0.5 }
     }
 }
 
-/// Thresholds n of "% of pixels improved by > n" (the supplementary's table).
+impl EvalParams {
+    pub fn validate(&self) -> Result<()> {
+        if !(self.conf_threshold >= 0.0 && self.conf_threshold < 1.0) {
+            return Err(Error::input("--conf-threshold", "must be in [0, 1)"));
+        }
+        if let Some(t) = self.regions.edge_threshold {
+            if !(t > 0.0 && t.is_finite()) {
+                return Err(Error::input("--edge-threshold", "must be a positive number"));
+            }
+        }
+        if self.regions.edge_width > 1000 {
+            return Err(Error::input("--edge-width", "must be at most 1000 px"));
+        }
+        Ok(())
+    }
+}
+
+/// Thresholds n of "% of pixels improved by > n" (the supplementary's table), in the scene's unit.
 pub const IMPROVED_THRESHOLDS: [f32; 4] = [2.0, 1.0, 0.5, 0.0];
 
 #[derive(Clone, Debug, Serialize)]
@@ -80,8 +97,12 @@ pub struct RunRecord {
     pub metrics: Option<RegionMetrics>,
     pub expanded: ExpandedStats,
     /// % of pixels whose error against the GT dropped by more than n versus the base D
-    /// (keys ">2", ">1", ">0.5", ">0"); `null` without base or GT, or for guidance `none`.
+    /// (keys ">2", ">1", ">0.5", ">0", in the scene's unit); `null` without base or GT, or for
+    /// guidance `none`.
     pub improved_vs_base: Option<BTreeMap<String, f64>>,
+    /// Guidance `gsm`: fraction of pixels the matcher kept after the consistency check (the
+    /// evaluated map is hole-filled).
+    pub stereo_raw_density: Option<f64>,
     pub timings_ms: Timings,
 }
 
@@ -93,9 +114,15 @@ pub struct RunOutput {
     pub output: Map,
 }
 
+/// The base estimate D alone ("no correction").
 #[derive(Clone, Debug, Serialize)]
 pub struct BaseRecord {
+    /// `file` (from --base) or `stereo` (the built-in matcher).
+    pub source: &'static str,
     pub metrics: Option<RegionMetrics>,
+    /// The matcher: fraction of pixels kept after the consistency check.
+    pub raw_density: Option<f64>,
+    pub time_ms: f64,
 }
 
 /// `metrics.json`.
@@ -103,46 +130,110 @@ pub struct BaseRecord {
 pub struct Report {
     pub scene: SceneInfo,
     pub sparse: SignalInfo,
-    /// The base estimate D alone ("no correction"), when one is given.
     pub base: Option<BaseRecord>,
     pub expand_params: ExpandParams,
     pub eval_params: EvalParams,
+    pub stereo_params: Option<StereoParams>,
+    pub gsm_params: GsmParams,
     pub runs: Vec<RunRecord>,
 }
 
-/// Runs expansions and guidance on one scene and signal; regions are computed once.
+/// The stereo pair's matcher state, kept so that guided runs reuse the raw volume.
+struct Stereo {
+    raw: Volume<u8>,
+    gray: Vec<u8>,
+    params: StereoParams,
+}
+
+/// Runs expansions and guidance on one scene and signal; regions, the base estimate and the raw
+/// cost volume are computed once.
 pub struct Evaluator<'a> {
     pub scene: &'a Scene,
     pub signal: &'a SparseSignal,
     pub eval: EvalParams,
+    pub gsm: GsmParams,
     regions: Option<Regions>,
+    base: Option<(Map, BaseRecord)>,
+    stereo: Option<Stereo>,
 }
 
 fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1000.0
 }
 
+/// Disparity → the scene's representation (depth needs a stereo calibration).
+fn disparity_to_repr(d: &Map, repr: Representation, calib: Option<&Calib>) -> Option<Map> {
+    match repr {
+        Representation::Disparity => Some(d.clone()),
+        Representation::Depth => {
+            let c = calib.filter(|c| c.has_stereo())?;
+            Some(d.map_valid(|v| c.depth_from_disparity(v as f64).map(|z| z as f32).unwrap_or(f32::NAN)))
+        }
+    }
+}
+
+fn repr_to_disparity(m: &Map, repr: Representation, calib: Option<&Calib>) -> Option<Map> {
+    match repr {
+        Representation::Disparity => Some(m.clone()),
+        Representation::Depth => {
+            let c = calib.filter(|c| c.has_stereo())?;
+            Some(m.map_valid(|z| c.disparity_from_depth(z as f64).map(|d| d as f32).unwrap_or(f32::NAN)))
+        }
+    }
+}
+
 impl<'a> Evaluator<'a> {
-    pub fn new(scene: &'a Scene, signal: &'a SparseSignal, eval: EvalParams) -> Result<Self> {
-        if !(eval.conf_threshold >= 0.0 && eval.conf_threshold < 1.0) {
-            return Err(Error::input("--conf-threshold", "must be in [0, 1)"));
-        }
+    /// `stereo`: run the built-in matcher when the scene has a right image (it becomes the base D
+    /// unless `--base` gave one, and enables guidance `gsm`).
+    pub fn new(
+        scene: &'a Scene,
+        signal: &'a SparseSignal,
+        eval: EvalParams,
+        stereo: Option<StereoParams>,
+        gsm_params: GsmParams,
+    ) -> Result<Self> {
+        eval.validate()?;
+        gsm_params.validate()?;
         if (signal.width, signal.height) != (scene.width(), scene.height()) {
-            return Err(Error::input(
-                "sparse signal",
-                "size does not match the scene",
-            ));
+            return Err(Error::input("sparse signal", "size does not match the scene"));
         }
-        let regions = scene
-            .gt
-            .as_ref()
-            .map(|gt| Regions::new(gt, &signal.mask(), scene.representation, &eval.regions));
-        Ok(Evaluator {
-            scene,
-            signal,
-            eval,
-            regions,
-        })
+        let regions = scene.gt.as_ref().map(|gt| Regions::new(gt, &signal.mask(), scene.representation, &eval.regions));
+        let mut ev = Evaluator { scene, signal, eval, gsm: gsm_params, regions, base: None, stereo: None };
+        if let Some(b) = &scene.base {
+            let rec = BaseRecord { source: "file", metrics: ev.metrics(b), raw_density: None, time_ms: 0.0 };
+            ev.base = Some((b.clone(), rec));
+        }
+        let usable = |p: &StereoParams| -> Result<Option<usize>> {
+            p.validate()?;
+            let Some(right) = &scene.right else { return Ok(None) };
+            let ndisp = scene
+                .max_disp
+                .ok_or_else(|| Error::input("--max-disp", "the stereo matcher needs a disparity range (no calib ndisp, no GT)"))?
+                as usize;
+            stereo::check_pair(&scene.left, right, ndisp)?;
+            // Depth scenes need the calibration to use disparities.
+            let ok = scene.representation == Representation::Disparity || scene.calib.as_ref().is_some_and(|c| c.has_stereo());
+            Ok(ok.then_some(ndisp))
+        };
+        if let (Some(p), Some(right)) = (stereo, &scene.right) {
+            if let Some(ndisp) = usable(&p)? {
+                let t = Instant::now();
+                let raw = cost::matching_cost(&scene.left, right, ndisp, &p);
+                let gray = stereo::gray(&scene.left);
+                let agg = sgm::aggregate(&raw, &gray, &p);
+                let res = stereo::disparity_from_aggregated(&agg, &p);
+                drop(agg);
+                let time_ms = ms(t);
+                if ev.base.is_none() {
+                    if let Some(d) = disparity_to_repr(&res.disparity, scene.representation, scene.calib.as_ref()) {
+                        let rec = BaseRecord { source: "stereo", metrics: ev.metrics(&d), raw_density: Some(res.raw_density), time_ms };
+                        ev.base = Some((d, rec));
+                    }
+                }
+                ev.stereo = Some(Stereo { raw, gray, params: p });
+            }
+        }
+        Ok(ev)
     }
 
     pub fn scene_info(&self) -> SceneInfo {
@@ -156,34 +247,29 @@ impl<'a> Evaluator<'a> {
             has_right: s.right.is_some(),
             has_gt: s.gt.is_some(),
             has_calib: s.calib.is_some(),
-            has_base: s.base.is_some(),
+            has_base: self.base.is_some(),
             max_disp: s.max_disp,
         }
     }
 
     fn metrics(&self, pred: &Map) -> Option<RegionMetrics> {
         let (gt, regions) = (self.scene.gt.as_ref()?, self.regions.as_ref()?);
-        Some(evaluate_regions(
-            pred,
-            gt,
-            regions,
-            self.scene.representation,
-            self.scene.calib.as_ref(),
-        ))
+        Some(evaluate_regions(pred, gt, regions, self.scene.representation, self.scene.calib.as_ref()))
     }
 
-    /// The base estimate's own metrics.
-    pub fn base_record(&self) -> Option<BaseRecord> {
-        self.scene.base.as_ref().map(|b| BaseRecord {
-            metrics: self.metrics(b),
-        })
+    /// The base estimate D (from `--base` or the matcher).
+    pub fn base(&self) -> Option<&Map> {
+        self.base.as_ref().map(|(m, _)| m)
     }
 
     /// Guidance kinds this scene supports.
     pub fn available_guidance(&self) -> Vec<GuidanceKind> {
         let mut g = vec![GuidanceKind::None];
-        if self.scene.base.is_some() {
+        if self.base.is_some() {
             g.push(GuidanceKind::Output);
+        }
+        if self.stereo.is_some() {
+            g.push(GuidanceKind::Gsm);
         }
         g
     }
@@ -207,10 +293,7 @@ impl<'a> Evaluator<'a> {
                 }
             }
         }
-        let mean = |v: &[f64]| {
-            (!v.is_empty() && self.scene.gt.is_some())
-                .then(|| v.iter().sum::<f64>() / v.len() as f64)
-        };
+        let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
         ExpandedStats {
             density: e.density(),
             patches: e.patches,
@@ -227,51 +310,70 @@ impl<'a> Evaluator<'a> {
     }
 
     /// One expansion under one guidance, evaluated.
-    pub fn run(
-        &self,
-        kind: ExpansionKind,
-        guidance: GuidanceKind,
-        params: &ExpandParams,
-    ) -> Result<RunOutput> {
+    pub fn run(&self, kind: ExpansionKind, guidance: GuidanceKind, params: &ExpandParams) -> Result<RunOutput> {
+        self.check_guidance(guidance)?;
         let t0 = Instant::now();
         let expansion = self.expand(kind, params)?;
         let t_exp = ms(t0);
         self.guide(kind, guidance, expansion, t_exp)
     }
 
+    fn check_guidance(&self, guidance: GuidanceKind) -> Result<()> {
+        match guidance {
+            GuidanceKind::Output if self.base.is_none() => Err(Error::input(
+                "--guidance output",
+                "needs a base estimate D: a right image (the built-in matcher) or --base FILE",
+            )),
+            GuidanceKind::Gsm if self.stereo.is_none() => Err(Error::input(
+                "--guidance gsm",
+                "needs a stereo pair (a right image) and a disparity range",
+            )),
+            _ => Ok(()),
+        }
+    }
+
+    /// The guided cost volume of an expansion: GSM (Eq. 6) for the raw signal, the S³ form
+    /// (Eq. 7) for every other expansion.
+    pub fn guided_volume(&self, kind: ExpansionKind, expansion: &Expansion) -> Result<Volume<u16>> {
+        let st = self.stereo.as_ref().ok_or_else(|| Error::input("--guidance gsm", "no stereo pair"))?;
+        let (repr, calib) = (self.scene.representation, self.scene.calib.as_ref());
+        let hints = repr_to_disparity(&expansion.value, repr, calib)
+            .ok_or_else(|| Error::input("--guidance gsm", "depth hints need a stereo calibration"))?;
+        match kind {
+            ExpansionKind::None => gsm::gsm(&st.raw, &hints, &self.gsm),
+            _ => gsm::s3(&st.raw, &hints, &expansion.confidence, &self.gsm),
+        }
+    }
+
+    /// Runs the matcher on a guided volume.
+    fn match_guided(&self, vol: &Volume<u16>) -> Result<StereoResult> {
+        let st = self.stereo.as_ref().ok_or_else(|| Error::input("--guidance gsm", "no stereo pair"))?;
+        let agg = sgm::aggregate(vol, &st.gray, &st.params);
+        Ok(stereo::disparity_from_aggregated(&agg, &st.params))
+    }
+
     /// Guidance and evaluation of an expansion already computed (so `compare` expands once
     /// per method and reuses it for every guidance).
-    pub fn guide(
-        &self,
-        kind: ExpansionKind,
-        guidance: GuidanceKind,
-        expansion: Expansion,
-        t_exp: f64,
-    ) -> Result<RunOutput> {
+    pub fn guide(&self, kind: ExpansionKind, guidance: GuidanceKind, expansion: Expansion, t_exp: f64) -> Result<RunOutput> {
+        self.check_guidance(guidance)?;
         let t1 = Instant::now();
+        let mut stereo_raw_density = None;
         let output = match guidance {
             GuidanceKind::None => expansion.value.clone(),
-            GuidanceKind::Output => {
-                let base = self.scene.base.as_ref().ok_or_else(|| {
-                    Error::input(
-                        "--guidance output",
-                        "needs a base estimate D: give --base FILE",
-                    )
-                })?;
-                output::fuse(&expansion, base)?
+            GuidanceKind::Output => output::fuse(&expansion, self.base().ok_or_else(|| Error::input("--guidance output", "no base"))?)?,
+            GuidanceKind::Gsm => {
+                let vol = self.guided_volume(kind, &expansion)?;
+                let res = self.match_guided(&vol)?;
+                stereo_raw_density = Some(res.raw_density);
+                disparity_to_repr(&res.disparity, self.scene.representation, self.scene.calib.as_ref())
+                    .ok_or_else(|| Error::input("--guidance gsm", "depth output needs a stereo calibration"))?
             }
         };
         let t_guide = ms(t1);
-        let improved_vs_base = match (guidance, &self.scene.base, &self.scene.gt, &self.regions) {
-            (GuidanceKind::Output, Some(base), Some(gt), Some(r)) => {
+        let improved_vs_base = match (guidance, self.base(), &self.scene.gt, &self.regions) {
+            (GuidanceKind::Output | GuidanceKind::Gsm, Some(base), Some(gt), Some(r)) => {
                 let p = improved_percent(base, &output, gt, &r.all, &IMPROVED_THRESHOLDS);
-                Some(
-                    IMPROVED_THRESHOLDS
-                        .iter()
-                        .zip(p)
-                        .map(|(t, v)| (format!(">{t}"), v))
-                        .collect(),
-                )
+                Some(IMPROVED_THRESHOLDS.iter().zip(p).map(|(t, v)| (format!(">{t}"), v)).collect())
             }
             _ => None,
         };
@@ -281,40 +383,27 @@ impl<'a> Evaluator<'a> {
             metrics: self.metrics(&output),
             expanded: self.expanded_stats(&expansion),
             improved_vs_base,
-            timings_ms: Timings {
-                expansion: t_exp,
-                guidance: t_guide,
-                total: t_exp + t_guide,
-            },
+            stereo_raw_density,
+            timings_ms: Timings { expansion: t_exp, guidance: t_guide, total: t_exp + t_guide },
         };
-        Ok(RunOutput {
-            record,
-            expansion,
-            output,
-        })
+        Ok(RunOutput { record, expansion, output })
     }
 
     /// The value range shared by every picture of this scene: the GT's, else the signal's.
     pub fn display_range(&self) -> (f32, f32) {
-        let from_signal = || {
-            let m = self.signal.to_map();
-            m.valid_range()
-        };
-        self.scene
-            .gt
-            .as_ref()
-            .and_then(|g| g.valid_range())
-            .or_else(from_signal)
-            .unwrap_or((0.0, 1.0))
+        let from_signal = || self.signal.to_map().valid_range();
+        self.scene.gt.as_ref().and_then(|g| g.valid_range()).or_else(from_signal).unwrap_or((0.0, 1.0))
     }
 
     pub fn report(&self, expand_params: &ExpandParams, runs: Vec<RunRecord>) -> Report {
         Report {
             scene: self.scene_info(),
             sparse: self.signal.info(self.scene.gt.as_ref()),
-            base: self.base_record(),
+            base: self.base.as_ref().map(|(_, r)| r.clone()),
             expand_params: expand_params.clone(),
             eval_params: self.eval.clone(),
+            stereo_params: self.stereo.as_ref().map(|s| s.params.clone()),
+            gsm_params: self.gsm.clone(),
             runs,
         }
     }
@@ -323,39 +412,97 @@ impl<'a> Evaluator<'a> {
     pub fn write_run(&self, dir: &Path, run: &RunOutput) -> Result<Vec<String>> {
         let (lo, hi) = self.display_range();
         let mut written = Vec::new();
-        let mut png = |name: &str, img: image::RgbImage| -> Result<()> {
+        let mut png = |name: &str, img: RgbImage| -> Result<()> {
             export::write_png(&dir.join(name), &img)?;
             written.push(name.to_string());
             Ok(())
         };
-        png(
-            "sparse_over_left.png",
-            figure::render_sparse_over(&self.scene.left, self.signal, lo, hi),
-        )?;
-        png(
-            "expanded.png",
-            figure::render_values(&run.expansion.value, lo, hi),
-        )?;
-        png(
-            "confidence.png",
-            figure::render_confidence(&run.expansion.confidence),
-        )?;
+        png("sparse_over_left.png", figure::render_sparse_over(&self.scene.left, self.signal, lo, hi))?;
+        png("expanded.png", figure::render_values(&run.expansion.value, lo, hi))?;
+        png("confidence.png", figure::render_confidence(&run.expansion.confidence))?;
         png("output.png", figure::render_values(&run.output, lo, hi))?;
         if let Some(gt) = &self.scene.gt {
             png("gt.png", figure::render_values(gt, lo, hi))?;
             png("error.png", figure::render_error(&run.output, gt))?;
         }
-        if let Some(base) = &self.scene.base {
+        if let Some(base) = self.base() {
             png("base.png", figure::render_values(base, lo, hi))?;
         }
-        for (name, map) in [
+        let mut maps = vec![
             ("expanded.npy", &run.expansion.value),
             ("confidence.npy", &run.expansion.confidence),
             ("output.npy", &run.output),
-        ] {
+        ];
+        if let Some(base) = self.base() {
+            maps.push(("base.npy", base));
+        }
+        for (name, map) in maps {
             formats::write_map(&dir.join(name), map)?;
             written.push(name.to_string());
         }
         Ok(written)
     }
+
+    /// Cost-volume slices along `row` and cost curves at `x` (paper Fig. 6): raw, GSM-guided by
+    /// the raw signal, and S³-guided by `kind`'s expansion, each before and after aggregation.
+    pub fn slices(&self, kind: ExpansionKind, params: &ExpandParams, row: usize, x: usize) -> Result<Slices> {
+        let st = self.stereo.as_ref().ok_or_else(|| Error::input("slice", "needs a stereo pair (a right image)"))?;
+        let (w, h) = (self.scene.width(), self.scene.height());
+        if row >= h || x >= w {
+            return Err(Error::input("--row/--x", format!("({x}, {row}) is outside the {w}x{h} image")));
+        }
+        let raw16 = Volume { width: st.raw.width, height: st.raw.height, ndisp: st.raw.ndisp, data: st.raw.data.iter().map(|&c| c as u16).collect() };
+        let none = self.expand(ExpansionKind::None, params)?;
+        let exp = self.expand(kind, params)?;
+        let gsm_v = self.guided_volume(ExpansionKind::None, &none)?;
+        let s3_v = if kind == ExpansionKind::None { gsm_v.clone() } else { self.guided_volume(kind, &exp)? };
+        let mut out = Vec::new();
+        for (name, vol) in [("raw", raw16), ("gsm", gsm_v), ("s3", s3_v)] {
+            let agg = sgm::aggregate(&vol, &st.gray, &st.params);
+            out.push(SliceVolumes::new(name, &vol, &agg, row, x));
+        }
+        let gt = self.scene.gt.as_ref().and_then(|g| repr_to_disparity(g, self.scene.representation, self.scene.calib.as_ref()));
+        let gt_row: Vec<f32> = (0..w).map(|i| gt.as_ref().map(|g| g.get(i, row)).unwrap_or(f32::NAN)).collect();
+        let hint = repr_to_disparity(&exp.value, self.scene.representation, self.scene.calib.as_ref());
+        let hint_row: Vec<f32> = (0..w).map(|i| hint.as_ref().map(|g| g.get(i, row)).unwrap_or(f32::NAN)).collect();
+        let conf_row: Vec<f32> = (0..w).map(|i| exp.confidence.get(i, row)).collect();
+        Ok(Slices { row, x, ndisp: st.raw.ndisp, expansion: kind.as_str(), volumes: out, gt_row, hint_row, conf_row })
+    }
+}
+
+/// One volume's slice data.
+pub struct SliceVolumes {
+    pub name: &'static str,
+    /// `width × ndisp` costs of the row, before and after aggregation.
+    pub cost_row: Vec<u16>,
+    pub agg_row: Vec<u16>,
+    /// c(d) at the chosen pixel.
+    pub curve: Vec<u16>,
+    pub agg_curve: Vec<u16>,
+}
+
+impl SliceVolumes {
+    fn new(name: &'static str, vol: &Volume<u16>, agg: &Volume<u16>, row: usize, x: usize) -> Self {
+        SliceVolumes {
+            name,
+            cost_row: vol.row(row).to_vec(),
+            agg_row: agg.row(row).to_vec(),
+            curve: vol.at(x, row).to_vec(),
+            agg_curve: agg.at(x, row).to_vec(),
+        }
+    }
+}
+
+/// Everything `superdense slice` writes.
+pub struct Slices {
+    pub row: usize,
+    pub x: usize,
+    pub ndisp: usize,
+    pub expansion: &'static str,
+    pub volumes: Vec<SliceVolumes>,
+    /// GT disparity along the row (NaN = none).
+    pub gt_row: Vec<f32>,
+    /// The expansion's G_exp (disparity) and C along the row.
+    pub hint_row: Vec<f32>,
+    pub conf_row: Vec<f32>,
 }

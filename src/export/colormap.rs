@@ -1,5 +1,5 @@
-//! Colour maps: turbo for values (one fixed range shared by every method of a scene), gray for
-//! confidence in [0, 1], and the KITTI devkit's error colours.
+//! Colour maps: turbo for values (one fixed range shared by every method of a scene), viridis
+//! for confidence in [0, 1], and the KITTI devkit's error colours.
 
 /// Turbo colour of `v` in `[lo, hi]` (clamped).
 pub fn turbo(v: f32, lo: f32, hi: f32) -> [u8; 3] {

@@ -1,5 +1,6 @@
 //! Guidance: how the expanded signal corrects a depth estimate.
 
+pub mod gsm;
 pub mod output;
 
 use serde::{Deserialize, Serialize};
@@ -12,6 +13,9 @@ pub enum GuidanceKind {
     None,
     /// Output guidance, paper Eq. 3: D_out = G_exp·C + D·(1−C) on a base estimate D.
     Output,
+    /// Cost-volume guidance before aggregation: GSM (Eq. 6) for the raw signal, the S³ form
+    /// (Eq. 7) for an expansion; needs a stereo pair.
+    Gsm,
 }
 
 impl GuidanceKind {
@@ -19,6 +23,7 @@ impl GuidanceKind {
         match self {
             GuidanceKind::None => "none",
             GuidanceKind::Output => "output",
+            GuidanceKind::Gsm => "gsm",
         }
     }
 }

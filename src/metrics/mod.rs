@@ -92,11 +92,16 @@ pub fn evaluate(
         return m;
     }
     // Disparity metrics.
-    let disp: Option<Vec<(f64, f64)>> = pairs
-        .iter()
-        .map(|&(p, g)| Some((to_disparity(p, repr, calib)?, to_disparity(g, repr, calib)?)))
-        .collect();
-    if let Some(d) = disp {
+    // Disparity metrics need disparity, or depth and a stereo calibration. A single estimate
+    // that has no disparity (depth ≤ 0) is left out rather than voiding the metrics.
+    let stereo = calib.is_some_and(|c| c.has_stereo());
+    let disp: Option<Vec<(f64, f64)>> = (repr == Representation::Disparity || stereo).then(|| {
+        pairs
+            .iter()
+            .filter_map(|&(p, g)| Some((to_disparity(p, repr, calib)?, to_disparity(g, repr, calib)?)))
+            .collect()
+    });
+    if let Some(d) = disp.filter(|d| !d.is_empty()) {
         let n = d.len() as f64;
         let err: Vec<f64> = d.iter().map(|(p, g)| (p - g).abs()).collect();
         let pct = |t: f64| Some(100.0 * err.iter().filter(|&&e| e > t).count() as f64 / n);
@@ -116,10 +121,9 @@ pub fn evaluate(
     }
     // Depth metrics (predicted depth clamped to [½·min, 2·max] of the evaluated GT depth, so a
     // disparity at or below -doffs does not make an infinite depth).
-    let gt_depth: Option<Vec<f64>> = pairs
-        .iter()
-        .map(|&(_, g)| to_depth(g, repr, calib))
-        .collect();
+    let gt_depth: Option<Vec<f64>> = (repr == Representation::Depth || stereo)
+        .then(|| pairs.iter().map(|&(_, g)| to_depth(g, repr, calib)).collect::<Option<Vec<f64>>>())
+        .flatten();
     if let Some(gz) = gt_depth {
         let lo = gz.iter().copied().fold(f64::INFINITY, f64::min) * 0.5;
         let hi = gz.iter().copied().fold(0.0, f64::max) * 2.0;

@@ -270,7 +270,7 @@ pub fn load_scene(spec: &SceneSpec) -> Result<Scene> {
         }
     }
     if let Some(c) = &calib {
-        if !(c.focal_px > 0.0) || c.baseline_m < 0.0 {
+        if !(c.focal_px > 0.0 && c.focal_px.is_finite() && c.baseline_m >= 0.0 && c.baseline_m.is_finite()) {
             return Err(Error::input(
                 "calibration",
                 "focal length must be positive and baseline non-negative",
@@ -318,6 +318,11 @@ pub fn load_scene(spec: &SceneSpec) -> Result<Scene> {
         Some(p) => {
             let m = formats::read_map(p, None)?;
             check_size(p, m.width, m.height, size)?;
+            // Depth must be positive; a disparity of 0 (infinitely far) is a real estimate.
+            let m = match representation {
+                Representation::Depth => m.map_valid(|v| if v > 0.0 { v } else { f32::NAN }),
+                Representation::Disparity => m,
+            };
             if m.count_valid() == 0 {
                 return Err(Error::format(p, "base estimate has no valid pixel"));
             }
@@ -333,7 +338,7 @@ pub fn load_scene(spec: &SceneSpec) -> Result<Scene> {
                 .then(|| {
                     gt.as_ref()
                         .and_then(|g| g.valid_range())
-                        .map(|(_, hi)| hi.ceil() as u32 + 1)
+                        .map(|(_, hi)| (hi.ceil() as u32).saturating_add(1).min(1024))
                 })
                 .flatten()
         });

@@ -129,9 +129,9 @@ pub fn parse(text: &str) -> Result<Calib, String> {
 fn numbers(s: &str) -> Result<Vec<f64>, String> {
     s.split(|c: char| c.is_whitespace() || c == ';' || c == '[' || c == ']' || c == ',')
         .filter(|t| !t.is_empty())
-        .map(|t| {
-            t.parse::<f64>()
-                .map_err(|_| format!("'{t}' is not a number"))
+        .map(|t| match t.parse::<f64>() {
+            Ok(v) if v.is_finite() => Ok(v),
+            _ => Err(format!("'{t}' is not a finite number")),
         })
         .collect()
 }

@@ -52,7 +52,7 @@ pub fn decode(bytes: &[u8]) -> Result<Map, String> {
         .checked_mul(height)
         .and_then(|n| n.checked_mul(channels))
         .ok_or("PFM size overflows")?;
-    let need = n * 4;
+    let need = n.checked_mul(4).ok_or("PFM size overflows")?;
     let data = bytes.get(pos..).unwrap_or(&[]);
     if data.len() < need {
         return Err(format!(

@@ -1,0 +1,190 @@
+//! Cost-volume guidance: GSM (Poggi et al. 2019, paper Eq. 6) and its S³ form (Eq. 7).
+//!
+//! GSM multiplies matching *similarities* by a factor f(p, d): 1 at unguided pixels and
+//! `h·exp(−(d − G)² / 2w²)` at guided ones. S³ uses `f = C·h·exp(−(d − G_exp)² / 2w²) + s`.
+//! Our volume holds *costs* c ∈ [0, 255] (lower is better), so the factor is applied through the
+//! similarity `σ = 255 − c`:
+//!
+//! `c' = 255 − f·σ + O_p = c − (f − 1)·σ + O_p`
+//!
+//! which is invertible (σ = 255 − c) and leaves c unchanged where f = 1. `O_p = 255·(max_d f − 1)`
+//! is a per-pixel constant that keeps c' ≥ 0 for the `u16` volume; SGM is invariant to a constant
+//! added to one pixel's whole cost curve (the recurrence subtracts min_k L(p − r, k)), so it changes
+//! no disparity. Guidance is applied before aggregation, so SGM propagates it.
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::stereo::cost::MAX_COST;
+use crate::stereo::Volume;
+use crate::{Error, Map, Result};
+
+/// The shift s of Eq. 7.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Shift {
+    /// s = 1 − C: unguided pixels keep their costs, and the raw signal gives GSM exactly.
+    OneMinusC,
+    /// A constant s.
+    Constant(f32),
+}
+
+/// GSM / S³ modulation parameters (defaults from the official GSM code: h = 10, w = 1).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GsmParams {
+    pub height: f32,
+    /// Width of the Gaussian, px of disparity.
+    pub width: f32,
+    pub shift: Shift,
+}
+
+impl Default for GsmParams {
+    fn default() -> Self {
+        GsmParams { height: 10.0, width: 1.0, shift: Shift::OneMinusC }
+    }
+}
+
+impl GsmParams {
+    pub fn validate(&self) -> Result<()> {
+        if !(self.height > 0.0 && self.height <= 19.0) {
+            return Err(Error::input("--gsm-h", "must be in (0, 19] (the u16 volume bounds it)"));
+        }
+        if !(self.width > 0.0 && self.width.is_finite()) {
+            return Err(Error::input("--gsm-w", "must be a positive number"));
+        }
+        if let Shift::Constant(s) = self.shift {
+            if !(0.0..=1.0).contains(&s) {
+                return Err(Error::input("--gsm-s", "a constant shift must be in [0, 1]"));
+            }
+        }
+        Ok(())
+    }
+
+    #[inline]
+    fn gauss(&self, d: f32, hint: f32) -> f32 {
+        let t = d - hint;
+        self.height * (-(t * t) / (2.0 * self.width * self.width)).exp()
+    }
+}
+
+/// Applies a per-pixel factor curve `f(p, ·)` to the raw volume (`None` = f ≡ 1).
+fn apply<F>(raw: &Volume<u8>, factor: F) -> Volume<u16>
+where
+    F: Fn(usize, &mut [f32]) -> bool + Sync,
+{
+    let (w, n) = (raw.width, raw.ndisp);
+    let mut out = Volume::filled(raw.width, raw.height, n, 0u16);
+    out.data
+        .par_chunks_mut(w * n)
+        .zip(raw.data.par_chunks(w * n))
+        .enumerate()
+        .for_each(|(y, (orow, rrow))| {
+            let mut f = vec![1.0f32; n];
+            for x in 0..w {
+                let (o, r) = (&mut orow[x * n..(x + 1) * n], &rrow[x * n..(x + 1) * n]);
+                if !factor(y * w + x, &mut f) {
+                    for (o, &r) in o.iter_mut().zip(r) {
+                        *o = r as u16;
+                    }
+                    continue;
+                }
+                let fmax = f.iter().copied().fold(1.0f32, f32::max);
+                let offset = MAX_COST as f32 * (fmax - 1.0);
+                for d in 0..n {
+                    let c = r[d] as f32;
+                    let sim = MAX_COST as f32 - c;
+                    o[d] = (c - (f[d] - 1.0) * sim + offset).round().max(0.0) as u16;
+                }
+            }
+        });
+    out
+}
+
+fn check(raw: &Volume<u8>, m: &Map, what: &str) -> Result<()> {
+    if (m.width, m.height) != (raw.width, raw.height) {
+        return Err(Error::input(what, "size does not match the cost volume"));
+    }
+    Ok(())
+}
+
+/// GSM (Eq. 6) with a sparse disparity signal: `f = (1 − V) + V·h·G(d − hint)`.
+pub fn gsm(raw: &Volume<u8>, hints: &Map, params: &GsmParams) -> Result<Volume<u16>> {
+    params.validate()?;
+    check(raw, hints, "GSM hints")?;
+    Ok(apply(raw, |i, f| {
+        let g = hints.data[i];
+        if g.is_nan() {
+            return false;
+        }
+        for (d, v) in f.iter_mut().enumerate() {
+            *v = params.gauss(d as f32, g);
+        }
+        true
+    }))
+}
+
+/// The S³ form (Eq. 7): `f = C·h·G(d − G_exp) + s`.
+pub fn s3(raw: &Volume<u8>, g_exp: &Map, confidence: &Map, params: &GsmParams) -> Result<Volume<u16>> {
+    params.validate()?;
+    check(raw, g_exp, "S³ guidance")?;
+    check(raw, confidence, "S³ confidence")?;
+    Ok(apply(raw, |i, f| {
+        let (g, c) = (g_exp.data[i], confidence.data[i].clamp(0.0, 1.0));
+        let s = match params.shift {
+            Shift::OneMinusC => 1.0 - c,
+            Shift::Constant(s) => s,
+        };
+        if (c <= 0.0 || g.is_nan()) && s == 1.0 {
+            return false;
+        }
+        for (d, v) in f.iter_mut().enumerate() {
+            *v = if c > 0.0 && !g.is_nan() { c * params.gauss(d as f32, g) + s } else { s };
+        }
+        true
+    }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn raw() -> Volume<u8> {
+        let (w, h, n) = (7, 5, 12);
+        Volume { width: w, height: h, ndisp: n, data: (0..w * h * n).map(|i| ((i * 131 + 7) % 256) as u8).collect() }
+    }
+
+    /// The paper: GSM is a special case of the S³ form — with the raw signal (C = 1 at points,
+    /// 0 elsewhere) and s = 1 − C both give the same volume, and C ≡ 0 gives the unguided one.
+    #[test]
+    fn gsm_is_a_special_case_of_s3() {
+        let v = raw();
+        let mut hints = Map::invalid(7, 5);
+        hints.set(2, 1, 4.0);
+        hints.set(5, 3, 9.5);
+        let conf = hints.map_valid(|_| 1.0);
+        let conf = Map::from_values(7, 5, conf.data.iter().map(|c| if c.is_nan() { 0.0 } else { *c }).collect());
+        let p = GsmParams::default();
+        assert_eq!(gsm(&v, &hints, &p).unwrap(), s3(&v, &hints, &conf, &p).unwrap());
+        let none = s3(&v, &hints, &Map::filled(7, 5, 0.0), &p).unwrap();
+        assert!(none.data.iter().zip(&v.data).all(|(&a, &b)| a == b as u16));
+    }
+
+    /// At a guided pixel the cost minimum moves to the hint.
+    #[test]
+    fn hint_becomes_the_minimum() {
+        let v = raw();
+        let mut hints = Map::invalid(7, 5);
+        hints.set(3, 2, 6.0);
+        let g = gsm(&v, &hints, &GsmParams::default()).unwrap();
+        let c = g.at(3, 2);
+        let best = (0..12).min_by_key(|&d| c[d]).unwrap() as i32;
+        // w = 1: a neighbour with a much lower raw cost may still win by one step.
+        assert!((best - 6).abs() <= 1, "{c:?}");
+        // Unguided pixels unchanged.
+        assert!(g.at(0, 0).iter().zip(v.at(0, 0)).all(|(&a, &b)| a == b as u16));
+        let flat = Volume { width: 7, height: 5, ndisp: 12, data: vec![128u8; 7 * 5 * 12] };
+        let g = gsm(&flat, &hints, &GsmParams::default()).unwrap();
+        assert_eq!((0..12).min_by_key(|&d| g.at(3, 2)[d]), Some(6));
+
+    }
+}

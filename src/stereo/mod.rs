@@ -1,0 +1,137 @@
+//! The built-in stereo matcher: census (or AD-census) matching cost → semi-global aggregation
+//! (4 or 8 paths, P2 adapted to the image gradient) → winner-takes-all with sub-pixel
+//! refinement → left–right consistency → hole filling. The cost volume is stored compactly (u8
+//! raw, u16 guided and aggregated) and every stage runs in parallel (rayon).
+//!
+//! Cost-volume guidance (GSM, S³) modulates the raw volume before aggregation, so SGM propagates
+//! it; see [`crate::guide::gsm`].
+
+pub mod census;
+pub mod cost;
+pub mod disparity;
+pub mod kernels;
+pub mod sgm;
+pub mod volume;
+
+use image::RgbImage;
+use serde::{Deserialize, Serialize};
+
+pub use cost::CostKind;
+pub use volume::Volume;
+
+use crate::{Error, Map, Result};
+
+/// Every switch of the matcher, with documented defaults.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StereoParams {
+    /// Census window (odd width × odd height, at most 65 pixels).
+    pub census_w: usize,
+    pub census_h: usize,
+    pub cost: CostKind,
+    /// 4 or 8 aggregation paths.
+    pub paths: u8,
+    /// Penalty for a ±1 disparity change between neighbours (cost units, 0–255 scale).
+    pub p1: u16,
+    /// Penalty for larger jumps, divided by `1 + |ΔI| / 16` across an intensity edge (never below P1).
+    pub p2: u16,
+    pub subpixel: bool,
+    pub lr_check: bool,
+    /// Largest |d_L − d_R| (px) that passes the consistency check.
+    pub lr_tolerance: f32,
+    /// Fill invalid pixels (KITTI devkit background interpolation).
+    pub fill: bool,
+}
+
+impl Default for StereoParams {
+    fn default() -> Self {
+        StereoParams {
+            census_w: 9,
+            census_h: 7,
+            cost: CostKind::AdCensus,
+            paths: 8,
+            p1: 10,
+            p2: 120,
+            subpixel: true,
+            lr_check: true,
+            lr_tolerance: 1.0,
+            fill: true,
+        }
+    }
+}
+
+impl StereoParams {
+    pub fn validate(&self) -> Result<()> {
+        if self.census_w % 2 == 0 || self.census_h % 2 == 0 || self.census_w * self.census_h > 65 {
+            return Err(Error::input(
+                "--census",
+                format!("window {}x{} must be odd × odd with at most 65 pixels (e.g. 9x7)", self.census_w, self.census_h),
+            ));
+        }
+        if self.paths != 4 && self.paths != 8 {
+            return Err(Error::input("--paths", format!("must be 4 or 8, got {}", self.paths)));
+        }
+        if self.p1 == 0 || self.p2 < self.p1 || self.p2 > 2000 {
+            return Err(Error::input("--p1/--p2", "need 0 < P1 ≤ P2 ≤ 2000"));
+        }
+        if !(self.lr_tolerance >= 0.0) {
+            return Err(Error::input("--lr-tolerance", "must be ≥ 0"));
+        }
+        Ok(())
+    }
+}
+
+/// A matcher's result.
+#[derive(Clone, Debug)]
+pub struct StereoResult {
+    /// The disparity used downstream (filled if `fill`), px.
+    pub disparity: Map,
+    /// After the consistency check, before filling (`NaN` = rejected).
+    pub raw: Map,
+    /// Fraction of pixels valid in `raw`.
+    pub raw_density: f64,
+}
+
+/// 8-bit luma (BT.601 weights), the intensity used by census and the P2 adaptation.
+pub fn gray(img: &RgbImage) -> Vec<u8> {
+    img.as_raw()
+        .chunks_exact(3)
+        .map(|p| ((77 * p[0] as u32 + 150 * p[1] as u32 + 29 * p[2] as u32) >> 8) as u8)
+        .collect()
+}
+
+/// Checks the pair and the disparity range.
+pub fn check_pair(left: &RgbImage, right: &RgbImage, ndisp: usize) -> Result<()> {
+    if left.dimensions() != right.dimensions() {
+        return Err(Error::input(
+            "stereo",
+            format!("left is {:?} but right is {:?}", left.dimensions(), right.dimensions()),
+        ));
+    }
+    if ndisp < 2 || ndisp > 1024 || ndisp >= left.width() as usize {
+        return Err(Error::input(
+            "--max-disp",
+            format!("{ndisp} disparities for a {}-pixel-wide image (need 2 ≤ n < width, ≤ 1024)", left.width()),
+        ));
+    }
+    Ok(())
+}
+
+/// Aggregated volume → disparity (WTA, sub-pixel, LR check, fill).
+pub fn disparity_from_aggregated(agg: &Volume<u16>, params: &StereoParams) -> StereoResult {
+    let (mut left, right) = disparity::wta(agg, params.subpixel);
+    if params.lr_check {
+        disparity::lr_check(&mut left, &right, params.lr_tolerance);
+    }
+    let raw_density = left.count_valid() as f64 / left.len().max(1) as f64;
+    let disparity = if params.fill { disparity::fill_background(&left) } else { left.clone() };
+    StereoResult { disparity, raw: left, raw_density }
+}
+
+/// The whole matcher on a pair, unguided.
+pub fn match_pair(left: &RgbImage, right: &RgbImage, ndisp: usize, params: &StereoParams) -> Result<StereoResult> {
+    params.validate()?;
+    check_pair(left, right, ndisp)?;
+    let cv = cost::matching_cost(left, right, ndisp, params);
+    let agg = sgm::aggregate(&cv, &gray(left), params);
+    Ok(disparity_from_aggregated(&agg, params))
+}
