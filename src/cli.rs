@@ -167,7 +167,7 @@ pub struct StereoArgs {
     #[arg(long, default_value = "9x7", value_parser = parse_window)]
     pub census: (usize, usize),
     /// Matching cost.
-    #[arg(long, value_enum, default_value_t = CostKind::AdCensus)]
+    #[arg(long, value_enum, default_value_t = StereoParams::default().cost)]
     pub cost: CostKind,
     /// SGM aggregation paths: 4 or 8.
     #[arg(long, default_value_t = StereoParams::default().paths)]
@@ -187,6 +187,15 @@ pub struct StereoArgs {
     /// Largest |d_L − d_R| (px) that passes the consistency check.
     #[arg(long, default_value_t = StereoParams::default().lr_tolerance)]
     pub lr_tolerance: f32,
+    /// Uniqueness ratio, % (0 = off).
+    #[arg(long, default_value_t = StereoParams::default().uniqueness)]
+    pub uniqueness: u8,
+    /// Speckle filter: largest region removed, pixels (0 = off).
+    #[arg(long, default_value_t = StereoParams::default().speckle_size)]
+    pub speckle_size: usize,
+    /// Speckle filter: largest disparity step inside a region, px.
+    #[arg(long, default_value_t = StereoParams::default().speckle_range)]
+    pub speckle_range: f32,
     /// Leave rejected pixels empty instead of filling them (KITTI background interpolation).
     #[arg(long)]
     pub no_fill: bool,
@@ -205,7 +214,9 @@ pub struct StereoArgs {
 }
 
 fn parse_window(s: &str) -> Result<(usize, usize), String> {
-    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("'{s}': expected WxH, e.g. 9x7"))?;
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("'{s}': expected WxH, e.g. 9x7"))?;
     let w = w.parse().map_err(|_| format!("'{w}' is not a width"))?;
     let h = h.parse().map_err(|_| format!("'{h}' is not a height"))?;
     Ok((w, h))
@@ -215,7 +226,9 @@ fn parse_shift(s: &str) -> Result<Shift, String> {
     if s.eq_ignore_ascii_case("1-c") {
         return Ok(Shift::OneMinusC);
     }
-    s.parse::<f32>().map(Shift::Constant).map_err(|_| format!("'{s}': expected a number or 1-c"))
+    s.parse::<f32>()
+        .map(Shift::Constant)
+        .map_err(|_| format!("'{s}': expected a number or 1-c"))
 }
 
 impl StereoArgs {
@@ -230,11 +243,18 @@ impl StereoArgs {
             subpixel: !self.no_subpixel,
             lr_check: !self.no_lr_check,
             lr_tolerance: self.lr_tolerance,
+            uniqueness: self.uniqueness,
+            speckle_size: self.speckle_size,
+            speckle_range: self.speckle_range,
             fill: !self.no_fill,
         })
     }
     fn gsm(&self) -> GsmParams {
-        GsmParams { height: self.gsm_h, width: self.gsm_w, shift: self.gsm_s }
+        GsmParams {
+            height: self.gsm_h,
+            width: self.gsm_w,
+            shift: self.gsm_s,
+        }
     }
 }
 
@@ -386,7 +406,13 @@ fn run(a: RunArgs) -> Result<()> {
     params.validate()?;
     describe(&scene, &signal);
     let bar = spinner("stereo matching");
-    let ev = Evaluator::new(&scene, &signal, a.eval.params(), a.stereo.params(), a.stereo.gsm());
+    let ev = Evaluator::new(
+        &scene,
+        &signal,
+        a.eval.params(),
+        a.stereo.params(),
+        a.stereo.gsm(),
+    );
     bar.finish_and_clear();
     let ev = ev?;
     let out = ev.run(a.expansion, a.guidance, &params)?;
@@ -396,7 +422,11 @@ fn run(a: RunArgs) -> Result<()> {
     write_atomic(&stage.path("metrics.json"), &report_json(&report)?)?;
     stage.commit()?;
     println!("{}", comparison_table(&report).markdown());
-    eprintln!("wrote metrics.json, {} into {}", files.join(", "), a.out.display());
+    eprintln!(
+        "wrote metrics.json, {} into {}",
+        files.join(", "),
+        a.out.display()
+    );
     Ok(())
 }
 
@@ -406,12 +436,21 @@ fn compare(a: CompareArgs) -> Result<()> {
     params.validate()?;
     describe(&scene, &signal);
     let bar = spinner("stereo matching");
-    let ev = Evaluator::new(&scene, &signal, a.eval.params(), a.stereo.params(), a.stereo.gsm());
+    let ev = Evaluator::new(
+        &scene,
+        &signal,
+        a.eval.params(),
+        a.stereo.params(),
+        a.stereo.gsm(),
+    );
     bar.finish_and_clear();
     let ev = ev?;
     let guidances = ev.available_guidance();
     let bar = ProgressBar::new((ExpansionKind::ALL.len() * guidances.len()) as u64);
-    bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()));
+    bar.set_style(
+        ProgressStyle::with_template("{bar:30} {pos}/{len} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
     let mut runs = Vec::new();
     for kind in ExpansionKind::ALL {
         bar.set_message(format!("expanding: {}", kind.as_str()));
@@ -426,7 +465,14 @@ fn compare(a: CompareArgs) -> Result<()> {
     }
     bar.finish_and_clear();
     // Table 6 layout: grouped by guidance, expansions in order within each group.
-    runs.sort_by_key(|r| (guidances.iter().position(|g| g.as_str() == r.guidance), ExpansionKind::ALL.iter().position(|e| e.as_str() == r.expansion)));
+    runs.sort_by_key(|r| {
+        (
+            guidances.iter().position(|g| g.as_str() == r.guidance),
+            ExpansionKind::ALL
+                .iter()
+                .position(|e| e.as_str() == r.expansion),
+        )
+    });
     let report = ev.report(&params, runs);
     let table = comparison_table(&report);
     let stage = Staging::new(&a.out)?;
@@ -436,16 +482,22 @@ fn compare(a: CompareArgs) -> Result<()> {
     write_atomic(&stage.path("table.tex"), table.latex().as_bytes())?;
     stage.commit()?;
     println!("{}", table.markdown());
-    eprintln!("wrote metrics.json, table.md, table.csv, table.tex into {}", a.out.display());
+    eprintln!(
+        "wrote metrics.json, table.md, table.csv, table.tex into {}",
+        a.out.display()
+    );
     Ok(())
 }
 
 fn f(v: Option<f64>, digits: usize) -> String {
-    v.map(|v| format!("{v:.digits$}")).unwrap_or_else(|| "–".into())
+    v.map(|v| format!("{v:.digits$}"))
+        .unwrap_or_else(|| "–".into())
 }
 
 fn metric_cells(m: Option<&MetricSet>) -> Vec<String> {
-    let Some(m) = m else { return vec!["–".into(); 9] };
+    let Some(m) = m else {
+        return vec!["–".into(); 9];
+    };
     vec![
         format!("{:.1}", 100.0 * m.coverage),
         f(m.avg, 3),
@@ -489,7 +541,10 @@ pub fn comparison_table(report: &Report) -> Table {
     let mut rows = Vec::new();
     if let Some(base) = &report.base {
         let m = base.metrics.as_ref();
-        let mut r = vec![format!("base D ({})", base.source), "(no correction)".into()];
+        let mut r = vec![
+            format!("base D ({})", base.source),
+            "(no correction)".into(),
+        ];
         r.extend(metric_cells(m.map(|m| &m.all)));
         r.push(f(m.and_then(|m| m.edges.avg), 3));
         r.push(f(m.and_then(|m| m.edges.bad3), 2));
@@ -499,14 +554,21 @@ pub fn comparison_table(report: &Report) -> Table {
     }
     let avg = |r: &RunRecord| r.metrics.as_ref().and_then(|m| m.all.avg);
     for run in &report.runs {
-        let nearest = report.runs.iter().find(|r| r.expansion == "nearest" && r.guidance == run.guidance).and_then(avg);
+        let nearest = report
+            .runs
+            .iter()
+            .find(|r| r.expansion == "nearest" && r.guidance == run.guidance)
+            .and_then(avg);
         let delta = match (avg(run), nearest) {
             (Some(a), Some(n)) if run.expansion != "nearest" => format!("{:+.3}", a - n),
             _ => "–".into(),
         };
         rows.push(run_row(run, delta));
     }
-    Table { header: header.to_vec(), rows }
+    Table {
+        header: header.to_vec(),
+        rows,
+    }
 }
 
 fn run_row(run: &RunRecord, delta_vs_nearest: String) -> Vec<String> {
@@ -516,7 +578,12 @@ fn run_row(run: &RunRecord, delta_vs_nearest: String) -> Vec<String> {
     r.push(f(m.and_then(|m| m.edges.avg), 3));
     r.push(f(m.and_then(|m| m.edges.bad3), 2));
     r.push(delta_vs_nearest);
-    r.push(f(run.improved_vs_base.as_ref().and_then(|i| i.get(">1").copied()), 2));
+    r.push(f(
+        run.improved_vs_base
+            .as_ref()
+            .and_then(|i| i.get(">1").copied()),
+        2,
+    ));
     r.push(format!("{:.2}", 100.0 * run.expanded.density));
     r.push(format!("{:.2}", 100.0 * run.expanded.confident_density));
     r.push(f(run.expanded.avg_error_confident, 3));
@@ -531,7 +598,13 @@ fn slice(a: SliceArgs) -> Result<()> {
     params.validate()?;
     describe(&scene, &signal);
     let stereo_params = a.stereo.params().unwrap_or_default();
-    let ev = Evaluator::new(&scene, &signal, EvalParams::default(), Some(stereo_params), a.stereo.gsm())?;
+    let ev = Evaluator::new(
+        &scene,
+        &signal,
+        EvalParams::default(),
+        Some(stereo_params),
+        a.stereo.gsm(),
+    )?;
     let x = a.x.unwrap_or(scene.width() / 2);
     let bar = spinner("aggregating raw, GSM and S³ volumes");
     let s = ev.slices(a.expansion, &params, a.row, x);
@@ -592,7 +665,13 @@ fn curves_csv(s: &Slices) -> String {
 /// Peak resident memory of this process (Linux `VmHWM`), MiB.
 fn peak_rss_mib() -> Option<f64> {
     let s = std::fs::read_to_string("/proc/self/status").ok()?;
-    let kb: f64 = s.lines().find(|l| l.starts_with("VmHWM:"))?.split_whitespace().nth(1)?.parse().ok()?;
+    let kb: f64 = s
+        .lines()
+        .find(|l| l.starts_with("VmHWM:"))?
+        .split_whitespace()
+        .nth(1)?
+        .parse()
+        .ok()?;
     Some(kb / 1024.0)
 }
 
@@ -605,7 +684,17 @@ fn bench(a: BenchArgs) -> Result<()> {
     let repeat = a.repeat.max(1);
     let threads = rayon::current_num_threads();
     let mut table = Table {
-        header: ["method", "image", "points / disparities", "threads", "median ms", "min ms", "max ms"].map(String::from).to_vec(),
+        header: [
+            "method",
+            "image",
+            "points / disparities",
+            "threads",
+            "median ms",
+            "min ms",
+            "max ms",
+        ]
+        .map(String::from)
+        .to_vec(),
         rows: Vec::new(),
     };
     let size = format!("{}x{}", scene.width(), scene.height());
@@ -638,39 +727,66 @@ fn bench(a: BenchArgs) -> Result<()> {
             enforce_connectivity: true,
         };
         let segments = superdense::expand::slic::slic(&scene.left, &slic_params).count;
-        time(&format!("slic segmentation only ({segments} segments)"), points.clone(), &|| {
-            std::hint::black_box(superdense::expand::slic::slic(&scene.left, &slic_params));
-            Ok(())
-        })?;
-        for kind in ExpansionKind::ALL {
-            time(&format!("expand {}", kind.as_str()), points.clone(), &|| {
-                std::hint::black_box(ev.expand(kind, &params)?);
+        time(
+            &format!("slic segmentation only ({segments} segments)"),
+            points.clone(),
+            &|| {
+                std::hint::black_box(superdense::expand::slic::slic(&scene.left, &slic_params));
                 Ok(())
-            })?;
+            },
+        )?;
+        for kind in ExpansionKind::ALL {
+            time(
+                &format!("expand {}", kind.as_str()),
+                points.clone(),
+                &|| {
+                    std::hint::black_box(ev.expand(kind, &params)?);
+                    Ok(())
+                },
+            )?;
         }
     }
     if a.what != BenchWhat::Expand {
         let sp = a.stereo.params().unwrap_or_default();
         sp.validate()?;
-        let right = scene.right.as_ref().ok_or_else(|| superdense::Error::input("bench", "the stereo benchmark needs a right image"))?;
-        let ndisp = scene.max_disp.ok_or_else(|| superdense::Error::input("--max-disp", "needed for the stereo benchmark"))? as usize;
+        let right = scene.right.as_ref().ok_or_else(|| {
+            superdense::Error::input("bench", "the stereo benchmark needs a right image")
+        })?;
+        let ndisp = scene.max_disp.ok_or_else(|| {
+            superdense::Error::input("--max-disp", "needed for the stereo benchmark")
+        })? as usize;
         stereo::check_pair(&scene.left, right, ndisp)?;
         let nd = ndisp.to_string();
-        time(&format!("stereo matching cost ({:?} {}x{})", sp.cost, sp.census_w, sp.census_h), nd.clone(), &|| {
-            std::hint::black_box(stereo::cost::matching_cost(&scene.left, right, ndisp, &sp));
-            Ok(())
-        })?;
+        time(
+            &format!(
+                "stereo matching cost ({:?} {}x{})",
+                sp.cost, sp.census_w, sp.census_h
+            ),
+            nd.clone(),
+            &|| {
+                std::hint::black_box(stereo::cost::matching_cost(&scene.left, right, ndisp, &sp));
+                Ok(())
+            },
+        )?;
         let cv = stereo::cost::matching_cost(&scene.left, right, ndisp, &sp);
         let gray = stereo::gray(&scene.left);
-        time(&format!("stereo SGM aggregation ({} paths)", sp.paths), nd.clone(), &|| {
-            std::hint::black_box(stereo::sgm::aggregate(&cv, &gray, &sp));
-            Ok(())
-        })?;
+        time(
+            &format!("stereo SGM aggregation ({} paths)", sp.paths),
+            nd.clone(),
+            &|| {
+                std::hint::black_box(stereo::sgm::aggregate(&cv, &gray, &sp));
+                Ok(())
+            },
+        )?;
         drop(cv);
-        time("stereo full matcher (cost + SGM + WTA + LR + fill)", nd, &|| {
-            std::hint::black_box(stereo::match_pair(&scene.left, right, ndisp, &sp)?);
-            Ok(())
-        })?;
+        time(
+            "stereo full matcher (cost + SGM + WTA + LR + fill)",
+            nd,
+            &|| {
+                std::hint::black_box(stereo::match_pair(&scene.left, right, ndisp, &sp)?);
+                Ok(())
+            },
+        )?;
     }
     println!("{}", table.markdown());
     if let Some(mib) = peak_rss_mib() {

@@ -15,9 +15,9 @@ pub mod guide;
 pub mod map;
 pub mod metrics;
 pub mod pipeline;
-pub mod stereo;
 pub mod scene;
 pub mod signal;
+pub mod stereo;
 
 pub use error::{Error, Result};
 pub use map::Map;

@@ -27,7 +27,10 @@ pub struct EvalParams {
 
 impl Default for EvalParams {
     fn default() -> Self {
-        EvalParams { regions: RegionParams::default(), conf_threshold: 0.5 }
+        EvalParams {
+            regions: RegionParams::default(),
+            conf_threshold: 0.5,
+        }
     }
 }
 
@@ -38,7 +41,10 @@ impl EvalParams {
         }
         if let Some(t) = self.regions.edge_threshold {
             if !(t > 0.0 && t.is_finite()) {
-                return Err(Error::input("--edge-threshold", "must be a positive number"));
+                return Err(Error::input(
+                    "--edge-threshold",
+                    "must be a positive number",
+                ));
             }
         }
         if self.regions.edge_width > 1000 {
@@ -142,6 +148,7 @@ pub struct Report {
 struct Stereo {
     raw: Volume<u8>,
     gray: Vec<u8>,
+    gray_right: Vec<u8>,
     params: StereoParams,
 }
 
@@ -167,7 +174,11 @@ fn disparity_to_repr(d: &Map, repr: Representation, calib: Option<&Calib>) -> Op
         Representation::Disparity => Some(d.clone()),
         Representation::Depth => {
             let c = calib.filter(|c| c.has_stereo())?;
-            Some(d.map_valid(|v| c.depth_from_disparity(v as f64).map(|z| z as f32).unwrap_or(f32::NAN)))
+            Some(d.map_valid(|v| {
+                c.depth_from_disparity(v as f64)
+                    .map(|z| z as f32)
+                    .unwrap_or(f32::NAN)
+            }))
         }
     }
 }
@@ -177,7 +188,11 @@ fn repr_to_disparity(m: &Map, repr: Representation, calib: Option<&Calib>) -> Op
         Representation::Disparity => Some(m.clone()),
         Representation::Depth => {
             let c = calib.filter(|c| c.has_stereo())?;
-            Some(m.map_valid(|z| c.disparity_from_depth(z as f64).map(|d| d as f32).unwrap_or(f32::NAN)))
+            Some(m.map_valid(|z| {
+                c.disparity_from_depth(z as f64)
+                    .map(|d| d as f32)
+                    .unwrap_or(f32::NAN)
+            }))
         }
     }
 }
@@ -195,24 +210,48 @@ impl<'a> Evaluator<'a> {
         eval.validate()?;
         gsm_params.validate()?;
         if (signal.width, signal.height) != (scene.width(), scene.height()) {
-            return Err(Error::input("sparse signal", "size does not match the scene"));
+            return Err(Error::input(
+                "sparse signal",
+                "size does not match the scene",
+            ));
         }
-        let regions = scene.gt.as_ref().map(|gt| Regions::new(gt, &signal.mask(), scene.representation, &eval.regions));
-        let mut ev = Evaluator { scene, signal, eval, gsm: gsm_params, regions, base: None, stereo: None };
+        let regions = scene
+            .gt
+            .as_ref()
+            .map(|gt| Regions::new(gt, &signal.mask(), scene.representation, &eval.regions));
+        let mut ev = Evaluator {
+            scene,
+            signal,
+            eval,
+            gsm: gsm_params,
+            regions,
+            base: None,
+            stereo: None,
+        };
         if let Some(b) = &scene.base {
-            let rec = BaseRecord { source: "file", metrics: ev.metrics(b), raw_density: None, time_ms: 0.0 };
+            let rec = BaseRecord {
+                source: "file",
+                metrics: ev.metrics(b),
+                raw_density: None,
+                time_ms: 0.0,
+            };
             ev.base = Some((b.clone(), rec));
         }
         let usable = |p: &StereoParams| -> Result<Option<usize>> {
             p.validate()?;
-            let Some(right) = &scene.right else { return Ok(None) };
-            let ndisp = scene
-                .max_disp
-                .ok_or_else(|| Error::input("--max-disp", "the stereo matcher needs a disparity range (no calib ndisp, no GT)"))?
-                as usize;
+            let Some(right) = &scene.right else {
+                return Ok(None);
+            };
+            let ndisp = scene.max_disp.ok_or_else(|| {
+                Error::input(
+                    "--max-disp",
+                    "the stereo matcher needs a disparity range (no calib ndisp, no GT)",
+                )
+            })? as usize;
             stereo::check_pair(&scene.left, right, ndisp)?;
             // Depth scenes need the calibration to use disparities.
-            let ok = scene.representation == Representation::Disparity || scene.calib.as_ref().is_some_and(|c| c.has_stereo());
+            let ok = scene.representation == Representation::Disparity
+                || scene.calib.as_ref().is_some_and(|c| c.has_stereo());
             Ok(ok.then_some(ndisp))
         };
         if let (Some(p), Some(right)) = (stereo, &scene.right) {
@@ -220,17 +259,33 @@ impl<'a> Evaluator<'a> {
                 let t = Instant::now();
                 let raw = cost::matching_cost(&scene.left, right, ndisp, &p);
                 let gray = stereo::gray(&scene.left);
-                let agg = sgm::aggregate(&raw, &gray, &p);
-                let res = stereo::disparity_from_aggregated(&agg, &p);
-                drop(agg);
+                let halves = sgm::aggregate_halves(&raw, &gray, &p);
+                let res = stereo::disparity_from_aggregated(&[&halves[0], &halves[1]], &p);
+                for h in halves {
+                    stereo::volume::pool::give(h.data);
+                }
                 let time_ms = ms(t);
                 if ev.base.is_none() {
-                    if let Some(d) = disparity_to_repr(&res.disparity, scene.representation, scene.calib.as_ref()) {
-                        let rec = BaseRecord { source: "stereo", metrics: ev.metrics(&d), raw_density: Some(res.raw_density), time_ms };
+                    if let Some(d) = disparity_to_repr(
+                        &res.disparity,
+                        scene.representation,
+                        scene.calib.as_ref(),
+                    ) {
+                        let rec = BaseRecord {
+                            source: "stereo",
+                            metrics: ev.metrics(&d),
+                            raw_density: Some(res.raw_density),
+                            time_ms,
+                        };
                         ev.base = Some((d, rec));
                     }
                 }
-                ev.stereo = Some(Stereo { raw, gray, params: p });
+                ev.stereo = Some(Stereo {
+                    raw,
+                    gray,
+                    gray_right: stereo::gray(right),
+                    params: p,
+                });
             }
         }
         Ok(ev)
@@ -254,7 +309,13 @@ impl<'a> Evaluator<'a> {
 
     fn metrics(&self, pred: &Map) -> Option<RegionMetrics> {
         let (gt, regions) = (self.scene.gt.as_ref()?, self.regions.as_ref()?);
-        Some(evaluate_regions(pred, gt, regions, self.scene.representation, self.scene.calib.as_ref()))
+        Some(evaluate_regions(
+            pred,
+            gt,
+            regions,
+            self.scene.representation,
+            self.scene.calib.as_ref(),
+        ))
     }
 
     /// The base estimate D (from `--base` or the matcher).
@@ -310,7 +371,12 @@ impl<'a> Evaluator<'a> {
     }
 
     /// One expansion under one guidance, evaluated.
-    pub fn run(&self, kind: ExpansionKind, guidance: GuidanceKind, params: &ExpandParams) -> Result<RunOutput> {
+    pub fn run(
+        &self,
+        kind: ExpansionKind,
+        guidance: GuidanceKind,
+        params: &ExpandParams,
+    ) -> Result<RunOutput> {
         self.check_guidance(guidance)?;
         let t0 = Instant::now();
         let expansion = self.expand(kind, params)?;
@@ -333,47 +399,140 @@ impl<'a> Evaluator<'a> {
     }
 
     /// The guided cost volume of an expansion: GSM (Eq. 6) for the raw signal, the S³ form
-    /// (Eq. 7) for every other expansion.
-    pub fn guided_volume(&self, kind: ExpansionKind, expansion: &Expansion) -> Result<Volume<u16>> {
-        let st = self.stereo.as_ref().ok_or_else(|| Error::input("--guidance gsm", "no stereo pair"))?;
+    /// (Eq. 7) for every other expansion. `right`: the right-reference view, guided by the
+    /// expansion warped into the right image.
+    pub fn guided_volume(
+        &self,
+        kind: ExpansionKind,
+        expansion: &Expansion,
+        right: bool,
+    ) -> Result<Volume<u16>> {
+        let st = self
+            .stereo
+            .as_ref()
+            .ok_or_else(|| Error::input("--guidance gsm", "no stereo pair"))?;
         let (repr, calib) = (self.scene.representation, self.scene.calib.as_ref());
-        let hints = repr_to_disparity(&expansion.value, repr, calib)
-            .ok_or_else(|| Error::input("--guidance gsm", "depth hints need a stereo calibration"))?;
-        match kind {
-            ExpansionKind::None => gsm::gsm(&st.raw, &hints, &self.gsm),
-            _ => gsm::s3(&st.raw, &hints, &expansion.confidence, &self.gsm),
+        let hints = repr_to_disparity(&expansion.value, repr, calib).ok_or_else(|| {
+            Error::input("--guidance gsm", "depth hints need a stereo calibration")
+        })?;
+        let guide = |raw: &Volume<u8>, hints: &Map, conf: &Map| match kind {
+            ExpansionKind::None => gsm::gsm(raw, hints, &self.gsm),
+            _ => gsm::s3(raw, hints, conf, &self.gsm),
+        };
+        if !right {
+            return guide(&st.raw, &hints, &expansion.confidence);
         }
+        let (hints_r, conf_r) = gsm::warp_to_right(&hints, &expansion.confidence);
+        let raw_r = gsm::right_view(&st.raw);
+        let vol = guide(&raw_r, &hints_r, &conf_r);
+        stereo::volume::pool::give(raw_r.data);
+        vol
     }
 
-    /// Runs the matcher on a guided volume.
-    fn match_guided(&self, vol: &Volume<u16>) -> Result<StereoResult> {
-        let st = self.stereo.as_ref().ok_or_else(|| Error::input("--guidance gsm", "no stereo pair"))?;
-        let agg = sgm::aggregate(vol, &st.gray, &st.params);
-        Ok(stereo::disparity_from_aggregated(&agg, &st.params))
+    /// Aggregates a volume and takes its winner-takes-all disparity (the left-style view of
+    /// whatever image the volume is referenced to).
+    fn wta_of(&self, vol: Volume<u16>, gray: &[u8], right_reference: bool) -> Map {
+        let Some(st) = self.stereo.as_ref() else {
+            return Map::invalid(0, 0);
+        };
+        let halves = sgm::aggregate_halves(&vol, gray, &st.params);
+        stereo::volume::pool::give(vol.data);
+        let (d, _) = stereo::disparity::wta(
+            &[&halves[0], &halves[1]],
+            st.params.subpixel,
+            0,
+            right_reference,
+        );
+        for h in halves {
+            stereo::volume::pool::give(h.data);
+        }
+        d
+    }
+
+    /// The matcher under cost-volume guidance: both views guided, then the usual consistency
+    /// check, speckle removal and fill.
+    fn match_guided(&self, kind: ExpansionKind, expansion: &Expansion) -> Result<StereoResult> {
+        let st = self
+            .stereo
+            .as_ref()
+            .ok_or_else(|| Error::input("--guidance gsm", "no stereo pair"))?;
+        // The uniqueness ratio compares the costs of one pixel, which guidance rescales by f(p, d):
+        // under guidance it would reject pixels for how strongly they are guided, so it is off.
+        let params = StereoParams {
+            uniqueness: 0,
+            ..st.params.clone()
+        };
+        let left = self.wta_of(self.guided_volume(kind, expansion, false)?, &st.gray, false);
+        let right = if st.params.lr_check {
+            // Integer right-view disparities, as the unguided matcher's.
+            self.wta_of(
+                self.guided_volume(kind, expansion, true)?,
+                &st.gray_right,
+                true,
+            )
+            .map_valid(f32::round)
+        } else {
+            Map::invalid(left.width, left.height)
+        };
+        // The sparse points themselves (C = 1) are trusted through the consistency check where
+        // the guided matcher agrees with them (within 1 px).
+        let hints = repr_to_disparity(
+            &expansion.value,
+            self.scene.representation,
+            self.scene.calib.as_ref(),
+        )
+        .unwrap_or_else(|| Map::invalid(left.width, left.height));
+        let trusted: Vec<bool> = (0..left.len())
+            .map(|i| {
+                expansion.confidence.data[i] >= 1.0 && (left.data[i] - hints.data[i]).abs() <= 1.0
+            })
+            .collect();
+        Ok(stereo::finish(left, &right, &params, Some(&trusted)))
     }
 
     /// Guidance and evaluation of an expansion already computed (so `compare` expands once
     /// per method and reuses it for every guidance).
-    pub fn guide(&self, kind: ExpansionKind, guidance: GuidanceKind, expansion: Expansion, t_exp: f64) -> Result<RunOutput> {
+    pub fn guide(
+        &self,
+        kind: ExpansionKind,
+        guidance: GuidanceKind,
+        expansion: Expansion,
+        t_exp: f64,
+    ) -> Result<RunOutput> {
         self.check_guidance(guidance)?;
         let t1 = Instant::now();
         let mut stereo_raw_density = None;
         let output = match guidance {
             GuidanceKind::None => expansion.value.clone(),
-            GuidanceKind::Output => output::fuse(&expansion, self.base().ok_or_else(|| Error::input("--guidance output", "no base"))?)?,
+            GuidanceKind::Output => output::fuse(
+                &expansion,
+                self.base()
+                    .ok_or_else(|| Error::input("--guidance output", "no base"))?,
+            )?,
             GuidanceKind::Gsm => {
-                let vol = self.guided_volume(kind, &expansion)?;
-                let res = self.match_guided(&vol)?;
+                let res = self.match_guided(kind, &expansion)?;
                 stereo_raw_density = Some(res.raw_density);
-                disparity_to_repr(&res.disparity, self.scene.representation, self.scene.calib.as_ref())
-                    .ok_or_else(|| Error::input("--guidance gsm", "depth output needs a stereo calibration"))?
+                disparity_to_repr(
+                    &res.disparity,
+                    self.scene.representation,
+                    self.scene.calib.as_ref(),
+                )
+                .ok_or_else(|| {
+                    Error::input("--guidance gsm", "depth output needs a stereo calibration")
+                })?
             }
         };
         let t_guide = ms(t1);
         let improved_vs_base = match (guidance, self.base(), &self.scene.gt, &self.regions) {
             (GuidanceKind::Output | GuidanceKind::Gsm, Some(base), Some(gt), Some(r)) => {
                 let p = improved_percent(base, &output, gt, &r.all, &IMPROVED_THRESHOLDS);
-                Some(IMPROVED_THRESHOLDS.iter().zip(p).map(|(t, v)| (format!(">{t}"), v)).collect())
+                Some(
+                    IMPROVED_THRESHOLDS
+                        .iter()
+                        .zip(p)
+                        .map(|(t, v)| (format!(">{t}"), v))
+                        .collect(),
+                )
             }
             _ => None,
         };
@@ -384,15 +543,28 @@ impl<'a> Evaluator<'a> {
             expanded: self.expanded_stats(&expansion),
             improved_vs_base,
             stereo_raw_density,
-            timings_ms: Timings { expansion: t_exp, guidance: t_guide, total: t_exp + t_guide },
+            timings_ms: Timings {
+                expansion: t_exp,
+                guidance: t_guide,
+                total: t_exp + t_guide,
+            },
         };
-        Ok(RunOutput { record, expansion, output })
+        Ok(RunOutput {
+            record,
+            expansion,
+            output,
+        })
     }
 
     /// The value range shared by every picture of this scene: the GT's, else the signal's.
     pub fn display_range(&self) -> (f32, f32) {
         let from_signal = || self.signal.to_map().valid_range();
-        self.scene.gt.as_ref().and_then(|g| g.valid_range()).or_else(from_signal).unwrap_or((0.0, 1.0))
+        self.scene
+            .gt
+            .as_ref()
+            .and_then(|g| g.valid_range())
+            .or_else(from_signal)
+            .unwrap_or((0.0, 1.0))
     }
 
     pub fn report(&self, expand_params: &ExpandParams, runs: Vec<RunRecord>) -> Report {
@@ -417,9 +589,18 @@ impl<'a> Evaluator<'a> {
             written.push(name.to_string());
             Ok(())
         };
-        png("sparse_over_left.png", figure::render_sparse_over(&self.scene.left, self.signal, lo, hi))?;
-        png("expanded.png", figure::render_values(&run.expansion.value, lo, hi))?;
-        png("confidence.png", figure::render_confidence(&run.expansion.confidence))?;
+        png(
+            "sparse_over_left.png",
+            figure::render_sparse_over(&self.scene.left, self.signal, lo, hi),
+        )?;
+        png(
+            "expanded.png",
+            figure::render_values(&run.expansion.value, lo, hi),
+        )?;
+        png(
+            "confidence.png",
+            figure::render_confidence(&run.expansion.confidence),
+        )?;
         png("output.png", figure::render_values(&run.output, lo, hi))?;
         if let Some(gt) = &self.scene.gt {
             png("gt.png", figure::render_values(gt, lo, hi))?;
@@ -445,28 +626,69 @@ impl<'a> Evaluator<'a> {
 
     /// Cost-volume slices along `row` and cost curves at `x` (paper Fig. 6): raw, GSM-guided by
     /// the raw signal, and S³-guided by `kind`'s expansion, each before and after aggregation.
-    pub fn slices(&self, kind: ExpansionKind, params: &ExpandParams, row: usize, x: usize) -> Result<Slices> {
-        let st = self.stereo.as_ref().ok_or_else(|| Error::input("slice", "needs a stereo pair (a right image)"))?;
+    pub fn slices(
+        &self,
+        kind: ExpansionKind,
+        params: &ExpandParams,
+        row: usize,
+        x: usize,
+    ) -> Result<Slices> {
+        let st = self
+            .stereo
+            .as_ref()
+            .ok_or_else(|| Error::input("slice", "needs a stereo pair (a right image)"))?;
         let (w, h) = (self.scene.width(), self.scene.height());
         if row >= h || x >= w {
-            return Err(Error::input("--row/--x", format!("({x}, {row}) is outside the {w}x{h} image")));
+            return Err(Error::input(
+                "--row/--x",
+                format!("({x}, {row}) is outside the {w}x{h} image"),
+            ));
         }
-        let raw16 = Volume { width: st.raw.width, height: st.raw.height, ndisp: st.raw.ndisp, data: st.raw.data.iter().map(|&c| c as u16).collect() };
+        let raw16 = Volume {
+            width: st.raw.width,
+            height: st.raw.height,
+            ndisp: st.raw.ndisp,
+            offset: 0,
+            data: st.raw.data.iter().map(|&c| c as u16).collect(),
+        };
         let none = self.expand(ExpansionKind::None, params)?;
         let exp = self.expand(kind, params)?;
-        let gsm_v = self.guided_volume(ExpansionKind::None, &none)?;
-        let s3_v = if kind == ExpansionKind::None { gsm_v.clone() } else { self.guided_volume(kind, &exp)? };
+        let gsm_v = self.guided_volume(ExpansionKind::None, &none, false)?;
+        let s3_v = if kind == ExpansionKind::None {
+            gsm_v.clone()
+        } else {
+            self.guided_volume(kind, &exp, false)?
+        };
         let mut out = Vec::new();
         for (name, vol) in [("raw", raw16), ("gsm", gsm_v), ("s3", s3_v)] {
             let agg = sgm::aggregate(&vol, &st.gray, &st.params);
             out.push(SliceVolumes::new(name, &vol, &agg, row, x));
         }
-        let gt = self.scene.gt.as_ref().and_then(|g| repr_to_disparity(g, self.scene.representation, self.scene.calib.as_ref()));
-        let gt_row: Vec<f32> = (0..w).map(|i| gt.as_ref().map(|g| g.get(i, row)).unwrap_or(f32::NAN)).collect();
-        let hint = repr_to_disparity(&exp.value, self.scene.representation, self.scene.calib.as_ref());
-        let hint_row: Vec<f32> = (0..w).map(|i| hint.as_ref().map(|g| g.get(i, row)).unwrap_or(f32::NAN)).collect();
+        let gt = self.scene.gt.as_ref().and_then(|g| {
+            repr_to_disparity(g, self.scene.representation, self.scene.calib.as_ref())
+        });
+        let gt_row: Vec<f32> = (0..w)
+            .map(|i| gt.as_ref().map(|g| g.get(i, row)).unwrap_or(f32::NAN))
+            .collect();
+        let hint = repr_to_disparity(
+            &exp.value,
+            self.scene.representation,
+            self.scene.calib.as_ref(),
+        );
+        let hint_row: Vec<f32> = (0..w)
+            .map(|i| hint.as_ref().map(|g| g.get(i, row)).unwrap_or(f32::NAN))
+            .collect();
         let conf_row: Vec<f32> = (0..w).map(|i| exp.confidence.get(i, row)).collect();
-        Ok(Slices { row, x, ndisp: st.raw.ndisp, expansion: kind.as_str(), volumes: out, gt_row, hint_row, conf_row })
+        Ok(Slices {
+            row,
+            x,
+            ndisp: st.raw.ndisp,
+            expansion: kind.as_str(),
+            volumes: out,
+            gt_row,
+            hint_row,
+            conf_row,
+        })
     }
 }
 

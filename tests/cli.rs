@@ -107,7 +107,14 @@ fn output_guidance_improves_a_biased_base() {
         .unwrap();
     superdense::scene::formats::write_map(&base, &gt.map_valid(|v| v + 3.0)).unwrap();
     let out = d.path().join("cmp");
-    let o = ok(&["compare", "--base", s(&base), "--out", s(&out)]);
+    let o = ok(&[
+        "compare",
+        "--base",
+        s(&base),
+        "--no-stereo",
+        "--out",
+        s(&out),
+    ]);
     let table = String::from_utf8_lossy(&o.stdout);
     assert!(table.contains("base D"), "{table}");
     let j = json(&out);
@@ -155,6 +162,7 @@ fn compare_without_base_lists_every_expansion() {
         "uniform:0.02",
         "--seed",
         "7",
+        "--no-stereo",
         "--out",
         s(&out),
     ]);
@@ -335,7 +343,58 @@ fn bad_input_names_the_file_exits_2_and_writes_nothing() {
     std::fs::write(&txt, "1 2 3").unwrap();
     expect_bad_input(&["run", "--gt", s(&txt), "--out", o], &out, "gt.txt");
     // Output guidance without a base.
-    expect_bad_input(&["run", "--guidance", "output", "--out", o], &out, "--base");
+    // Output guidance without a base: no right image (so no matcher) and no --base.
+    let (left, gt) = (
+        sample.join("motorcycle_left.png"),
+        sample.join("motorcycle_disp.npz"),
+    );
+    let (left, gt) = (s(&left), s(&gt));
+    expect_bad_input(
+        &[
+            "run",
+            "--left",
+            left,
+            "--gt",
+            gt,
+            "--guidance",
+            "output",
+            "--out",
+            o,
+        ],
+        &out,
+        "--base",
+    );
+    expect_bad_input(
+        &[
+            "run",
+            "--left",
+            left,
+            "--gt",
+            gt,
+            "--guidance",
+            "gsm",
+            "--out",
+            o,
+        ],
+        &out,
+        "stereo pair",
+    );
+    expect_bad_input(
+        &[
+            "slice", "--left", left, "--gt", gt, "--row", "10", "--out", o,
+        ],
+        &out,
+        "stereo pair",
+    );
+    // A slice row outside the image, and bad matcher options.
+    expect_bad_input(&["slice", "--row", "900", "--out", o], &out, "outside");
+    expect_bad_input(&["run", "--census", "8x7", "--out", o], &out, "--census");
+    expect_bad_input(&["run", "--paths", "6", "--out", o], &out, "--paths");
+    expect_bad_input(
+        &["run", "--guidance", "gsm", "--gsm-h", "50", "--out", o],
+        &out,
+        "--gsm-h",
+    );
     // A malformed calib.
     let cal = d.path().join("calib.txt");
     std::fs::write(&cal, "cam0=[1 0 0; 0 1 0; 0 0 1]\n").unwrap();
@@ -456,4 +515,82 @@ fn middlebury_and_kitti_folder_layouts_are_detected() {
         j["runs"][0]["metrics"]["all"]["delta1"].is_number(),
         "--focal/--baseline give depth metrics"
     );
+}
+
+/// The built-in matcher is the default base D; on the sample it beats OpenCV SGBM's hole-filled
+/// bad-3 (8.5 %, shared/design/peer-numbers.md), and GSM with the 15 % GT sample improves bad-3
+/// over the unguided matcher by a clear margin (measured: 5.54 % → 2.26 %).
+#[test]
+fn matcher_is_the_default_base_and_gsm_improves_it() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("cmp");
+    let o = ok(&["compare", "--out", s(&out)]);
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert!(table.contains("base D (stereo)"), "{table}");
+    let j = json(&out);
+    assert_eq!(j["base"]["source"], "stereo");
+    let base = &j["base"]["metrics"]["all"];
+    let base_bad3 = base["bad3"].as_f64().unwrap();
+    assert!(base_bad3 < 8.5, "unguided bad-3 {base_bad3}");
+    assert_eq!(
+        base["coverage"].as_f64(),
+        Some(1.0),
+        "evaluated hole-filled"
+    );
+    let raw = j["base"]["raw_density"].as_f64().unwrap();
+    assert!(raw > 0.5 && raw < 1.0, "raw density {raw}");
+    let runs = j["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 12, "4 expansions × (none, output, gsm)");
+    let gsm = runs
+        .iter()
+        .find(|r| r["expansion"] == "none" && r["guidance"] == "gsm")
+        .unwrap();
+    let gsm_bad3 = gsm["metrics"]["all"]["bad3"].as_f64().unwrap();
+    assert!(
+        gsm_bad3 < base_bad3 - 2.0,
+        "GSM bad-3 {gsm_bad3} vs unguided {base_bad3}"
+    );
+    assert!(gsm["stereo_raw_density"].as_f64().unwrap() > 0.5);
+    // Rows come grouped by guidance in the Table 6 layout.
+    let order: Vec<&str> = runs
+        .iter()
+        .map(|r| r["guidance"].as_str().unwrap())
+        .collect();
+    assert_eq!(&order[..4], ["none"; 4]);
+    assert_eq!(&order[8..], ["gsm"; 4]);
+}
+
+#[test]
+fn slice_writes_six_slices_and_the_curves() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("slice");
+    ok(&[
+        "slice",
+        "--row",
+        "250",
+        "--x",
+        "400",
+        "--expansion",
+        "adhoc",
+        "--out",
+        s(&out),
+    ]);
+    for v in ["raw", "gsm", "s3"] {
+        for k in ["cost", "aggregated"] {
+            let p = out.join(format!("slice_{v}_{k}.png"));
+            let img = image::open(&p).unwrap();
+            assert_eq!((img.width(), img.height()), (741, 64), "{}", p.display());
+        }
+    }
+    let csv = std::fs::read_to_string(out.join("curves.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert!(lines
+        .next()
+        .unwrap()
+        .starts_with("# row 250, x 400, gt_disparity"));
+    assert_eq!(
+        lines.next().unwrap(),
+        "d,raw,raw_aggregated,gsm,gsm_aggregated,s3,s3_aggregated"
+    );
+    assert_eq!(lines.count(), 64);
 }

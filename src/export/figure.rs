@@ -60,12 +60,20 @@ pub fn render_sparse_over(image: &RgbImage, signal: &SparseSignal, lo: f32, hi: 
 /// the bottom). Each column is normalised to its own min–max (dark = low cost); the GT disparity
 /// is marked red, the guidance value G_exp green, and column `x` (where the curves are taken)
 /// with a blue tick at the top and bottom.
-pub fn render_slice(row: &[u16], ndisp: usize, gt: &[f32], hint: &[f32], x_mark: usize) -> RgbImage {
+pub fn render_slice(
+    row: &[u16],
+    ndisp: usize,
+    gt: &[f32],
+    hint: &[f32],
+    x_mark: usize,
+) -> RgbImage {
     let w = row.len() / ndisp.max(1);
     let mut img = RgbImage::new(w as u32, ndisp as u32);
     for x in 0..w {
         let c = &row[x * ndisp..(x + 1) * ndisp];
-        let (lo, hi) = c.iter().fold((u16::MAX, 0u16), |(l, h), &v| (l.min(v), h.max(v)));
+        let (lo, hi) = c
+            .iter()
+            .fold((u16::MAX, 0u16), |(l, h), &v| (l.min(v), h.max(v)));
         let span = (hi - lo).max(1) as f32;
         for (d, &v) in c.iter().enumerate() {
             let g = (255.0 * (v - lo) as f32 / span) as u8;
@@ -73,7 +81,11 @@ pub fn render_slice(row: &[u16], ndisp: usize, gt: &[f32], hint: &[f32], x_mark:
         }
         let mark = |img: &mut RgbImage, d: f32, colour: [u8; 3]| {
             if d.is_finite() && d >= 0.0 && (d.round() as usize) < ndisp {
-                img.put_pixel(x as u32, (ndisp - 1 - d.round() as usize) as u32, Rgb(colour));
+                img.put_pixel(
+                    x as u32,
+                    (ndisp - 1 - d.round() as usize) as u32,
+                    Rgb(colour),
+                );
             }
         };
         mark(&mut img, hint[x], [0, 220, 0]);

@@ -44,12 +44,19 @@ impl Staging {
             .ok_or_else(|| Error::write(dir, "not a folder name"))?
             .to_string_lossy()
             .into_owned();
-        let parent = dir.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        let parent = dir
+            .parent()
+            .filter(|p| !p.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
         std::fs::create_dir_all(parent).map_err(|e| Error::write(parent, e))?;
         let tmp = parent.join(format!(".{name}.partial-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&tmp);
         std::fs::create_dir(&tmp).map_err(|e| Error::write(&tmp, e))?;
-        Ok(Staging { dir: dir.to_path_buf(), tmp, committed: false })
+        Ok(Staging {
+            dir: dir.to_path_buf(),
+            tmp,
+            committed: false,
+        })
     }
 
     /// Where to write `name` now.

@@ -7,10 +7,14 @@
 //!
 //! `c' = 255 − f·σ + O_p = c − (f − 1)·σ + O_p`
 //!
-//! which is invertible (σ = 255 − c) and leaves c unchanged where f = 1. `O_p = 255·(max_d f − 1)`
-//! is a per-pixel constant that keeps c' ≥ 0 for the `u16` volume; SGM is invariant to a constant
-//! added to one pixel's whole cost curve (the recurrence subtracts min_k L(p − r, k)), so it changes
-//! no disparity. Guidance is applied before aggregation, so SGM propagates it.
+//! which is invertible (σ = 255 − c) and leaves c unchanged where f = 1. `O = 255·(max f − 1)`,
+//! the largest factor of the whole volume, keeps c' ≥ 0 for the `u16` volume; it is one constant
+//! for every cell (and 0 when nothing is guided, so C ≡ 0 gives the unguided volume exactly). A
+//! constant added to every cost changes no disparity: SGM's recurrence subtracts min_k L(p − r, k),
+//! and both views' winner-takes-all compare costs that carry the same offset. (A per-pixel
+//! offset would also leave the left view alone, but it biases the right view's WTA, which compares
+//! different left pixels, and so the consistency check.) Guidance is applied before aggregation,
+//! so SGM propagates it.
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -40,21 +44,31 @@ pub struct GsmParams {
 
 impl Default for GsmParams {
     fn default() -> Self {
-        GsmParams { height: 10.0, width: 1.0, shift: Shift::OneMinusC }
+        GsmParams {
+            height: 10.0,
+            width: 1.0,
+            shift: Shift::OneMinusC,
+        }
     }
 }
 
 impl GsmParams {
     pub fn validate(&self) -> Result<()> {
         if !(self.height > 0.0 && self.height <= 19.0) {
-            return Err(Error::input("--gsm-h", "must be in (0, 19] (the u16 volume bounds it)"));
+            return Err(Error::input(
+                "--gsm-h",
+                "must be in (0, 19] (the u16 volume bounds it)",
+            ));
         }
         if !(self.width > 0.0 && self.width.is_finite()) {
             return Err(Error::input("--gsm-w", "must be a positive number"));
         }
         if let Shift::Constant(s) = self.shift {
             if !(0.0..=1.0).contains(&s) {
-                return Err(Error::input("--gsm-s", "a constant shift must be in [0, 1]"));
+                return Err(Error::input(
+                    "--gsm-s",
+                    "a constant shift must be in [0, 1]",
+                ));
             }
         }
         Ok(())
@@ -67,13 +81,38 @@ impl GsmParams {
     }
 }
 
-/// Applies a per-pixel factor curve `f(p, ·)` to the raw volume (`None` = f ≡ 1).
+/// Applies a per-pixel factor curve `f(p, ·)` to the raw volume (`factor` returns false where
+/// f ≡ 1). Two passes: the largest factor of the volume fixes the offset O, then every cell is
+/// mapped.
 fn apply<F>(raw: &Volume<u8>, factor: F) -> Volume<u16>
 where
     F: Fn(usize, &mut [f32]) -> bool + Sync,
 {
-    let (w, n) = (raw.width, raw.ndisp);
-    let mut out = Volume::filled(raw.width, raw.height, n, 0u16);
+    let (w, h, n) = (raw.width, raw.height, raw.ndisp);
+    let fmax = (0..w * h)
+        .into_par_iter()
+        .fold(
+            || (vec![1.0f32; n], 1.0f32),
+            |(mut f, m), i| {
+                let m = if factor(i, &mut f) {
+                    f.iter().copied().fold(m, f32::max)
+                } else {
+                    m
+                };
+                (f, m)
+            },
+        )
+        .map(|(_, m)| m)
+        .reduce(|| 1.0, f32::max);
+    let offset = (MAX_COST as f32 * (fmax - 1.0)).round();
+    // Every cell is written below.
+    let mut out = Volume {
+        width: w,
+        height: h,
+        ndisp: n,
+        offset: offset.round() as u32,
+        data: crate::stereo::volume::pool::take(w * h * n),
+    };
     out.data
         .par_chunks_mut(w * n)
         .zip(raw.data.par_chunks(w * n))
@@ -84,12 +123,10 @@ where
                 let (o, r) = (&mut orow[x * n..(x + 1) * n], &rrow[x * n..(x + 1) * n]);
                 if !factor(y * w + x, &mut f) {
                     for (o, &r) in o.iter_mut().zip(r) {
-                        *o = r as u16;
+                        *o = (r as f32 + offset).round() as u16;
                     }
                     continue;
                 }
-                let fmax = f.iter().copied().fold(1.0f32, f32::max);
-                let offset = MAX_COST as f32 * (fmax - 1.0);
                 for d in 0..n {
                     let c = r[d] as f32;
                     let sim = MAX_COST as f32 - c;
@@ -124,7 +161,12 @@ pub fn gsm(raw: &Volume<u8>, hints: &Map, params: &GsmParams) -> Result<Volume<u
 }
 
 /// The S³ form (Eq. 7): `f = C·h·G(d − G_exp) + s`.
-pub fn s3(raw: &Volume<u8>, g_exp: &Map, confidence: &Map, params: &GsmParams) -> Result<Volume<u16>> {
+pub fn s3(
+    raw: &Volume<u8>,
+    g_exp: &Map,
+    confidence: &Map,
+    params: &GsmParams,
+) -> Result<Volume<u16>> {
     params.validate()?;
     check(raw, g_exp, "S³ guidance")?;
     check(raw, confidence, "S³ confidence")?;
@@ -138,10 +180,70 @@ pub fn s3(raw: &Volume<u8>, g_exp: &Map, confidence: &Map, params: &GsmParams) -
             return false;
         }
         for (d, v) in f.iter_mut().enumerate() {
-            *v = if c > 0.0 && !g.is_nan() { c * params.gauss(d as f32, g) + s } else { s };
+            *v = if c > 0.0 && !g.is_nan() {
+                c * params.gauss(d as f32, g) + s
+            } else {
+                s
+            };
         }
         true
     }))
+}
+
+/// The right-reference view of a left-reference raw volume: `R(x_r, d) = L(x_r + d, d)`
+/// (MAX_COST where x_r + d leaves the image). Guiding both views keeps the left–right
+/// consistency check meaningful: guidance lowers the costs of guided pixels only, so a right
+/// view taken from the guided *left* volume (which compares different left pixels) would be
+/// drawn to the guided pixels and reject their unguided neighbours.
+pub fn right_view(raw: &Volume<u8>) -> Volume<u8> {
+    let (w, h, n) = (raw.width, raw.height, raw.ndisp);
+    // Every element is written below.
+    let mut data: Vec<u8> = crate::stereo::volume::pool::take(w * h * n);
+    data.par_chunks_mut(w * n).enumerate().for_each(|(y, row)| {
+        let src = raw.row(y);
+        for xr in 0..w {
+            for d in 0..n {
+                row[xr * n + d] = if xr + d < w {
+                    src[(xr + d) * n + d]
+                } else {
+                    MAX_COST
+                };
+            }
+        }
+    });
+    Volume {
+        width: w,
+        height: h,
+        ndisp: n,
+        offset: raw.offset,
+        data,
+    }
+}
+
+/// Guidance moved into the right image: a left pixel x with value g (disparity) and confidence
+/// C guides right pixel round(x − g) with the same g and C (the most confident wins).
+pub fn warp_to_right(hints: &Map, confidence: &Map) -> (Map, Map) {
+    let (w, h) = (hints.width, hints.height);
+    let mut g = Map::invalid(w, h);
+    let mut c = Map::filled(w, h, 0.0);
+    for y in 0..h {
+        for x in 0..w {
+            let (v, conf) = (hints.get(x, y), confidence.get(x, y));
+            if v.is_nan() || conf <= 0.0 {
+                continue;
+            }
+            let xr = (x as f32 - v).round();
+            if xr < 0.0 || xr >= w as f32 {
+                continue;
+            }
+            let xr = xr as usize;
+            if conf > c.get(xr, y) {
+                c.set(xr, y, conf);
+                g.set(xr, y, v);
+            }
+        }
+    }
+    (g, c)
 }
 
 #[cfg(test)]
@@ -150,7 +252,15 @@ mod tests {
 
     fn raw() -> Volume<u8> {
         let (w, h, n) = (7, 5, 12);
-        Volume { width: w, height: h, ndisp: n, data: (0..w * h * n).map(|i| ((i * 131 + 7) % 256) as u8).collect() }
+        Volume {
+            width: w,
+            height: h,
+            ndisp: n,
+            offset: 0,
+            data: (0..w * h * n)
+                .map(|i| ((i * 131 + 7) % 256) as u8)
+                .collect(),
+        }
     }
 
     /// The paper: GSM is a special case of the S³ form — with the raw signal (C = 1 at points,
@@ -162,11 +272,34 @@ mod tests {
         hints.set(2, 1, 4.0);
         hints.set(5, 3, 9.5);
         let conf = hints.map_valid(|_| 1.0);
-        let conf = Map::from_values(7, 5, conf.data.iter().map(|c| if c.is_nan() { 0.0 } else { *c }).collect());
+        let conf = Map::from_values(
+            7,
+            5,
+            conf.data
+                .iter()
+                .map(|c| if c.is_nan() { 0.0 } else { *c })
+                .collect(),
+        );
         let p = GsmParams::default();
-        assert_eq!(gsm(&v, &hints, &p).unwrap(), s3(&v, &hints, &conf, &p).unwrap());
+        assert_eq!(
+            gsm(&v, &hints, &p).unwrap(),
+            s3(&v, &hints, &conf, &p).unwrap()
+        );
         let none = s3(&v, &hints, &Map::filled(7, 5, 0.0), &p).unwrap();
         assert!(none.data.iter().zip(&v.data).all(|(&a, &b)| a == b as u16));
+    }
+
+    #[test]
+    fn right_view_reindexes_and_warps() {
+        let v = raw();
+        let r = right_view(&v);
+        assert_eq!(r.at(2, 1)[3], v.at(5, 1)[3]);
+        assert_eq!(r.at(5, 1)[3], MAX_COST);
+        let mut hints = Map::invalid(7, 5);
+        hints.set(5, 2, 2.2);
+        let (g, c) = warp_to_right(&hints, &hints.map_valid(|_| 0.5));
+        assert_eq!((g.get(3, 2), c.get(3, 2)), (2.2, 0.5));
+        assert_eq!(g.count_valid(), 1);
     }
 
     /// At a guided pixel the cost minimum moves to the hint.
@@ -180,11 +313,21 @@ mod tests {
         let best = (0..12).min_by_key(|&d| c[d]).unwrap() as i32;
         // w = 1: a neighbour with a much lower raw cost may still win by one step.
         assert!((best - 6).abs() <= 1, "{c:?}");
-        // Unguided pixels unchanged.
-        assert!(g.at(0, 0).iter().zip(v.at(0, 0)).all(|(&a, &b)| a == b as u16));
-        let flat = Volume { width: 7, height: 5, ndisp: 12, data: vec![128u8; 7 * 5 * 12] };
+        // Unguided pixels keep their costs, lifted by the volume's one offset.
+        assert!(g.offset > 0);
+        assert!(g
+            .at(0, 0)
+            .iter()
+            .zip(v.at(0, 0))
+            .all(|(&a, &b)| a as u32 == b as u32 + g.offset));
+        let flat = Volume {
+            width: 7,
+            height: 5,
+            ndisp: 12,
+            offset: 0,
+            data: vec![128u8; 7 * 5 * 12],
+        };
         let g = gsm(&flat, &hints, &GsmParams::default()).unwrap();
         assert_eq!((0..12).min_by_key(|&d| g.at(3, 2)[d]), Some(6));
-
     }
 }

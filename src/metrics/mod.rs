@@ -98,7 +98,9 @@ pub fn evaluate(
     let disp: Option<Vec<(f64, f64)>> = (repr == Representation::Disparity || stereo).then(|| {
         pairs
             .iter()
-            .filter_map(|&(p, g)| Some((to_disparity(p, repr, calib)?, to_disparity(g, repr, calib)?)))
+            .filter_map(|&(p, g)| {
+                Some((to_disparity(p, repr, calib)?, to_disparity(g, repr, calib)?))
+            })
             .collect()
     });
     if let Some(d) = disp.filter(|d| !d.is_empty()) {
@@ -122,7 +124,12 @@ pub fn evaluate(
     // Depth metrics (predicted depth clamped to [½·min, 2·max] of the evaluated GT depth, so a
     // disparity at or below -doffs does not make an infinite depth).
     let gt_depth: Option<Vec<f64>> = (repr == Representation::Depth || stereo)
-        .then(|| pairs.iter().map(|&(_, g)| to_depth(g, repr, calib)).collect::<Option<Vec<f64>>>())
+        .then(|| {
+            pairs
+                .iter()
+                .map(|&(_, g)| to_depth(g, repr, calib))
+                .collect::<Option<Vec<f64>>>()
+        })
         .flatten();
     if let Some(gz) = gt_depth {
         let lo = gz.iter().copied().fold(f64::INFINITY, f64::min) * 0.5;

@@ -270,7 +270,11 @@ pub fn load_scene(spec: &SceneSpec) -> Result<Scene> {
         }
     }
     if let Some(c) = &calib {
-        if !(c.focal_px > 0.0 && c.focal_px.is_finite() && c.baseline_m >= 0.0 && c.baseline_m.is_finite()) {
+        if !(c.focal_px > 0.0
+            && c.focal_px.is_finite()
+            && c.baseline_m >= 0.0
+            && c.baseline_m.is_finite())
+        {
             return Err(Error::input(
                 "calibration",
                 "focal length must be positive and baseline non-negative",

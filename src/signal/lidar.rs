@@ -103,23 +103,44 @@ mod tests {
     fn calib() -> LidarCalib {
         // Camera looking along velodyne x; image axes: u right (−y), v down (−z).
         LidarCalib {
-            p2: [[100.0, 0.0, 50.0, 0.0], [0.0, 100.0, 40.0, 0.0], [0.0, 0.0, 1.0, 0.0]],
+            p2: [
+                [100.0, 0.0, 50.0, 0.0],
+                [0.0, 100.0, 40.0, 0.0],
+                [0.0, 0.0, 1.0, 0.0],
+            ],
             r0_rect: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
-            cam_from_velo: [[0.0, -1.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.0], [1.0, 0.0, 0.0, 0.0]],
+            cam_from_velo: [
+                [0.0, -1.0, 0.0, 0.0],
+                [0.0, 0.0, -1.0, 0.0],
+                [1.0, 0.0, 0.0, 0.0],
+            ],
         }
     }
 
     #[test]
     fn projection_keeps_the_nearest_and_drops_points_behind() {
-        let p = |x, y, z| VeloPoint { x, y, z, reflectance: 0.0 };
-        let scan = [p(10.0, 0.0, 0.0), p(5.0, 0.0, 0.0), p(-3.0, 0.0, 0.0), p(10.0, 1.0, -0.5), p(1.0, 50.0, 0.0)];
+        let p = |x, y, z| VeloPoint {
+            x,
+            y,
+            z,
+            reflectance: 0.0,
+        };
+        let scan = [
+            p(10.0, 0.0, 0.0),
+            p(5.0, 0.0, 0.0),
+            p(-3.0, 0.0, 0.0),
+            p(10.0, 1.0, -0.5),
+            p(1.0, 50.0, 0.0),
+        ];
         let hits = project(&scan, &calib(), 100, 80);
         // (10,0,0) and (5,0,0) land on the principal point: the nearer wins.
         let centre: Vec<_> = hits.iter().filter(|h| (h.x, h.y) == (50, 40)).collect();
         assert_eq!(centre.len(), 1);
         assert_eq!(centre[0].depth_m, 5.0);
         // (10, 1, −0.5): u = 50 − 100·1/10 = 40, v = 40 + 100·0.5/10 = 45.
-        assert!(hits.iter().any(|h| (h.x, h.y) == (40, 45) && h.depth_m == 10.0));
+        assert!(hits
+            .iter()
+            .any(|h| (h.x, h.y) == (40, 45) && h.depth_m == 10.0));
         // Behind the camera and outside the image: gone.
         assert_eq!(hits.len(), 2);
     }
@@ -127,7 +148,12 @@ mod tests {
     #[test]
     fn elevation_slicing_keeps_exactly_n_lines() {
         let hits: Vec<LidarHit> = (0..64)
-            .map(|b| LidarHit { x: 0, y: b, depth_m: 1.0, elevation_deg: 2.0 - 0.4 * b as f32 - 0.2 })
+            .map(|b| LidarHit {
+                x: 0,
+                y: b,
+                depth_m: 1.0,
+                elevation_deg: 2.0 - 0.4 * b as f32 - 0.2,
+            })
             .collect();
         for n in [1u32, 3, 4, 5, 16, 64] {
             assert_eq!(slice_by_elevation(&hits, n).len(), n as usize, "{n}");

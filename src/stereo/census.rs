@@ -4,27 +4,59 @@
 use rayon::prelude::*;
 
 /// Census descriptors of a `w × h` gray image with a `win_w × win_h` window (≤ 65 pixels).
+/// The image is padded once (edge replication) so the inner loop runs over whole rows for each
+/// window offset, which the compiler vectorises.
 pub fn census(gray: &[u8], w: usize, h: usize, win_w: usize, win_h: usize) -> Vec<u64> {
-    let (rx, ry) = ((win_w / 2) as isize, (win_h / 2) as isize);
-    let mut out = vec![0u64; w * h];
-    out.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
-        for (x, desc) in row.iter_mut().enumerate() {
-            let c = gray[y * w + x];
-            let mut bits = 0u64;
-            for dy in -ry..=ry {
-                let yy = (y as isize + dy).clamp(0, h as isize - 1) as usize;
-                for dx in -rx..=rx {
-                    if dx == 0 && dy == 0 {
-                        continue;
-                    }
-                    let xx = (x as isize + dx).clamp(0, w as isize - 1) as usize;
-                    bits = (bits << 1) | (gray[yy * w + xx] < c) as u64;
-                }
-            }
-            *desc = bits;
+    let (rx, ry) = (win_w / 2, win_h / 2);
+    let pw = w + 2 * rx;
+    let mut padded = vec![0u8; pw * (h + 2 * ry)];
+    for (py, prow) in padded.chunks_mut(pw).enumerate() {
+        let y = py.saturating_sub(ry).min(h - 1);
+        let src = &gray[y * w..(y + 1) * w];
+        for (px, v) in prow.iter_mut().enumerate() {
+            *v = src[px.saturating_sub(rx).min(w - 1)];
         }
+    }
+    let mut out = vec![0u64; w * h];
+    let avx2 = super::kernels::has_avx2();
+    out.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
+        let args = (padded.as_slice(), pw, y, win_w, win_h);
+        #[cfg(target_arch = "x86_64")]
+        if avx2 {
+            // SAFETY: `avx2` is only true when `has_avx2()` confirmed the CPU supports it.
+            unsafe { census_row_avx2(args, row) };
+            return;
+        }
+        let _ = avx2;
+        census_row(args, row);
     });
     out
+}
+
+type RowArgs<'a> = (&'a [u8], usize, usize, usize, usize);
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn census_row_avx2(args: RowArgs, row: &mut [u64]) {
+    census_row(args, row)
+}
+
+/// One output row: for each window offset, one pass over the whole row.
+#[inline(always)]
+fn census_row((padded, pw, y, win_w, win_h): RowArgs, row: &mut [u64]) {
+    let (rx, ry, w) = (win_w / 2, win_h / 2, row.len());
+    let centre = &padded[(y + ry) * pw + rx..(y + ry) * pw + rx + w];
+    for dy in 0..win_h {
+        for dx in 0..win_w {
+            if dx == rx && dy == ry {
+                continue;
+            }
+            let nb = &padded[(y + dy) * pw + dx..(y + dy) * pw + dx + w];
+            for ((d, &n), &c) in row.iter_mut().zip(nb).zip(centre) {
+                *d = (*d << 1) | (n < c) as u64;
+            }
+        }
+    }
 }
 
 #[cfg(test)]

@@ -7,7 +7,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::census::census;
-use super::kernels::{census_costs, has_avx2};
+use super::kernels::{hamming, Simd};
 use super::{gray, StereoParams, Volume};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -30,42 +30,58 @@ fn rho(c: f32, lambda: f32) -> f32 {
 }
 
 /// The raw cost volume of a pair.
-pub fn matching_cost(left: &RgbImage, right: &RgbImage, ndisp: usize, params: &StereoParams) -> Volume<u8> {
+pub fn matching_cost(
+    left: &RgbImage,
+    right: &RgbImage,
+    ndisp: usize,
+    params: &StereoParams,
+) -> Volume<u8> {
     let (w, h) = (left.width() as usize, left.height() as usize);
     let cl = census(&gray(left), w, h, params.census_w, params.census_h);
     let cr = census(&gray(right), w, h, params.census_w, params.census_h);
-    let mut lut_census = [0u8; 65];
-    let mut lut_ad = [0u8; 256];
-    for (i, v) in lut_census.iter_mut().enumerate() {
-        *v = match params.cost {
-            CostKind::Census => (4 * i).min(255) as u8,
-            CostKind::AdCensus => (127.5 * rho(i as f32, LAMBDA_CENSUS)).round() as u8,
-        };
-    }
-    if params.cost == CostKind::AdCensus {
-        for (i, v) in lut_ad.iter_mut().enumerate() {
-            *v = (127.5 * rho(i as f32, LAMBDA_AD)).round() as u8;
-        }
-    }
-    let avx2 = has_avx2();
+    // AD-census: ρ of the Hamming distance and of the mean absolute colour difference.
+    let lut_census: [u8; 65] =
+        std::array::from_fn(|i| (127.5 * rho(i as f32, LAMBDA_CENSUS)).round() as u8);
+    let lut_ad: [u8; 256] =
+        std::array::from_fn(|i| (127.5 * rho(i as f32, LAMBDA_AD)).round() as u8);
+    let simd = Simd::detect();
     let (lp, rp) = (left.as_raw(), right.as_raw());
-    let mut data = vec![MAX_COST; w * h * ndisp];
-    data.par_chunks_mut(w * ndisp).enumerate().for_each(|(y, row)| {
-        let right_row = &cr[y * w..(y + 1) * w];
-        for x in 0..w {
-            let out = &mut row[x * ndisp..(x + 1) * ndisp];
-            census_costs(avx2, cl[y * w + x], right_row, x, &lut_census, out, MAX_COST);
-            if params.cost == CostKind::AdCensus {
-                let l = &lp[(y * w + x) * 3..(y * w + x) * 3 + 3];
-                for (d, o) in out.iter_mut().enumerate().take(x + 1) {
-                    let r = &rp[(y * w + x - d) * 3..(y * w + x - d) * 3 + 3];
-                    let ad = (l[0].abs_diff(r[0]) as u16 + l[1].abs_diff(r[1]) as u16 + l[2].abs_diff(r[2]) as u16) / 3;
-                    *o = o.saturating_add(lut_ad[ad as usize]);
+    // Every element is written below (Hamming costs, MAX_COST beyond the image).
+    let mut data: Vec<u8> = super::volume::pool::take(w * h * ndisp);
+    data.par_chunks_mut(w * ndisp)
+        .enumerate()
+        .for_each(|(y, row)| {
+            // The right row reversed: disparity d of left pixel x is element (w − 1 − x) + d.
+            let rev: Vec<u64> = cr[y * w..(y + 1) * w].iter().rev().copied().collect();
+            for x in 0..w {
+                let top = ndisp.min(x + 1);
+                row[x * ndisp + top..(x + 1) * ndisp].fill(MAX_COST);
+                let out = &mut row[x * ndisp..x * ndisp + top];
+                let right_run = &rev[w - 1 - x..w - 1 - x + top];
+                match params.cost {
+                    CostKind::Census => hamming::<true>(simd, cl[y * w + x], right_run, out),
+                    CostKind::AdCensus => {
+                        hamming::<false>(simd, cl[y * w + x], right_run, out);
+                        let l = &lp[(y * w + x) * 3..(y * w + x) * 3 + 3];
+                        for (d, o) in out.iter_mut().enumerate() {
+                            let r = &rp[(y * w + x - d) * 3..(y * w + x - d) * 3 + 3];
+                            let ad = (l[0].abs_diff(r[0]) as u16
+                                + l[1].abs_diff(r[1]) as u16
+                                + l[2].abs_diff(r[2]) as u16)
+                                / 3;
+                            *o = lut_census[*o as usize].saturating_add(lut_ad[ad as usize]);
+                        }
+                    }
                 }
             }
-        }
-    });
-    Volume { width: w, height: h, ndisp, data }
+        });
+    Volume {
+        width: w,
+        height: h,
+        ndisp,
+        offset: 0,
+        data,
+    }
 }
 
 #[cfg(test)]
@@ -76,7 +92,8 @@ mod tests {
     #[test]
     fn minimum_at_the_true_shift() {
         let (w, h, shift) = (64u32, 24u32, 5u32);
-        let tex = |x: u32, y: u32| ((x.wrapping_mul(2654435761) ^ y.wrapping_mul(40503)) >> 7) as u8;
+        let tex =
+            |x: u32, y: u32| ((x.wrapping_mul(2654435761) ^ y.wrapping_mul(40503)) >> 7) as u8;
         let left = RgbImage::from_fn(w, h, |x, y| {
             let v = tex(x, y);
             image::Rgb([v, v / 2, 255 - v])
@@ -86,7 +103,10 @@ mod tests {
             image::Rgb([v, v / 2, 255 - v])
         });
         for kind in [CostKind::Census, CostKind::AdCensus] {
-            let p = StereoParams { cost: kind, ..Default::default() };
+            let p = StereoParams {
+                cost: kind,
+                ..Default::default()
+            };
             let cv = matching_cost(&left, &right, 16, &p);
             for y in 4..20 {
                 for x in 20..58 {

@@ -20,9 +20,18 @@ impl Cost for u16 {}
 
 /// One SGM step along a path for one pixel:
 /// `L(d) = C(d) + min(L'(d), L'(d±1) + P1, min L' + P2) − min L'`, where `prev` and `cur` are
-/// padded by one sentinel on each side. Adds `L` into `sum` and returns `min L`.
+/// padded by one sentinel on each side. Adds `L` into `sum` (or, with `ASSIGN`, stores it there)
+/// and returns `min L`.
 #[inline(always)]
-fn step_impl<T: Cost>(cost: &[T], prev: &[u16], cur: &mut [u16], sum: &mut [u16], p1: u16, p2: u16, prev_min: u16) -> u16 {
+fn step_impl<T: Cost, const ASSIGN: bool>(
+    cost: &[T],
+    prev: &[u16],
+    cur: &mut [u16],
+    sum: &mut [u16],
+    p1: u16,
+    p2: u16,
+    prev_min: u16,
+) -> u16 {
     let n = cost.len();
     let (prev, cur, sum) = (&prev[..n + 2], &mut cur[..n + 2], &mut sum[..n]);
     let jump = prev_min.saturating_add(p2);
@@ -32,7 +41,7 @@ fn step_impl<T: Cost>(cost: &[T], prev: &[u16], cur: &mut [u16], sum: &mut [u16]
         let best = prev[i + 1].min(near).min(jump);
         let v = cost[i].into().wrapping_add(best.wrapping_sub(prev_min));
         cur[i + 1] = v;
-        sum[i] = sum[i].wrapping_add(v);
+        sum[i] = if ASSIGN { v } else { sum[i].wrapping_add(v) };
         m = m.min(v);
     }
     m
@@ -40,13 +49,13 @@ fn step_impl<T: Cost>(cost: &[T], prev: &[u16], cur: &mut [u16], sum: &mut [u16]
 
 /// The start of a path: `L(d) = C(d)`.
 #[inline(always)]
-fn start_impl<T: Cost>(cost: &[T], cur: &mut [u16], sum: &mut [u16]) -> u16 {
+fn start_impl<T: Cost, const ASSIGN: bool>(cost: &[T], cur: &mut [u16], sum: &mut [u16]) -> u16 {
     let n = cost.len();
     let mut m = u16::MAX;
     for i in 0..n {
         let v: u16 = cost[i].into();
         cur[i + 1] = v;
-        sum[i] = sum[i].wrapping_add(v);
+        sum[i] = if ASSIGN { v } else { sum[i].wrapping_add(v) };
         m = m.min(v);
     }
     m
@@ -54,54 +63,147 @@ fn start_impl<T: Cost>(cost: &[T], cur: &mut [u16], sum: &mut [u16]) -> u16 {
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn step_avx2<T: Cost>(cost: &[T], prev: &[u16], cur: &mut [u16], sum: &mut [u16], p1: u16, p2: u16, prev_min: u16) -> u16 {
-    step_impl(cost, prev, cur, sum, p1, p2, prev_min)
+unsafe fn step_avx2<T: Cost, const ASSIGN: bool>(
+    cost: &[T],
+    prev: &[u16],
+    cur: &mut [u16],
+    sum: &mut [u16],
+    p1: u16,
+    p2: u16,
+    prev_min: u16,
+) -> u16 {
+    step_impl::<T, ASSIGN>(cost, prev, cur, sum, p1, p2, prev_min)
 }
 
 /// [`step_impl`] with the best instructions this CPU has.
 #[inline]
 #[allow(clippy::too_many_arguments)]
-pub fn step<T: Cost>(avx2: bool, cost: &[T], prev: &[u16], cur: &mut [u16], sum: &mut [u16], p1: u16, p2: u16, prev_min: u16) -> u16 {
+pub fn step<T: Cost, const ASSIGN: bool>(
+    avx2: bool,
+    cost: &[T],
+    prev: &[u16],
+    cur: &mut [u16],
+    sum: &mut [u16],
+    p1: u16,
+    p2: u16,
+    prev_min: u16,
+) -> u16 {
     #[cfg(target_arch = "x86_64")]
     if avx2 {
         // SAFETY: `avx2` is only true when `has_avx2()` confirmed the CPU supports it.
-        return unsafe { step_avx2(cost, prev, cur, sum, p1, p2, prev_min) };
+        return unsafe { step_avx2::<T, ASSIGN>(cost, prev, cur, sum, p1, p2, prev_min) };
     }
     let _ = avx2;
-    step_impl(cost, prev, cur, sum, p1, p2, prev_min)
+    step_impl::<T, ASSIGN>(cost, prev, cur, sum, p1, p2, prev_min)
 }
 
 /// Starts a path at a pixel (no predecessor).
 #[inline]
-pub fn start<T: Cost>(cost: &[T], cur: &mut [u16], sum: &mut [u16]) -> u16 {
-    start_impl(cost, cur, sum)
+pub fn start<T: Cost, const ASSIGN: bool>(cost: &[T], cur: &mut [u16], sum: &mut [u16]) -> u16 {
+    start_impl::<T, ASSIGN>(cost, cur, sum)
 }
 
-/// Hamming distances of one left descriptor against `right[x - d]`, d = 0..n, into `out` via a
-/// lookup table of the final cost (`lut[hamming]`), out-of-image disparities set to `invalid`.
+/// Hamming distances of one left descriptor against a run of right descriptors (the right row
+/// reversed, so that disparity d is element d), into `out`.
+/// With `SCALE4` the census cost 4·h (≤ 255) is stored instead of h.
 #[inline(always)]
-fn census_row_impl(left: u64, right_row: &[u64], x: usize, lut: &[u8; 65], out: &mut [u8], invalid: u8) {
-    for (d, o) in out.iter_mut().enumerate() {
-        *o = if d <= x { lut[(left ^ right_row[x - d]).count_ones() as usize] } else { invalid };
+fn hamming_impl<const SCALE4: bool>(left: u64, right_rev: &[u64], out: &mut [u8]) {
+    for (o, &r) in out.iter_mut().zip(right_rev) {
+        let h = (left ^ r).count_ones() as u16;
+        *o = if SCALE4 {
+            (4 * h).min(255) as u8
+        } else {
+            h as u8
+        };
     }
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,popcnt")]
-unsafe fn census_row_avx2(left: u64, right_row: &[u64], x: usize, lut: &[u8; 65], out: &mut [u8], invalid: u8) {
-    census_row_impl(left, right_row, x, lut, out, invalid)
+unsafe fn hamming_avx2<const SCALE4: bool>(left: u64, right_rev: &[u64], out: &mut [u8]) {
+    hamming_impl::<SCALE4>(left, right_rev, out)
 }
 
-/// The census cost curve of one pixel.
-#[inline]
-pub fn census_costs(avx2: bool, left: u64, right_row: &[u64], x: usize, lut: &[u8; 65], out: &mut [u8], invalid: u8) {
-    #[cfg(target_arch = "x86_64")]
-    if avx2 {
-        // SAFETY: `avx2` is only true when `has_avx2()` confirmed AVX2 and POPCNT.
-        return unsafe { census_row_avx2(left, right_row, x, lut, out, invalid) };
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw,avx512vpopcntdq")]
+unsafe fn hamming_avx512<const SCALE4: bool>(left: u64, right_rev: &[u64], out: &mut [u8]) {
+    hamming_impl::<SCALE4>(left, right_rev, out)
+}
+
+/// Which vector instructions the Hamming kernel may use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Simd {
+    Base,
+    Avx2,
+    /// AVX-512 with the vector population count.
+    Avx512,
+}
+
+impl Simd {
+    pub fn detect() -> Simd {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::is_x86_feature_detected!("avx512f")
+                && std::is_x86_feature_detected!("avx512bw")
+                && std::is_x86_feature_detected!("avx512vpopcntdq")
+            {
+                return Simd::Avx512;
+            }
+            if has_avx2() {
+                return Simd::Avx2;
+            }
+        }
+        Simd::Base
     }
-    let _ = avx2;
-    census_row_impl(left, right_row, x, lut, out, invalid)
+}
+
+/// The Hamming distances (or, with `SCALE4`, the census costs 4·h capped at 255) of one
+/// pixel's census descriptor at disparities 0..out.len().
+#[inline]
+pub fn hamming<const SCALE4: bool>(simd: Simd, left: u64, right_rev: &[u64], out: &mut [u8]) {
+    #[cfg(target_arch = "x86_64")]
+    match simd {
+        // SAFETY: `Simd::detect` only returns a level whose features this CPU has.
+        Simd::Avx512 => return unsafe { hamming_avx512::<SCALE4>(left, right_rev, out) },
+        Simd::Avx2 => return unsafe { hamming_avx2::<SCALE4>(left, right_rev, out) },
+        Simd::Base => {}
+    }
+    let _ = simd;
+    hamming_impl::<SCALE4>(left, right_rev, out)
+}
+
+/// Winner-takes-all of one cost curve: the index and value of the first minimum, and the
+/// smallest cost more than one step away from it (`u16::MAX` if none). The minimum is taken
+/// over keys `cost << 16 | d`, so one vectorisable `u32` min finds both the cost and the first
+/// index.
+#[inline(always)]
+pub(crate) fn argmin(c: &[u16]) -> (usize, u16, u16) {
+    let key = c
+        .iter()
+        .enumerate()
+        .map(|(d, &v)| ((v as u32) << 16) | d as u32)
+        .fold(u32::MAX, u32::min);
+    let (best, m) = ((key & 0xFFFF) as usize, (key >> 16) as u16);
+    let lo = c[..best.saturating_sub(1)]
+        .iter()
+        .copied()
+        .fold(u16::MAX, u16::min);
+    let hi = c
+        .get(best + 2..)
+        .unwrap_or(&[])
+        .iter()
+        .copied()
+        .fold(u16::MAX, u16::min);
+    (best, m, lo.min(hi))
+}
+
+/// Folds one left pixel's curve into the right view's running minimum: `rk[d]` belongs to
+/// right pixel x − d and holds the key `cost << 16 | d` of its best match so far.
+#[inline(always)]
+pub(crate) fn right_update(c: &[u16], rk: &mut [u32]) {
+    for (d, (&v, k)) in c.iter().zip(rk.iter_mut()).enumerate() {
+        *k = (*k).min(((v as u32) << 16) | d as u32);
+    }
 }
 
 #[cfg(test)]
@@ -117,12 +219,50 @@ mod tests {
         for avx2 in [false, has_avx2()] {
             let mut cur = vec![s; 6];
             let mut sum = vec![100u16; 4];
-            let m = step(avx2, &cost, &prev, &mut cur, &mut sum, 2, 6, 0);
+            let m = step::<u8, false>(avx2, &cost, &prev, &mut cur, &mut sum, 2, 6, 0);
             // d=0: min(4, 0+2, 0+6) = 2 → 7; d=1: min(0, ..) = 0 → 1;
             // d=2: min(7, 0+2 (d=1), 6) = 2 → 11; d=3: min(2, 7+2, 6) = 2 → 5.
             assert_eq!(&cur[1..5], &[7, 1, 11, 5]);
             assert_eq!(sum, vec![107, 101, 111, 105]);
             assert_eq!(m, 1);
         }
+    }
+}
+
+#[cfg(test)]
+mod simd_tests {
+    use super::*;
+
+    #[test]
+    fn every_hamming_level_agrees() {
+        let right: Vec<u64> = (0..100u64)
+            .map(|i| i.wrapping_mul(0x9E37_79B9_7F4A_7C15))
+            .collect();
+        let mut want = vec![0u8; 100];
+        hamming::<false>(Simd::Base, 0xDEAD_BEEF_1234_5678, &right, &mut want);
+        assert_eq!(
+            want[3],
+            (0xDEAD_BEEF_1234_5678u64 ^ right[3]).count_ones() as u8
+        );
+        for level in [Simd::Avx2, Simd::Avx512] {
+            if level == Simd::Avx512 && Simd::detect() != Simd::Avx512
+                || level == Simd::Avx2 && !has_avx2()
+            {
+                continue;
+            }
+            let mut got = vec![0u8; 100];
+            hamming::<false>(level, 0xDEAD_BEEF_1234_5678, &right, &mut got);
+            assert_eq!(got, want, "{level:?}");
+        }
+    }
+
+    #[test]
+    fn argmin_finds_the_first_minimum_and_right_update_keeps_the_best() {
+        let c = [9u16, 3, 7, 3, 8];
+        assert_eq!(argmin(&c), (1, 3, 3));
+        let key = |cost: u32, d: u32| cost << 16 | d;
+        let mut rk = [key(5, 4), key(5, 4), key(5, 4), key(1, 4), key(5, 4)];
+        right_update(&c, &mut rk);
+        assert_eq!(rk, [key(5, 4), key(3, 1), key(5, 4), key(1, 4), key(5, 4)]);
     }
 }

@@ -1,6 +1,6 @@
 //! The built-in stereo matcher: census (or AD-census) matching cost → semi-global aggregation
 //! (4 or 8 paths, P2 adapted to the image gradient) → winner-takes-all with sub-pixel
-//! refinement → left–right consistency → hole filling. The cost volume is stored compactly (u8
+//! refinement and a uniqueness test → left–right consistency → speckle removal → hole filling. The cost volume is stored compactly (u8
 //! raw, u16 guided and aggregated) and every stage runs in parallel (rayon).
 //!
 //! Cost-volume guidance (GSM, S³) modulates the raw volume before aggregation, so SGM propagates
@@ -38,6 +38,12 @@ pub struct StereoParams {
     pub lr_check: bool,
     /// Largest |d_L − d_R| (px) that passes the consistency check.
     pub lr_tolerance: f32,
+    /// Uniqueness ratio, % (0 = off).
+    pub uniqueness: u8,
+    /// Speckle filter: regions of at most this many pixels (0 = off) …
+    pub speckle_size: usize,
+    /// … whose neighbouring disparities differ by at most this (px) are removed.
+    pub speckle_range: f32,
     /// Fill invalid pixels (KITTI devkit background interpolation).
     pub fill: bool,
 }
@@ -47,13 +53,16 @@ impl Default for StereoParams {
         StereoParams {
             census_w: 9,
             census_h: 7,
-            cost: CostKind::AdCensus,
+            cost: CostKind::Census,
             paths: 8,
             p1: 10,
             p2: 120,
             subpixel: true,
             lr_check: true,
             lr_tolerance: 1.0,
+            uniqueness: 10,
+            speckle_size: 100,
+            speckle_range: 2.0,
             fill: true,
         }
     }
@@ -64,14 +73,26 @@ impl StereoParams {
         if self.census_w % 2 == 0 || self.census_h % 2 == 0 || self.census_w * self.census_h > 65 {
             return Err(Error::input(
                 "--census",
-                format!("window {}x{} must be odd × odd with at most 65 pixels (e.g. 9x7)", self.census_w, self.census_h),
+                format!(
+                    "window {}x{} must be odd × odd with at most 65 pixels (e.g. 9x7)",
+                    self.census_w, self.census_h
+                ),
             ));
         }
         if self.paths != 4 && self.paths != 8 {
-            return Err(Error::input("--paths", format!("must be 4 or 8, got {}", self.paths)));
+            return Err(Error::input(
+                "--paths",
+                format!("must be 4 or 8, got {}", self.paths),
+            ));
         }
         if self.p1 == 0 || self.p2 < self.p1 || self.p2 > 2000 {
             return Err(Error::input("--p1/--p2", "need 0 < P1 ≤ P2 ≤ 2000"));
+        }
+        if self.uniqueness >= 100 {
+            return Err(Error::input("--uniqueness", "must be below 100 (%)"));
+        }
+        if !(self.speckle_range >= 0.0 && self.speckle_range.is_finite()) {
+            return Err(Error::input("--speckle-range", "must be ≥ 0"));
         }
         if !(self.lr_tolerance >= 0.0) {
             return Err(Error::input("--lr-tolerance", "must be ≥ 0"));
@@ -104,34 +125,80 @@ pub fn check_pair(left: &RgbImage, right: &RgbImage, ndisp: usize) -> Result<()>
     if left.dimensions() != right.dimensions() {
         return Err(Error::input(
             "stereo",
-            format!("left is {:?} but right is {:?}", left.dimensions(), right.dimensions()),
+            format!(
+                "left is {:?} but right is {:?}",
+                left.dimensions(),
+                right.dimensions()
+            ),
         ));
     }
     if ndisp < 2 || ndisp > 1024 || ndisp >= left.width() as usize {
         return Err(Error::input(
             "--max-disp",
-            format!("{ndisp} disparities for a {}-pixel-wide image (need 2 ≤ n < width, ≤ 1024)", left.width()),
+            format!(
+                "{ndisp} disparities for a {}-pixel-wide image (need 2 ≤ n < width, ≤ 1024)",
+                left.width()
+            ),
         ));
     }
     Ok(())
 }
 
-/// Aggregated volume → disparity (WTA, sub-pixel, LR check, fill).
-pub fn disparity_from_aggregated(agg: &Volume<u16>, params: &StereoParams) -> StereoResult {
-    let (mut left, right) = disparity::wta(agg, params.subpixel);
+/// Aggregated volume (or its partial sums) → disparity (WTA, sub-pixel, uniqueness, LR check,
+/// speckles, fill).
+pub fn disparity_from_aggregated(parts: &[&Volume<u16>], params: &StereoParams) -> StereoResult {
+    let (left, right) = disparity::wta(parts, params.subpixel, params.uniqueness, false);
+    finish(left, &right, params, None)
+}
+
+/// Left disparity + right-view disparity → consistency check, speckle removal, fill. Pixels
+/// where `trusted` is true keep their winner-takes-all disparity through both filters (guided
+/// pixels whose hint is trusted: an occluded pixel fails the consistency check however good its
+/// hint is).
+pub fn finish(
+    mut left: Map,
+    right: &Map,
+    params: &StereoParams,
+    trusted: Option<&[bool]>,
+) -> StereoResult {
+    let before = trusted.map(|_| left.clone());
     if params.lr_check {
-        disparity::lr_check(&mut left, &right, params.lr_tolerance);
+        disparity::lr_check(&mut left, right, params.lr_tolerance);
+    }
+    disparity::remove_speckles(&mut left, params.speckle_size, params.speckle_range);
+    if let (Some(t), Some(b)) = (trusted, before) {
+        for (i, _) in t.iter().enumerate().filter(|(_, &t)| t) {
+            left.data[i] = b.data[i];
+        }
     }
     let raw_density = left.count_valid() as f64 / left.len().max(1) as f64;
-    let disparity = if params.fill { disparity::fill_background(&left) } else { left.clone() };
-    StereoResult { disparity, raw: left, raw_density }
+    let disparity = if params.fill {
+        disparity::fill_background(&left)
+    } else {
+        left.clone()
+    };
+    StereoResult {
+        disparity,
+        raw: left,
+        raw_density,
+    }
 }
 
 /// The whole matcher on a pair, unguided.
-pub fn match_pair(left: &RgbImage, right: &RgbImage, ndisp: usize, params: &StereoParams) -> Result<StereoResult> {
+pub fn match_pair(
+    left: &RgbImage,
+    right: &RgbImage,
+    ndisp: usize,
+    params: &StereoParams,
+) -> Result<StereoResult> {
     params.validate()?;
     check_pair(left, right, ndisp)?;
     let cv = cost::matching_cost(left, right, ndisp, params);
-    let agg = sgm::aggregate(&cv, &gray(left), params);
-    Ok(disparity_from_aggregated(&agg, params))
+    let halves = sgm::aggregate_halves(&cv, &gray(left), params);
+    volume::pool::give(cv.data);
+    let res = disparity_from_aggregated(&[&halves[0], &halves[1]], params);
+    for h in halves {
+        volume::pool::give(h.data);
+    }
+    Ok(res)
 }

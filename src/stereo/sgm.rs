@@ -1,12 +1,14 @@
 //! Semi-global aggregation (Hirschmüller 2008) over 4 or 8 paths.
 //!
-//! Horizontal paths run in parallel over rows; vertical and diagonal paths sweep the rows top to
-//! bottom and bottom to top with line buffers, in parallel over the pixels of a row. The sum of
+//! Two threads: one sweeps the rows top to bottom (vertical and diagonal paths with line buffers,
+//! plus left-to-right along each row), the other bottom to top (plus right-to-left), each into
+//! its own sum; the sums are added at the end. The sum of
 //! all paths is a `u16` volume: with costs ≤ 255·(guidance height) and P2 ≤ 2000 it cannot overflow.
 
 use rayon::prelude::*;
 
 use super::kernels::{has_avx2, start, step, Cost};
+use super::volume::pool;
 use super::{StereoParams, Volume};
 
 const SENTINEL: u16 = u16::MAX / 2;
@@ -18,44 +20,79 @@ fn p2_across(p1: u16, p2: u16, a: u8, b: u8) -> u16 {
     ((p2 as u32 * 16 / (16 + g)) as u16).max(p1)
 }
 
+/// [`p2_across`] for every |ΔI|, so the sweeps look it up instead of dividing.
+fn p2_table(p1: u16, p2: u16) -> [u16; 256] {
+    std::array::from_fn(|g| p2_across(p1, p2, g as u8, 0))
+}
+
 /// Aggregates a cost volume along `params.paths` paths; `gray` is the left image's intensity.
 pub fn aggregate<T: Cost>(cv: &Volume<T>, gray: &[u8], params: &StereoParams) -> Volume<u16> {
-    let (w, h, n) = (cv.width, cv.height, cv.ndisp);
-    let avx2 = has_avx2();
-    let (p1, p2) = (params.p1, params.p2);
-    let pad = n + 2;
-    let mut sum = Volume::filled(w, h, n, 0u16);
-
-    // Horizontal paths, both directions, a row per task.
-    sum.data.par_chunks_mut(w * n).enumerate().for_each(|(y, srow)| {
-        let crow = cv.row(y);
-        let g = &gray[y * w..(y + 1) * w];
-        let mut prev = vec![SENTINEL; pad];
-        let mut cur = vec![SENTINEL; pad];
-        let mut m = start(&crow[..n], &mut prev, &mut srow[..n]);
-        for x in 1..w {
-            let p2x = p2_across(p1, p2, g[x], g[x - 1]);
-            m = step(avx2, &crow[x * n..(x + 1) * n], &prev, &mut cur, &mut srow[x * n..(x + 1) * n], p1, p2x, m);
-            std::mem::swap(&mut prev, &mut cur);
-        }
-        let mut m = start(&crow[(w - 1) * n..], &mut prev, &mut srow[(w - 1) * n..]);
-        for x in (0..w - 1).rev() {
-            let p2x = p2_across(p1, p2, g[x], g[x + 1]);
-            m = step(avx2, &crow[x * n..(x + 1) * n], &prev, &mut cur, &mut srow[x * n..(x + 1) * n], p1, p2x, m);
-            std::mem::swap(&mut prev, &mut cur);
-        }
-    });
-
-    // Vertical (and, with 8 paths, diagonal) paths: the predecessor of (x, y) is (x − dx, y ∓ 1).
-    let dxs: &[isize] = if params.paths == 8 { &[0, 1, -1] } else { &[0] };
-    for down in [true, false] {
-        sweep(cv, gray, &mut sum, dxs, down, p1, p2, avx2);
-    }
+    let [mut sum, other] = aggregate_halves(cv, gray, params);
+    sum.data
+        .par_chunks_mut(1 << 16)
+        .zip(other.data.par_chunks(1 << 16))
+        .for_each(|(a, b)| {
+            for (a, &b) in a.iter_mut().zip(b) {
+                *a = a.wrapping_add(b);
+            }
+        });
+    sum.offset += other.offset;
+    pool::give(other.data);
     sum
 }
 
+/// The aggregation as two partial sums whose total is the SGM volume: the top-down sweep with
+/// the left-to-right path, and the bottom-up sweep with the right-to-left path, computed on two
+/// threads at once. The winner-takes-all adds them on the fly, which saves a pass over memory.
+pub fn aggregate_halves<T: Cost>(
+    cv: &Volume<T>,
+    gray: &[u8],
+    params: &StereoParams,
+) -> [Volume<u16>; 2] {
+    let (w, h, n) = (cv.width, cv.height, cv.ndisp);
+    let avx2 = has_avx2();
+    // Predecessor offsets dx of the vertical (and, with 8 paths, diagonal) paths: the
+    // predecessor of (x, y) is (x − dx, y ∓ 1).
+    let dxs: &[isize] = if params.paths == 8 { &[0, 1, -1] } else { &[0] };
+    // Both sums are overwritten by the first path of each sweep, so recycled buffers need no
+    // clearing.
+    // Each half sums dxs.len() + 1 paths, each carrying the cost volume's offset once.
+    let offset = cv.offset * (dxs.len() as u32 + 1);
+    let mut sum = Volume {
+        width: w,
+        height: h,
+        ndisp: n,
+        offset,
+        data: pool::take(w * h * n),
+    };
+    let mut other = Volume {
+        width: w,
+        height: h,
+        ndisp: n,
+        offset,
+        data: pool::take(w * h * n),
+    };
+    rayon::join(
+        || sweep(cv, gray, &mut sum, dxs, true, params.p1, params.p2, avx2),
+        || sweep(cv, gray, &mut other, dxs, false, params.p1, params.p2, avx2),
+    );
+    [sum, other]
+}
+
+/// One sweep over the rows (top-down when `down`, else bottom-up) accumulating the vertical and
+/// diagonal paths with line buffers, plus the horizontal path along each row (left-to-right when
+/// `down`, else right-to-left).
 #[allow(clippy::too_many_arguments)]
-fn sweep<T: Cost>(cv: &Volume<T>, gray: &[u8], sum: &mut Volume<u16>, dxs: &[isize], down: bool, p1: u16, p2: u16, avx2: bool) {
+fn sweep<T: Cost>(
+    cv: &Volume<T>,
+    gray: &[u8],
+    sum: &mut Volume<u16>,
+    dxs: &[isize],
+    down: bool,
+    p1: u16,
+    p2: u16,
+    avx2: bool,
+) {
     let (w, h, n) = (cv.width, cv.height, cv.ndisp);
     let k = dxs.len();
     let pad = n + 2;
@@ -64,35 +101,70 @@ fn sweep<T: Cost>(cv: &Volume<T>, gray: &[u8], sum: &mut Volume<u16>, dxs: &[isi
     let mut cur = vec![SENTINEL; w * k * pad];
     let mut prev_min = vec![0u16; w * k];
     let mut cur_min = vec![0u16; w * k];
-    let rows: Vec<usize> = if down { (0..h).collect() } else { (0..h).rev().collect() };
-    for (i, &y) in rows.iter().enumerate() {
-        let first = i == 0;
+    let p2t = p2_table(p1, p2);
+    let mut hprev = vec![SENTINEL; pad];
+    let mut hcur = vec![SENTINEL; pad];
+    for i in 0..h {
+        let y = if down { i } else { h - 1 - i };
         let py = if down { y.wrapping_sub(1) } else { y + 1 };
         let crow = cv.row(y);
+        let g = &gray[y * w..(y + 1) * w];
         let srow = &mut sum.data[y * w * n..(y + 1) * w * n];
-        let (prev_ref, prev_min_ref) = (&prev, &prev_min);
-        cur.par_chunks_mut(k * pad)
-            .zip(srow.par_chunks_mut(n))
-            .zip(cur_min.par_chunks_mut(k))
-            .enumerate()
-            .with_min_len(32)
-            .for_each(|(x, ((lines, s), mins))| {
-                let c = &crow[x * n..(x + 1) * n];
-                for (j, &dx) in dxs.iter().enumerate() {
-                    let line = &mut lines[j * pad..(j + 1) * pad];
-                    let px = x as isize - dx;
-                    mins[j] = if first || px < 0 || px >= w as isize {
-                        start(c, line, s)
+        for x in 0..w {
+            let c = &crow[x * n..(x + 1) * n];
+            let s = &mut srow[x * n..(x + 1) * n];
+            for (j, &dx) in dxs.iter().enumerate() {
+                let o = (x * k + j) * pad;
+                let line = &mut cur[o..o + pad];
+                let px = x as isize - dx;
+                let first_path = j == 0;
+                cur_min[x * k + j] = if i == 0 || px < 0 || px >= w as isize {
+                    if first_path {
+                        start::<T, true>(c, line, s)
                     } else {
-                        let px = px as usize;
-                        let p2x = p2_across(p1, p2, gray[y * w + x], gray[py * w + px]);
-                        let o = (px * k + j) * pad;
-                        step(avx2, c, &prev_ref[o..o + pad], line, s, p1, p2x, prev_min_ref[px * k + j])
-                    };
-                }
-            });
+                        start::<T, false>(c, line, s)
+                    }
+                } else {
+                    let px = px as usize;
+                    let p2x = p2t[g[x].abs_diff(gray[py * w + px]) as usize];
+                    let (po, pm) = ((px * k + j) * pad, prev_min[px * k + j]);
+                    if first_path {
+                        step::<T, true>(avx2, c, &prev[po..po + pad], line, s, p1, p2x, pm)
+                    } else {
+                        step::<T, false>(avx2, c, &prev[po..po + pad], line, s, p1, p2x, pm)
+                    }
+                };
+            }
+        }
         std::mem::swap(&mut prev, &mut cur);
         std::mem::swap(&mut prev_min, &mut cur_min);
+        // The horizontal path of this row.
+        let xs: Box<dyn Iterator<Item = usize>> = if down {
+            Box::new(0..w)
+        } else {
+            Box::new((0..w).rev())
+        };
+        let mut m = 0u16;
+        let mut last: Option<usize> = None;
+        for x in xs {
+            let c = &crow[x * n..(x + 1) * n];
+            let s = &mut srow[x * n..(x + 1) * n];
+            m = match last {
+                None => start::<T, false>(c, &mut hcur, s),
+                Some(px) => step::<T, false>(
+                    avx2,
+                    c,
+                    &hprev,
+                    &mut hcur,
+                    s,
+                    p1,
+                    p2t[g[x].abs_diff(g[px]) as usize],
+                    m,
+                ),
+            };
+            std::mem::swap(&mut hprev, &mut hcur);
+            last = Some(x);
+        }
     }
 }
 
@@ -101,12 +173,26 @@ mod tests {
     use super::*;
 
     /// Brute-force SGM along one path direction for checking the optimised sweeps.
-    fn path_reference(cv: &Volume<u8>, gray: &[u8], p: &StereoParams, dx: isize, dy: isize) -> Vec<u32> {
+    fn path_reference(
+        cv: &Volume<u8>,
+        gray: &[u8],
+        p: &StereoParams,
+        dx: isize,
+        dy: isize,
+    ) -> Vec<u32> {
         let (w, h, n) = (cv.width as isize, cv.height as isize, cv.ndisp);
         let mut l = vec![0u32; (w * h) as usize * n];
         // Visit pixels so that predecessors come first.
-        let ys: Vec<isize> = if dy >= 0 { (0..h).collect() } else { (0..h).rev().collect() };
-        let xs: Vec<isize> = if dx >= 0 { (0..w).collect() } else { (0..w).rev().collect() };
+        let ys: Vec<isize> = if dy >= 0 {
+            (0..h).collect()
+        } else {
+            (0..h).rev().collect()
+        };
+        let xs: Vec<isize> = if dx >= 0 {
+            (0..w).collect()
+        } else {
+            (0..w).rev().collect()
+        };
         for &y in &ys {
             for &x in &xs {
                 let (px, py) = (x - dx, y - dy);
@@ -121,7 +207,12 @@ mod tests {
                 let po = ((py * w + px) as usize) * n;
                 let prev: Vec<u32> = l[po..po + n].to_vec();
                 let m = *prev.iter().min().unwrap();
-                let p2 = p2_across(p.p1, p.p2, gray[(y * w + x) as usize], gray[(py * w + px) as usize]) as u32;
+                let p2 = p2_across(
+                    p.p1,
+                    p.p2,
+                    gray[(y * w + x) as usize],
+                    gray[(py * w + px) as usize],
+                ) as u32;
                 for d in 0..n {
                     let mut best = prev[d];
                     if d > 0 {
@@ -141,11 +232,24 @@ mod tests {
     #[test]
     fn sweeps_equal_the_brute_force_sum_of_paths() {
         let (w, h, n) = (13usize, 9usize, 6usize);
-        let data: Vec<u8> = (0..w * h * n).map(|i| ((i * 7919 + i / 5 * 31) % 97) as u8).collect();
-        let cv = Volume { width: w, height: h, ndisp: n, data };
+        let data: Vec<u8> = (0..w * h * n)
+            .map(|i| ((i * 7919 + i / 5 * 31) % 97) as u8)
+            .collect();
+        let cv = Volume {
+            width: w,
+            height: h,
+            ndisp: n,
+            offset: 0,
+            data,
+        };
         let gray: Vec<u8> = (0..w * h).map(|i| ((i * 37) % 200) as u8).collect();
         for paths in [4u8, 8] {
-            let p = StereoParams { paths, p1: 5, p2: 40, ..Default::default() };
+            let p = StereoParams {
+                paths,
+                p1: 5,
+                p2: 40,
+                ..Default::default()
+            };
             let got = aggregate(&cv, &gray, &p);
             let mut dirs = vec![(1, 0), (-1, 0), (0, 1), (0, -1)];
             if paths == 8 {
