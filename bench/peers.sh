@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# SLIC side by side: scikit-image `slic` and OpenCV ximgproc SLIC (from PyPI, in bench/.venv)
-# against `superdense bench`, on the bundled Motorcycle sample and the shared KITTI 2015 frame,
-# in one run on the same machine. Usage: bash bench/peers.sh [REPEAT]
+# Peers side by side, in one run on the same machine: SLIC (scikit-image `slic`, OpenCV ximgproc)
+# and stereo (OpenCV StereoSGBM), from PyPI in bench/.venv, against `superdense bench`, on the
+# bundled Motorcycle sample and the shared KITTI 2015 frame 000046. Usage: bash bench/peers.sh [REPEAT]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 repeat="${1:-10}"
@@ -13,15 +13,35 @@ fi
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-/var/tmp/superdense-target}"
 cargo build --release --quiet
 bin="$CARGO_TARGET_DIR/release/superdense"
+py="$venv/bin/python"
 kitti=../shared/data/kitti2015_000046
+sample=assets/sample
 echo "## machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs)"
 echo
-echo "### peers (median of $repeat, 2 threads)"
-"$venv/bin/python" bench/slic_peers.py --repeat "$repeat" assets/sample/motorcycle_left.png \
+echo "### SLIC peers (median of $repeat, 2 threads)"
+"$py" bench/slic_peers.py --repeat "$repeat" "$sample/motorcycle_left.png" \
   $( [ -d "$kitti" ] && echo "$kitti/image_2_000046_10.png" )
+echo
+echo "### stereo peer (median of $repeat, 2 threads): raw density, valid-only and hole-filled avg / bad-3"
+echo "| peer | image | disparities | median ms | min ms | valid % | valid avg / bad-3 | filled avg / bad-3 |"
+echo "|---|---|---|---|---|---|---|---|"
+"$py" bench/stereo_peers.py --left "$sample/motorcycle_left.png" --right "$sample/motorcycle_right.png" \
+  --gt "$sample/motorcycle_disp.npz" --ndisp 64 --repeat "$repeat"
+if [ -d "$kitti" ]; then
+  "$py" bench/stereo_peers.py --left "$kitti/image_2_000046_10.png" --right "$kitti/image_3_000046_10.png" \
+    --gt "$kitti/disp_occ_0_000046_10.png" --ndisp 128 --repeat "$repeat"
+fi
 echo
 echo "### superdense (median of $repeat, 2 threads)"
 RAYON_NUM_THREADS=2 "$bin" bench --repeat "$repeat"
 if [ -d "$kitti" ]; then
-  RAYON_NUM_THREADS=2 "$bin" bench "$kitti" --repeat "$repeat"
+  RAYON_NUM_THREADS=2 "$bin" bench "$kitti" --max-disp 128 --repeat "$repeat"
+  echo
+  echo "### superdense matcher quality (unguided base D, hole-filled) and KITTI-size peak memory"
+  RAYON_NUM_THREADS=2 "$bin" run --expansion none --out /tmp/superdense-bench-mb 2>/dev/null | grep "base D"
+  RAYON_NUM_THREADS=2 "$bin" run "$kitti" --max-disp 128 --expansion none --out /tmp/superdense-bench-k 2>/dev/null | grep "base D"
+  echo
+  echo "peak memory, KITTI 1242x375, 192 disparities, run --guidance gsm (matcher + guided matcher, both views):"
+  /usr/bin/time -f "%M KiB max resident, %e s" "$bin" run "$kitti" --max-disp 192 --expansion adhoc \
+    --guidance gsm --out /tmp/superdense-bench-k192 2>&1 >/dev/null | tail -1
 fi

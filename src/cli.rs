@@ -233,7 +233,7 @@ fn parse_shift(s: &str) -> Result<Shift, String> {
 
 impl StereoArgs {
     fn params(&self) -> Option<StereoParams> {
-        (!self.no_stereo).then(|| StereoParams {
+        (!self.no_stereo).then_some(StereoParams {
             census_w: self.census.0,
             census_h: self.census.1,
             cost: self.cost,
@@ -612,10 +612,17 @@ fn slice(a: SliceArgs) -> Result<()> {
     let s = s?;
     let stage = Staging::new(&a.out)?;
     let mut files = Vec::new();
+    let none = vec![f32::NAN; s.gt_row.len()];
     for v in &s.volumes {
+        // Green marks what guided this volume: nothing, the raw signal (GSM), G_exp (S³).
+        let hints = match v.name {
+            "gsm" => &s.sparse_row,
+            "s3" => &s.hint_row,
+            _ => &none,
+        };
         for (kind, row) in [("cost", &v.cost_row), ("aggregated", &v.agg_row)] {
             let name = format!("slice_{}_{}.png", v.name, kind);
-            let img = figure::render_slice(row, s.ndisp, &s.gt_row, &s.hint_row, x);
+            let img = figure::render_slice(row, s.ndisp, &s.gt_row, hints, x);
             export::write_png(&stage.path(&name), &img)?;
             files.push(name);
         }

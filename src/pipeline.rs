@@ -664,21 +664,21 @@ impl<'a> Evaluator<'a> {
             let agg = sgm::aggregate(&vol, &st.gray, &st.params);
             out.push(SliceVolumes::new(name, &vol, &agg, row, x));
         }
-        let gt = self.scene.gt.as_ref().and_then(|g| {
-            repr_to_disparity(g, self.scene.representation, self.scene.calib.as_ref())
-        });
-        let gt_row: Vec<f32> = (0..w)
-            .map(|i| gt.as_ref().map(|g| g.get(i, row)).unwrap_or(f32::NAN))
-            .collect();
-        let hint = repr_to_disparity(
-            &exp.value,
-            self.scene.representation,
-            self.scene.calib.as_ref(),
+        let (repr, calib) = (self.scene.representation, self.scene.calib.as_ref());
+        let row_of = |m: Option<Map>| -> Vec<f32> {
+            (0..w)
+                .map(|i| m.as_ref().map(|g| g.get(i, row)).unwrap_or(f32::NAN))
+                .collect()
+        };
+        let gt_row = row_of(
+            self.scene
+                .gt
+                .as_ref()
+                .and_then(|g| repr_to_disparity(g, repr, calib)),
         );
-        let hint_row: Vec<f32> = (0..w)
-            .map(|i| hint.as_ref().map(|g| g.get(i, row)).unwrap_or(f32::NAN))
-            .collect();
-        let conf_row: Vec<f32> = (0..w).map(|i| exp.confidence.get(i, row)).collect();
+        let hint_row = row_of(repr_to_disparity(&exp.value, repr, calib));
+        let sparse_row = row_of(repr_to_disparity(&none.value, repr, calib));
+        let conf_row = row_of(Some(exp.confidence.clone()));
         Ok(Slices {
             row,
             x,
@@ -688,6 +688,7 @@ impl<'a> Evaluator<'a> {
             gt_row,
             hint_row,
             conf_row,
+            sparse_row,
         })
     }
 }
@@ -727,4 +728,6 @@ pub struct Slices {
     /// The expansion's G_exp (disparity) and C along the row.
     pub hint_row: Vec<f32>,
     pub conf_row: Vec<f32>,
+    /// The raw sparse signal (disparity) along the row: GSM's hints.
+    pub sparse_row: Vec<f32>,
 }

@@ -58,7 +58,7 @@ pub fn render_sparse_over(image: &RgbImage, signal: &SparseSignal, lo: f32, hi: 
 
 /// An x–d cost slice along one row (paper Fig. 6): x to the right, disparity upwards (d = 0 at
 /// the bottom). Each column is normalised to its own min–max (dark = low cost); the GT disparity
-/// is marked red, the guidance value G_exp green, and column `x` (where the curves are taken)
+/// is marked red, the guidance value green (drawn over the GT where both agree), and column `x` (where the curves are taken)
 /// with a blue tick at the top and bottom.
 pub fn render_slice(
     row: &[u16],
@@ -88,8 +88,8 @@ pub fn render_slice(
                 );
             }
         };
-        mark(&mut img, hint[x], [0, 220, 0]);
         mark(&mut img, gt[x], [255, 0, 0]);
+        mark(&mut img, hint[x], [0, 220, 0]);
     }
     if x_mark < w && ndisp >= 4 {
         for d in [0, 1, ndisp - 2, ndisp - 1] {

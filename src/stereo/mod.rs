@@ -132,7 +132,7 @@ pub fn check_pair(left: &RgbImage, right: &RgbImage, ndisp: usize) -> Result<()>
             ),
         ));
     }
-    if ndisp < 2 || ndisp > 1024 || ndisp >= left.width() as usize {
+    if !(2..=1024).contains(&ndisp) || ndisp >= left.width() as usize {
         return Err(Error::input(
             "--max-disp",
             format!(
