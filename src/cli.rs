@@ -400,21 +400,25 @@ fn spinner(msg: &str) -> ProgressBar {
     bar
 }
 
+/// The evaluator with the matcher run once (a spinner on a terminal meanwhile).
+fn evaluator<'a>(
+    scene: &'a Scene,
+    signal: &'a SparseSignal,
+    eval: &EvalArgs,
+    st: &StereoArgs,
+) -> Result<Evaluator<'a>> {
+    let bar = spinner("stereo matching");
+    let ev = Evaluator::new(scene, signal, eval.params(), st.params(), st.gsm());
+    bar.finish_and_clear();
+    Ok(ev?)
+}
+
 fn run(a: RunArgs) -> Result<()> {
     let (scene, signal) = a.scene.load()?;
     let params = a.expand.params();
     params.validate()?;
     describe(&scene, &signal);
-    let bar = spinner("stereo matching");
-    let ev = Evaluator::new(
-        &scene,
-        &signal,
-        a.eval.params(),
-        a.stereo.params(),
-        a.stereo.gsm(),
-    );
-    bar.finish_and_clear();
-    let ev = ev?;
+    let ev = evaluator(&scene, &signal, &a.eval, &a.stereo)?;
     let out = ev.run(a.expansion, a.guidance, &params)?;
     let report = ev.report(&params, vec![out.record.clone()]);
     let stage = Staging::new(&a.out)?;
@@ -435,16 +439,7 @@ fn compare(a: CompareArgs) -> Result<()> {
     let params = a.expand.params();
     params.validate()?;
     describe(&scene, &signal);
-    let bar = spinner("stereo matching");
-    let ev = Evaluator::new(
-        &scene,
-        &signal,
-        a.eval.params(),
-        a.stereo.params(),
-        a.stereo.gsm(),
-    );
-    bar.finish_and_clear();
-    let ev = ev?;
+    let ev = evaluator(&scene, &signal, &a.eval, &a.stereo)?;
     let guidances = ev.available_guidance();
     let bar = ProgressBar::new((ExpansionKind::ALL.len() * guidances.len()) as u64);
     bar.set_style(

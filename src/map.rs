@@ -136,6 +136,38 @@ impl Map {
     }
 }
 
+/// Grows a 4-connected region from `start` over a `width × height` grid: `join(from, to)` decides
+/// whether pixel index `to` joins from its neighbour `from` (and marks it, so it is not visited
+/// twice). `region` is cleared and receives the region's pixel indices, `start` first. Used by
+/// SLIC's connectivity enforcement and the stereo speckle filter.
+pub fn flood_fill4(
+    width: usize,
+    height: usize,
+    start: usize,
+    region: &mut Vec<usize>,
+    mut join: impl FnMut(usize, usize) -> bool,
+) {
+    region.clear();
+    region.push(start);
+    let mut head = 0;
+    while head < region.len() {
+        let i = region[head];
+        head += 1;
+        let (x, y) = (i % width, i / width);
+        let neighbours = [
+            (x > 0).then(|| i - 1),
+            (x + 1 < width).then(|| i + 1),
+            (y > 0).then(|| i - width),
+            (y + 1 < height).then(|| i + width),
+        ];
+        for j in neighbours.into_iter().flatten() {
+            if join(i, j) {
+                region.push(j);
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -157,6 +189,21 @@ mod tests {
         assert_eq!(r.count_valid(), 2);
         assert_eq!(r.get(0, 0), 5.0);
         assert_eq!(r.get(4, 4), 7.0);
+    }
+
+    #[test]
+    fn flood_fill_stays_in_its_region() {
+        // 4×2: a region of 1s with a diagonal-only neighbour that must not join.
+        let v = [1, 1, 0, 0, 0, 0, 1, 1];
+        let mut seen = [false; 8];
+        seen[0] = true;
+        let mut region = Vec::new();
+        flood_fill4(4, 2, 0, &mut region, |_, j| {
+            let ok = !seen[j] && v[j] == 1;
+            seen[j] |= ok;
+            ok
+        });
+        assert_eq!(region, vec![0, 1]);
     }
 
     #[test]

@@ -13,6 +13,7 @@ use rayon::prelude::*;
 
 use super::aggregate::aggregate;
 use super::{check_sizes, Expander, Expansion, PatchConfidence};
+use crate::map::flood_fill4;
 use crate::signal::SparseSignal;
 use crate::Result;
 
@@ -261,33 +262,14 @@ fn enforce_connectivity(labels: &[u32], w: usize, h: usize, min_size: usize) -> 
             adjacent = Some(out[start - w]);
         }
         let old = labels[start];
-        component.clear();
-        component.push(start);
         out[start] = next;
-        let mut head = 0;
-        while head < component.len() {
-            let i = component[head];
-            head += 1;
-            let (x, y) = (i % w, i / w);
-            let mut visit = |j: usize| {
-                if out[j] == UNSET && labels[j] == old {
-                    out[j] = next;
-                    component.push(j);
-                }
-            };
-            if x > 0 {
-                visit(i - 1);
+        flood_fill4(w, h, start, &mut component, |_, j| {
+            let ok = out[j] == UNSET && labels[j] == old;
+            if ok {
+                out[j] = next;
             }
-            if x + 1 < w {
-                visit(i + 1);
-            }
-            if y > 0 {
-                visit(i - w);
-            }
-            if y + 1 < h {
-                visit(i + w);
-            }
-        }
+            ok
+        });
         match adjacent {
             Some(a) if component.len() < min_size => {
                 for &i in &component {

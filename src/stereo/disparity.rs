@@ -5,6 +5,7 @@ use rayon::prelude::*;
 
 use super::kernels::{argmin, has_avx2, right_update};
 use super::Volume;
+use crate::map::flood_fill4;
 use crate::Map;
 
 /// Left disparity (sub-pixel when asked) and right disparity (integer, from the same volume:
@@ -140,33 +141,13 @@ pub fn remove_speckles(map: &mut Map, max_size: usize, range: f32) {
         if seen[start] || map.data[start].is_nan() {
             continue;
         }
-        region.clear();
-        region.push(start);
         seen[start] = true;
-        let mut head = 0;
-        while head < region.len() {
-            let i = region[head];
-            head += 1;
-            let (x, y, v) = (i % w, i / w, map.data[i]);
-            let mut visit = |j: usize| {
-                if !seen[j] && !map.data[j].is_nan() && (map.data[j] - v).abs() <= range {
-                    seen[j] = true;
-                    region.push(j);
-                }
-            };
-            if x > 0 {
-                visit(i - 1);
-            }
-            if x + 1 < w {
-                visit(i + 1);
-            }
-            if y > 0 {
-                visit(i - w);
-            }
-            if y + 1 < h {
-                visit(i + w);
-            }
-        }
+        let data = &map.data;
+        flood_fill4(w, h, start, &mut region, |i, j| {
+            let ok = !seen[j] && !data[j].is_nan() && (data[j] - data[i]).abs() <= range;
+            seen[j] |= ok;
+            ok
+        });
         if region.len() <= max_size {
             for &i in &region {
                 map.data[i] = f32::NAN;
