@@ -72,10 +72,10 @@ fn uniform_sample_lands_on_fifteen_percent_of_valid_gt() {
 }
 
 /// Ad-hoc and SLIC raise the density at least 5× on the sample at 15 %, and their confident
-/// expanded pixels (C > 0.5, source points excluded) stay within 1 px mean error. The bound:
-/// OpenCV SGBM on this scene scores 1.56 px Avg (shared/design/peer-numbers.md), so an
-/// expansion whose confident pixels were worse than 1 px could not improve a stereo estimate
-/// through output guidance. Measured here: ad-hoc 0.14 px, SLIC 0.60 px.
+/// expanded pixels (C > 0.5, source points excluded) stay accurate. Bounds: measured ad-hoc
+/// 0.144 px, SLIC 0.598 px (2026-12-14); each bound is ~1.4× the measurement, and both are far
+/// below 1 px — OpenCV SGBM scores 1.56 px Avg on this scene (shared/design/peer-numbers.md),
+/// so confident pixels worse than that could not improve a stereo estimate by output guidance.
 #[test]
 fn adhoc_and_slic_densify_and_stay_accurate() {
     let d = tempfile::tempdir().unwrap();
@@ -88,7 +88,11 @@ fn adhoc_and_slic_densify_and_stay_accurate() {
         let dens = e["density"].as_f64().unwrap();
         assert!(dens >= 5.0 * sparse, "{method}: {dens} vs sparse {sparse}");
         let err = e["avg_error_confident"].as_f64().unwrap();
-        assert!(err < 1.0, "{method}: confident error {err} px");
+        let bound = if method == "adhoc" { 0.2 } else { 0.85 };
+        assert!(
+            err < bound,
+            "{method}: confident error {err} px (bound {bound})"
+        );
         assert!(e["patches"].as_u64().unwrap() > 10_000);
     }
 }

@@ -175,3 +175,54 @@ fn lidar_hits(scene: &Scene) -> Result<Option<Vec<lidar::LidarHit>>> {
         scene.height(),
     )))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::{load_scene, SceneSpec};
+
+    #[test]
+    fn a_sparse_file_wins_over_the_default_sample_and_sampling_draws_from_the_gt() {
+        let mut scene = load_scene(&SceneSpec::default()).unwrap();
+        // Default: 15 % of the GT.
+        let s = build_signal(&scene, None, 0).unwrap();
+        assert!(s.source.starts_with("uniform:0.15 of GT"), "{}", s.source);
+        // A sparse file is used as it is …
+        let mut m = Map::invalid(scene.width(), scene.height());
+        m.set(3, 4, 20.0);
+        scene.sparse = Some(m);
+        scene.sparse_name = Some("pts.png".into());
+        let s = build_signal(&scene, None, 0).unwrap();
+        assert_eq!(
+            s.points,
+            vec![SparsePoint {
+                x: 3,
+                y: 4,
+                value: 20.0
+            }]
+        );
+        assert_eq!(s.source, "file pts.png");
+        // … unless --sample asks to draw from the GT.
+        let s = build_signal(&scene, Some(SampleSpec::Lines(2)), 0).unwrap();
+        assert!(
+            s.points.len() > 1000 && s.source.contains("row bands of GT"),
+            "{}",
+            s.source
+        );
+        // Without GT, sampling draws from the file's points.
+        scene.gt = None;
+        let s = build_signal(&scene, Some(SampleSpec::Uniform(1.0)), 0).unwrap();
+        assert_eq!(s.points.len(), 1);
+    }
+
+    #[test]
+    fn no_source_and_zero_points_are_errors() {
+        let mut scene = load_scene(&SceneSpec::default()).unwrap();
+        scene.gt = None;
+        let e = build_signal(&scene, None, 0).unwrap_err().to_string();
+        assert!(e.contains("--sparse"), "{e}");
+        scene.sparse = Some(Map::invalid(scene.width(), scene.height()));
+        let e = build_signal(&scene, None, 0).unwrap_err().to_string();
+        assert!(e.contains("zero points"), "{e}");
+    }
+}

@@ -4,7 +4,7 @@ use std::fs::File;
 use std::path::Path;
 
 use ndarray::Array2;
-use ndarray_npy::{NpzReader, ReadNpyExt, WriteNpyExt};
+use ndarray_npy::{ReadNpyExt, WriteNpyExt};
 
 use crate::{Error, Map, Result};
 
@@ -16,10 +16,79 @@ fn from_array(a: Array2<f32>) -> Map {
 /// Reads a 2-D f32 or f64 `.npy`.
 pub fn read_npy(path: &Path) -> Result<Map> {
     let bytes = std::fs::read(path).map_err(|e| Error::read(path, e))?;
-    if let Ok(a) = Array2::<f32>::read_npy(std::io::Cursor::new(&bytes)) {
+    decode_npy(&bytes, path)
+}
+
+/// Checks that `.npy` bytes hold as much data as their header declares, before anything is
+/// allocated for it (a header may claim any shape).
+fn check_npy_size(bytes: &[u8]) -> std::result::Result<(), String> {
+    if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
+        return Err("not a .npy array (no NUMPY magic)".into());
+    }
+    let (len, start) = match bytes[6] {
+        1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
+        _ if bytes.len() >= 12 => (
+            u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
+            12,
+        ),
+        _ => return Err(".npy header is truncated".into()),
+    };
+    let header = bytes
+        .get(start..start + len)
+        .and_then(|h| std::str::from_utf8(h).ok())
+        .ok_or(".npy header is truncated")?;
+    let item: usize = match header
+        .split("'descr':")
+        .nth(1)
+        .and_then(|r| r.split('\'').nth(1))
+    {
+        Some(d) if d.ends_with("f4") => 4,
+        Some(d) if d.ends_with("f8") => 8,
+        Some(d) => return Err(format!("dtype '{d}' is not f32 or f64")),
+        None => return Err(".npy header has no 'descr'".into()),
+    };
+    let shape = header
+        .split("'shape':")
+        .nth(1)
+        .and_then(|r| r.split('(').nth(1))
+        .and_then(|r| r.split(')').next())
+        .ok_or(".npy header has no 'shape'")?;
+    let dims: Vec<usize> = shape
+        .split(',')
+        .map(str::trim)
+        .filter(|t| !t.is_empty())
+        .map(|t| {
+            t.parse::<usize>()
+                .map_err(|_| format!("shape entry '{t}' is not a size"))
+        })
+        .collect::<std::result::Result<_, _>>()?;
+    if dims.len() != 2 {
+        return Err(format!(
+            "array has {} dimensions, a map needs 2",
+            dims.len()
+        ));
+    }
+    let need = dims
+        .iter()
+        .try_fold(item, |acc, &d| acc.checked_mul(d))
+        .ok_or("declared shape overflows")?;
+    let have = bytes.len() - start - len;
+    if have < need {
+        return Err(format!(
+            "truncated: shape ({}, {}) needs {need} bytes of data, the file holds {have}",
+            dims[0], dims[1]
+        ));
+    }
+    Ok(())
+}
+
+/// Decodes `.npy` bytes; `path` names them in errors.
+pub fn decode_npy(bytes: &[u8], path: &Path) -> Result<Map> {
+    check_npy_size(bytes).map_err(|r| Error::format(path, r))?;
+    if let Ok(a) = Array2::<f32>::read_npy(std::io::Cursor::new(bytes)) {
         return Ok(from_array(a));
     }
-    match Array2::<f64>::read_npy(std::io::Cursor::new(&bytes)) {
+    match Array2::<f64>::read_npy(std::io::Cursor::new(bytes)) {
         Ok(a) => Ok(from_array(a.mapv(|v| v as f32))),
         Err(e) => Err(Error::format(
             path,
@@ -34,28 +103,40 @@ pub fn read_npz(path: &Path) -> Result<Map> {
     decode_npz(file, path)
 }
 
-/// Reads the first array of an `.npz` from any seekable reader; `path` names it in errors.
+/// Largest array an `.npz` entry may unpack to (the declared size is checked before reading).
+const MAX_NPZ_ENTRY: u64 = 2 << 30;
+
+/// Reads the first array (by name) of an `.npz` from any seekable reader; `path` names it in
+/// errors.
 pub fn decode_npz<R: std::io::Read + std::io::Seek>(reader: R, path: &Path) -> Result<Map> {
-    let mut npz = NpzReader::new(reader)
+    let mut zip = zip::ZipArchive::new(reader)
         .map_err(|e| Error::format(path, format!("not an .npz archive: {e}")))?;
-    let mut names = npz
-        .names()
-        .map_err(|e| Error::format(path, format!("cannot list .npz arrays: {e}")))?;
+    let mut names: Vec<String> = zip
+        .file_names()
+        .filter(|n| n.ends_with(".npy"))
+        .map(String::from)
+        .collect();
     names.sort();
     let name = names
         .first()
         .cloned()
         .ok_or_else(|| Error::format(path, ".npz archive holds no array"))?;
-    if let Ok(a) = npz.by_name::<ndarray::OwnedRepr<f32>, ndarray::Ix2>(&name) {
-        return Ok(from_array(a));
-    }
-    match npz.by_name::<ndarray::OwnedRepr<f64>, ndarray::Ix2>(&name) {
-        Ok(a) => Ok(from_array(a.mapv(|v| v as f32))),
-        Err(e) => Err(Error::format(
+    let mut entry = zip
+        .by_name(&name)
+        .map_err(|e| Error::format(path, format!("array '{name}': {e}")))?;
+    if entry.size() > MAX_NPZ_ENTRY {
+        return Err(Error::format(
             path,
-            format!("array '{name}' is not a 2-D f32/f64 array: {e}"),
-        )),
+            format!(
+                "array '{name}' unpacks to {} bytes (at most {MAX_NPZ_ENTRY})",
+                entry.size()
+            ),
+        ));
     }
+    let mut bytes = Vec::with_capacity(entry.size() as usize);
+    std::io::Read::read_to_end(&mut entry, &mut bytes)
+        .map_err(|e| Error::format(path, format!("array '{name}': {e}")))?;
+    decode_npy(&bytes, &path.join(&name))
 }
 
 /// Encodes a map as a 2-D f32 `.npy` (invalid = NaN).
@@ -95,6 +176,20 @@ mod tests {
         let m = read_npy(&p).unwrap();
         assert!(m.get(0, 0).is_nan());
         assert_eq!(m.get(1, 0), 2.5);
+    }
+
+    #[test]
+    fn a_header_claiming_more_than_the_file_holds_is_refused() {
+        let header = "{'descr': '<f4', 'fortran_order': False, 'shape': (100000, 100000), }";
+        let header = format!("{header:<117}\n");
+        let mut b = b"\x93NUMPY\x01\x00".to_vec();
+        b.extend_from_slice(&(header.len() as u16).to_le_bytes());
+        b.extend_from_slice(header.as_bytes());
+        b.extend_from_slice(&[0u8; 16]);
+        let e = decode_npy(&b, Path::new("huge.npy"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("huge.npy") && e.contains("truncated"), "{e}");
     }
 
     #[test]
