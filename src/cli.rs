@@ -24,8 +24,9 @@ use superdense::stereo::{self, CostKind, StereoParams};
     about = "Sparse depth signal expansion (S³, CVPR 2021): expand, guide, evaluate, export"
 )]
 pub struct Cli {
+    /// No subcommand: the inspection app on the built-in sample.
     #[command(subcommand)]
-    pub command: Command,
+    pub command: Option<Command>,
 }
 
 #[derive(Subcommand, Debug)]
@@ -38,6 +39,21 @@ pub enum Command {
     Slice(SliceArgs),
     /// Times each expansion and the stereo matcher on a scene (median of --repeat runs).
     Bench(BenchArgs),
+    /// The inspection app (the same scene options as the other commands).
+    Gui(GuiArgs),
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct GuiArgs {
+    #[command(flatten)]
+    pub scene: SceneArgs,
+    #[command(flatten)]
+    pub eval: EvalArgs,
+    #[command(flatten)]
+    pub stereo: StereoArgs,
+    /// Save a screenshot of the window here once the first result shows, then quit.
+    #[arg(long)]
+    pub screenshot: Option<PathBuf>,
 }
 
 /// Where the scene and the sparse signal come from. With no PATH and no --left: the built-in sample.
@@ -369,11 +385,41 @@ impl SceneArgs {
 
 pub fn dispatch(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Run(a) => run(a),
-        Command::Compare(a) => compare(a),
-        Command::Slice(a) => slice(a),
-        Command::Bench(a) => bench(a),
+        Some(Command::Run(a)) => run(a),
+        Some(Command::Compare(a)) => compare(a),
+        Some(Command::Slice(a)) => slice(a),
+        Some(Command::Bench(a)) => bench(a),
+        Some(Command::Gui(a)) => gui(a),
+        None => {
+            // The defaults of every option, as `superdense gui` with no arguments.
+            #[derive(Parser)]
+            struct Defaults {
+                #[command(flatten)]
+                gui: GuiArgs,
+            }
+            gui(Defaults::parse_from(["superdense"]).gui)
+        }
     }
+}
+
+#[cfg(feature = "gui")]
+fn gui(a: GuiArgs) -> Result<()> {
+    let eval = a.eval.params();
+    eval.validate()?;
+    let stereo = a.stereo.params();
+    if let Some(p) = &stereo {
+        p.validate()?;
+    }
+    let gsm = a.stereo.gsm();
+    gsm.validate()?;
+    let load = superdense::app::worker::LoadSpec { scene: a.scene.spec(), sample: a.scene.sample, seed: a.scene.seed, eval, stereo, gsm };
+    superdense::app::launch(superdense::app::LaunchOptions { load, screenshot: a.screenshot })
+        .map_err(|e| anyhow::anyhow!("cannot open the window: {e}"))
+}
+
+#[cfg(not(feature = "gui"))]
+fn gui(_: GuiArgs) -> Result<()> {
+    anyhow::bail!("this superdense was built without the `gui` feature; use run / compare / slice / bench")
 }
 
 fn describe(scene: &Scene, signal: &SparseSignal) {

@@ -8,6 +8,8 @@
 // parallel pixel arrays read clearer than zipped iterators.
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
 
+#[cfg(feature = "gui")]
+pub mod app;
 pub mod error;
 pub mod expand;
 pub mod export;

@@ -318,6 +318,11 @@ impl<'a> Evaluator<'a> {
         ))
     }
 
+    /// The evaluation regions (with GT).
+    pub fn regions(&self) -> Option<&Regions> {
+        self.regions.as_ref()
+    }
+
     /// The base estimate D (from `--base` or the matcher).
     pub fn base(&self) -> Option<&Map> {
         self.base.as_ref().map(|(m, _)| m)

@@ -1,0 +1,671 @@
+//! The inspection app (feature `gui`): a thin door onto the library. The UI only holds view
+//! state (zoom, pan, hovered pixel, ranges, selections); every computation runs on the
+//! [`worker`] thread and arrives as a finished result, cached so switching back is instant.
+
+pub mod view;
+pub mod worker;
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use eframe::egui::{self, Color32, RichText, TextureHandle, Vec2};
+use image::RgbImage;
+use serde::{Deserialize, Serialize};
+
+use crate::expand::{ExpandParams, ExpansionKind};
+use crate::export::{colormap, figure, table::Table, write_atomic, write_png};
+use crate::guide::GuidanceKind;
+use crate::metrics::MetricSet;
+use crate::pipeline::{RunOutput, Slices};
+use crate::Map;
+use view::{colorbar_ui, map_view_ui, texture, Transform, ViewKind};
+use worker::{LoadSpec, Loaded, Request, Response, RunKey, Worker};
+
+/// Settings that persist between runs (eframe storage).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Settings {
+    pub expansion: ExpansionKind,
+    pub guidance: GuidanceKind,
+    pub params: ExpandParams,
+    pub views: Vec<ViewKind>,
+    pub show_edges: bool,
+    pub transform: Transform,
+    pub recent: Vec<String>,
+    pub slice_aggregated: bool,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings {
+            expansion: ExpansionKind::Adhoc,
+            guidance: GuidanceKind::Output,
+            params: ExpandParams::default(),
+            views: vec![ViewKind::Sparse, ViewKind::Expanded, ViewKind::Confidence, ViewKind::Base, ViewKind::Output, ViewKind::Error],
+            show_edges: false,
+            transform: Transform::default(),
+            recent: Vec::new(),
+            slice_aggregated: true,
+        }
+    }
+}
+
+/// How the app starts.
+pub struct LaunchOptions {
+    pub load: LoadSpec,
+    /// Save a screenshot of the window here once the first result shows, then quit.
+    pub screenshot: Option<PathBuf>,
+}
+
+/// Opens the window.
+pub fn launch(opts: LaunchOptions) -> eframe::Result<()> {
+    let native = eframe::NativeOptions {
+        viewport: egui::ViewportBuilder::default().with_inner_size([1600.0, 1000.0]).with_title("superdense"),
+        renderer: eframe::Renderer::Wgpu,
+        ..Default::default()
+    };
+    eframe::run_native("superdense", native, Box::new(move |cc| Ok(Box::new(App::new(cc, opts)))))
+}
+
+/// The pictures of one run, colour-mapped once per range.
+struct RunTextures {
+    range: (f32, f32),
+    expanded: TextureHandle,
+    confidence: TextureHandle,
+    output: TextureHandle,
+    error: Option<TextureHandle>,
+}
+
+struct SceneTextures {
+    range: (f32, f32),
+    sparse: TextureHandle,
+    gt: Option<TextureHandle>,
+    base: Option<TextureHandle>,
+    edges: Option<TextureHandle>,
+}
+
+pub struct App {
+    pub settings: Settings,
+    worker: Worker,
+    load: LoadSpec,
+    loaded: Option<Box<Loaded>>,
+    error: Option<String>,
+    cache: HashMap<String, Arc<RunOutput>>,
+    run_tex: HashMap<String, RunTextures>,
+    scene_tex: Option<SceneTextures>,
+    requested: Option<String>,
+    range: Option<(f32, f32)>,
+    hover: Option<(usize, usize)>,
+    slices: Option<Box<Slices>>,
+    screenshot: Option<PathBuf>,
+    frames_since_result: u32,
+    status_line: String,
+}
+
+impl App {
+    pub fn new(cc: &eframe::CreationContext<'_>, opts: LaunchOptions) -> App {
+        let settings: Settings = cc.storage.and_then(|s| eframe::get_value(s, eframe::APP_KEY)).unwrap_or_default();
+        let ctx = cc.egui_ctx.clone();
+        let worker = Worker::spawn(move || ctx.request_repaint());
+        worker.send(Request::Load(Box::new(opts.load.clone())));
+        App {
+            settings,
+            worker,
+            load: opts.load,
+            loaded: None,
+            error: None,
+            cache: HashMap::new(),
+            run_tex: HashMap::new(),
+            scene_tex: None,
+            requested: None,
+            range: None,
+            hover: None,
+            slices: None,
+            screenshot: opts.screenshot,
+            frames_since_result: 0,
+            status_line: String::new(),
+        }
+    }
+
+    fn key(&self) -> RunKey {
+        RunKey { expansion: self.settings.expansion, guidance: self.settings.guidance, params: self.settings.params.clone() }
+    }
+
+    /// The run for the current selection, if computed.
+    fn current(&self) -> Option<&Arc<RunOutput>> {
+        self.cache.get(&self.key().id())
+    }
+
+    fn receive(&mut self) {
+        while let Ok(r) = self.worker.rx.try_recv() {
+            match r {
+                Response::Loaded(l) => {
+                    self.status_line = format!(
+                        "{} — {}×{} {} · sparse: {} ({} points, {:.2} %)",
+                        l.info.name, l.info.width, l.info.height, l.info.representation, l.signal_info.source, l.signal_info.points, 100.0 * l.signal_info.density
+                    );
+                    if !l.guidances.contains(&self.settings.guidance) {
+                        self.settings.guidance = GuidanceKind::None;
+                    }
+                    self.range = Some(l.display_range);
+                    self.loaded = Some(l);
+                    self.cache.clear();
+                    self.run_tex.clear();
+                    self.scene_tex = None;
+                    self.slices = None;
+                    self.requested = None;
+                    self.error = None;
+                }
+                Response::Failed(e) => {
+                    self.error = Some(e);
+                    self.requested = None;
+                }
+                Response::Run { generation, key, output } => {
+                    if self.loaded.as_ref().is_some_and(|l| l.generation == generation) {
+                        self.cache.insert(key.id(), Arc::new(*output));
+                        self.frames_since_result = 0;
+                    }
+                    if self.requested.as_deref() == Some(&key.id()) {
+                        self.requested = None;
+                    }
+                }
+                Response::Slice { generation, slices } => {
+                    if self.loaded.as_ref().is_some_and(|l| l.generation == generation) {
+                        self.slices = Some(slices);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Asks the worker for the current selection unless it is cached or already asked for.
+    fn request_current(&mut self) {
+        if self.loaded.is_none() {
+            return;
+        }
+        let key = self.key();
+        let id = key.id();
+        if self.cache.contains_key(&id) || self.requested.as_deref() == Some(&id) {
+            return;
+        }
+        self.requested = Some(id);
+        self.worker.send(Request::Run(key));
+    }
+
+    fn ensure_textures(&mut self, ctx: &egui::Context) {
+        let (Some(l), Some(range)) = (&self.loaded, self.range) else { return };
+        let (lo, hi) = range;
+        if self.scene_tex.as_ref().is_none_or(|t| t.range != range) {
+            let edges = l.regions.as_ref().map(|r| {
+                let img = RgbImage::from_fn(l.info.width as u32, l.info.height as u32, |x, y| {
+                    let e = r.edges[y as usize * l.info.width + x as usize];
+                    image::Rgb(if e { [255, 0, 255] } else { [0, 0, 0] })
+                });
+                overlay_texture(ctx, &img)
+            });
+            self.scene_tex = Some(SceneTextures {
+                range,
+                sparse: texture(ctx, "sparse", &figure::render_sparse_over(&l.scene.left, &l.signal, lo, hi)),
+                gt: l.scene.gt.as_ref().map(|g| texture(ctx, "gt", &figure::render_values(g, lo, hi))),
+                base: l.base.as_ref().map(|(b, _)| texture(ctx, "base", &figure::render_values(b, lo, hi))),
+                edges,
+            });
+        }
+        let id = self.key().id();
+        if let Some(run) = self.cache.get(&id) {
+            if self.run_tex.get(&id).is_none_or(|t| t.range != range) {
+                let t = RunTextures {
+                    range,
+                    expanded: texture(ctx, "expanded", &figure::render_values(&run.expansion.value, lo, hi)),
+                    confidence: texture(ctx, "confidence", &figure::render_confidence(&run.expansion.confidence)),
+                    output: texture(ctx, "output", &figure::render_values(&run.output, lo, hi)),
+                    error: l.scene.gt.as_ref().map(|g| texture(ctx, "error", &figure::render_error(&run.output, g))),
+                };
+                self.run_tex.insert(id, t);
+            }
+        }
+    }
+
+    fn view_texture(&self, kind: ViewKind) -> Option<&TextureHandle> {
+        let st = self.scene_tex.as_ref()?;
+        let rt = self.run_tex.get(&self.key().id());
+        match kind {
+            ViewKind::Sparse => Some(&st.sparse),
+            ViewKind::Gt => st.gt.as_ref(),
+            ViewKind::Base => st.base.as_ref(),
+            ViewKind::Expanded => rt.map(|t| &t.expanded),
+            ViewKind::Confidence => rt.map(|t| &t.confidence),
+            ViewKind::Output => rt.map(|t| &t.output),
+            ViewKind::Error => rt.and_then(|t| t.error.as_ref()),
+        }
+    }
+
+    /// Every map's value at a pixel, for the readout.
+    pub fn readout(&self, x: usize, y: usize) -> Vec<(&'static str, Option<f32>)> {
+        let Some(l) = &self.loaded else { return Vec::new() };
+        let at = |m: Option<&Map>| m.map(|m| m.get(x, y)).filter(|v| !v.is_nan());
+        let run = self.current();
+        let gt = at(l.scene.gt.as_ref());
+        let out = at(run.map(|r| &r.output));
+        vec![
+            ("GT", gt),
+            ("sparse", at(Some(&l.sparse_map))),
+            ("G_exp", at(run.map(|r| &r.expansion.value))),
+            ("C", run.map(|r| r.expansion.confidence.get(x, y))),
+            ("D", at(l.base.as_ref().map(|(b, _)| b))),
+            ("D_out", out),
+            ("|error|", gt.zip(out).map(|(g, o)| (o - g).abs())),
+        ]
+    }
+
+    fn open_dialog(&mut self, folder: bool) {
+        let picked = if folder { rfd::FileDialog::new().pick_folder() } else { rfd::FileDialog::new().add_filter("image", &["png", "jpg", "jpeg"]).pick_file() };
+        if let Some(p) = picked {
+            self.open_path(p);
+        }
+    }
+
+    /// Loads a folder or a left image (errors show in the window; the current scene stays).
+    pub fn open_path(&mut self, p: PathBuf) {
+        let s = p.display().to_string();
+        self.settings.recent.retain(|r| r != &s);
+        self.settings.recent.insert(0, s);
+        self.settings.recent.truncate(8);
+        let mut load = self.load.clone();
+        load.scene = crate::scene::SceneSpec { path: Some(p), ..Default::default() };
+        self.worker.send(Request::Load(Box::new(load)));
+    }
+
+    fn top_ui(&mut self, ui: &mut egui::Ui) {
+        ui.horizontal(|ui| {
+            if ui.button("Open folder…").clicked() {
+                self.open_dialog(true);
+            }
+            if ui.button("Open image…").clicked() {
+                self.open_dialog(false);
+            }
+            ui.menu_button("Recent", |ui| {
+                for r in self.settings.recent.clone() {
+                    if ui.button(&r).clicked() {
+                        self.open_path(PathBuf::from(r));
+                        ui.close();
+                    }
+                }
+            });
+            ui.separator();
+            ui.label(&self.status_line);
+            let status = self.worker.status.lock().ok().and_then(|g| g.clone());
+            if let Some(s) = status {
+                ui.separator();
+                ui.spinner();
+                ui.label(s);
+                if ui.button("Cancel").on_hover_text("Discard the running result").clicked() {
+                    self.requested = None;
+                    self.settings.expansion = ExpansionKind::None;
+                    self.settings.guidance = GuidanceKind::None;
+                }
+            }
+        });
+        if let Some(e) = self.error.clone() {
+            ui.horizontal(|ui| {
+                ui.label(RichText::new(format!("⚠ {e}")).color(Color32::from_rgb(255, 120, 100)));
+                if ui.small_button("dismiss").clicked() {
+                    self.error = None;
+                }
+            });
+        }
+    }
+
+    fn side_ui(&mut self, ui: &mut egui::Ui) {
+        ui.heading("Expansion");
+        let guidances = self.loaded.as_ref().map(|l| l.guidances.clone()).unwrap_or_else(|| vec![GuidanceKind::None]);
+        egui::ComboBox::from_label("method").selected_text(self.settings.expansion.as_str()).show_ui(ui, |ui| {
+            for k in ExpansionKind::ALL {
+                ui.selectable_value(&mut self.settings.expansion, k, k.as_str());
+            }
+        });
+        egui::ComboBox::from_label("guidance").selected_text(self.settings.guidance.as_str()).show_ui(ui, |ui| {
+            for g in &guidances {
+                ui.selectable_value(&mut self.settings.guidance, *g, g.as_str());
+            }
+        });
+        let p = &mut self.settings.params;
+        ui.add(egui::Slider::new(&mut p.radius, 1..=32).text("L (patch 2L+1)"));
+        ui.add(egui::Slider::new(&mut p.falloff_px, 0.5..=16.0).text("falloff px"));
+        if self.settings.expansion == ExpansionKind::Adhoc {
+            ui.add(egui::Slider::new(&mut p.adhoc_threshold, 0.0..=80.0).text("colour threshold"));
+        }
+        if self.settings.expansion == ExpansionKind::Slic {
+            ui.add(egui::Slider::new(&mut p.slic_segments, 0..=5000).text("segments (0 = auto)"));
+            ui.add(egui::Slider::new(&mut p.slic_compactness, 1.0..=40.0).text("compactness"));
+        }
+        ui.separator();
+        ui.heading("Display");
+        if let (Some(l), Some((lo, hi))) = (&self.loaded, self.range.as_mut()) {
+            let unit = l.info.unit;
+            ui.horizontal(|ui| {
+                ui.label(format!("range ({unit})"));
+                ui.add(egui::DragValue::new(lo).speed(0.1));
+                ui.add(egui::DragValue::new(hi).speed(0.1));
+            });
+            if ui.small_button("reset range").clicked() {
+                self.range = Some(l.display_range);
+            }
+        }
+        if let Some((lo, hi)) = self.range {
+            colorbar_ui(ui, "values", lo, hi, |v| colormap::turbo(v, lo, hi));
+            colorbar_ui(ui, "C", 0.0, 1.0, colormap::confidence);
+        }
+        ui.checkbox(&mut self.settings.show_edges, "overlay GT depth edges (edges region)");
+        ui.collapsing("views", |ui| {
+            for k in ViewKind::ALL {
+                let mut on = self.settings.views.contains(&k);
+                if ui.checkbox(&mut on, k.title()).changed() {
+                    if on {
+                        self.settings.views.push(k);
+                    } else {
+                        self.settings.views.retain(|v| *v != k);
+                    }
+                }
+            }
+        });
+        if ui.button("reset zoom (R)").clicked() {
+            self.settings.transform = Transform::default();
+        }
+        ui.separator();
+        ui.heading("Export");
+        if ui.button("grid as PNG… (Ctrl+S)").clicked() {
+            if let Some(p) = rfd::FileDialog::new().set_file_name("superdense_grid.png").save_file() {
+                self.report_export(self.export_grid(&p), &p);
+            }
+        }
+        if ui.button("metrics table… (.md/.csv/.tex)").clicked() {
+            if let Some(p) = rfd::FileDialog::new().set_file_name("metrics.md").save_file() {
+                self.report_export(self.export_table(&p), &p);
+            }
+        }
+    }
+
+    fn report_export(&mut self, r: crate::Result<()>, p: &std::path::Path) {
+        match r {
+            Ok(()) => self.status_line = format!("exported {}", p.display()),
+            Err(e) => self.error = Some(e.to_string()),
+        }
+    }
+
+    /// The current grid at native resolution, views side by side (3 per row).
+    pub fn export_grid(&self, path: &std::path::Path) -> crate::Result<()> {
+        let Some(l) = &self.loaded else { return Err(crate::Error::input("export", "no scene loaded")) };
+        let (lo, hi) = self.range.unwrap_or(l.display_range);
+        let run = self.current();
+        let pictures: Vec<RgbImage> = self
+            .settings
+            .views
+            .iter()
+            .filter_map(|k| match k {
+                ViewKind::Sparse => Some(figure::render_sparse_over(&l.scene.left, &l.signal, lo, hi)),
+                ViewKind::Gt => l.scene.gt.as_ref().map(|g| figure::render_values(g, lo, hi)),
+                ViewKind::Base => l.base.as_ref().map(|(b, _)| figure::render_values(b, lo, hi)),
+                ViewKind::Expanded => run.map(|r| figure::render_values(&r.expansion.value, lo, hi)),
+                ViewKind::Confidence => run.map(|r| figure::render_confidence(&r.expansion.confidence)),
+                ViewKind::Output => run.map(|r| figure::render_values(&r.output, lo, hi)),
+                ViewKind::Error => run.zip(l.scene.gt.as_ref()).map(|(r, g)| figure::render_error(&r.output, g)),
+            })
+            .collect();
+        if pictures.is_empty() {
+            return Err(crate::Error::input("export", "no view to export"));
+        }
+        let (w, h) = (l.info.width as u32, l.info.height as u32);
+        let cols = pictures.len().min(3) as u32;
+        let rows = (pictures.len() as u32).div_ceil(cols);
+        let mut out = RgbImage::from_pixel(cols * w + (cols - 1) * 8, rows * h + (rows - 1) * 8, image::Rgb([255, 255, 255]));
+        for (i, p) in pictures.iter().enumerate() {
+            let (c, r) = (i as u32 % cols, i as u32 / cols);
+            image::imageops::replace(&mut out, p, (c * (w + 8)) as i64, (r * (h + 8)) as i64);
+        }
+        write_png(path, &out)
+    }
+
+    /// The metrics of the cached runs as a table; the format follows the extension.
+    pub fn export_table(&self, path: &std::path::Path) -> crate::Result<()> {
+        let t = self.metrics_table();
+        let text = match path.extension().and_then(|e| e.to_str()) {
+            Some("csv") => t.csv(),
+            Some("tex") => t.latex(),
+            _ => t.markdown(),
+        };
+        write_atomic(path, text.as_bytes())
+    }
+
+    /// Methods × metrics for every cached run of the scene (and the base).
+    pub fn metrics_table(&self) -> Table {
+        let header = ["method", "guidance", "region", "coverage %", "Avg", ">1 %", ">3 %", "D1 %", "RMSE"];
+        let mut rows = Vec::new();
+        let cells = |m: &MetricSet| {
+            let f = |v: Option<f64>, d: usize| v.map(|v| format!("{v:.d$}")).unwrap_or_else(|| "–".into());
+            vec![format!("{:.1}", 100.0 * m.coverage), f(m.avg, 3), f(m.bad1, 2), f(m.bad3, 2), f(m.d1, 2), f(m.rmse, 3)]
+        };
+        if let Some((_, b)) = self.loaded.as_ref().and_then(|l| l.base.as_ref()) {
+            if let Some(m) = &b.metrics {
+                for (region, set) in [("all", &m.all), ("edges", &m.edges), ("noguide", &m.noguide)] {
+                    let mut r = vec![format!("base D ({})", b.source), "–".into(), region.into()];
+                    r.extend(cells(set));
+                    rows.push(r);
+                }
+            }
+        }
+        let mut runs: Vec<&Arc<RunOutput>> = self.cache.values().collect();
+        runs.sort_by_key(|r| (r.record.guidance, r.record.expansion));
+        for run in runs {
+            if let Some(m) = &run.record.metrics {
+                for (region, set) in [("all", &m.all), ("edges", &m.edges), ("noguide", &m.noguide)] {
+                    let mut r = vec![run.record.expansion.to_string(), run.record.guidance.to_string(), region.into()];
+                    r.extend(cells(set));
+                    rows.push(r);
+                }
+            }
+        }
+        Table { header: header.map(String::from).to_vec(), rows }
+    }
+
+    fn bottom_ui(&mut self, ui: &mut egui::Ui) {
+        ui.horizontal_top(|ui| {
+            ui.vertical(|ui| {
+                ui.set_width(230.0);
+                ui.strong("readout");
+                match self.hover.or(self.slices.as_ref().map(|s| (s.x, s.row))) {
+                    Some((x, y)) => {
+                        ui.monospace(format!("x {x:>5}  y {y:>5}"));
+                        let unit = self.loaded.as_ref().map(|l| l.info.unit).unwrap_or("");
+                        for (name, v) in self.readout(x, y) {
+                            let v = v.map(|v| format!("{v:.3}")).unwrap_or_else(|| "–".into());
+                            let u = if name == "C" { "" } else { unit };
+                            ui.monospace(format!("{name:<8} {v:>9} {u}"));
+                        }
+                    }
+                    None => {
+                        ui.label("hover a view");
+                    }
+                }
+            });
+            ui.separator();
+            ui.vertical(|ui| {
+                ui.set_width(520.0);
+                ui.strong("metrics (computed runs)");
+                let t = self.metrics_table();
+                egui::ScrollArea::vertical().id_salt("metrics").max_height(200.0).show(ui, |ui| {
+                    egui::Grid::new("metrics_grid").striped(true).show(ui, |ui| {
+                        for h in &t.header {
+                            ui.strong(h);
+                        }
+                        ui.end_row();
+                        for r in &t.rows {
+                            for c in r {
+                                ui.label(c);
+                            }
+                            ui.end_row();
+                        }
+                    });
+                });
+            });
+            ui.separator();
+            ui.vertical(|ui| self.slice_ui(ui));
+        });
+    }
+
+    fn slice_ui(&mut self, ui: &mut egui::Ui) {
+        ui.horizontal(|ui| {
+            ui.strong("cost curves c(d)");
+            ui.checkbox(&mut self.settings.slice_aggregated, "after aggregation");
+        });
+        let Some(s) = &self.slices else {
+            ui.label("click a pixel (needs a stereo pair) for raw / GSM / S³ cost curves");
+            return;
+        };
+        let agg = self.settings.slice_aggregated;
+        ui.label(format!("pixel ({}, {}) · S³ from {} · each curve min–max normalised", s.x, s.row, s.expansion));
+        let plot = egui_plot::Plot::new("slice_plot").height(180.0).legend(egui_plot::Legend::default()).x_axis_label("d (px)");
+        let gt = s.gt_row[s.x];
+        let hint = s.hint_row[s.x];
+        plot.show(ui, |p| {
+            for v in &s.volumes {
+                let c = if agg { &v.agg_curve } else { &v.curve };
+                let (lo, hi) = c.iter().fold((u16::MAX, 0u16), |(l, h), &x| (l.min(x), h.max(x)));
+                let span = (hi - lo).max(1) as f64;
+                let pts: Vec<[f64; 2]> = c.iter().enumerate().map(|(d, &x)| [d as f64, (x - lo) as f64 / span]).collect();
+                p.line(egui_plot::Line::new(v.name, pts));
+            }
+            if gt.is_finite() {
+                p.vline(egui_plot::VLine::new("GT", gt as f64).color(Color32::RED));
+            }
+            if hint.is_finite() {
+                p.vline(egui_plot::VLine::new("G_exp", hint as f64).color(Color32::GREEN));
+            }
+        });
+    }
+
+    fn grid_ui(&mut self, ui: &mut egui::Ui) {
+        let Some(l) = &self.loaded else {
+            ui.centered_and_justified(|ui| {
+                ui.spinner();
+            });
+            return;
+        };
+        let (w, h) = (l.info.width, l.info.height);
+        let views = self.settings.views.clone();
+        let n = views.len().max(1);
+        let cols = if n <= 3 { n } else { n.div_ceil(2) };
+        let rows = n.div_ceil(cols);
+        let avail = ui.available_size();
+        let cell = Vec2::new(avail.x / cols as f32 - 6.0, avail.y / rows as f32 - 6.0);
+        let mut tf = self.settings.transform;
+        let cross = self.hover;
+        let mut hovered = None;
+        let mut clicked = None;
+        let overlay = if self.settings.show_edges { self.scene_tex.as_ref().and_then(|t| t.edges.clone()) } else { None };
+        egui::Grid::new("views").spacing(Vec2::splat(6.0)).show(ui, |ui| {
+            for (i, k) in views.iter().enumerate() {
+                let ev = map_view_ui(ui, self.view_texture(*k), overlay.as_ref(), k.title(), cell, (w, h), &mut tf, cross);
+                hovered = hovered.or(ev.hovered);
+                clicked = clicked.or(ev.clicked);
+                if (i + 1) % cols == 0 {
+                    ui.end_row();
+                }
+            }
+        });
+        self.settings.transform = tf;
+        self.hover = hovered;
+        if let Some((x, y)) = clicked {
+            if l.info.has_right {
+                self.worker.send(Request::Slice { key: self.key(), row: y, x });
+            }
+        }
+    }
+
+    fn shortcuts(&mut self, ctx: &egui::Context) {
+        if ctx.egui_wants_keyboard_input() {
+            return;
+        }
+        ctx.input(|i| {
+            if i.key_pressed(egui::Key::R) {
+                self.settings.transform = Transform::default();
+            }
+            for (key, kind) in [(egui::Key::Num1, ExpansionKind::None), (egui::Key::Num2, ExpansionKind::Nearest), (egui::Key::Num3, ExpansionKind::Adhoc), (egui::Key::Num4, ExpansionKind::Slic)] {
+                if i.key_pressed(key) {
+                    self.settings.expansion = kind;
+                }
+            }
+            if i.key_pressed(egui::Key::E) {
+                self.settings.show_edges = !self.settings.show_edges;
+            }
+        });
+        let save = ctx.input(|i| i.modifiers.command && i.key_pressed(egui::Key::S));
+        if save {
+            if let Some(p) = rfd::FileDialog::new().set_file_name("superdense_grid.png").save_file() {
+                self.report_export(self.export_grid(&p), &p);
+            }
+        }
+        // Files dropped onto the window open as a scene.
+        let dropped: Vec<PathBuf> = ctx.input(|i| i.raw.dropped_files.iter().map(|f| f.path().to_path_buf()).filter(|p| !p.as_os_str().is_empty()).collect());
+        if let Some(p) = dropped.into_iter().next() {
+            self.open_path(p);
+        }
+    }
+
+    fn maybe_screenshot(&mut self, ctx: &egui::Context) {
+        let Some(path) = self.screenshot.clone() else { return };
+        if self.current().is_none() {
+            ctx.request_repaint();
+            return;
+        }
+        self.frames_since_result += 1;
+        if self.frames_since_result == 5 {
+            let c = ctx.clone();
+            ctx.request_screenshot(move |img| {
+                let [w, h] = img.size;
+                let rgb: Vec<u8> = img.pixels.iter().flat_map(|p| [p.r(), p.g(), p.b()]).collect();
+                if let Some(buf) = RgbImage::from_raw(w as u32, h as u32, rgb) {
+                    if let Err(e) = write_png(&path, &buf) {
+                        eprintln!("screenshot: {e}");
+                    }
+                }
+                c.send_viewport_cmd(egui::ViewportCommand::Close);
+            });
+        }
+        ctx.request_repaint();
+    }
+}
+
+fn overlay_texture(ctx: &egui::Context, mask: &RgbImage) -> TextureHandle {
+    let pixels: Vec<Color32> = mask
+        .pixels()
+        .map(|p| if p.0[0] > 0 { Color32::from_rgba_unmultiplied(255, 0, 255, 150) } else { Color32::TRANSPARENT })
+        .collect();
+    let ci = egui::ColorImage::new([mask.width() as usize, mask.height() as usize], pixels);
+    ctx.load_texture("edges", ci, egui::TextureOptions::NEAREST)
+}
+
+impl eframe::App for App {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        let ctx = ui.ctx().clone();
+        self.receive();
+        self.request_current();
+        self.ensure_textures(&ctx);
+        self.shortcuts(&ctx);
+        egui::Panel::top("top").show(ui, |ui| self.top_ui(ui));
+        egui::Panel::left("side").resizable(true).default_size(270.0).show(ui, |ui| {
+            egui::ScrollArea::vertical().show(ui, |ui| self.side_ui(ui));
+        });
+        egui::Panel::bottom("bottom").resizable(true).default_size(250.0).show(ui, |ui| self.bottom_ui(ui));
+        egui::CentralPanel::default().show(ui, |ui| self.grid_ui(ui));
+        if self.requested.is_some() {
+            ctx.request_repaint_after(std::time::Duration::from_millis(100));
+        }
+        self.maybe_screenshot(&ctx);
+    }
+
+    fn save(&mut self, storage: &mut dyn eframe::Storage) {
+        eframe::set_value(storage, eframe::APP_KEY, &self.settings);
+    }
+}
