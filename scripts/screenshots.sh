@@ -1,0 +1,48 @@
+#!/usr/bin/env bash
+# Runs the real window under Xvfb (software Vulkan: lavapipe), drives it with xdotool and saves
+# screenshots into screenshots/. Installs what it needs from Debian's packages when missing.
+# Usage: bash scripts/screenshots.sh [path/to/superdense]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+need=()
+command -v Xvfb >/dev/null || need+=(xvfb)
+command -v xdotool >/dev/null || need+=(xdotool)
+command -v import >/dev/null || need+=(imagemagick)
+[ -e /usr/share/vulkan/icd.d/lvp_icd.x86_64.json ] || need+=(mesa-vulkan-drivers libvulkan1)
+if [ ${#need[@]} -gt 0 ]; then
+  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${need[@]}"
+fi
+bin="${1:-target/release/superdense}"
+export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-$(mktemp -d)}"
+export DISPLAY=:87
+Xvfb "$DISPLAY" -screen 0 1600x1000x24 >/dev/null 2>&1 &
+xvfb=$!
+trap 'kill $app $xvfb 2>/dev/null || true' EXIT
+sleep 1
+"$bin" gui >/tmp/superdense-gui.log 2>&1 &
+app=$!
+# Wait for the window and the first result (the matcher runs first).
+for _ in $(seq 60); do
+  xdotool search --name '^superdense$' >/dev/null 2>&1 && break
+  sleep 0.5
+done
+sleep 6
+win=$(xdotool search --name '^superdense$' | head -1)
+xdotool windowmove "$win" 0 0 windowsize "$win" 1600 1000
+sleep 1
+# Hover the motorcycle in the G_exp view: crosshair in every view, readout at the bottom.
+xdotool mousemove 930 230
+sleep 1
+import -window root screenshots/app_sample.png
+# Click the pixel: cost curves of raw, GSM and S³ appear in the plot.
+xdotool click 1
+sleep 5
+xdotool mousemove 930 232
+sleep 1
+import -window root screenshots/app_slice.png
+# Overlay the GT depth edges (E) and zoom in (scroll) around the pointer.
+xdotool key e
+for _ in 1 2 3 4 5 6; do xdotool click 4; sleep 0.2; done
+sleep 1
+import -window root screenshots/app_edges_zoom.png
+echo "wrote screenshots/app_sample.png, screenshots/app_slice.png, screenshots/app_edges_zoom.png"
