@@ -412,14 +412,26 @@ fn gui(a: GuiArgs) -> Result<()> {
     }
     let gsm = a.stereo.gsm();
     gsm.validate()?;
-    let load = superdense::app::worker::LoadSpec { scene: a.scene.spec(), sample: a.scene.sample, seed: a.scene.seed, eval, stereo, gsm };
-    superdense::app::launch(superdense::app::LaunchOptions { load, screenshot: a.screenshot })
-        .map_err(|e| anyhow::anyhow!("cannot open the window: {e}"))
+    let load = superdense::app::worker::LoadSpec {
+        scene: a.scene.spec(),
+        sample: a.scene.sample,
+        seed: a.scene.seed,
+        eval,
+        stereo,
+        gsm,
+    };
+    superdense::app::launch(superdense::app::LaunchOptions {
+        load,
+        screenshot: a.screenshot,
+    })
+    .map_err(|e| anyhow::anyhow!("cannot open the window: {e}"))
 }
 
 #[cfg(not(feature = "gui"))]
 fn gui(_: GuiArgs) -> Result<()> {
-    anyhow::bail!("this superdense was built without the `gui` feature; use run / compare / slice / bench")
+    anyhow::bail!(
+        "this superdense was built without the `gui` feature; use run / compare / slice / bench"
+    )
 }
 
 fn describe(scene: &Scene, signal: &SparseSignal) {

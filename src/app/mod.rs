@@ -42,7 +42,14 @@ impl Default for Settings {
             expansion: ExpansionKind::Adhoc,
             guidance: GuidanceKind::Output,
             params: ExpandParams::default(),
-            views: vec![ViewKind::Sparse, ViewKind::Expanded, ViewKind::Confidence, ViewKind::Base, ViewKind::Output, ViewKind::Error],
+            views: vec![
+                ViewKind::Sparse,
+                ViewKind::Expanded,
+                ViewKind::Confidence,
+                ViewKind::Base,
+                ViewKind::Output,
+                ViewKind::Error,
+            ],
             show_edges: false,
             transform: Transform::default(),
             recent: Vec::new(),
@@ -61,11 +68,17 @@ pub struct LaunchOptions {
 /// Opens the window.
 pub fn launch(opts: LaunchOptions) -> eframe::Result<()> {
     let native = eframe::NativeOptions {
-        viewport: egui::ViewportBuilder::default().with_inner_size([1600.0, 1000.0]).with_title("superdense"),
+        viewport: egui::ViewportBuilder::default()
+            .with_inner_size([1600.0, 1000.0])
+            .with_title("superdense"),
         renderer: eframe::Renderer::Wgpu,
         ..Default::default()
     };
-    eframe::run_native("superdense", native, Box::new(move |cc| Ok(Box::new(App::new(cc, opts)))))
+    eframe::run_native(
+        "superdense",
+        native,
+        Box::new(move |cc| Ok(Box::new(App::new(cc, opts)))),
+    )
 }
 
 /// The pictures of one run, colour-mapped once per range.
@@ -105,7 +118,10 @@ pub struct App {
 
 impl App {
     pub fn new(cc: &eframe::CreationContext<'_>, opts: LaunchOptions) -> App {
-        let settings: Settings = cc.storage.and_then(|s| eframe::get_value(s, eframe::APP_KEY)).unwrap_or_default();
+        let settings: Settings = cc
+            .storage
+            .and_then(|s| eframe::get_value(s, eframe::APP_KEY))
+            .unwrap_or_default();
         let ctx = cc.egui_ctx.clone();
         let worker = Worker::spawn(move || ctx.request_repaint());
         worker.send(Request::Load(Box::new(opts.load.clone())));
@@ -129,12 +145,41 @@ impl App {
     }
 
     fn key(&self) -> RunKey {
-        RunKey { expansion: self.settings.expansion, guidance: self.settings.guidance, params: self.settings.params.clone() }
+        RunKey {
+            expansion: self.settings.expansion,
+            guidance: self.settings.guidance,
+            params: self.settings.params.clone(),
+        }
     }
 
     /// The run for the current selection, if computed.
     fn current(&self) -> Option<&Arc<RunOutput>> {
         self.cache.get(&self.key().id())
+    }
+
+    /// True once the scene is loaded and the current selection's result has arrived.
+    pub fn has_result(&self) -> bool {
+        self.loaded.is_some() && self.current().is_some()
+    }
+
+    /// How many runs are cached (switching back to any of them is instant).
+    pub fn cached_runs(&self) -> usize {
+        self.cache.len()
+    }
+
+    /// The pixel under the pointer, if any view is hovered.
+    pub fn hovered(&self) -> Option<(usize, usize)> {
+        self.hover
+    }
+
+    /// The cost-volume slices of the last clicked pixel.
+    pub fn slices(&self) -> Option<&Slices> {
+        self.slices.as_deref()
+    }
+
+    /// The last error shown in the window.
+    pub fn error(&self) -> Option<&str> {
+        self.error.as_deref()
     }
 
     fn receive(&mut self) {
@@ -143,7 +188,13 @@ impl App {
                 Response::Loaded(l) => {
                     self.status_line = format!(
                         "{} — {}×{} {} · sparse: {} ({} points, {:.2} %)",
-                        l.info.name, l.info.width, l.info.height, l.info.representation, l.signal_info.source, l.signal_info.points, 100.0 * l.signal_info.density
+                        l.info.name,
+                        l.info.width,
+                        l.info.height,
+                        l.info.representation,
+                        l.signal_info.source,
+                        l.signal_info.points,
+                        100.0 * l.signal_info.density
                     );
                     if !l.guidances.contains(&self.settings.guidance) {
                         self.settings.guidance = GuidanceKind::None;
@@ -161,8 +212,16 @@ impl App {
                     self.error = Some(e);
                     self.requested = None;
                 }
-                Response::Run { generation, key, output } => {
-                    if self.loaded.as_ref().is_some_and(|l| l.generation == generation) {
+                Response::Run {
+                    generation,
+                    key,
+                    output,
+                } => {
+                    if self
+                        .loaded
+                        .as_ref()
+                        .is_some_and(|l| l.generation == generation)
+                    {
                         self.cache.insert(key.id(), Arc::new(*output));
                         self.frames_since_result = 0;
                     }
@@ -171,7 +230,11 @@ impl App {
                     }
                 }
                 Response::Slice { generation, slices } => {
-                    if self.loaded.as_ref().is_some_and(|l| l.generation == generation) {
+                    if self
+                        .loaded
+                        .as_ref()
+                        .is_some_and(|l| l.generation == generation)
+                    {
                         self.slices = Some(slices);
                     }
                 }
@@ -194,7 +257,9 @@ impl App {
     }
 
     fn ensure_textures(&mut self, ctx: &egui::Context) {
-        let (Some(l), Some(range)) = (&self.loaded, self.range) else { return };
+        let (Some(l), Some(range)) = (&self.loaded, self.range) else {
+            return;
+        };
         let (lo, hi) = range;
         if self.scene_tex.as_ref().is_none_or(|t| t.range != range) {
             let edges = l.regions.as_ref().map(|r| {
@@ -206,9 +271,20 @@ impl App {
             });
             self.scene_tex = Some(SceneTextures {
                 range,
-                sparse: texture(ctx, "sparse", &figure::render_sparse_over(&l.scene.left, &l.signal, lo, hi)),
-                gt: l.scene.gt.as_ref().map(|g| texture(ctx, "gt", &figure::render_values(g, lo, hi))),
-                base: l.base.as_ref().map(|(b, _)| texture(ctx, "base", &figure::render_values(b, lo, hi))),
+                sparse: texture(
+                    ctx,
+                    "sparse",
+                    &figure::render_sparse_over(&l.scene.left, &l.signal, lo, hi),
+                ),
+                gt: l
+                    .scene
+                    .gt
+                    .as_ref()
+                    .map(|g| texture(ctx, "gt", &figure::render_values(g, lo, hi))),
+                base: l
+                    .base
+                    .as_ref()
+                    .map(|(b, _)| texture(ctx, "base", &figure::render_values(b, lo, hi))),
                 edges,
             });
         }
@@ -217,10 +293,22 @@ impl App {
             if self.run_tex.get(&id).is_none_or(|t| t.range != range) {
                 let t = RunTextures {
                     range,
-                    expanded: texture(ctx, "expanded", &figure::render_values(&run.expansion.value, lo, hi)),
-                    confidence: texture(ctx, "confidence", &figure::render_confidence(&run.expansion.confidence)),
+                    expanded: texture(
+                        ctx,
+                        "expanded",
+                        &figure::render_values(&run.expansion.value, lo, hi),
+                    ),
+                    confidence: texture(
+                        ctx,
+                        "confidence",
+                        &figure::render_confidence(&run.expansion.confidence),
+                    ),
                     output: texture(ctx, "output", &figure::render_values(&run.output, lo, hi)),
-                    error: l.scene.gt.as_ref().map(|g| texture(ctx, "error", &figure::render_error(&run.output, g))),
+                    error: l
+                        .scene
+                        .gt
+                        .as_ref()
+                        .map(|g| texture(ctx, "error", &figure::render_error(&run.output, g))),
                 };
                 self.run_tex.insert(id, t);
             }
@@ -243,7 +331,9 @@ impl App {
 
     /// Every map's value at a pixel, for the readout.
     pub fn readout(&self, x: usize, y: usize) -> Vec<(&'static str, Option<f32>)> {
-        let Some(l) = &self.loaded else { return Vec::new() };
+        let Some(l) = &self.loaded else {
+            return Vec::new();
+        };
         let at = |m: Option<&Map>| m.map(|m| m.get(x, y)).filter(|v| !v.is_nan());
         let run = self.current();
         let gt = at(l.scene.gt.as_ref());
@@ -260,7 +350,13 @@ impl App {
     }
 
     fn open_dialog(&mut self, folder: bool) {
-        let picked = if folder { rfd::FileDialog::new().pick_folder() } else { rfd::FileDialog::new().add_filter("image", &["png", "jpg", "jpeg"]).pick_file() };
+        let picked = if folder {
+            rfd::FileDialog::new().pick_folder()
+        } else {
+            rfd::FileDialog::new()
+                .add_filter("image", &["png", "jpg", "jpeg"])
+                .pick_file()
+        };
         if let Some(p) = picked {
             self.open_path(p);
         }
@@ -273,7 +369,10 @@ impl App {
         self.settings.recent.insert(0, s);
         self.settings.recent.truncate(8);
         let mut load = self.load.clone();
-        load.scene = crate::scene::SceneSpec { path: Some(p), ..Default::default() };
+        load.scene = crate::scene::SceneSpec {
+            path: Some(p),
+            ..Default::default()
+        };
         self.worker.send(Request::Load(Box::new(load)));
     }
 
@@ -300,7 +399,11 @@ impl App {
                 ui.separator();
                 ui.spinner();
                 ui.label(s);
-                if ui.button("Cancel").on_hover_text("Discard the running result").clicked() {
+                if ui
+                    .button("Cancel")
+                    .on_hover_text("Discard the running result")
+                    .clicked()
+                {
                     self.requested = None;
                     self.settings.expansion = ExpansionKind::None;
                     self.settings.guidance = GuidanceKind::None;
@@ -309,7 +412,9 @@ impl App {
         });
         if let Some(e) = self.error.clone() {
             ui.horizontal(|ui| {
-                ui.label(RichText::new(format!("⚠ {e}")).color(Color32::from_rgb(255, 120, 100)));
+                ui.label(
+                    RichText::new(format!("Error: {e}")).color(Color32::from_rgb(255, 120, 100)),
+                );
                 if ui.small_button("dismiss").clicked() {
                     self.error = None;
                 }
@@ -319,17 +424,25 @@ impl App {
 
     fn side_ui(&mut self, ui: &mut egui::Ui) {
         ui.heading("Expansion");
-        let guidances = self.loaded.as_ref().map(|l| l.guidances.clone()).unwrap_or_else(|| vec![GuidanceKind::None]);
-        egui::ComboBox::from_label("method").selected_text(self.settings.expansion.as_str()).show_ui(ui, |ui| {
-            for k in ExpansionKind::ALL {
-                ui.selectable_value(&mut self.settings.expansion, k, k.as_str());
-            }
-        });
-        egui::ComboBox::from_label("guidance").selected_text(self.settings.guidance.as_str()).show_ui(ui, |ui| {
-            for g in &guidances {
-                ui.selectable_value(&mut self.settings.guidance, *g, g.as_str());
-            }
-        });
+        let guidances = self
+            .loaded
+            .as_ref()
+            .map(|l| l.guidances.clone())
+            .unwrap_or_else(|| vec![GuidanceKind::None]);
+        egui::ComboBox::from_label("method")
+            .selected_text(self.settings.expansion.as_str())
+            .show_ui(ui, |ui| {
+                for k in ExpansionKind::ALL {
+                    ui.selectable_value(&mut self.settings.expansion, k, k.as_str());
+                }
+            });
+        egui::ComboBox::from_label("guidance")
+            .selected_text(self.settings.guidance.as_str())
+            .show_ui(ui, |ui| {
+                for g in &guidances {
+                    ui.selectable_value(&mut self.settings.guidance, *g, g.as_str());
+                }
+            });
         let p = &mut self.settings.params;
         ui.add(egui::Slider::new(&mut p.radius, 1..=32).text("L (patch 2L+1)"));
         ui.add(egui::Slider::new(&mut p.falloff_px, 0.5..=16.0).text("falloff px"));
@@ -357,7 +470,10 @@ impl App {
             colorbar_ui(ui, "values", lo, hi, |v| colormap::turbo(v, lo, hi));
             colorbar_ui(ui, "C", 0.0, 1.0, colormap::confidence);
         }
-        ui.checkbox(&mut self.settings.show_edges, "overlay GT depth edges (edges region)");
+        ui.checkbox(
+            &mut self.settings.show_edges,
+            "overlay GT depth edges (edges region)",
+        );
         ui.collapsing("views", |ui| {
             for k in ViewKind::ALL {
                 let mut on = self.settings.views.contains(&k);
@@ -376,12 +492,18 @@ impl App {
         ui.separator();
         ui.heading("Export");
         if ui.button("grid as PNG… (Ctrl+S)").clicked() {
-            if let Some(p) = rfd::FileDialog::new().set_file_name("superdense_grid.png").save_file() {
+            if let Some(p) = rfd::FileDialog::new()
+                .set_file_name("superdense_grid.png")
+                .save_file()
+            {
                 self.report_export(self.export_grid(&p), &p);
             }
         }
         if ui.button("metrics table… (.md/.csv/.tex)").clicked() {
-            if let Some(p) = rfd::FileDialog::new().set_file_name("metrics.md").save_file() {
+            if let Some(p) = rfd::FileDialog::new()
+                .set_file_name("metrics.md")
+                .save_file()
+            {
                 self.report_export(self.export_table(&p), &p);
             }
         }
@@ -396,7 +518,9 @@ impl App {
 
     /// The current grid at native resolution, views side by side (3 per row).
     pub fn export_grid(&self, path: &std::path::Path) -> crate::Result<()> {
-        let Some(l) = &self.loaded else { return Err(crate::Error::input("export", "no scene loaded")) };
+        let Some(l) = &self.loaded else {
+            return Err(crate::Error::input("export", "no scene loaded"));
+        };
         let (lo, hi) = self.range.unwrap_or(l.display_range);
         let run = self.current();
         let pictures: Vec<RgbImage> = self
@@ -404,13 +528,28 @@ impl App {
             .views
             .iter()
             .filter_map(|k| match k {
-                ViewKind::Sparse => Some(figure::render_sparse_over(&l.scene.left, &l.signal, lo, hi)),
-                ViewKind::Gt => l.scene.gt.as_ref().map(|g| figure::render_values(g, lo, hi)),
-                ViewKind::Base => l.base.as_ref().map(|(b, _)| figure::render_values(b, lo, hi)),
-                ViewKind::Expanded => run.map(|r| figure::render_values(&r.expansion.value, lo, hi)),
-                ViewKind::Confidence => run.map(|r| figure::render_confidence(&r.expansion.confidence)),
+                ViewKind::Sparse => {
+                    Some(figure::render_sparse_over(&l.scene.left, &l.signal, lo, hi))
+                }
+                ViewKind::Gt => l
+                    .scene
+                    .gt
+                    .as_ref()
+                    .map(|g| figure::render_values(g, lo, hi)),
+                ViewKind::Base => l
+                    .base
+                    .as_ref()
+                    .map(|(b, _)| figure::render_values(b, lo, hi)),
+                ViewKind::Expanded => {
+                    run.map(|r| figure::render_values(&r.expansion.value, lo, hi))
+                }
+                ViewKind::Confidence => {
+                    run.map(|r| figure::render_confidence(&r.expansion.confidence))
+                }
                 ViewKind::Output => run.map(|r| figure::render_values(&r.output, lo, hi)),
-                ViewKind::Error => run.zip(l.scene.gt.as_ref()).map(|(r, g)| figure::render_error(&r.output, g)),
+                ViewKind::Error => run
+                    .zip(l.scene.gt.as_ref())
+                    .map(|(r, g)| figure::render_error(&r.output, g)),
             })
             .collect();
         if pictures.is_empty() {
@@ -419,7 +558,11 @@ impl App {
         let (w, h) = (l.info.width as u32, l.info.height as u32);
         let cols = pictures.len().min(3) as u32;
         let rows = (pictures.len() as u32).div_ceil(cols);
-        let mut out = RgbImage::from_pixel(cols * w + (cols - 1) * 8, rows * h + (rows - 1) * 8, image::Rgb([255, 255, 255]));
+        let mut out = RgbImage::from_pixel(
+            cols * w + (cols - 1) * 8,
+            rows * h + (rows - 1) * 8,
+            image::Rgb([255, 255, 255]),
+        );
         for (i, p) in pictures.iter().enumerate() {
             let (c, r) = (i as u32 % cols, i as u32 / cols);
             image::imageops::replace(&mut out, p, (c * (w + 8)) as i64, (r * (h + 8)) as i64);
@@ -440,15 +583,38 @@ impl App {
 
     /// Methods × metrics for every cached run of the scene (and the base).
     pub fn metrics_table(&self) -> Table {
-        let header = ["method", "guidance", "region", "coverage %", "Avg", ">1 %", ">3 %", "D1 %", "RMSE"];
+        let header = [
+            "method",
+            "guidance",
+            "region",
+            "coverage %",
+            "Avg",
+            ">1 %",
+            ">3 %",
+            "D1 %",
+            "RMSE",
+        ];
         let mut rows = Vec::new();
         let cells = |m: &MetricSet| {
-            let f = |v: Option<f64>, d: usize| v.map(|v| format!("{v:.d$}")).unwrap_or_else(|| "–".into());
-            vec![format!("{:.1}", 100.0 * m.coverage), f(m.avg, 3), f(m.bad1, 2), f(m.bad3, 2), f(m.d1, 2), f(m.rmse, 3)]
+            let f = |v: Option<f64>, d: usize| {
+                v.map(|v| format!("{v:.d$}")).unwrap_or_else(|| "–".into())
+            };
+            vec![
+                format!("{:.1}", 100.0 * m.coverage),
+                f(m.avg, 3),
+                f(m.bad1, 2),
+                f(m.bad3, 2),
+                f(m.d1, 2),
+                f(m.rmse, 3),
+            ]
         };
         if let Some((_, b)) = self.loaded.as_ref().and_then(|l| l.base.as_ref()) {
             if let Some(m) = &b.metrics {
-                for (region, set) in [("all", &m.all), ("edges", &m.edges), ("noguide", &m.noguide)] {
+                for (region, set) in [
+                    ("all", &m.all),
+                    ("edges", &m.edges),
+                    ("noguide", &m.noguide),
+                ] {
                     let mut r = vec![format!("base D ({})", b.source), "–".into(), region.into()];
                     r.extend(cells(set));
                     rows.push(r);
@@ -459,14 +625,25 @@ impl App {
         runs.sort_by_key(|r| (r.record.guidance, r.record.expansion));
         for run in runs {
             if let Some(m) = &run.record.metrics {
-                for (region, set) in [("all", &m.all), ("edges", &m.edges), ("noguide", &m.noguide)] {
-                    let mut r = vec![run.record.expansion.to_string(), run.record.guidance.to_string(), region.into()];
+                for (region, set) in [
+                    ("all", &m.all),
+                    ("edges", &m.edges),
+                    ("noguide", &m.noguide),
+                ] {
+                    let mut r = vec![
+                        run.record.expansion.to_string(),
+                        run.record.guidance.to_string(),
+                        region.into(),
+                    ];
                     r.extend(cells(set));
                     rows.push(r);
                 }
             }
         }
-        Table { header: header.map(String::from).to_vec(), rows }
+        Table {
+            header: header.map(String::from).to_vec(),
+            rows,
+        }
     }
 
     fn bottom_ui(&mut self, ui: &mut egui::Ui) {
@@ -494,20 +671,25 @@ impl App {
                 ui.set_width(520.0);
                 ui.strong("metrics (computed runs)");
                 let t = self.metrics_table();
-                egui::ScrollArea::vertical().id_salt("metrics").max_height(200.0).show(ui, |ui| {
-                    egui::Grid::new("metrics_grid").striped(true).show(ui, |ui| {
-                        for h in &t.header {
-                            ui.strong(h);
-                        }
-                        ui.end_row();
-                        for r in &t.rows {
-                            for c in r {
-                                ui.label(c);
-                            }
-                            ui.end_row();
-                        }
+                egui::ScrollArea::vertical()
+                    .id_salt("metrics")
+                    .max_height(200.0)
+                    .show(ui, |ui| {
+                        egui::Grid::new("metrics_grid")
+                            .striped(true)
+                            .show(ui, |ui| {
+                                for h in &t.header {
+                                    ui.strong(h);
+                                }
+                                ui.end_row();
+                                for r in &t.rows {
+                                    for c in r {
+                                        ui.label(c);
+                                    }
+                                    ui.end_row();
+                                }
+                            });
                     });
-                });
             });
             ui.separator();
             ui.vertical(|ui| self.slice_ui(ui));
@@ -524,16 +706,28 @@ impl App {
             return;
         };
         let agg = self.settings.slice_aggregated;
-        ui.label(format!("pixel ({}, {}) · S³ from {} · each curve min–max normalised", s.x, s.row, s.expansion));
-        let plot = egui_plot::Plot::new("slice_plot").height(180.0).legend(egui_plot::Legend::default()).x_axis_label("d (px)");
+        ui.label(format!(
+            "pixel ({}, {}) · S³ from {} · each curve min–max normalised",
+            s.x, s.row, s.expansion
+        ));
+        let plot = egui_plot::Plot::new("slice_plot")
+            .height(180.0)
+            .legend(egui_plot::Legend::default())
+            .x_axis_label("d (px)");
         let gt = s.gt_row[s.x];
         let hint = s.hint_row[s.x];
         plot.show(ui, |p| {
             for v in &s.volumes {
                 let c = if agg { &v.agg_curve } else { &v.curve };
-                let (lo, hi) = c.iter().fold((u16::MAX, 0u16), |(l, h), &x| (l.min(x), h.max(x)));
+                let (lo, hi) = c
+                    .iter()
+                    .fold((u16::MAX, 0u16), |(l, h), &x| (l.min(x), h.max(x)));
                 let span = (hi - lo).max(1) as f64;
-                let pts: Vec<[f64; 2]> = c.iter().enumerate().map(|(d, &x)| [d as f64, (x - lo) as f64 / span]).collect();
+                let pts: Vec<[f64; 2]> = c
+                    .iter()
+                    .enumerate()
+                    .map(|(d, &x)| [d as f64, (x - lo) as f64 / span])
+                    .collect();
                 p.line(egui_plot::Line::new(v.name, pts));
             }
             if gt.is_finite() {
@@ -563,22 +757,41 @@ impl App {
         let cross = self.hover;
         let mut hovered = None;
         let mut clicked = None;
-        let overlay = if self.settings.show_edges { self.scene_tex.as_ref().and_then(|t| t.edges.clone()) } else { None };
-        egui::Grid::new("views").spacing(Vec2::splat(6.0)).show(ui, |ui| {
-            for (i, k) in views.iter().enumerate() {
-                let ev = map_view_ui(ui, self.view_texture(*k), overlay.as_ref(), k.title(), cell, (w, h), &mut tf, cross);
-                hovered = hovered.or(ev.hovered);
-                clicked = clicked.or(ev.clicked);
-                if (i + 1) % cols == 0 {
-                    ui.end_row();
+        let overlay = if self.settings.show_edges {
+            self.scene_tex.as_ref().and_then(|t| t.edges.clone())
+        } else {
+            None
+        };
+        egui::Grid::new("views")
+            .spacing(Vec2::splat(6.0))
+            .show(ui, |ui| {
+                for (i, k) in views.iter().enumerate() {
+                    let ev = map_view_ui(
+                        ui,
+                        self.view_texture(*k),
+                        overlay.as_ref(),
+                        k.title(),
+                        cell,
+                        (w, h),
+                        &mut tf,
+                        cross,
+                    );
+                    hovered = hovered.or(ev.hovered);
+                    clicked = clicked.or(ev.clicked);
+                    if (i + 1) % cols == 0 {
+                        ui.end_row();
+                    }
                 }
-            }
-        });
+            });
         self.settings.transform = tf;
         self.hover = hovered;
         if let Some((x, y)) = clicked {
             if l.info.has_right {
-                self.worker.send(Request::Slice { key: self.key(), row: y, x });
+                self.worker.send(Request::Slice {
+                    key: self.key(),
+                    row: y,
+                    x,
+                });
             }
         }
     }
@@ -591,7 +804,12 @@ impl App {
             if i.key_pressed(egui::Key::R) {
                 self.settings.transform = Transform::default();
             }
-            for (key, kind) in [(egui::Key::Num1, ExpansionKind::None), (egui::Key::Num2, ExpansionKind::Nearest), (egui::Key::Num3, ExpansionKind::Adhoc), (egui::Key::Num4, ExpansionKind::Slic)] {
+            for (key, kind) in [
+                (egui::Key::Num1, ExpansionKind::None),
+                (egui::Key::Num2, ExpansionKind::Nearest),
+                (egui::Key::Num3, ExpansionKind::Adhoc),
+                (egui::Key::Num4, ExpansionKind::Slic),
+            ] {
                 if i.key_pressed(key) {
                     self.settings.expansion = kind;
                 }
@@ -602,19 +820,31 @@ impl App {
         });
         let save = ctx.input(|i| i.modifiers.command && i.key_pressed(egui::Key::S));
         if save {
-            if let Some(p) = rfd::FileDialog::new().set_file_name("superdense_grid.png").save_file() {
+            if let Some(p) = rfd::FileDialog::new()
+                .set_file_name("superdense_grid.png")
+                .save_file()
+            {
                 self.report_export(self.export_grid(&p), &p);
             }
         }
         // Files dropped onto the window open as a scene.
-        let dropped: Vec<PathBuf> = ctx.input(|i| i.raw.dropped_files.iter().map(|f| f.path().to_path_buf()).filter(|p| !p.as_os_str().is_empty()).collect());
+        let dropped: Vec<PathBuf> = ctx.input(|i| {
+            i.raw
+                .dropped_files
+                .iter()
+                .map(|f| f.path().to_path_buf())
+                .filter(|p| !p.as_os_str().is_empty())
+                .collect()
+        });
         if let Some(p) = dropped.into_iter().next() {
             self.open_path(p);
         }
     }
 
     fn maybe_screenshot(&mut self, ctx: &egui::Context) {
-        let Some(path) = self.screenshot.clone() else { return };
+        let Some(path) = self.screenshot.clone() else {
+            return;
+        };
         if self.current().is_none() {
             ctx.request_repaint();
             return;
@@ -624,7 +854,11 @@ impl App {
             let c = ctx.clone();
             ctx.request_screenshot(move |img| {
                 let [w, h] = img.size;
-                let rgb: Vec<u8> = img.pixels.iter().flat_map(|p| [p.r(), p.g(), p.b()]).collect();
+                let rgb: Vec<u8> = img
+                    .pixels
+                    .iter()
+                    .flat_map(|p| [p.r(), p.g(), p.b()])
+                    .collect();
                 if let Some(buf) = RgbImage::from_raw(w as u32, h as u32, rgb) {
                     if let Err(e) = write_png(&path, &buf) {
                         eprintln!("screenshot: {e}");
@@ -640,7 +874,13 @@ impl App {
 fn overlay_texture(ctx: &egui::Context, mask: &RgbImage) -> TextureHandle {
     let pixels: Vec<Color32> = mask
         .pixels()
-        .map(|p| if p.0[0] > 0 { Color32::from_rgba_unmultiplied(255, 0, 255, 150) } else { Color32::TRANSPARENT })
+        .map(|p| {
+            if p.0[0] > 0 {
+                Color32::from_rgba_unmultiplied(255, 0, 255, 150)
+            } else {
+                Color32::TRANSPARENT
+            }
+        })
         .collect();
     let ci = egui::ColorImage::new([mask.width() as usize, mask.height() as usize], pixels);
     ctx.load_texture("edges", ci, egui::TextureOptions::NEAREST)
@@ -654,10 +894,16 @@ impl eframe::App for App {
         self.ensure_textures(&ctx);
         self.shortcuts(&ctx);
         egui::Panel::top("top").show(ui, |ui| self.top_ui(ui));
-        egui::Panel::left("side").resizable(true).default_size(270.0).show(ui, |ui| {
-            egui::ScrollArea::vertical().show(ui, |ui| self.side_ui(ui));
-        });
-        egui::Panel::bottom("bottom").resizable(true).default_size(250.0).show(ui, |ui| self.bottom_ui(ui));
+        egui::Panel::left("side")
+            .resizable(true)
+            .default_size(270.0)
+            .show(ui, |ui| {
+                egui::ScrollArea::vertical().show(ui, |ui| self.side_ui(ui));
+            });
+        egui::Panel::bottom("bottom")
+            .resizable(true)
+            .default_size(250.0)
+            .show(ui, |ui| self.bottom_ui(ui));
         egui::CentralPanel::default().show(ui, |ui| self.grid_ui(ui));
         if self.requested.is_some() {
             ctx.request_repaint_after(std::time::Duration::from_millis(100));

@@ -1,7 +1,9 @@
 //! The grid of map views: shared zoom and pan, a crosshair that follows the pointer in every
 //! view, and per-kind colour mapping with fixed ranges.
 
-use eframe::egui::{self, Color32, ColorImage, Pos2, Rect, Sense, Stroke, TextureHandle, TextureOptions, Vec2};
+use eframe::egui::{
+    self, Color32, ColorImage, Pos2, Rect, Sense, Stroke, TextureHandle, TextureOptions, Vec2,
+};
 use image::RgbImage;
 
 /// What a view shows.
@@ -17,8 +19,15 @@ pub enum ViewKind {
 }
 
 impl ViewKind {
-    pub const ALL: [ViewKind; 7] =
-        [ViewKind::Sparse, ViewKind::Gt, ViewKind::Expanded, ViewKind::Confidence, ViewKind::Base, ViewKind::Output, ViewKind::Error];
+    pub const ALL: [ViewKind; 7] = [
+        ViewKind::Sparse,
+        ViewKind::Gt,
+        ViewKind::Expanded,
+        ViewKind::Confidence,
+        ViewKind::Base,
+        ViewKind::Output,
+        ViewKind::Error,
+    ];
     pub fn title(self) -> &'static str {
         match self {
             ViewKind::Sparse => "left + sparse",
@@ -42,7 +51,10 @@ pub struct Transform {
 
 impl Default for Transform {
     fn default() -> Self {
-        Transform { zoom: 1.0, center: [f32::NAN, f32::NAN] }
+        Transform {
+            zoom: 1.0,
+            center: [f32::NAN, f32::NAN],
+        }
     }
 }
 
@@ -51,9 +63,16 @@ impl Transform {
     fn layout(&self, view: Rect, w: f32, h: f32) -> (Rect, f32) {
         let fit = (view.width() / w).min(view.height() / h);
         let scale = fit * self.zoom;
-        let c = if self.center[0].is_nan() { [w / 2.0, h / 2.0] } else { self.center };
+        let c = if self.center[0].is_nan() {
+            [w / 2.0, h / 2.0]
+        } else {
+            self.center
+        };
         let min = view.center() - Vec2::new(c[0] * scale, c[1] * scale);
-        (Rect::from_min_size(min, Vec2::new(w * scale, h * scale)), scale)
+        (
+            Rect::from_min_size(min, Vec2::new(w * scale, h * scale)),
+            scale,
+        )
     }
 
     /// Image pixel under a screen position.
@@ -100,7 +119,13 @@ pub fn map_view_ui(
             painter.image(t.id(), img_rect, uv, Color32::WHITE);
         }
         None => {
-            painter.text(rect.center(), egui::Align2::CENTER_CENTER, "—", egui::FontId::proportional(16.0), Color32::GRAY);
+            painter.text(
+                rect.center(),
+                egui::Align2::CENTER_CENTER,
+                "—",
+                egui::FontId::proportional(16.0),
+                Color32::GRAY,
+            );
         }
     }
     if let Some(o) = overlay {
@@ -119,14 +144,25 @@ pub fn map_view_ui(
             tf.zoom = (tf.zoom * (scroll / 200.0).exp()).clamp(1.0, 64.0);
             let (r2, s2) = tf.layout(rect, wf, hf);
             let after = ((p.x - r2.min.x) / s2, (p.y - r2.min.y) / s2);
-            let c = if tf.center[0].is_nan() { [wf / 2.0, hf / 2.0] } else { tf.center };
+            let c = if tf.center[0].is_nan() {
+                [wf / 2.0, hf / 2.0]
+            } else {
+                tf.center
+            };
             tf.center = [c[0] + before.0 - after.0, c[1] + before.1 - after.1];
         }
     }
     if resp.dragged() {
         let d = resp.drag_delta();
-        let c = if tf.center[0].is_nan() { [wf / 2.0, hf / 2.0] } else { tf.center };
-        tf.center = [(c[0] - d.x / scale).clamp(0.0, wf), (c[1] - d.y / scale).clamp(0.0, hf)];
+        let c = if tf.center[0].is_nan() {
+            [wf / 2.0, hf / 2.0]
+        } else {
+            tf.center
+        };
+        tf.center = [
+            (c[0] - d.x / scale).clamp(0.0, wf),
+            (c[1] - d.y / scale).clamp(0.0, hf),
+        ];
     }
     if resp.double_clicked() {
         *tf = Transform::default();
@@ -137,11 +173,21 @@ pub fn map_view_ui(
         let sx = img_rect.min.x + (x as f32 + 0.5) * scale;
         let sy = img_rect.min.y + (y as f32 + 0.5) * scale;
         let stroke = Stroke::new(1.0, Color32::from_rgba_unmultiplied(255, 255, 255, 160));
-        painter.line_segment([Pos2::new(rect.min.x, sy), Pos2::new(rect.max.x, sy)], stroke);
-        painter.line_segment([Pos2::new(sx, rect.min.y), Pos2::new(sx, rect.max.y)], stroke);
+        painter.line_segment(
+            [Pos2::new(rect.min.x, sy), Pos2::new(rect.max.x, sy)],
+            stroke,
+        );
+        painter.line_segment(
+            [Pos2::new(sx, rect.min.y), Pos2::new(sx, rect.max.y)],
+            stroke,
+        );
     }
     let bg = Color32::from_rgba_unmultiplied(0, 0, 0, 170);
-    let galley = painter.layout_no_wrap(title.to_string(), egui::FontId::proportional(13.0), Color32::WHITE);
+    let galley = painter.layout_no_wrap(
+        title.to_string(),
+        egui::FontId::proportional(13.0),
+        Color32::WHITE,
+    );
     let tr = Rect::from_min_size(rect.min, galley.size() + Vec2::new(8.0, 4.0));
     painter.rect_filled(tr, 2.0, bg);
     painter.galley(rect.min + Vec2::new(4.0, 2.0), galley, Color32::WHITE);
@@ -149,7 +195,13 @@ pub fn map_view_ui(
 }
 
 /// A horizontal colour bar with its range, for one map kind.
-pub fn colorbar_ui(ui: &mut egui::Ui, label: &str, lo: f32, hi: f32, colour: impl Fn(f32) -> [u8; 3]) {
+pub fn colorbar_ui(
+    ui: &mut egui::Ui,
+    label: &str,
+    lo: f32,
+    hi: f32,
+    colour: impl Fn(f32) -> [u8; 3],
+) {
     ui.horizontal(|ui| {
         ui.label(format!("{label} {lo:.2}"));
         let (rect, _) = ui.allocate_exact_size(Vec2::new(140.0, 12.0), Sense::hover());
@@ -160,7 +212,11 @@ pub fn colorbar_ui(ui: &mut egui::Ui, label: &str, lo: f32, hi: f32, colour: imp
             let c = colour(lo + t * (hi - lo));
             let x0 = rect.min.x + rect.width() * i as f32 / n as f32;
             let x1 = rect.min.x + rect.width() * (i + 1) as f32 / n as f32;
-            p.rect_filled(Rect::from_min_max(Pos2::new(x0, rect.min.y), Pos2::new(x1, rect.max.y)), 0.0, Color32::from_rgb(c[0], c[1], c[2]));
+            p.rect_filled(
+                Rect::from_min_max(Pos2::new(x0, rect.min.y), Pos2::new(x1, rect.max.y)),
+                0.0,
+                Color32::from_rgb(c[0], c[1], c[2]),
+            );
         }
         ui.label(format!("{hi:.2}"));
     });

@@ -36,7 +36,12 @@ pub struct RunKey {
 impl RunKey {
     /// A string key: parameters hold floats, which do not hash.
     pub fn id(&self) -> String {
-        format!("{}|{}|{:?}", self.expansion.as_str(), self.guidance.as_str(), self.params)
+        format!(
+            "{}|{}|{:?}",
+            self.expansion.as_str(),
+            self.guidance.as_str(),
+            self.params
+        )
     }
 }
 
@@ -65,8 +70,15 @@ pub enum Response {
     Loaded(Box<Loaded>),
     /// A load or run failed; the previous state stays.
     Failed(String),
-    Run { generation: u64, key: RunKey, output: Box<RunOutput> },
-    Slice { generation: u64, slices: Box<Slices> },
+    Run {
+        generation: u64,
+        key: RunKey,
+        output: Box<RunOutput>,
+    },
+    Slice {
+        generation: u64,
+        slices: Box<Slices>,
+    },
 }
 
 /// What the worker is doing now (shown with a progress spinner).
@@ -152,7 +164,13 @@ fn serve(rx: Receiver<Request>, tx: Sender<Response>, status: Status, wake: impl
             },
         };
         set(&status, Some("stereo matching"));
-        let ev = Evaluator::new(&scene, &signal, spec.eval.clone(), spec.stereo.clone(), spec.gsm.clone());
+        let ev = Evaluator::new(
+            &scene,
+            &signal,
+            spec.eval.clone(),
+            spec.stereo.clone(),
+            spec.gsm.clone(),
+        );
         set(&status, None);
         let ev = match ev {
             Ok(ev) => ev,
@@ -181,7 +199,9 @@ fn serve(rx: Receiver<Request>, tx: Sender<Response>, status: Status, wake: impl
         // Serve this scene until another one loads.
         loop {
             let Ok(first) = rx.recv() else { return };
-            let Some(req) = next_request(&rx, first) else { return };
+            let Some(req) = next_request(&rx, first) else {
+                return;
+            };
             match req {
                 Request::Load(spec) => {
                     set(&status, Some("loading scene"));
@@ -196,11 +216,22 @@ fn serve(rx: Receiver<Request>, tx: Sender<Response>, status: Status, wake: impl
                     }
                 }
                 Request::Run(key) => {
-                    set(&status, Some(&format!("{} × {}", key.expansion.as_str(), key.guidance.as_str())));
+                    set(
+                        &status,
+                        Some(&format!(
+                            "{} × {}",
+                            key.expansion.as_str(),
+                            key.guidance.as_str()
+                        )),
+                    );
                     let r = ev.run(key.expansion, key.guidance, &key.params);
                     set(&status, None);
                     match r {
-                        Ok(output) => send(Response::Run { generation, key, output: Box::new(output) }),
+                        Ok(output) => send(Response::Run {
+                            generation,
+                            key,
+                            output: Box::new(output),
+                        }),
                         Err(e) => send(Response::Failed(e.to_string())),
                     }
                 }
@@ -209,7 +240,10 @@ fn serve(rx: Receiver<Request>, tx: Sender<Response>, status: Status, wake: impl
                     let r = ev.slices(key.expansion, &key.params, row, x);
                     set(&status, None);
                     match r {
-                        Ok(s) => send(Response::Slice { generation, slices: Box::new(s) }),
+                        Ok(s) => send(Response::Slice {
+                            generation,
+                            slices: Box::new(s),
+                        }),
                         Err(e) => send(Response::Failed(e.to_string())),
                     }
                 }
