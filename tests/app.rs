@@ -109,6 +109,40 @@ fn open_the_sample_hover_switch_click_and_export() {
 }
 
 #[test]
+fn the_signal_picker_redraws_the_sparse_signal() {
+    let mut h = harness();
+    wait(&mut h, "the first result", App::has_result);
+    h.get_by_role(egui::accesskit::Role::TextInput).click();
+    h.run_steps(1);
+    h.get_by_role(egui::accesskit::Role::TextInput)
+        .type_text("lines:8");
+    h.run_steps(2);
+    assert!(
+        h.state().sample_text() == "lines:8",
+        "typed {:?}",
+        h.state().sample_text()
+    );
+    h.get_by_label("apply").click();
+    wait(&mut h, "the line signal", |a| {
+        a.signal_source().is_some_and(|s| s.starts_with("lines:8")) && a.has_result()
+    });
+    // A wrong spec is an error in the window; the scene stays.
+    h.get_by_role(egui::accesskit::Role::TextInput).click();
+    h.run_steps(1);
+    h.get_by_role(egui::accesskit::Role::TextInput)
+        .type_text("x");
+    h.run_steps(2);
+    h.get_by_label("apply").click();
+    h.run_steps(2);
+    assert!(
+        h.state().error().is_some_and(|e| e.contains("--sample")),
+        "{:?}",
+        h.state().error()
+    );
+    assert!(h.state().signal_source().unwrap().starts_with("lines:8"));
+}
+
+#[test]
 fn a_scene_that_fails_to_load_leaves_the_previous_one() {
     let mut h = harness();
     wait(&mut h, "the first result", App::has_result);

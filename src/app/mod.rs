@@ -34,6 +34,8 @@ pub struct Settings {
     pub transform: Transform,
     pub recent: Vec<String>,
     pub slice_aggregated: bool,
+    /// Which volume the x–d slice image shows: 0 raw, 1 GSM, 2 S³.
+    pub slice_volume: usize,
 }
 
 impl Default for Settings {
@@ -54,6 +56,7 @@ impl Default for Settings {
             transform: Transform::default(),
             recent: Vec::new(),
             slice_aggregated: true,
+            slice_volume: 2,
         }
     }
 }
@@ -88,6 +91,9 @@ struct RunTextures {
     confidence: TextureHandle,
     output: TextureHandle,
     error: Option<TextureHandle>,
+    /// (C, |G_exp − GT|) of expanded pixels in the GT edge band (source points excluded),
+    /// subsampled to at most 5000 points.
+    scatter: Vec<[f64; 2]>,
 }
 
 struct SceneTextures {
@@ -111,6 +117,9 @@ pub struct App {
     range: Option<(f32, f32)>,
     hover: Option<(usize, usize)>,
     slices: Option<Box<Slices>>,
+    /// The x–d image of the clicked row: (volume index, aggregated, texture).
+    slice_tex: Option<(usize, bool, TextureHandle)>,
+    sample_text: String,
     screenshot: Option<PathBuf>,
     frames_since_result: u32,
     status_line: String,
@@ -125,6 +134,7 @@ impl App {
         let ctx = cc.egui_ctx.clone();
         let worker = Worker::spawn(move || ctx.request_repaint());
         worker.send(Request::Load(Box::new(opts.load.clone())));
+        let sample_text = opts.load.sample.map(sample_text).unwrap_or_default();
         App {
             settings,
             worker,
@@ -138,6 +148,8 @@ impl App {
             range: None,
             hover: None,
             slices: None,
+            slice_tex: None,
+            sample_text,
             screenshot: opts.screenshot,
             frames_since_result: 0,
             status_line: String::new(),
@@ -177,6 +189,16 @@ impl App {
         self.slices.as_deref()
     }
 
+    /// The text of the signal picker.
+    pub fn sample_text(&self) -> &str {
+        &self.sample_text
+    }
+
+    /// Where the shown sparse signal came from.
+    pub fn signal_source(&self) -> Option<&str> {
+        self.loaded.as_ref().map(|l| l.signal_info.source.as_str())
+    }
+
     /// The last error shown in the window.
     pub fn error(&self) -> Option<&str> {
         self.error.as_deref()
@@ -200,6 +222,7 @@ impl App {
                         self.settings.guidance = GuidanceKind::None;
                     }
                     self.range = Some(l.display_range);
+                    self.load.seed = l.spec.seed;
                     self.loaded = Some(l);
                     self.cache.clear();
                     self.run_tex.clear();
@@ -309,6 +332,7 @@ impl App {
                         .gt
                         .as_ref()
                         .map(|g| texture(ctx, "error", &figure::render_error(&run.output, g))),
+                    scatter: edge_scatter(l, run),
                 };
                 self.run_tex.insert(id, t);
             }
@@ -423,6 +447,29 @@ impl App {
     }
 
     fn side_ui(&mut self, ui: &mut egui::Ui) {
+        ui.heading("Sparse signal");
+        ui.horizontal(|ui| {
+            ui.label("draw");
+            ui.add(
+                egui::TextEdit::singleline(&mut self.sample_text)
+                    .desired_width(110.0)
+                    .hint_text("uniform:0.15"),
+            );
+            ui.add(egui::DragValue::new(&mut self.load.seed).prefix("seed "));
+        });
+        ui.horizontal(|ui| {
+            if ui
+                .button("apply")
+                .on_hover_text(
+                    "uniform:FRACTION, lines:N or radar:N; empty = the scene's own signal",
+                )
+                .clicked()
+            {
+                self.apply_sample();
+            }
+            ui.label(RichText::new("uniform:F · lines:N · radar:N").weak());
+        });
+        ui.separator();
         ui.heading("Expansion");
         let guidances = self
             .loaded
@@ -507,6 +554,31 @@ impl App {
                 self.report_export(self.export_table(&p), &p);
             }
         }
+    }
+
+    /// Redraws the sparse signal of the current scene (the scene stays if the text is wrong).
+    fn apply_sample(&mut self) {
+        let text = self.sample_text.trim();
+        let sample = if text.is_empty() {
+            None
+        } else {
+            match text.parse::<crate::signal::SampleSpec>() {
+                Ok(s) => Some(s),
+                Err(e) => {
+                    self.error = Some(format!("--sample: {e}"));
+                    return;
+                }
+            }
+        };
+        // Reload the scene that is shown with the new signal.
+        let mut load = self
+            .loaded
+            .as_ref()
+            .map(|l| l.spec.clone())
+            .unwrap_or_else(|| self.load.clone());
+        load.sample = sample;
+        load.seed = self.load.seed;
+        self.worker.send(Request::Load(Box::new(load)));
     }
 
     fn report_export(&mut self, r: crate::Result<()>, p: &std::path::Path) {
@@ -692,8 +764,38 @@ impl App {
                     });
             });
             ui.separator();
+            ui.vertical(|ui| {
+                ui.set_width(330.0);
+                self.scatter_ui(ui);
+            });
+            ui.separator();
             ui.vertical(|ui| self.slice_ui(ui));
         });
+    }
+
+    /// Confidence against error in the GT edge band: where the expansion is sure, is it right?
+    fn scatter_ui(&mut self, ui: &mut egui::Ui) {
+        ui.strong("confidence vs |error| (edge band)");
+        let Some(t) = self.run_tex.get(&self.key().id()) else {
+            ui.label("needs a computed run and a GT");
+            return;
+        };
+        let unit = self.loaded.as_ref().map(|l| l.info.unit).unwrap_or("");
+        ui.label(format!(
+            "{} expanded pixels near GT depth edges",
+            t.scatter.len()
+        ));
+        let pts = t.scatter.clone();
+        egui_plot::Plot::new("scatter")
+            .height(180.0)
+            .x_axis_label("C")
+            .y_axis_label(format!("|G_exp − GT| ({unit})"))
+            .include_x(0.0)
+            .include_x(1.0)
+            .include_y(0.0)
+            .show(ui, |p| {
+                p.points(egui_plot::Points::new(self.settings.expansion.as_str(), pts).radius(1.0));
+            });
     }
 
     fn slice_ui(&mut self, ui: &mut egui::Ui) {
@@ -737,6 +839,38 @@ impl App {
                 p.vline(egui_plot::VLine::new("G_exp", hint as f64).color(Color32::GREEN));
             }
         });
+        ui.horizontal(|ui| {
+            ui.label(format!("x–d slice of row {}:", s.row));
+            for (i, name) in ["raw", "gsm", "s3"].iter().enumerate() {
+                ui.selectable_value(&mut self.settings.slice_volume, i, *name);
+            }
+        });
+        let want = (
+            self.settings
+                .slice_volume
+                .min(s.volumes.len().saturating_sub(1)),
+            agg,
+        );
+        if self
+            .slice_tex
+            .as_ref()
+            .is_none_or(|(v, a, _)| (*v, *a) != want)
+        {
+            let v = &s.volumes[want.0];
+            let row = if agg { &v.agg_row } else { &v.cost_row };
+            let none = vec![f32::NAN; s.gt_row.len()];
+            let hints = match want.0 {
+                1 => &s.sparse_row,
+                2 => &s.hint_row,
+                _ => &none,
+            };
+            let img = figure::render_slice(row, s.ndisp, &s.gt_row, hints, s.x);
+            self.slice_tex = Some((want.0, want.1, texture(ui.ctx(), "slice", &img)));
+        }
+        if let Some((_, _, t)) = &self.slice_tex {
+            let w = ui.available_width();
+            ui.add(egui::Image::new((t.id(), Vec2::new(w, 96.0))));
+        }
     }
 
     fn grid_ui(&mut self, ui: &mut egui::Ui) {
@@ -869,6 +1003,32 @@ impl App {
         }
         ctx.request_repaint();
     }
+}
+
+fn sample_text(s: crate::signal::SampleSpec) -> String {
+    match s {
+        crate::signal::SampleSpec::Uniform(f) => format!("uniform:{f}"),
+        crate::signal::SampleSpec::Lines(n) => format!("lines:{n}"),
+        crate::signal::SampleSpec::Radar(n) => format!("radar:{n}"),
+    }
+}
+
+/// (C, |G_exp − GT|) of the expanded pixels in the edge band, at most 5000 (every k-th).
+fn edge_scatter(l: &Loaded, run: &RunOutput) -> Vec<[f64; 2]> {
+    let (Some(gt), Some(r)) = (l.scene.gt.as_ref(), l.regions.as_ref()) else {
+        return Vec::new();
+    };
+    let (v, c) = (&run.expansion.value, &run.expansion.confidence);
+    let idx: Vec<usize> = (0..gt.len())
+        .filter(|&i| {
+            r.edges[i] && l.sparse_map.data[i].is_nan() && c.data[i] > 0.0 && !v.data[i].is_nan()
+        })
+        .collect();
+    let step = idx.len().div_ceil(5000).max(1);
+    idx.iter()
+        .step_by(step)
+        .map(|&i| [c.data[i] as f64, (v.data[i] - gt.data[i]).abs() as f64])
+        .collect()
 }
 
 fn overlay_texture(ctx: &egui::Context, mask: &RgbImage) -> TextureHandle {

@@ -58,6 +58,8 @@ pub struct Loaded {
     pub regions: Option<Regions>,
     pub display_range: (f32, f32),
     pub guidances: Vec<GuidanceKind>,
+    /// What was loaded (so the app can reload it with another signal).
+    pub spec: LoadSpec,
 }
 
 pub enum Request {
@@ -193,6 +195,7 @@ fn serve(rx: Receiver<Request>, tx: Sender<Response>, status: Status, wake: impl
             regions,
             display_range: ev.display_range(),
             guidances: ev.available_guidance(),
+            spec: spec.clone(),
             scene: shared_scene,
             signal: shared_signal,
         })));
