@@ -721,7 +721,7 @@ impl App {
     fn bottom_ui(&mut self, ui: &mut egui::Ui) {
         ui.horizontal_top(|ui| {
             ui.vertical(|ui| {
-                ui.set_width(230.0);
+                ui.set_width(200.0);
                 ui.strong("readout");
                 match self.hover.or(self.slices.as_ref().map(|s| (s.x, s.row))) {
                     Some((x, y)) => {
@@ -740,7 +740,7 @@ impl App {
             });
             ui.separator();
             ui.vertical(|ui| {
-                ui.set_width(520.0);
+                ui.set_width(430.0);
                 ui.strong("metrics (computed runs)");
                 let t = self.metrics_table();
                 egui::ScrollArea::vertical()
@@ -765,7 +765,7 @@ impl App {
             });
             ui.separator();
             ui.vertical(|ui| {
-                ui.set_width(330.0);
+                ui.set_width(250.0);
                 self.scatter_ui(ui);
             });
             ui.separator();
