@@ -8,7 +8,8 @@ use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use superdense::expand::{ExpandParams, ExpansionKind};
-use superdense::export::{self, figure, table::Table, write_atomic, Staging};
+use superdense::export::table::{cell as f, Table};
+use superdense::export::{self, figure, write_atomic, Staging};
 use superdense::guide::gsm::{GsmParams, Shift};
 use superdense::guide::GuidanceKind;
 use superdense::metrics::{MetricSet, RegionParams};
@@ -540,11 +541,6 @@ fn compare(a: CompareArgs) -> Result<()> {
         a.out.display()
     );
     Ok(())
-}
-
-fn f(v: Option<f64>, digits: usize) -> String {
-    v.map(|v| format!("{v:.digits$}"))
-        .unwrap_or_else(|| "–".into())
 }
 
 fn metric_cells(m: Option<&MetricSet>) -> Vec<String> {

@@ -668,9 +668,7 @@ impl App {
         ];
         let mut rows = Vec::new();
         let cells = |m: &MetricSet| {
-            let f = |v: Option<f64>, d: usize| {
-                v.map(|v| format!("{v:.d$}")).unwrap_or_else(|| "–".into())
-            };
+            let f = crate::export::table::cell;
             vec![
                 format!("{:.1}", 100.0 * m.coverage),
                 f(m.avg, 3),

@@ -1,5 +1,11 @@
 //! Tables for papers: Markdown, CSV and LaTeX from the same rows.
 
+/// A metric for a table cell: `digits` decimals, "–" where it could not be computed.
+pub fn cell(v: Option<f64>, digits: usize) -> String {
+    v.map(|v| format!("{v:.digits$}"))
+        .unwrap_or_else(|| "–".into())
+}
+
 /// A table of strings; the first row is the header.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Table {
