@@ -114,6 +114,8 @@ pub struct App {
     run_tex: HashMap<String, RunTextures>,
     scene_tex: Option<SceneTextures>,
     requested: Option<String>,
+    /// A selection whose computation the user cancelled.
+    cancelled: Option<String>,
     range: Option<(f32, f32)>,
     hover: Option<(usize, usize)>,
     slices: Option<Box<Slices>>,
@@ -145,6 +147,7 @@ impl App {
             run_tex: HashMap::new(),
             scene_tex: None,
             requested: None,
+            cancelled: None,
             range: None,
             hover: None,
             slices: None,
@@ -240,10 +243,12 @@ impl App {
                     key,
                     output,
                 } => {
-                    if self
-                        .loaded
-                        .as_ref()
-                        .is_some_and(|l| l.generation == generation)
+                    let cancelled = self.cancelled.as_deref() == Some(&key.id());
+                    if !cancelled
+                        && self
+                            .loaded
+                            .as_ref()
+                            .is_some_and(|l| l.generation == generation)
                     {
                         self.cache.insert(key.id(), Arc::new(*output));
                         self.frames_since_result = 0;
@@ -272,9 +277,13 @@ impl App {
         }
         let key = self.key();
         let id = key.id();
-        if self.cache.contains_key(&id) || self.requested.as_deref() == Some(&id) {
+        if self.cache.contains_key(&id)
+            || self.requested.as_deref() == Some(&id)
+            || self.cancelled.as_deref() == Some(&id)
+        {
             return;
         }
+        self.cancelled = None;
         self.requested = Some(id);
         self.worker.send(Request::Run(key));
     }
@@ -428,9 +437,9 @@ impl App {
                     .on_hover_text("Discard the running result")
                     .clicked()
                 {
-                    self.requested = None;
-                    self.settings.expansion = ExpansionKind::None;
-                    self.settings.guidance = GuidanceKind::None;
+                    // The core cannot stop mid-computation: the result is dropped when it
+                    // arrives, and this selection is not asked for again until it changes.
+                    self.cancelled = self.requested.take();
                 }
             }
         });
