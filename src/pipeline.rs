@@ -259,11 +259,7 @@ impl<'a> Evaluator<'a> {
                 let t = Instant::now();
                 let raw = cost::matching_cost(&scene.left, right, ndisp, &p);
                 let gray = stereo::gray(&scene.left);
-                let halves = sgm::aggregate_halves(&raw, &gray, &p);
-                let res = stereo::disparity_from_aggregated(&[&halves[0], &halves[1]], &p);
-                for h in halves {
-                    stereo::volume::pool::give(h.data);
-                }
+                let res = stereo::match_volume(&raw, &gray, &p);
                 let time_ms = ms(t);
                 if ev.base.is_none() {
                     if let Some(d) = disparity_to_repr(
@@ -440,17 +436,8 @@ impl<'a> Evaluator<'a> {
         let Some(st) = self.stereo.as_ref() else {
             return Map::invalid(0, 0);
         };
-        let halves = sgm::aggregate_halves(&vol, gray, &st.params);
+        let (d, _) = stereo::aggregate_wta(&vol, gray, &st.params, 0, right_reference);
         stereo::volume::pool::give(vol.data);
-        let (d, _) = stereo::disparity::wta(
-            &[&halves[0], &halves[1]],
-            st.params.subpixel,
-            0,
-            right_reference,
-        );
-        for h in halves {
-            stereo::volume::pool::give(h.data);
-        }
         d
     }
 

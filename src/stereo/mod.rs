@@ -184,6 +184,35 @@ pub fn finish(
     }
 }
 
+/// Aggregates a cost volume and takes the winner-takes-all of the total (see
+/// [`disparity::wta`] for `uniqueness` and `right_reference`); the partial sums go back to the
+/// buffer pool.
+pub fn aggregate_wta<T: kernels::Cost>(
+    cv: &Volume<T>,
+    gray: &[u8],
+    params: &StereoParams,
+    uniqueness: u8,
+    right_reference: bool,
+) -> (Map, Map) {
+    let halves = sgm::aggregate_halves(cv, gray, params);
+    let views = disparity::wta(
+        &[&halves[0], &halves[1]],
+        params.subpixel,
+        uniqueness,
+        right_reference,
+    );
+    for h in halves {
+        volume::pool::give(h.data);
+    }
+    views
+}
+
+/// The unguided matcher on a raw cost volume already computed.
+pub fn match_volume(cv: &Volume<u8>, gray: &[u8], params: &StereoParams) -> StereoResult {
+    let (left, right) = aggregate_wta(cv, gray, params, params.uniqueness, false);
+    finish(left, &right, params, None)
+}
+
 /// The whole matcher on a pair, unguided.
 pub fn match_pair(
     left: &RgbImage,
@@ -194,11 +223,7 @@ pub fn match_pair(
     params.validate()?;
     check_pair(left, right, ndisp)?;
     let cv = cost::matching_cost(left, right, ndisp, params);
-    let halves = sgm::aggregate_halves(&cv, &gray(left), params);
+    let res = match_volume(&cv, &gray(left), params);
     volume::pool::give(cv.data);
-    let res = disparity_from_aggregated(&[&halves[0], &halves[1]], params);
-    for h in halves {
-        volume::pool::give(h.data);
-    }
     Ok(res)
 }

@@ -37,16 +37,6 @@ pub fn big_vec<T: Copy>(len: usize, v: T) -> Vec<T> {
 }
 
 impl<T: Copy> Volume<T> {
-    pub fn filled(width: usize, height: usize, ndisp: usize, v: T) -> Self {
-        Volume {
-            width,
-            height,
-            ndisp,
-            offset: 0,
-            data: big_vec(width * height * ndisp, v),
-        }
-    }
-
     /// The cost curve c(d) at a pixel.
     #[inline]
     pub fn at(&self, x: usize, y: usize) -> &[T] {
@@ -59,11 +49,6 @@ impl<T: Copy> Volume<T> {
     pub fn row(&self, y: usize) -> &[T] {
         let n = self.width * self.ndisp;
         &self.data[y * n..(y + 1) * n]
-    }
-
-    /// Bytes held.
-    pub fn bytes(&self) -> usize {
-        self.data.len() * std::mem::size_of::<T>()
     }
 }
 
