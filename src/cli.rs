@@ -10,10 +10,11 @@ use indicatif::{ProgressBar, ProgressStyle};
 use superdense::expand::{ExpandParams, ExpansionKind};
 use superdense::export::table::{cell as f, Table};
 use superdense::export::{self, figure, write_atomic, Staging};
+use superdense::guide::gdc::GdcParams;
 use superdense::guide::gsm::{GsmParams, Shift};
 use superdense::guide::GuidanceKind;
 use superdense::metrics::{MetricSet, RegionParams};
-use superdense::pipeline::{EvalParams, Evaluator, Report, RunRecord, Slices};
+use superdense::pipeline::{EvalParams, Evaluator, Report, RunOutput, RunRecord, Slices};
 use superdense::scene::{load_scene, Representation, Scene, SceneSpec};
 use superdense::signal::{build_signal, SampleSpec, SparseSignal};
 use superdense::stereo::{self, CostKind, StereoParams};
@@ -228,6 +229,18 @@ pub struct StereoArgs {
     /// S³ shift s: a number in [0, 1], or `1-c` (s = 1 − C; equals GSM for the raw signal).
     #[arg(long, default_value = "1-c", value_parser = parse_shift)]
     pub gsm_s: Shift,
+    /// GDC: neighbours per 3D point.
+    #[arg(long, default_value_t = GdcParams::default().k)]
+    pub gdc_k: usize,
+    /// GDC: conjugate-gradient relative tolerance.
+    #[arg(long, default_value_t = GdcParams::default().tolerance)]
+    pub gdc_tol: f64,
+    /// GDC: hints farther than this from D are dropped (m of depth).
+    #[arg(long, default_value_t = GdcParams::default().gate)]
+    pub gdc_gate: f32,
+    /// GDC: only points of D nearer than this enter the graph (m).
+    #[arg(long, default_value_t = GdcParams::default().max_depth)]
+    pub gdc_max_depth: f32,
 }
 
 fn parse_window(s: &str) -> Result<(usize, usize), String> {
@@ -266,12 +279,84 @@ impl StereoArgs {
             fill: !self.no_fill,
         })
     }
+    fn gdc(&self) -> GdcParams {
+        GdcParams {
+            k: self.gdc_k,
+            tolerance: self.gdc_tol,
+            gate: self.gdc_gate,
+            max_depth: self.gdc_max_depth,
+            ..GdcParams::default()
+        }
+    }
     fn gsm(&self) -> GsmParams {
         GsmParams {
             height: self.gsm_h,
             width: self.gsm_w,
             shift: self.gsm_s,
         }
+    }
+}
+
+/// Rerun recordings (3D views of every map and point cloud).
+#[derive(Args, Debug, Default)]
+pub struct RecordArgs {
+    /// Save a rerun recording of the scene and the results (`rerun FILE` opens it).
+    #[arg(long, value_name = "FILE")]
+    pub rrd: Option<PathBuf>,
+    /// Send the recording to a rerun viewer (spawned from PATH if none is running).
+    #[arg(long)]
+    pub rerun: bool,
+    /// Colour the point clouds by their error against the GT (KITTI colours) instead of the
+    /// image.
+    #[arg(long)]
+    pub rrd_error_colors: bool,
+}
+
+impl RecordArgs {
+    fn wanted(&self) -> bool {
+        self.rrd.is_some() || self.rerun
+    }
+
+    /// Fails before any compute when a recording cannot be made.
+    fn check(&self, ev: &Evaluator) -> Result<()> {
+        if !self.wanted() {
+            return Ok(());
+        }
+        if !cfg!(feature = "rerun") {
+            anyhow::bail!("--rrd / --rerun: this superdense was built without the `rerun` feature");
+        }
+        if !ev.has_3d() {
+            return Err(superdense::Error::input(
+                "--rrd / --rerun",
+                format!(
+                    "scene {} has no calibration to back-project with (give a calib file, or --focal and --baseline)",
+                    ev.scene.name
+                ),
+            )
+            .into());
+        }
+        Ok(())
+    }
+
+    #[cfg(feature = "rerun")]
+    fn record(&self, ev: &Evaluator, runs: &[&RunOutput], notes: String) -> Result<()> {
+        if !self.wanted() {
+            return Ok(());
+        }
+        let log = ev.scene_log(runs, notes, self.rrd_error_colors)?;
+        if let Some(p) = &self.rrd {
+            log.save(p)?;
+            eprintln!("wrote the rerun recording {}", p.display());
+        }
+        if self.rerun {
+            log.spawn()?;
+        }
+        Ok(())
+    }
+
+    #[cfg(not(feature = "rerun"))]
+    fn record(&self, _: &Evaluator, _: &[&RunOutput], _: String) -> Result<()> {
+        Ok(())
     }
 }
 
@@ -292,6 +377,8 @@ pub struct RunArgs {
     pub eval: EvalArgs,
     #[command(flatten)]
     pub stereo: StereoArgs,
+    #[command(flatten)]
+    pub record: RecordArgs,
 }
 
 #[derive(Args, Debug)]
@@ -307,6 +394,8 @@ pub struct CompareArgs {
     pub eval: EvalArgs,
     #[command(flatten)]
     pub stereo: StereoArgs,
+    #[command(flatten)]
+    pub record: RecordArgs,
 }
 
 #[derive(Args, Debug)]
@@ -352,6 +441,8 @@ pub enum BenchWhat {
     All,
     Expand,
     Stereo,
+    /// GDC on the matcher's D with the raw signal as anchors (needs a calibration).
+    Gdc,
 }
 
 impl SceneArgs {
@@ -467,9 +558,13 @@ fn evaluator<'a>(
     st: &StereoArgs,
 ) -> Result<Evaluator<'a>> {
     let bar = spinner("stereo matching");
+    let gdc = st.gdc();
+    gdc.validate()?;
     let ev = Evaluator::new(scene, signal, eval.params(), st.params(), st.gsm());
     bar.finish_and_clear();
-    Ok(ev?)
+    let mut ev = ev?;
+    ev.gdc = gdc;
+    Ok(ev)
 }
 
 fn run(a: RunArgs) -> Result<()> {
@@ -478,13 +573,16 @@ fn run(a: RunArgs) -> Result<()> {
     params.validate()?;
     describe(&scene, &signal);
     let ev = evaluator(&scene, &signal, &a.eval, &a.stereo)?;
+    a.record.check(&ev)?;
     let out = ev.run(a.expansion, a.guidance, &params)?;
     let report = ev.report(&params, vec![out.record.clone()]);
     let stage = Staging::new(&a.out)?;
     let files = ev.write_run(stage.folder(), &out)?;
     write_atomic(&stage.path("metrics.json"), &report_json(&report)?)?;
     stage.commit()?;
-    println!("{}", comparison_table(&report).markdown());
+    let table = comparison_table(&report).markdown();
+    println!("{table}");
+    a.record.record(&ev, &[&out], table)?;
     eprintln!(
         "wrote metrics.json, {} into {}",
         files.join(", "),
@@ -499,6 +597,7 @@ fn compare(a: CompareArgs) -> Result<()> {
     params.validate()?;
     describe(&scene, &signal);
     let ev = evaluator(&scene, &signal, &a.eval, &a.stereo)?;
+    a.record.check(&ev)?;
     let guidances = ev.available_guidance();
     let bar = ProgressBar::new((ExpansionKind::ALL.len() * guidances.len()) as u64);
     bar.set_style(
@@ -506,6 +605,7 @@ fn compare(a: CompareArgs) -> Result<()> {
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     let mut runs = Vec::new();
+    let mut outputs = Vec::new();
     for kind in ExpansionKind::ALL {
         bar.set_message(format!("expanding: {}", kind.as_str()));
         let t0 = Instant::now();
@@ -513,7 +613,11 @@ fn compare(a: CompareArgs) -> Result<()> {
         let t_exp = t0.elapsed().as_secs_f64() * 1000.0;
         for &g in &guidances {
             bar.set_message(format!("{} × {}", kind.as_str(), g.as_str()));
-            runs.push(ev.guide(kind, g, expansion.clone(), t_exp)?.record);
+            let out = ev.guide(kind, g, expansion.clone(), t_exp)?;
+            runs.push(out.record.clone());
+            if a.record.wanted() {
+                outputs.push(out);
+            }
             bar.inc(1);
         }
     }
@@ -540,6 +644,8 @@ fn compare(a: CompareArgs) -> Result<()> {
         "wrote metrics.json, table.md, table.csv, table.tex into {}",
         a.out.display()
     );
+    let refs: Vec<&RunOutput> = outputs.iter().collect();
+    a.record.record(&ev, &refs, table.markdown())?;
     Ok(())
 }
 
@@ -775,7 +881,7 @@ fn bench(a: BenchArgs) -> Result<()> {
         Ok(())
     };
     let points = signal.points.len().to_string();
-    if a.what != BenchWhat::Stereo {
+    if matches!(a.what, BenchWhat::All | BenchWhat::Expand) {
         let slic_params = superdense::expand::slic::SlicParams {
             segments: params.slic_segments,
             compactness: params.slic_compactness,
@@ -802,7 +908,7 @@ fn bench(a: BenchArgs) -> Result<()> {
             )?;
         }
     }
-    if a.what != BenchWhat::Expand {
+    if matches!(a.what, BenchWhat::All | BenchWhat::Stereo) {
         let sp = a.stereo.params().unwrap_or_default();
         sp.validate()?;
         let right = scene.right.as_ref().ok_or_else(|| {
@@ -840,6 +946,66 @@ fn bench(a: BenchArgs) -> Result<()> {
             nd,
             &|| {
                 std::hint::black_box(stereo::match_pair(&scene.left, right, ndisp, &sp)?);
+                Ok(())
+            },
+        )?;
+    }
+    let calib = superdense::pipeline::calib_3d(&scene);
+    if a.what == BenchWhat::Gdc || (a.what == BenchWhat::All && calib.is_some()) {
+        let calib = calib.ok_or_else(|| {
+            superdense::Error::input(
+                "bench --what gdc",
+                "needs a calibration (calib file, or --focal and --baseline)",
+            )
+        })?;
+        let right = scene.right.as_ref().ok_or_else(|| {
+            superdense::Error::input("bench --what gdc", "needs a right image for the base D")
+        })?;
+        let ndisp = scene
+            .max_disp
+            .ok_or_else(|| superdense::Error::input("--max-disp", "needed for the base D"))?
+            as usize;
+        let sp = a.stereo.params().unwrap_or_default();
+        let gp = a.stereo.gdc();
+        gp.validate()?;
+        let d = stereo::match_pair(&scene.left, right, ndisp, &sp)?.disparity;
+        let to_depth = |m: &superdense::Map| {
+            superdense::pipeline::depth_of(&scene, m).ok_or_else(|| {
+                superdense::Error::input("bench --what gdc", "no stereo calibration")
+            })
+        };
+        let base = match scene.representation {
+            Representation::Disparity => to_depth(&d)?,
+            Representation::Depth => d.map_valid(|v| {
+                calib
+                    .depth_from_disparity(v as f64)
+                    .map_or(f32::NAN, |z| z as f32)
+            }),
+        };
+        let hints = to_depth(&signal.to_map())?;
+        let conf = superdense::Map::filled(hints.width, hints.height, 0.0);
+        let raw = signal.mask();
+        let correct = || {
+            superdense::guide::gdc::correct(
+                &base,
+                &superdense::guide::gdc::Hints {
+                    depth: &hints,
+                    confidence: &conf,
+                },
+                &raw,
+                calib,
+                &gp,
+            )
+        };
+        let (_, st) = correct()?;
+        time(
+            &format!(
+                "gdc (k {}, {} anchors, {} CG iterations)",
+                gp.k, st.anchors, st.cg_iterations
+            ),
+            format!("{} 3D points", st.points),
+            &|| {
+                std::hint::black_box(correct()?);
                 Ok(())
             },
         )?;

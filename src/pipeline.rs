@@ -9,6 +9,7 @@ use serde::Serialize;
 
 use crate::expand::{make_expander, ExpandParams, Expansion, ExpansionKind};
 use crate::export::{self, figure};
+use crate::guide::gdc::{self, GdcParams, GdcStats};
 use crate::guide::gsm::{self, GsmParams};
 use crate::guide::{output, GuidanceKind};
 use crate::metrics::{evaluate_regions, improved_percent, RegionMetrics, RegionParams, Regions};
@@ -109,6 +110,9 @@ pub struct RunRecord {
     /// Guidance `gsm`: fraction of pixels the matcher kept after the consistency check (the
     /// evaluated map is hole-filled).
     pub stereo_raw_density: Option<f64>,
+    /// Guidance `gdc`: what the correction did (graph size, anchors, CG iterations).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gdc: Option<GdcStats>,
     pub timings_ms: Timings,
 }
 
@@ -141,6 +145,7 @@ pub struct Report {
     pub eval_params: EvalParams,
     pub stereo_params: Option<StereoParams>,
     pub gsm_params: GsmParams,
+    pub gdc_params: GdcParams,
     pub runs: Vec<RunRecord>,
 }
 
@@ -159,6 +164,8 @@ pub struct Evaluator<'a> {
     pub signal: &'a SparseSignal,
     pub eval: EvalParams,
     pub gsm: GsmParams,
+    /// Settings of guidance `gdc` (defaults: the official implementation's).
+    pub gdc: GdcParams,
     regions: Option<Regions>,
     base: Option<(Map, BaseRecord)>,
     stereo: Option<Stereo>,
@@ -197,6 +204,120 @@ fn repr_to_disparity(m: &Map, repr: Representation, calib: Option<&Calib>) -> Op
     }
 }
 
+/// The calibration a scene is back-projected with (GDC, 3D recordings): a focal length, and a
+/// baseline unless the scene is in depth already.
+pub fn calib_3d(scene: &Scene) -> Option<&Calib> {
+    let c = scene.calib.as_ref()?;
+    let ok = match scene.representation {
+        Representation::Disparity => c.has_stereo(),
+        Representation::Depth => c.focal_px > 0.0,
+    };
+    ok.then_some(c)
+}
+
+/// A map of the scene's representation in depth (m); `None` without a calibration.
+pub fn depth_of(scene: &Scene, m: &Map) -> Option<Map> {
+    match scene.representation {
+        Representation::Depth => Some(m.clone()),
+        Representation::Disparity => {
+            disparity_to_repr(m, Representation::Depth, scene.calib.as_ref())
+        }
+    }
+}
+
+/// A rerun recording of a scene: GT, base and every run as depth maps and point clouds, the raw
+/// and expanded points, `notes` as text. `error_colors`: colour the clouds by their error
+/// against the GT instead of the image.
+#[cfg(feature = "rerun")]
+pub fn scene_log<'s>(
+    scene: &'s Scene,
+    signal: &SparseSignal,
+    base: Option<&Map>,
+    runs: &[&RunOutput],
+    notes: String,
+    error_colors: bool,
+) -> Result<export::recording::SceneLog<'s>> {
+    use export::recording::{Cloud, ExpandedPoints, SceneLog};
+    let what = "3D recording";
+    let calib = calib_3d(scene).ok_or_else(|| {
+        Error::input(
+            what,
+            "needs a calibration to back-project (calib file, or --focal and --baseline)",
+        )
+    })?;
+    let depth =
+        |m: &Map| depth_of(scene, m).ok_or_else(|| Error::input(what, "no stereo calibration"));
+    let gt = scene.gt.as_ref();
+    let colors = |m: &Map| -> Option<Vec<[u8; 3]>> {
+        let gt = gt.filter(|_| error_colors)?;
+        Some(
+            (0..m.len())
+                .map(|i| {
+                    let (g, v) = (gt.data[i], m.data[i]);
+                    if g.is_nan() || v.is_nan() {
+                        [128, 128, 128]
+                    } else {
+                        export::colormap::kitti_error((v - g).abs(), g)
+                    }
+                })
+                .collect(),
+        )
+    };
+    let mut clouds = Vec::new();
+    if let Some(g) = gt {
+        clouds.push(Cloud {
+            path: "gt".into(),
+            depth: depth(g)?,
+            colors: None,
+        });
+    }
+    if let Some(b) = base {
+        clouds.push(Cloud {
+            path: "base".into(),
+            depth: depth(b)?,
+            colors: colors(b),
+        });
+    }
+    let mut expansions: Vec<ExpandedPoints> = Vec::new();
+    for r in runs {
+        clouds.push(Cloud {
+            path: format!("{}/{}", r.record.guidance, r.record.expansion),
+            depth: depth(&r.output)?,
+            colors: colors(&r.output),
+        });
+        let name = r.record.expansion;
+        if name != "none" && !expansions.iter().any(|e| e.expansion == name) {
+            expansions.push(ExpandedPoints {
+                expansion: name.to_string(),
+                depth: depth(&r.expansion.value)?,
+                confidence: r.expansion.confidence.clone(),
+            });
+        }
+    }
+    let sparse_depth = depth(&signal.to_map())?;
+    let sparse = signal
+        .points
+        .iter()
+        .map(|p| (p.x, p.y, sparse_depth.get(p.x as usize, p.y as usize)))
+        .filter(|p| p.2.is_finite())
+        .collect();
+    let depth_range = clouds
+        .first()
+        .and_then(|c| c.depth.valid_range())
+        .unwrap_or((0.0, 1.0));
+    Ok(SceneLog {
+        scene_name: scene.name.clone(),
+        calib,
+        image: &scene.left,
+        sparse,
+        clouds,
+        expansions,
+        depth_range,
+        notes,
+        sparse_first: scene.lidar.is_some(),
+    })
+}
+
 impl<'a> Evaluator<'a> {
     /// `stereo`: run the built-in matcher when the scene has a right image (it becomes the base D
     /// unless `--base` gave one, and enables guidance `gsm`).
@@ -224,6 +345,7 @@ impl<'a> Evaluator<'a> {
             signal,
             eval,
             gsm: gsm_params,
+            gdc: GdcParams::default(),
             regions,
             base: None,
             stereo: None,
@@ -333,6 +455,9 @@ impl<'a> Evaluator<'a> {
         if self.stereo.is_some() {
             g.push(GuidanceKind::Gsm);
         }
+        if self.base.is_some() && calib_3d(self.scene).is_some() {
+            g.push(GuidanceKind::Gdc);
+        }
         g
     }
 
@@ -395,8 +520,73 @@ impl<'a> Evaluator<'a> {
                 "--guidance gsm",
                 "needs a stereo pair (a right image) and a disparity range",
             )),
+            GuidanceKind::Gdc if self.base.is_none() => Err(Error::input(
+                "--guidance gdc",
+                "needs a base estimate D: a right image (the built-in matcher) or --base FILE",
+            )),
+            GuidanceKind::Gdc if calib_3d(self.scene).is_none() => Err(Error::input(
+                "--guidance gdc",
+                "needs a calibration to back-project D (calib file, or --focal and --baseline)",
+            )),
             _ => Ok(()),
         }
+    }
+
+    /// True when the scene can be back-projected (GDC, 3D recordings).
+    pub fn has_3d(&self) -> bool {
+        calib_3d(self.scene).is_some()
+    }
+
+    /// A map of the scene's representation in depth (m); `None` without a calibration.
+    pub fn depth_of(&self, m: &Map) -> Option<Map> {
+        depth_of(self.scene, m)
+    }
+
+    /// A rerun recording of the scene, the base and `runs` (see [`scene_log`]).
+    #[cfg(feature = "rerun")]
+    pub fn scene_log(
+        &self,
+        runs: &[&RunOutput],
+        notes: String,
+        error_colors: bool,
+    ) -> Result<export::recording::SceneLog<'_>> {
+        scene_log(
+            self.scene,
+            self.signal,
+            self.base(),
+            runs,
+            notes,
+            error_colors,
+        )
+    }
+
+    /// Guidance in 3D: GDC (raw signal) or S³-GDC (an expansion) on the base D, in depth, back
+    /// in the scene's representation.
+    fn correct_3d(&self, expansion: &Expansion) -> Result<(Map, GdcStats)> {
+        let what = "--guidance gdc";
+        let calib = calib_3d(self.scene).ok_or_else(|| Error::input(what, "no calibration"))?;
+        let base = self
+            .base()
+            .ok_or_else(|| Error::input(what, "no base estimate"))?;
+        let (repr, c) = (self.scene.representation, Some(calib));
+        let to_depth = |m: &Map| self.depth_of(m).unwrap_or_else(|| m.clone());
+        let hints = to_depth(&expansion.value);
+        let (depth, stats) = gdc::correct(
+            &to_depth(base),
+            &gdc::Hints {
+                depth: &hints,
+                confidence: &expansion.confidence,
+            },
+            &self.signal.mask(),
+            calib,
+            &self.gdc,
+        )?;
+        let out = match repr {
+            Representation::Depth => depth,
+            Representation::Disparity => repr_to_disparity(&depth, Representation::Depth, c)
+                .ok_or_else(|| Error::input(what, "no calibration"))?,
+        };
+        Ok((out, stats))
     }
 
     /// The guided cost volume of an expansion: GSM (Eq. 6) for the raw signal, the S³ form
@@ -494,6 +684,7 @@ impl<'a> Evaluator<'a> {
         self.check_guidance(guidance)?;
         let t1 = Instant::now();
         let mut stereo_raw_density = None;
+        let mut gdc_stats = None;
         let output = match guidance {
             GuidanceKind::None => expansion.value.clone(),
             GuidanceKind::Output => output::fuse(
@@ -513,10 +704,20 @@ impl<'a> Evaluator<'a> {
                     Error::input("--guidance gsm", "depth output needs a stereo calibration")
                 })?
             }
+            GuidanceKind::Gdc => {
+                let (out, stats) = self.correct_3d(&expansion)?;
+                gdc_stats = Some(stats);
+                out
+            }
         };
         let t_guide = ms(t1);
         let improved_vs_base = match (guidance, self.base(), &self.scene.gt, &self.regions) {
-            (GuidanceKind::Output | GuidanceKind::Gsm, Some(base), Some(gt), Some(r)) => {
+            (
+                GuidanceKind::Output | GuidanceKind::Gsm | GuidanceKind::Gdc,
+                Some(base),
+                Some(gt),
+                Some(r),
+            ) => {
                 let p = improved_percent(base, &output, gt, &r.all, &IMPROVED_THRESHOLDS);
                 Some(
                     IMPROVED_THRESHOLDS
@@ -535,6 +736,7 @@ impl<'a> Evaluator<'a> {
             expanded: self.expanded_stats(&expansion),
             improved_vs_base,
             stereo_raw_density,
+            gdc: gdc_stats,
             timings_ms: Timings {
                 expansion: t_exp,
                 guidance: t_guide,
@@ -568,6 +770,7 @@ impl<'a> Evaluator<'a> {
             eval_params: self.eval.clone(),
             stereo_params: self.stereo.as_ref().map(|s| s.params.clone()),
             gsm_params: self.gsm.clone(),
+            gdc_params: self.gdc.clone(),
             runs,
         }
     }

@@ -125,7 +125,17 @@ fn output_guidance_improves_a_biased_base() {
     let base_avg = j["base"]["metrics"]["all"]["avg"].as_f64().unwrap();
     assert!((base_avg - 3.0).abs() < 1e-3, "{base_avg}");
     let runs = j["runs"].as_array().unwrap();
-    assert_eq!(runs.len(), 8, "4 expansions × (none, output)");
+    // The sample has a calibration, so GDC runs on the file's D too.
+    assert_eq!(runs.len(), 12, "4 expansions × (none, output, gdc)");
+    let gdc = runs
+        .iter()
+        .find(|r| r["expansion"] == "none" && r["guidance"] == "gdc")
+        .unwrap();
+    let gdc_avg = gdc["metrics"]["all"]["avg"].as_f64().unwrap();
+    assert!(
+        gdc_avg < 0.5 * base_avg,
+        "GDC {gdc_avg} vs biased base {base_avg}"
+    );
     let avg = |e: &str| {
         runs.iter()
             .find(|r| r["expansion"] == e && r["guidance"] == "output")
@@ -390,6 +400,36 @@ fn bad_input_names_the_file_exits_2_and_writes_nothing() {
         &out,
         "stereo pair",
     );
+    // GDC without a calibration (the right image gives the base D, nothing gives f and B),
+    // and out-of-range GDC options.
+    let right = sample.join("motorcycle_right.png");
+    expect_bad_input(
+        &[
+            "run",
+            "--left",
+            left,
+            "--right",
+            s(&right),
+            "--gt",
+            gt,
+            "--guidance",
+            "gdc",
+            "--out",
+            o,
+        ],
+        &out,
+        "calibration",
+    );
+    expect_bad_input(
+        &["run", "--guidance", "gdc", "--gdc-k", "0", "--out", o],
+        &out,
+        "--gdc-k",
+    );
+    expect_bad_input(
+        &["run", "--guidance", "gdc", "--gdc-tol", "2", "--out", o],
+        &out,
+        "--gdc-tol",
+    );
     // A slice row outside the image, and bad matcher options.
     expect_bad_input(&["slice", "--row", "900", "--out", o], &out, "outside");
     expect_bad_input(&["run", "--census", "8x7", "--out", o], &out, "--census");
@@ -544,7 +584,7 @@ fn matcher_is_the_default_base_and_gsm_improves_it() {
     let raw = j["base"]["raw_density"].as_f64().unwrap();
     assert!(raw > 0.5 && raw < 1.0, "raw density {raw}");
     let runs = j["runs"].as_array().unwrap();
-    assert_eq!(runs.len(), 12, "4 expansions × (none, output, gsm)");
+    assert_eq!(runs.len(), 16, "4 expansions × (none, output, gsm, gdc)");
     let gsm = runs
         .iter()
         .find(|r| r["expansion"] == "none" && r["guidance"] == "gsm")
@@ -561,7 +601,35 @@ fn matcher_is_the_default_base_and_gsm_improves_it() {
         .map(|r| r["guidance"].as_str().unwrap())
         .collect();
     assert_eq!(&order[..4], ["none"; 4]);
-    assert_eq!(&order[8..], ["gsm"; 4]);
+    assert_eq!(&order[8..12], ["gsm"; 4]);
+    assert_eq!(&order[12..], ["gdc"; 4]);
+    // GDC (the sample has a calibration): the raw points anchor the graph and the correction
+    // lowers the matcher's error, also away from the hints (`noguide`).
+    let gdc = runs
+        .iter()
+        .find(|r| r["expansion"] == "none" && r["guidance"] == "gdc")
+        .unwrap();
+    let stats = &gdc["gdc"];
+    assert!(stats["converged"].as_bool().unwrap(), "{stats}");
+    let anchors = stats["anchors"].as_u64().unwrap();
+    let points = stats["points"].as_u64().unwrap();
+    assert!(anchors > 40_000 && points > 300_000, "{stats}");
+    assert_eq!(stats["soft"].as_u64(), Some(0));
+    for region in ["all", "noguide"] {
+        let b = j["base"]["metrics"][region]["avg"].as_f64().unwrap();
+        let g = gdc["metrics"][region]["avg"].as_f64().unwrap();
+        assert!(g < 0.9 * b, "{region}: GDC avg {g} vs base {b}");
+    }
+    // S³-GDC: the expanded points enter with their confidence.
+    let adhoc = runs
+        .iter()
+        .find(|r| r["expansion"] == "adhoc" && r["guidance"] == "gdc")
+        .unwrap();
+    assert!(
+        adhoc["gdc"]["soft"].as_u64().unwrap() > 100_000,
+        "{}",
+        adhoc["gdc"]
+    );
 }
 
 #[test]

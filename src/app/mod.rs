@@ -125,6 +125,8 @@ pub struct App {
     screenshot: Option<PathBuf>,
     frames_since_result: u32,
     status_line: String,
+    /// A rerun recording being built or sent (3D button): its outcome arrives here.
+    recording: Option<std::sync::mpsc::Receiver<Result<String, String>>>,
 }
 
 impl App {
@@ -156,6 +158,7 @@ impl App {
             screenshot: opts.screenshot,
             frames_since_result: 0,
             status_line: String::new(),
+            recording: None,
         }
     }
 
@@ -563,6 +566,113 @@ impl App {
                 self.report_export(self.export_table(&p), &p);
             }
         }
+        ui.separator();
+        ui.heading("3D (rerun)");
+        let busy = self.recording.is_some();
+        let enabled = cfg!(feature = "rerun") && !busy && self.has_3d();
+        let why = if !cfg!(feature = "rerun") {
+            "built without the `rerun` feature"
+        } else if !self.has_3d() {
+            "the scene has no calibration to back-project with"
+        } else {
+            "GT, base and every computed run as depth maps and point clouds"
+        };
+        ui.horizontal(|ui| {
+            if ui
+                .add_enabled(enabled, egui::Button::new("3D view"))
+                .on_hover_text(why)
+                .on_disabled_hover_text(why)
+                .clicked()
+            {
+                self.record_3d(ui.ctx(), None);
+            }
+            if ui
+                .add_enabled(enabled, egui::Button::new("save .rrd…"))
+                .on_hover_text(why)
+                .on_disabled_hover_text(why)
+                .clicked()
+            {
+                if let Some(p) = rfd::FileDialog::new()
+                    .set_file_name("superdense.rrd")
+                    .save_file()
+                {
+                    self.record_3d(ui.ctx(), Some(p));
+                }
+            }
+            if busy {
+                ui.spinner();
+            }
+        });
+    }
+
+    /// True when the loaded scene can be shown in 3D (it has a calibration).
+    pub fn has_3d(&self) -> bool {
+        self.loaded
+            .as_ref()
+            .is_some_and(|l| crate::pipeline::calib_3d(&l.scene).is_some())
+    }
+
+    /// Hands the scene, the base and every cached run to rerun — a viewer (`target` none;
+    /// spawned from PATH if none runs) or an `.rrd` file — on a thread of its own.
+    pub fn record_3d(&mut self, ctx: &egui::Context, target: Option<PathBuf>) {
+        #[cfg(feature = "rerun")]
+        {
+            let Some(l) = &self.loaded else {
+                self.error = Some("3D: no scene loaded".into());
+                return;
+            };
+            let (scene, signal) = (l.scene.clone(), l.signal.clone());
+            let base = l.base.as_ref().map(|b| b.0.clone());
+            let mut runs: Vec<Arc<RunOutput>> = self.cache.values().cloned().collect();
+            runs.sort_by_key(|r| (r.record.guidance, r.record.expansion));
+            let notes = self.metrics_table().markdown();
+            let (tx, rx) = std::sync::mpsc::channel();
+            self.recording = Some(rx);
+            let ctx = ctx.clone();
+            std::thread::spawn(move || {
+                let refs: Vec<&RunOutput> = runs.iter().map(|r| r.as_ref()).collect();
+                let r =
+                    crate::pipeline::scene_log(&scene, &signal, base.as_ref(), &refs, notes, false)
+                        .and_then(|log| match &target {
+                            Some(p) => log.save(p).map(|_| format!("saved {}", p.display())),
+                            None => log
+                                .spawn()
+                                .map(|_| format!("sent {} runs to the rerun viewer", refs.len())),
+                        });
+                let _ = tx.send(r.map_err(|e| e.to_string()));
+                ctx.request_repaint();
+            });
+        }
+        #[cfg(not(feature = "rerun"))]
+        {
+            let _ = (ctx, target);
+            self.error = Some("3D: built without the `rerun` feature".into());
+        }
+    }
+
+    /// Picks up the outcome of a 3D recording.
+    fn receive_recording(&mut self) {
+        let Some(rx) = &self.recording else { return };
+        match rx.try_recv() {
+            Ok(Ok(msg)) => {
+                self.status_line = msg;
+                self.recording = None;
+            }
+            Ok(Err(e)) => {
+                self.error = Some(e);
+                self.recording = None;
+            }
+            Err(std::sync::mpsc::TryRecvError::Empty) => {}
+            Err(std::sync::mpsc::TryRecvError::Disconnected) => {
+                self.error = Some("3D: the recording thread stopped".into());
+                self.recording = None;
+            }
+        }
+    }
+
+    /// True while a 3D recording is being built or sent.
+    pub fn recording_busy(&self) -> bool {
+        self.recording.is_some()
     }
 
     /// Redraws the sparse signal of the current scene (the scene stays if the text is wrong).
@@ -1057,6 +1167,7 @@ impl eframe::App for App {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         let ctx = ui.ctx().clone();
         self.receive();
+        self.receive_recording();
         self.request_current();
         self.ensure_textures(&ctx);
         self.shortcuts(&ctx);

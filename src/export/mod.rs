@@ -2,6 +2,8 @@
 
 pub mod colormap;
 pub mod figure;
+#[cfg(feature = "rerun")]
+pub mod recording;
 pub mod table;
 
 use std::path::{Path, PathBuf};

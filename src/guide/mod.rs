@@ -1,5 +1,6 @@
 //! Guidance: how the expanded signal corrects a depth estimate.
 
+pub mod gdc;
 pub mod gsm;
 pub mod output;
 
@@ -16,6 +17,9 @@ pub enum GuidanceKind {
     /// Cost-volume guidance before aggregation: GSM (Eq. 6) for the raw signal, the S³ form
     /// (Eq. 7) for an expansion; needs a stereo pair.
     Gsm,
+    /// Graph-based depth correction in 3D (GDC, Eq. 8–9) for the raw signal, S³-GDC (Eq. 10)
+    /// for an expansion; needs a base estimate and a calibration (focal length, baseline).
+    Gdc,
 }
 
 impl GuidanceKind {
@@ -24,6 +28,7 @@ impl GuidanceKind {
             GuidanceKind::None => "none",
             GuidanceKind::Output => "output",
             GuidanceKind::Gsm => "gsm",
+            GuidanceKind::Gdc => "gdc",
         }
     }
 }

@@ -1,0 +1,593 @@
+//! Guidance in 3D: graph-based depth correction (GDC, You et al., "Pseudo-LiDAR++", ICLR 2020;
+//! paper Eq. 8–9) and its S³ form (Eq. 10).
+//!
+//! 1. Every pixel of the base depth D inside the depth range is back-projected with the
+//!    calibration (integer pixel coordinates, as the official `gdc/gdc.py` does).
+//! 2. A kNN graph over the 3D points (k = 10, self excluded; `kiddo`).
+//! 3. Reconstruction weights per point (Eq. 8): the minimum-norm w with Σw = 1 and w·z_N = z_i
+//!    on the neighbours' depths — the KKT system `gdc.py` solves per point with `np.linalg.solve`.
+//!    Its solution is w = 1/k + α(z_N − z̄), α = (z_i − z̄)/Σ(z_j − z̄)², so we compute it in closed
+//!    form. The ridge `ridge` is added to that denominator: it keeps the weights finite where all k
+//!    neighbours share one depth (quantised estimates), a case that makes the reference's system
+//!    singular and stops it.
+//! 4. The correction (Eq. 9): Z' = argmin ‖(I − W)Z'‖² with the hint points fixed, by conjugate
+//!    gradient (`faer`) on the normal equations, starting from D.
+//!
+//! S³-GDC (Eq. 10) writes every node as y = C'·G_exp + (1 − C')·Z' with C' = 1 at raw points,
+//! C at expanded points and 0 elsewhere, and minimises ‖(I − W)y‖² over Z'. We solve exactly
+//! that: unknown Z' with the operator S·Aᵀ·A·S, S = diag(1 − C'), and report y. Note that y is
+//! unconstrained wherever C' < 1, so the exact minimiser only keeps the C' = 1 points; what the
+//! expansion changes is the start (y₀ = C·G_exp + (1 − C)·D, the Eq. 3 blend) and how far CG
+//! moves each point before the tolerance is met (by a factor (1 − C)², confident points
+//! barely move). `docs/BENCHMARKS.md` reports what that does on real scenes.
+//!
+//! Defaults from the official implementation (`mileyan/Pseudo_Lidar_V2`, `gdc/gdc.py` and
+//! `gdc/main_batch.py`): k = 10; W_tol = 1e-5 (used here as the ridge, in m²); CG relative
+//! tolerance 5e-4 (`--recon_tol`); depth range 1 < z < 80 m (`filter_mask`); hints farther than
+//! 2 m of depth from the prediction are dropped (the gate); every hint pixel gets its hint value
+//! in the output. Not taken: the KITTI road box on x/y and the pitch/grid subsampling, which suit
+//! only a car-mounted camera (the subsampling is the reference's speed-up, not part of Eq. 9).
+
+use std::num::NonZero;
+use std::time::Instant;
+
+use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
+use faer::matrix_free::conjugate_gradient::{
+    conjugate_gradient, conjugate_gradient_scratch, CgParams,
+};
+use faer::matrix_free::{InitialGuessStatus, LinOp, Precond};
+use faer::sparse::{SparseRowMat, SparseRowMatRef, SymbolicSparseRowMat};
+use faer::{Mat, MatMut, MatRef, Par};
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::scene::Calib;
+use crate::{Error, Map, Result};
+
+/// GDC settings (defaults: the official implementation's, see the module docs).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct GdcParams {
+    /// Neighbours per point.
+    pub k: usize,
+    /// Ridge in the weight solve, m².
+    pub ridge: f64,
+    /// CG relative residual tolerance.
+    pub tolerance: f64,
+    /// CG iteration cap.
+    pub max_iters: usize,
+    /// Depth range of the points that enter the graph, m.
+    pub min_depth: f32,
+    pub max_depth: f32,
+    /// Hints farther than this from the prediction are dropped, m of depth.
+    pub gate: f32,
+}
+
+impl Default for GdcParams {
+    fn default() -> Self {
+        GdcParams {
+            k: 10,
+            ridge: 1e-5,
+            tolerance: 5e-4,
+            max_iters: 2000,
+            min_depth: 1.0,
+            max_depth: 80.0,
+            gate: 2.0,
+        }
+    }
+}
+
+impl GdcParams {
+    pub fn validate(&self) -> Result<()> {
+        if !(1..=64).contains(&self.k) {
+            return Err(Error::input(
+                "--gdc-k",
+                format!("must be 1..64, got {}", self.k),
+            ));
+        }
+        if !(self.tolerance > 0.0 && self.tolerance < 1.0) {
+            return Err(Error::input(
+                "--gdc-tol",
+                format!("must be in (0, 1), got {}", self.tolerance),
+            ));
+        }
+        if !(self.ridge >= 0.0 && self.ridge.is_finite()) {
+            return Err(Error::input("gdc ridge", "must be ≥ 0"));
+        }
+        if !(self.min_depth >= 0.0 && self.max_depth > self.min_depth) {
+            return Err(Error::input(
+                "--gdc-range",
+                format!(
+                    "needs 0 ≤ min < max, got {}..{}",
+                    self.min_depth, self.max_depth
+                ),
+            ));
+        }
+        if !(self.gate > 0.0) {
+            return Err(Error::input("--gdc-gate", "must be > 0"));
+        }
+        Ok(())
+    }
+}
+
+/// What a correction did.
+#[derive(Clone, Debug, Default, Serialize, PartialEq)]
+pub struct GdcStats {
+    /// Points in the graph.
+    pub points: usize,
+    /// Points fixed to their hint (C' = 1).
+    pub anchors: usize,
+    /// Expanded points entering with 0 < C' < 1.
+    pub soft: usize,
+    /// Hints dropped by the gate.
+    pub gated: usize,
+    pub cg_iterations: usize,
+    pub cg_rel_residual: f64,
+    /// False where CG stopped at the iteration cap.
+    pub converged: bool,
+    pub graph_ms: f64,
+    pub solve_ms: f64,
+}
+
+/// Depth hints for the correction: values in metres with their C' (1 = fixed).
+pub struct Hints<'a> {
+    pub depth: &'a Map,
+    pub confidence: &'a Map,
+}
+
+/// The 3D point of pixel (u, v) at depth z.
+#[inline]
+pub fn back_project(calib: &Calib, u: f64, v: f64, z: f64) -> [f64; 3] {
+    [
+        (u - calib.cx) * z / calib.focal_px,
+        (v - calib.cy) * z / calib.focal_px,
+        z,
+    ]
+}
+
+/// Minimum-norm reconstruction weights of `zi` from its neighbours' depths `zn` (Σw = 1,
+/// w·zn = zi up to the ridge), written into `w`.
+pub fn reconstruction_weights(zi: f64, zn: &[f64], ridge: f64, w: &mut [f64]) {
+    let k = zn.len() as f64;
+    let mean = zn.iter().sum::<f64>() / k;
+    let spread: f64 = zn.iter().map(|z| (z - mean) * (z - mean)).sum();
+    let denom = spread + ridge;
+    let alpha = if denom > 0.0 {
+        (zi - mean) / denom
+    } else {
+        0.0
+    };
+    for (wj, zj) in w.iter_mut().zip(zn) {
+        *wj = 1.0 / k + alpha * (zj - mean);
+    }
+}
+
+/// The normal operator x ↦ S·Aᵀ·A·S·x of the correction, A = I − W (CSR, and its transpose).
+#[derive(Debug)]
+struct Normal<'a> {
+    a: SparseRowMatRef<'a, usize, f64>,
+    at: SparseRowMatRef<'a, usize, f64>,
+    s: &'a [f64],
+}
+
+impl LinOp<f64> for Normal<'_> {
+    fn apply_scratch(&self, _rhs_ncols: usize, _par: Par) -> StackReq {
+        StackReq::new::<f64>(3 * self.s.len())
+    }
+    fn nrows(&self) -> usize {
+        self.s.len()
+    }
+    fn ncols(&self) -> usize {
+        self.s.len()
+    }
+    fn apply(
+        &self,
+        mut out: MatMut<'_, f64>,
+        rhs: MatRef<'_, f64>,
+        _par: Par,
+        stack: &mut MemStack,
+    ) {
+        let n = self.s.len();
+        let (mut buf, _) = stack.make_with::<f64>(3 * n, |_| 0.0);
+        let (scaled, rest) = buf.split_at_mut(n);
+        let (t, v) = rest.split_at_mut(n);
+        for j in 0..rhs.ncols() {
+            for (i, x) in scaled.iter_mut().enumerate() {
+                *x = self.s[i] * rhs[(i, j)];
+            }
+            csr_mul(self.a, scaled, t);
+            csr_mul(self.at, t, v);
+            for (i, vi) in v.iter().enumerate() {
+                out[(i, j)] = self.s[i] * vi;
+            }
+        }
+    }
+    fn conj_apply(
+        &self,
+        out: MatMut<'_, f64>,
+        rhs: MatRef<'_, f64>,
+        par: Par,
+        stack: &mut MemStack,
+    ) {
+        // Real and symmetric.
+        self.apply(out, rhs, par, stack)
+    }
+}
+
+/// A Jacobi preconditioner for [`Normal`]: 1 / diag(Aᵀ·A), the unscaled operator's. Taking
+/// diag(S·Aᵀ·A·S) instead would divide out S and with it the (1 − C)² damping of the confident
+/// expanded points that S³-GDC relies on (a test checks that they stay near their blend).
+#[derive(Debug)]
+struct Jacobi {
+    inv: Vec<f64>,
+}
+
+impl Jacobi {
+    fn new(at: SparseRowMatRef<'_, usize, f64>, s: &[f64]) -> Jacobi {
+        let (ptr, val) = (at.symbolic().row_ptr(), at.val());
+        // diag(AᵀA)_i = Σ_r A_ri² = the squared norm of row i of Aᵀ.
+        let inv = (0..s.len())
+            .into_par_iter()
+            .map(|i| {
+                let d = val[ptr[i]..ptr[i + 1]].iter().map(|v| v * v).sum::<f64>();
+                if d > 0.0 && s[i] > 0.0 {
+                    1.0 / d
+                } else {
+                    1.0
+                }
+            })
+            .collect();
+        Jacobi { inv }
+    }
+}
+
+impl LinOp<f64> for Jacobi {
+    fn apply_scratch(&self, _rhs_ncols: usize, _par: Par) -> StackReq {
+        StackReq::EMPTY
+    }
+    fn nrows(&self) -> usize {
+        self.inv.len()
+    }
+    fn ncols(&self) -> usize {
+        self.inv.len()
+    }
+    fn apply(
+        &self,
+        mut out: MatMut<'_, f64>,
+        rhs: MatRef<'_, f64>,
+        _par: Par,
+        _stack: &mut MemStack,
+    ) {
+        for j in 0..rhs.ncols() {
+            for (i, d) in self.inv.iter().enumerate() {
+                out[(i, j)] = d * rhs[(i, j)];
+            }
+        }
+    }
+    fn conj_apply(
+        &self,
+        out: MatMut<'_, f64>,
+        rhs: MatRef<'_, f64>,
+        par: Par,
+        stack: &mut MemStack,
+    ) {
+        self.apply(out, rhs, par, stack)
+    }
+}
+
+impl Precond<f64> for Jacobi {}
+
+/// y = M·x for a CSR matrix, rows in parallel. Written here rather than taken from faer: faer's
+/// CSR product goes through its transposed-CSC kernel, which ran this operator ~6× slower on
+/// the 2-core machine (one thread); this loop reads faer's own arrays.
+fn csr_mul(m: SparseRowMatRef<'_, usize, f64>, x: &[f64], y: &mut [f64]) {
+    let (ptr, col, val) = (m.symbolic().row_ptr(), m.symbolic().col_idx(), m.val());
+    y.par_chunks_mut(4096).enumerate().for_each(|(c, ys)| {
+        for (k, yi) in ys.iter_mut().enumerate() {
+            let i = c * 4096 + k;
+            let mut acc = 0.0;
+            for p in ptr[i]..ptr[i + 1] {
+                acc += val[p] * x[col[p]];
+            }
+            *yi = acc;
+        }
+    });
+}
+
+/// Corrects `base` (depth, m) with `hints`; returns the corrected depth map and statistics.
+/// `raw[i]` marks the pixels of the sparse signal itself (C' = 1 there whatever `confidence`
+/// says).
+pub fn correct(
+    base: &Map,
+    hints: &Hints,
+    raw: &[bool],
+    calib: &Calib,
+    p: &GdcParams,
+) -> Result<(Map, GdcStats)> {
+    p.validate()?;
+    let (w, h) = (base.width, base.height);
+    if (hints.depth.width, hints.depth.height) != (w, h)
+        || (hints.confidence.width, hints.confidence.height) != (w, h)
+        || raw.len() != w * h
+    {
+        return Err(Error::input("gdc", "hint and base sizes differ"));
+    }
+    if !(calib.focal_px > 0.0) {
+        return Err(Error::input("calibration", "GDC needs a focal length"));
+    }
+    let t0 = Instant::now();
+    let mut stats = GdcStats::default();
+
+    // Nodes: base pixels in the depth range.
+    let pixels: Vec<usize> = (0..w * h)
+        .filter(|&i| {
+            let z = base.data[i];
+            z.is_finite() && z > p.min_depth && z < p.max_depth
+        })
+        .collect();
+    let n = pixels.len();
+    stats.points = n;
+    let mut out = base.clone();
+    let k = p.k;
+    if n <= k {
+        // Too few points for a graph: only the hints are written.
+        write_hints(&mut out, hints, raw);
+        return Ok((out, stats));
+    }
+    let z: Vec<f64> = pixels.iter().map(|&i| base.data[i] as f64).collect();
+    let pts: Vec<[f32; 3]> = pixels
+        .iter()
+        .zip(&z)
+        .map(|(&i, &zi)| {
+            let q = back_project(calib, (i % w) as f64, (i / w) as f64, zi);
+            [q[0] as f32, q[1] as f32, q[2] as f32]
+        })
+        .collect();
+    let tree: ImmutableKdTree<f32, 3> = ImmutableKdTree::new_from_slice(&pts);
+    let qty = NonZero::new(k + 1).unwrap_or(NonZero::<usize>::MIN);
+
+    // Rows of A = I − W, columns sorted.
+    let rows: Vec<Vec<(usize, f64)>> = (0..n)
+        .into_par_iter()
+        .map(|i| {
+            let nn = tree.nearest_n::<SquaredEuclidean>(&pts[i], qty);
+            let mut idx: Vec<usize> = nn.iter().map(|m| m.item as usize).collect();
+            // Self is excluded; where duplicates hide it, the farthest neighbour goes instead.
+            match idx.iter().position(|&j| j == i) {
+                Some(pos) => {
+                    idx.remove(pos);
+                }
+                None => {
+                    idx.pop();
+                }
+            }
+            idx.truncate(k);
+            let zn: Vec<f64> = idx.iter().map(|&j| z[j]).collect();
+            let mut wts = vec![0.0; idx.len()];
+            reconstruction_weights(z[i], &zn, p.ridge, &mut wts);
+            let mut row: Vec<(usize, f64)> =
+                idx.into_iter().zip(wts).map(|(j, wj)| (j, -wj)).collect();
+            row.push((i, 1.0));
+            row.sort_unstable_by_key(|e| e.0);
+            row
+        })
+        .collect();
+    let mut row_ptr = Vec::with_capacity(n + 1);
+    let mut col_idx = Vec::with_capacity(n * (k + 1));
+    let mut vals = Vec::with_capacity(n * (k + 1));
+    row_ptr.push(0usize);
+    for row in &rows {
+        for &(j, v) in row {
+            col_idx.push(j);
+            vals.push(v);
+        }
+        row_ptr.push(col_idx.len());
+    }
+    drop(rows);
+    let sym = SymbolicSparseRowMat::new_checked(n, n, row_ptr, None, col_idx);
+    let a = SparseRowMat::new(sym, vals);
+    let a_csc = a
+        .to_col_major()
+        .map_err(|e| Error::input("gdc", format!("out of memory building Aᵀ: {e:?}")))?;
+    // The CSC form of A is the CSR form of Aᵀ.
+    let at = a_csc.as_ref().transpose();
+
+    // C' per node, the fixed part f = C'·G and the scale s = 1 − C'.
+    let mut f = vec![0.0f64; n];
+    let mut s = vec![1.0f64; n];
+    for (node, &i) in pixels.iter().enumerate() {
+        let g = hints.depth.data[i];
+        let c = if raw[i] {
+            1.0
+        } else {
+            hints.confidence.data[i].clamp(0.0, 1.0)
+        };
+        if !g.is_finite() || c <= 0.0 {
+            continue;
+        }
+        if (g - base.data[i]).abs() >= p.gate {
+            stats.gated += 1;
+            continue;
+        }
+        let c = c as f64;
+        if c >= 1.0 - 1e-6 {
+            stats.anchors += 1;
+            f[node] = g as f64;
+            s[node] = 0.0;
+        } else {
+            stats.soft += 1;
+            f[node] = c * g as f64;
+            s[node] = 1.0 - c;
+        }
+    }
+    stats.graph_ms = t0.elapsed().as_secs_f64() * 1e3;
+
+    let t1 = Instant::now();
+    let par = Par::rayon(0);
+    let op = Normal {
+        a: a.as_ref(),
+        at,
+        s: &s,
+    };
+    // b = −S·Aᵀ·A·f
+    let mut af = vec![0.0; n];
+    csr_mul(op.a, &f, &mut af);
+    let mut ataf = vec![0.0; n];
+    csr_mul(op.at, &af, &mut ataf);
+    let b = Mat::from_fn(n, 1, |i, _| -s[i] * ataf[i]);
+    // Start from D wherever the node is not fixed.
+    let mut x = Mat::from_fn(n, 1, |i, _| if s[i] > 0.0 { z[i] } else { 0.0 });
+    let precond = Jacobi::new(at, &s);
+    let mut buf = MemBuffer::new(conjugate_gradient_scratch(&precond, &op, 1, par));
+    let params = CgParams {
+        initial_guess: InitialGuessStatus::MaybeNonZero,
+        rel_tolerance: p.tolerance,
+        max_iters: p.max_iters,
+        ..Default::default()
+    };
+    let result = conjugate_gradient(
+        x.as_mut(),
+        &precond,
+        &op,
+        b.as_ref(),
+        params,
+        |_| {},
+        par,
+        MemStack::new(&mut buf),
+    );
+    match result {
+        Ok(info) => {
+            stats.cg_iterations = info.iter_count;
+            stats.cg_rel_residual = info.rel_residual;
+            stats.converged = true;
+        }
+        Err(faer::matrix_free::conjugate_gradient::CgError::NoConvergence {
+            rel_residual, ..
+        }) => {
+            stats.cg_iterations = p.max_iters;
+            stats.cg_rel_residual = rel_residual;
+        }
+        Err(e) => {
+            return Err(Error::input(
+                "gdc",
+                format!("the correction system failed: {e:?}"),
+            ));
+        }
+    }
+    stats.solve_ms = t1.elapsed().as_secs_f64() * 1e3;
+
+    for (node, &i) in pixels.iter().enumerate() {
+        let y = f[node] + s[node] * x[(node, 0)];
+        out.data[i] = if y.is_finite() && y > 0.0 {
+            y as f32
+        } else {
+            base.data[i]
+        };
+    }
+    write_hints(&mut out, hints, raw);
+    Ok((out, stats))
+}
+
+/// Every raw hint pixel takes its hint value (as the reference writes its LiDAR back).
+fn write_hints(out: &mut Map, hints: &Hints, raw: &[bool]) {
+    for (i, &r) in raw.iter().enumerate() {
+        let g = hints.depth.data[i];
+        if r && g.is_finite() {
+            out.data[i] = g;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn calib() -> Calib {
+        Calib::from_focal_baseline(100.0, 0.5, 32, 24)
+    }
+
+    #[test]
+    fn weights_sum_to_one_and_reconstruct() {
+        let zn = [2.0, 2.5, 3.0, 3.5, 4.0];
+        let mut w = [0.0; 5];
+        reconstruction_weights(3.2, &zn, 0.0, &mut w);
+        let sum: f64 = w.iter().sum();
+        let rec: f64 = w.iter().zip(&zn).map(|(a, b)| a * b).sum();
+        assert!((sum - 1.0).abs() < 1e-12);
+        assert!((rec - 3.2).abs() < 1e-12);
+        // Degenerate neighbourhood: uniform weights, no NaN.
+        reconstruction_weights(3.0, &[2.0; 5], 1e-5, &mut w);
+        assert!(w.iter().all(|&v| (v - 0.2).abs() < 1e-12));
+    }
+
+    /// A slanted plane seen with a wrong offset in one region: anchors on the true plane pull
+    /// the wrong points back.
+    #[test]
+    fn corrects_towards_anchors() {
+        let (w, h) = (32, 24);
+        let truth = Map::from_values(
+            w,
+            h,
+            (0..w * h).map(|i| 3.0 + 0.02 * (i % w) as f32).collect(),
+        );
+        let base = truth.map_valid(|z| z + 0.5);
+        let mut hint = Map::invalid(w, h);
+        let mut raw = vec![false; w * h];
+        for y in (0..h).step_by(4) {
+            for x in (0..w).step_by(4) {
+                let i = y * w + x;
+                hint.data[i] = truth.data[i];
+                raw[i] = true;
+            }
+        }
+        let conf = Map::filled(w, h, 0.0);
+        let hints = Hints {
+            depth: &hint,
+            confidence: &conf,
+        };
+        let (out, stats) =
+            correct(&base, &hints, &raw, &calib(), &GdcParams::default()).expect("gdc");
+        assert_eq!(stats.anchors, 48);
+        assert!(stats.converged);
+        let err = |m: &Map| -> f64 {
+            (0..w * h)
+                .filter(|&i| !raw[i])
+                .map(|i| (m.data[i] - truth.data[i]).abs() as f64)
+                .sum::<f64>()
+                / (w * h - 48) as f64
+        };
+        assert!(err(&base) > 0.49);
+        assert!(err(&out) < 0.05, "mean error after GDC {}", err(&out));
+    }
+
+    /// Points with C' close to 1 barely move; C' = 0 leaves plain GDC.
+    #[test]
+    fn soft_points_follow_their_confidence() {
+        let (w, h) = (24, 16);
+        let base = Map::filled(w, h, 4.0);
+        let mut hint = Map::invalid(w, h);
+        let mut conf = Map::filled(w, h, 0.0);
+        let raw = vec![false; w * h];
+        let i = 8 * w + 12;
+        hint.data[i] = 3.0;
+        conf.data[i] = 0.99;
+        let hints = Hints {
+            depth: &hint,
+            confidence: &conf,
+        };
+        let (out, stats) =
+            correct(&base, &hints, &raw, &calib(), &GdcParams::default()).expect("gdc");
+        assert_eq!((stats.anchors, stats.soft), (0, 1));
+        // Start at 0.99·3 + 0.01·4 = 3.01; with no anchor the graph would flatten it, but the
+        // scaled step leaves it near its blended value.
+        assert!((out.data[i] - 3.01).abs() < 0.05, "{}", out.data[i]);
+        // A gate of 0.5 m drops that hint altogether.
+        let p = GdcParams {
+            gate: 0.5,
+            ..Default::default()
+        };
+        let (out, stats) = correct(&base, &hints, &raw, &calib(), &p).expect("gdc");
+        assert_eq!(stats.gated, 1);
+        assert!((out.data[i] - 4.0).abs() < 1e-4);
+    }
+}
