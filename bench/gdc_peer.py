@@ -5,8 +5,8 @@ This is our own Python re-implementation of the steps the official `gdc/gdc.py`
 (mileyan/Pseudo_Lidar_V2) takes, with its library choices (a k-d tree for the kNN graph, a
 batched np.linalg.solve of the (k+2)x(k+2) KKT system per point for W, scipy.sparse blocks and
 scipy's cg on the normal equations, rtol 5e-4, started from the prediction). The official code
-itself is not vendored here. Like the official code it fails on neighbourhoods whose depths are
-all equal (singular KKT system).
+itself is not vendored here. The official code stops on neighbourhoods whose depths are all equal
+(a singular KKT system); this peer gives them uniform weights, as superdense does.
 
 usage: python gdc_peer.py RUN_DIR FOCAL CX CY BASELINE DOFFS [REPEAT]
   RUN_DIR holds base.npy (disparity D), expanded.npy (the raw signal, disparity) and output.npy
@@ -54,7 +54,11 @@ def gdc(depth, hint, f, cx, cy):
     rhs = np.zeros((n, K + 2))
     rhs[:, K] = z
     rhs[:, K + 1] = 1
-    wts = np.linalg.solve(a, rhs[..., None])[:, :K, 0]
+    # The reference stops here when a neighbourhood's depths are all equal (singular system);
+    # the peer gives those points uniform weights, as superdense's ridge does, and solves the rest.
+    flat = np.ptp(zn, axis=1) < 1e-9
+    wts = np.full((n, K), 1.0 / K)
+    wts[~flat] = np.linalg.solve(a[~flat], rhs[~flat][..., None])[:, :K, 0]
     W = sp.csr_matrix((wts.ravel(), nbr.ravel(), np.arange(0, n * K + 1, K)), shape=(n, n))
     W_ff, W_fl = W[:n_free, :n_free], W[:n_free, n_free:]
     W_lf, W_ll = W[n_free:, :n_free], W[n_free:, n_free:]

@@ -106,6 +106,27 @@ fn open_the_sample_hover_switch_click_and_export() {
         t.contains("base D (stereo)") && t.contains("slic") && t.contains("\\begin{tabular}"),
         "{t}"
     );
+
+    // 3D: the sample has a calibration, so the rerun buttons are there and enabled; the
+    // recording of the scene and both cached runs is written whole on its own thread.
+    #[cfg(feature = "rerun")]
+    {
+        assert!(h.state().has_3d());
+        use egui_kittest::kittest::NodeT;
+        let button = h.get_by_label("3D view");
+        assert!(
+            !button.accesskit_node().is_disabled(),
+            "3D view is disabled on the sample"
+        );
+        h.get_by_label("save .rrd…");
+        let rrd = d.path().join("app.rrd");
+        let ctx = h.ctx.clone();
+        h.state_mut().record_3d(&ctx, Some(rrd.clone()));
+        wait(&mut h, "the recording", |a| !a.recording_busy());
+        assert!(h.state().error().is_none(), "{:?}", h.state().error());
+        assert!(std::fs::metadata(&rrd).unwrap().len() > 1_000_000);
+        h.get_by_label_contains("saved ");
+    }
 }
 
 #[test]

@@ -31,13 +31,7 @@
 use std::num::NonZero;
 use std::time::Instant;
 
-use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
-use faer::matrix_free::conjugate_gradient::{
-    conjugate_gradient, conjugate_gradient_scratch, CgParams,
-};
-use faer::matrix_free::{InitialGuessStatus, LinOp, Precond};
 use faer::sparse::{SparseRowMat, SparseRowMatRef, SymbolicSparseRowMat};
-use faer::{Mat, MatMut, MatRef, Par};
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -163,133 +157,139 @@ pub fn reconstruction_weights(zi: f64, zn: &[f64], ridge: f64, w: &mut [f64]) {
 }
 
 /// The normal operator x ↦ S·Aᵀ·A·S·x of the correction, A = I − W (CSR, and its transpose).
-#[derive(Debug)]
 struct Normal<'a> {
-    a: SparseRowMatRef<'a, usize, f64>,
-    at: SparseRowMatRef<'a, usize, f64>,
+    a: SparseRowMatRef<'a, u32, f64>,
+    at: SparseRowMatRef<'a, u32, f64>,
     s: &'a [f64],
 }
 
-impl LinOp<f64> for Normal<'_> {
-    fn apply_scratch(&self, _rhs_ncols: usize, _par: Par) -> StackReq {
-        StackReq::new::<f64>(3 * self.s.len())
-    }
-    fn nrows(&self) -> usize {
-        self.s.len()
-    }
-    fn ncols(&self) -> usize {
-        self.s.len()
-    }
-    fn apply(
-        &self,
-        mut out: MatMut<'_, f64>,
-        rhs: MatRef<'_, f64>,
-        _par: Par,
-        stack: &mut MemStack,
-    ) {
+impl Normal<'_> {
+    /// out = S·Aᵀ·A·S·x; `tmp` holds two n-vectors of scratch.
+    fn apply(&self, x: &[f64], out: &mut [f64], tmp: &mut [f64]) {
         let n = self.s.len();
-        let (mut buf, _) = stack.make_with::<f64>(3 * n, |_| 0.0);
-        let (scaled, rest) = buf.split_at_mut(n);
-        let (t, v) = rest.split_at_mut(n);
-        for j in 0..rhs.ncols() {
-            for (i, x) in scaled.iter_mut().enumerate() {
-                *x = self.s[i] * rhs[(i, j)];
-            }
-            csr_mul(self.a, scaled, t);
-            csr_mul(self.at, t, v);
-            for (i, vi) in v.iter().enumerate() {
-                out[(i, j)] = self.s[i] * vi;
-            }
-        }
-    }
-    fn conj_apply(
-        &self,
-        out: MatMut<'_, f64>,
-        rhs: MatRef<'_, f64>,
-        par: Par,
-        stack: &mut MemStack,
-    ) {
-        // Real and symmetric.
-        self.apply(out, rhs, par, stack)
+        let (scaled, t) = tmp.split_at_mut(n);
+        scaled
+            .par_iter_mut()
+            .zip(x.par_iter().zip(self.s.par_iter()))
+            .for_each(|(o, (x, s))| *o = s * x);
+        csr_mul(self.a, scaled, t);
+        csr_mul(self.at, t, out);
+        out.par_iter_mut()
+            .zip(self.s.par_iter())
+            .for_each(|(o, s)| *o *= s);
     }
 }
 
 /// A Jacobi preconditioner for [`Normal`]: 1 / diag(Aᵀ·A), the unscaled operator's. Taking
 /// diag(S·Aᵀ·A·S) instead would divide out S and with it the (1 − C)² damping of the confident
 /// expanded points that S³-GDC relies on (a test checks that they stay near their blend).
-#[derive(Debug)]
-struct Jacobi {
-    inv: Vec<f64>,
-}
-
-impl Jacobi {
-    fn new(at: SparseRowMatRef<'_, usize, f64>, s: &[f64]) -> Jacobi {
-        let (ptr, val) = (at.symbolic().row_ptr(), at.val());
-        // diag(AᵀA)_i = Σ_r A_ri² = the squared norm of row i of Aᵀ.
-        let inv = (0..s.len())
-            .into_par_iter()
-            .map(|i| {
-                let d = val[ptr[i]..ptr[i + 1]].iter().map(|v| v * v).sum::<f64>();
-                if d > 0.0 && s[i] > 0.0 {
-                    1.0 / d
-                } else {
-                    1.0
-                }
-            })
-            .collect();
-        Jacobi { inv }
-    }
-}
-
-impl LinOp<f64> for Jacobi {
-    fn apply_scratch(&self, _rhs_ncols: usize, _par: Par) -> StackReq {
-        StackReq::EMPTY
-    }
-    fn nrows(&self) -> usize {
-        self.inv.len()
-    }
-    fn ncols(&self) -> usize {
-        self.inv.len()
-    }
-    fn apply(
-        &self,
-        mut out: MatMut<'_, f64>,
-        rhs: MatRef<'_, f64>,
-        _par: Par,
-        _stack: &mut MemStack,
-    ) {
-        for j in 0..rhs.ncols() {
-            for (i, d) in self.inv.iter().enumerate() {
-                out[(i, j)] = d * rhs[(i, j)];
+fn jacobi(at: SparseRowMatRef<'_, u32, f64>, s: &[f64]) -> Vec<f64> {
+    let (ptr, val) = (at.symbolic().row_ptr(), at.val());
+    // diag(AᵀA)_i = Σ_r A_ri² = the squared norm of row i of Aᵀ.
+    (0..s.len())
+        .into_par_iter()
+        .map(|i| {
+            let d: f64 = val[ptr[i] as usize..ptr[i + 1] as usize]
+                .iter()
+                .map(|v| v * v)
+                .sum();
+            if d > 0.0 && s[i] > 0.0 {
+                1.0 / d
+            } else {
+                1.0
             }
-        }
-    }
-    fn conj_apply(
-        &self,
-        out: MatMut<'_, f64>,
-        rhs: MatRef<'_, f64>,
-        par: Par,
-        stack: &mut MemStack,
-    ) {
-        self.apply(out, rhs, par, stack)
-    }
+        })
+        .collect()
 }
 
-impl Precond<f64> for Jacobi {}
+/// a·b in parallel, summed in a fixed order (fixed chunks, then in sequence), so that a
+/// correction gives the same result on every run.
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let parts: Vec<f64> = a
+        .par_chunks(8192)
+        .zip(b.par_chunks(8192))
+        .map(|(x, y)| x.iter().zip(y).map(|(x, y)| x * y).sum())
+        .collect();
+    parts.iter().sum()
+}
+
+/// Preconditioned conjugate gradient on `op` from `x`, until ‖b − op·x‖ ≤ tol·‖b‖ or `max_iters`;
+/// returns (iterations, relative residual, converged).
+///
+/// Written here rather than taken from faer: faer's `conjugate_gradient` is a block method for
+/// several right-hand sides whose per-iteration dense k×k products (gemm packing, its thread
+/// barrier) cost ~9 ms per iteration on a 370 k-point system here, as much as the operator
+/// itself; this loop is the textbook algorithm with rayon vector operations.
+fn pcg(
+    op: &Normal,
+    precond: &[f64],
+    b: &[f64],
+    x: &mut [f64],
+    tol: f64,
+    max_iters: usize,
+) -> (usize, f64, bool) {
+    let n = b.len();
+    let b_norm = dot(b, b).sqrt();
+    if b_norm == 0.0 {
+        return (0, 0.0, true);
+    }
+    let mut tmp = vec![0.0; 2 * n];
+    let mut q = vec![0.0; n];
+    op.apply(x, &mut q, &mut tmp);
+    let mut r: Vec<f64> = b.par_iter().zip(q.par_iter()).map(|(b, q)| b - q).collect();
+    let mut z: Vec<f64> = r
+        .par_iter()
+        .zip(precond.par_iter())
+        .map(|(r, m)| r * m)
+        .collect();
+    let mut p = z.clone();
+    let mut rz = dot(&r, &z);
+    let mut rel = dot(&r, &r).sqrt() / b_norm;
+    for it in 0..max_iters {
+        if rel <= tol {
+            return (it, rel, true);
+        }
+        op.apply(&p, &mut q, &mut tmp);
+        let pq = dot(&p, &q);
+        if pq <= 0.0 || !pq.is_finite() {
+            // Only a zero direction (the fixed points' rows) gives this: nothing left to move.
+            return (it, rel, false);
+        }
+        let alpha = rz / pq;
+        x.par_iter_mut()
+            .zip(p.par_iter())
+            .for_each(|(x, p)| *x += alpha * p);
+        r.par_iter_mut()
+            .zip(q.par_iter())
+            .for_each(|(r, q)| *r -= alpha * q);
+        rel = dot(&r, &r).sqrt() / b_norm;
+        z.par_iter_mut()
+            .zip(r.par_iter().zip(precond.par_iter()))
+            .for_each(|(z, (r, m))| *z = r * m);
+        let rz_new = dot(&r, &z);
+        let beta = rz_new / rz;
+        rz = rz_new;
+        p.par_iter_mut()
+            .zip(z.par_iter())
+            .for_each(|(p, z)| *p = z + beta * *p);
+    }
+    (max_iters, rel, rel <= tol)
+}
 
 /// y = M·x for a CSR matrix, rows in parallel. Written here rather than taken from faer: faer's
 /// CSR product goes through its transposed-CSC kernel, which ran this operator ~6× slower on
 /// the 2-core machine (one thread); this loop reads faer's own arrays.
-fn csr_mul(m: SparseRowMatRef<'_, usize, f64>, x: &[f64], y: &mut [f64]) {
+fn csr_mul(m: SparseRowMatRef<'_, u32, f64>, x: &[f64], y: &mut [f64]) {
     let (ptr, col, val) = (m.symbolic().row_ptr(), m.symbolic().col_idx(), m.val());
     y.par_chunks_mut(4096).enumerate().for_each(|(c, ys)| {
         for (k, yi) in ys.iter_mut().enumerate() {
             let i = c * 4096 + k;
-            let mut acc = 0.0;
-            for p in ptr[i]..ptr[i + 1] {
-                acc += val[p] * x[col[p]];
-            }
-            *yi = acc;
+            let (lo, hi) = (ptr[i] as usize, ptr[i + 1] as usize);
+            *yi = col[lo..hi]
+                .iter()
+                .zip(&val[lo..hi])
+                .map(|(&j, v)| v * x[j as usize])
+                .sum();
         }
     });
 }
@@ -372,16 +372,22 @@ pub fn correct(
             row
         })
         .collect();
-    let mut row_ptr = Vec::with_capacity(n + 1);
-    let mut col_idx = Vec::with_capacity(n * (k + 1));
+    if n * (k + 1) >= u32::MAX as usize {
+        return Err(Error::input(
+            "gdc",
+            format!("{n} points are too many for one graph"),
+        ));
+    }
+    let mut row_ptr: Vec<u32> = Vec::with_capacity(n + 1);
+    let mut col_idx: Vec<u32> = Vec::with_capacity(n * (k + 1));
     let mut vals = Vec::with_capacity(n * (k + 1));
-    row_ptr.push(0usize);
+    row_ptr.push(0);
     for row in &rows {
         for &(j, v) in row {
-            col_idx.push(j);
+            col_idx.push(j as u32);
             vals.push(v);
         }
-        row_ptr.push(col_idx.len());
+        row_ptr.push(col_idx.len() as u32);
     }
     drop(rows);
     let sym = SymbolicSparseRowMat::new_checked(n, n, row_ptr, None, col_idx);
@@ -423,7 +429,6 @@ pub fn correct(
     stats.graph_ms = t0.elapsed().as_secs_f64() * 1e3;
 
     let t1 = Instant::now();
-    let par = Par::rayon(0);
     let op = Normal {
         a: a.as_ref(),
         at,
@@ -434,50 +439,20 @@ pub fn correct(
     csr_mul(op.a, &f, &mut af);
     let mut ataf = vec![0.0; n];
     csr_mul(op.at, &af, &mut ataf);
-    let b = Mat::from_fn(n, 1, |i, _| -s[i] * ataf[i]);
+    let rhs: Vec<f64> = ataf.iter().zip(&s).map(|(v, s)| -s * v).collect();
     // Start from D wherever the node is not fixed.
-    let mut x = Mat::from_fn(n, 1, |i, _| if s[i] > 0.0 { z[i] } else { 0.0 });
-    let precond = Jacobi::new(at, &s);
-    let mut buf = MemBuffer::new(conjugate_gradient_scratch(&precond, &op, 1, par));
-    let params = CgParams {
-        initial_guess: InitialGuessStatus::MaybeNonZero,
-        rel_tolerance: p.tolerance,
-        max_iters: p.max_iters,
-        ..Default::default()
-    };
-    let result = conjugate_gradient(
-        x.as_mut(),
-        &precond,
-        &op,
-        b.as_ref(),
-        params,
-        |_| {},
-        par,
-        MemStack::new(&mut buf),
-    );
-    match result {
-        Ok(info) => {
-            stats.cg_iterations = info.iter_count;
-            stats.cg_rel_residual = info.rel_residual;
-            stats.converged = true;
-        }
-        Err(faer::matrix_free::conjugate_gradient::CgError::NoConvergence {
-            rel_residual, ..
-        }) => {
-            stats.cg_iterations = p.max_iters;
-            stats.cg_rel_residual = rel_residual;
-        }
-        Err(e) => {
-            return Err(Error::input(
-                "gdc",
-                format!("the correction system failed: {e:?}"),
-            ));
-        }
-    }
+    let mut x: Vec<f64> = (0..n)
+        .map(|i| if s[i] > 0.0 { z[i] } else { 0.0 })
+        .collect();
+    let precond = jacobi(at, &s);
+    let (iters, rel, converged) = pcg(&op, &precond, &rhs, &mut x, p.tolerance, p.max_iters);
+    stats.cg_iterations = iters;
+    stats.cg_rel_residual = rel;
+    stats.converged = converged;
     stats.solve_ms = t1.elapsed().as_secs_f64() * 1e3;
 
     for (node, &i) in pixels.iter().enumerate() {
-        let y = f[node] + s[node] * x[(node, 0)];
+        let y = f[node] + s[node] * x[node];
         out.data[i] = if y.is_finite() && y > 0.0 {
             y as f32
         } else {
