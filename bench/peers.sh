@@ -45,3 +45,20 @@ if [ -d "$kitti" ]; then
   /usr/bin/time -f "%M KiB max resident, %e s" "$bin" run "$kitti" --max-disp 192 --expansion adhoc \
     --guidance gsm --out /tmp/superdense-bench-k192 2>&1 >/dev/null | tail -1
 fi
+echo
+echo "### GDC: superdense vs the numpy/scipy peer (bench/gdc_peer.py), raw 15 % GT hints, matcher D"
+gdc_peer() { # gdc_peer NAME SUPERDENSE-SCENE-ARGS... -- PEER-CALIB-ARGS...
+  local name=$1; shift
+  local args=()
+  while [ "$1" != "--" ]; do args+=("$1"); shift; done; shift
+  RAYON_NUM_THREADS=2 "$bin" run "${args[@]}" --expansion none --guidance gdc --out "/tmp/superdense-gdc-$name" >/dev/null 2>&1
+  "$py" bench/gdc_peer.py "/tmp/superdense-gdc-$name" "$@" 3 2>/dev/null
+  RAYON_NUM_THREADS=2 "$bin" bench "${args[@]}" --what gdc --repeat "$repeat" 2>/dev/null | grep gdc
+}
+gdc_peer sample -- 994.978 311.193 254.877 0.193001 31.086
+if [ -d "$kitti" ]; then
+  gdc_peer kitti "$kitti" --max-disp 128 --focal 721.54 --baseline 0.5327 -- 721.54 621 187.5 0.5327 0
+  echo "peak memory, KITTI run --guidance gdc:"
+  /usr/bin/time -f "%M KiB max resident, %e s" "$bin" run "$kitti" --max-disp 128 --focal 721.54 --baseline 0.5327 \
+    --expansion none --guidance gdc --out /tmp/superdense-gdc-k-mem 2>&1 >/dev/null | tail -1
+fi

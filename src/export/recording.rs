@@ -267,7 +267,7 @@ impl SceneLog<'_> {
         let mut pos = Vec::new();
         let mut col = Vec::new();
         for (i, &z) in depth.data.iter().enumerate() {
-            if !(z.is_finite() && z > 0.0) || !keep(i) {
+            if !(z.is_finite() && z > 0.0 && keep(i)) {
                 continue;
             }
             pos.push(point(self.calib, i % w, i / w, z));

@@ -346,10 +346,23 @@ pub fn correct(
     let tree: ImmutableKdTree<f32, 3> = ImmutableKdTree::new_from_slice(&pts);
     let qty = NonZero::new(k + 1).unwrap_or(NonZero::<usize>::MIN);
 
-    // Rows of A = I − W, columns sorted.
-    let rows: Vec<Vec<(usize, f64)>> = (0..n)
-        .into_par_iter()
-        .map(|i| {
+    if n * (k + 1) >= u32::MAX as usize {
+        return Err(Error::input(
+            "gdc",
+            format!("{n} points are too many for one graph"),
+        ));
+    }
+    // Rows of A = I − W: k neighbours and the point itself, columns sorted; every row has
+    // k + 1 entries, so the rows are written in place, in parallel.
+    let stride = k + 1;
+    let mut col_idx = vec![0u32; n * stride];
+    let mut vals = vec![0.0f64; n * stride];
+    let short = std::sync::atomic::AtomicBool::new(false);
+    col_idx
+        .par_chunks_mut(stride)
+        .zip(vals.par_chunks_mut(stride))
+        .enumerate()
+        .for_each(|(i, (cols, vs))| {
             let nn = tree.nearest_n::<SquaredEuclidean>(&pts[i], qty);
             let mut idx: Vec<usize> = nn.iter().map(|m| m.item as usize).collect();
             // Self is excluded; where duplicates hide it, the farthest neighbour goes instead.
@@ -369,27 +382,22 @@ pub fn correct(
                 idx.into_iter().zip(wts).map(|(j, wj)| (j, -wj)).collect();
             row.push((i, 1.0));
             row.sort_unstable_by_key(|e| e.0);
-            row
-        })
-        .collect();
-    if n * (k + 1) >= u32::MAX as usize {
+            if row.len() != stride {
+                short.store(true, std::sync::atomic::Ordering::Relaxed);
+                return;
+            }
+            for (slot, (j, v)) in row.into_iter().enumerate() {
+                cols[slot] = j as u32;
+                vs[slot] = v;
+            }
+        });
+    if short.load(std::sync::atomic::Ordering::Relaxed) {
         return Err(Error::input(
             "gdc",
-            format!("{n} points are too many for one graph"),
+            "the kNN search returned too few neighbours",
         ));
     }
-    let mut row_ptr: Vec<u32> = Vec::with_capacity(n + 1);
-    let mut col_idx: Vec<u32> = Vec::with_capacity(n * (k + 1));
-    let mut vals = Vec::with_capacity(n * (k + 1));
-    row_ptr.push(0);
-    for row in &rows {
-        for &(j, v) in row {
-            col_idx.push(j as u32);
-            vals.push(v);
-        }
-        row_ptr.push(col_idx.len() as u32);
-    }
-    drop(rows);
+    let row_ptr: Vec<u32> = (0..=n).map(|i| (i * stride) as u32).collect();
     let sym = SymbolicSparseRowMat::new_checked(n, n, row_ptr, None, col_idx);
     let a = SparseRowMat::new(sym, vals);
     let a_csc = a
@@ -408,7 +416,7 @@ pub fn correct(
         } else {
             hints.confidence.data[i].clamp(0.0, 1.0)
         };
-        if !g.is_finite() || c <= 0.0 {
+        if !g.is_finite() || !(c > 0.0) {
             continue;
         }
         if (g - base.data[i]).abs() >= p.gate {
