@@ -1,31 +1,11 @@
 //! The CLI, as a user runs it, on the bundled sample and (when present) the shared KITTI frames.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
 use serde_json::Value;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_superdense"))
-}
-
-fn run(args: &[&str]) -> Output {
-    bin()
-        .args(args)
-        .output()
-        .expect("the superdense binary runs")
-}
-
-fn ok(args: &[&str]) -> Output {
-    let o = run(args);
-    assert!(
-        o.status.success(),
-        "superdense {args:?} failed: {}\n{}",
-        String::from_utf8_lossy(&o.stderr),
-        String::from_utf8_lossy(&o.stdout)
-    );
-    o
-}
+mod common;
+use common::{ok, run, s};
 
 fn json(dir: &Path) -> Value {
     let text = std::fs::read_to_string(dir.join("metrics.json")).expect("metrics.json written");
@@ -37,10 +17,6 @@ fn shared(rel: &str) -> Option<PathBuf> {
         .join("../shared/data")
         .join(rel);
     p.exists().then_some(p)
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
 }
 
 #[test]

@@ -6,13 +6,8 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_superdense"))
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
+mod common;
+use common::{bin, ok as superdense, s};
 
 /// The rerun CLI: `SUPERDENSE_RERUN`, else `rerun` on PATH. Required when
 /// `SUPERDENSE_REQUIRE_RERUN=1` (set by scripts/test.sh, so CI cannot skip these checks).
@@ -34,15 +29,6 @@ fn rerun_cli() -> Option<PathBuf> {
         eprintln!("no rerun CLI (run the tests with scripts/test.sh): skipping the rrd checks");
     }
     p
-}
-
-fn superdense(args: &[&str]) {
-    let o = bin().args(args).output().expect("superdense runs");
-    assert!(
-        o.status.success(),
-        "superdense {args:?} failed: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
 }
 
 /// Verifies `rrd` and returns `rerun rrd print` of it.
