@@ -968,19 +968,18 @@ fn bench(a: BenchArgs) -> Result<()> {
         let sp = a.stereo.params().unwrap_or_default();
         let gp = a.stereo.gdc();
         gp.validate()?;
-        let d = stereo::match_pair(&scene.left, right, ndisp, &sp)?.disparity;
+        // The matcher gives disparity whatever the scene's representation.
+        let base = stereo::match_pair(&scene.left, right, ndisp, &sp)?
+            .disparity
+            .map_valid(|v| {
+                calib
+                    .depth_from_disparity(v as f64)
+                    .map_or(f32::NAN, |z| z as f32)
+            });
         let to_depth = |m: &superdense::Map| {
             superdense::pipeline::depth_of(&scene, m).ok_or_else(|| {
                 superdense::Error::input("bench --what gdc", "no stereo calibration")
             })
-        };
-        let base = match scene.representation {
-            Representation::Disparity => to_depth(&d)?,
-            Representation::Depth => d.map_valid(|v| {
-                calib
-                    .depth_from_disparity(v as f64)
-                    .map_or(f32::NAN, |z| z as f32)
-            }),
         };
         let hints = to_depth(&signal.to_map())?;
         let conf = superdense::Map::filled(hints.width, hints.height, 0.0);
