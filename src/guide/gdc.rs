@@ -276,9 +276,10 @@ fn pcg(
     (max_iters, rel, rel <= tol)
 }
 
-/// y = M·x for a CSR matrix, rows in parallel. Written here rather than taken from faer: faer's
-/// CSR product goes through its transposed-CSC kernel, which ran this operator ~6× slower on
-/// the 2-core machine (one thread); this loop reads faer's own arrays.
+/// y = M·x for a CSR matrix, rows in parallel. Written here rather than taken from faer: with
+/// faer's sparse × dense product (`LinOp::apply`, through its transposed-CSC kernel) the solve
+/// on the sample took 8.6 s against 3.7 s with this loop (dev build, same 104 iterations); the
+/// loop reads faer's own arrays.
 fn csr_mul(m: SparseRowMatRef<'_, u32, f64>, x: &[f64], y: &mut [f64]) {
     let (ptr, col, val) = (m.symbolic().row_ptr(), m.symbolic().col_idx(), m.val());
     y.par_chunks_mut(4096).enumerate().for_each(|(c, ys)| {
