@@ -70,7 +70,10 @@ impl Default for StereoParams {
 
 impl StereoParams {
     pub fn validate(&self) -> Result<()> {
-        if self.census_w % 2 == 0 || self.census_h % 2 == 0 || self.census_w * self.census_h > 65 {
+        if self.census_w.is_multiple_of(2)
+            || self.census_h.is_multiple_of(2)
+            || self.census_w * self.census_h > 65
+        {
             return Err(Error::input(
                 "--census",
                 format!(

@@ -31,7 +31,7 @@ pub fn decode(bytes: &[u8]) -> Result<Vec<VeloPoint>, String> {
     if bytes.is_empty() {
         return Err("Velodyne scan is empty".into());
     }
-    if bytes.len() % 16 != 0 {
+    if !bytes.len().is_multiple_of(16) {
         return Err(format!(
             "Velodyne scan is truncated: {} bytes is not a multiple of 16 (4 × f32 per point)",
             bytes.len()
