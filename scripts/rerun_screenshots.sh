@@ -6,19 +6,9 @@
 # Usage: bash scripts/rerun_screenshots.sh [path/to/superdense]
 set -euo pipefail
 cd "$(dirname "$0")/.."
-need=()
-command -v Xvfb >/dev/null || need+=(xvfb)
-command -v xdotool >/dev/null || need+=(xdotool)
-command -v convert >/dev/null || need+=(imagemagick)
-[ -e /usr/share/vulkan/icd.d/lvp_icd.x86_64.json ] || need+=(mesa-vulkan-drivers libvulkan1)
-if [ ${#need[@]} -gt 0 ]; then
-  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${need[@]}"
-fi
-tools="${SUPERDENSE_TOOLS:-/var/tmp/superdense-tools}"
-if [ ! -x "$tools/bin/rerun" ]; then
-  python3 -m venv "$tools"
-  "$tools/bin/pip" install --quiet "rerun-sdk==0.36.3"
-fi
+. scripts/setup.sh
+need_display_tools
+need_rerun_cli
 bin="${1:-target/release/superdense}"
 work=$(mktemp -d)
 export RERUN_ANALYTICS=0 XDG_RUNTIME_DIR="$work"
@@ -29,7 +19,7 @@ shot() { # shot RECORDING OUT.png
   # The pointer outside the window, or a hover tooltip covers the 3D view.
   DISPLAY=:91 xdotool mousemove 1699 1099
   # The viewer exits with an error after writing the screenshot: check the file instead.
-  DISPLAY=:91 timeout 400 "$tools/bin/rerun" "$1" --window-size 1600x1000 \
+  DISPLAY=:91 timeout 400 "$rerun" "$1" --window-size 1600x1000 \
     --screenshot-to "$work/shot.png" 2>"$work/viewer.log" || true
   kill $xvfb 2>/dev/null || true
   wait $xvfb 2>/dev/null || true

@@ -5,13 +5,10 @@
 #   recordings with `rerun rrd verify` / `rerun rrd print`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-tools="${SUPERDENSE_TOOLS:-/var/tmp/superdense-tools}"
-if [ ! -x "$tools/bin/rerun" ]; then
-  python3 -m venv "$tools"
-  "$tools/bin/pip" install --quiet "rerun-sdk==0.36.3"
-fi
+. scripts/setup.sh
+need_rerun_cli
 export RERUN_ANALYTICS=0
-"$tools/bin/rerun" analytics disable >/dev/null 2>&1 || true
-export SUPERDENSE_RERUN="$tools/bin/rerun"
+"$rerun" analytics disable >/dev/null 2>&1 || true
+export SUPERDENSE_RERUN="$rerun"
 export SUPERDENSE_REQUIRE_RERUN=1
 cargo test "$@"

@@ -1,0 +1,23 @@
+# Installers shared by the scripts (source it; nothing runs on its own).
+
+# Xvfb, xdotool, ImageMagick and software Vulkan (lavapipe), from Debian's packages when missing.
+need_display_tools() {
+  local need=()
+  command -v Xvfb >/dev/null || need+=(xvfb)
+  command -v xdotool >/dev/null || need+=(xdotool)
+  command -v convert >/dev/null || need+=(imagemagick)
+  [ -e /usr/share/vulkan/icd.d/lvp_icd.x86_64.json ] || need+=(mesa-vulkan-drivers libvulkan1)
+  if [ ${#need[@]} -gt 0 ]; then
+    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${need[@]}"
+  fi
+}
+
+# The rerun viewer / CLI (rerun-sdk 0.36.3 from PyPI) in a venv outside the clone; sets $rerun.
+need_rerun_cli() {
+  local tools="${SUPERDENSE_TOOLS:-/var/tmp/superdense-tools}"
+  if [ ! -x "$tools/bin/rerun" ]; then
+    python3 -m venv "$tools"
+    "$tools/bin/pip" install --quiet "rerun-sdk==0.36.3"
+  fi
+  rerun="$tools/bin/rerun"
+}
