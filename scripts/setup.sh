@@ -21,3 +21,14 @@ need_rerun_cli() {
   fi
   rerun="$tools/bin/rerun"
 }
+
+# onnx + onnxruntime (and numpy) from PyPI in the same venv, for the S³ model parity check;
+# sets $python.
+need_onnxruntime() {
+  local tools="${SUPERDENSE_TOOLS:-/var/tmp/superdense-tools}"
+  [ -x "$tools/bin/python" ] || python3 -m venv "$tools"
+  if ! "$tools/bin/python" -c "import onnxruntime, onnx, numpy" 2>/dev/null; then
+    "$tools/bin/pip" install --quiet "onnxruntime==1.20.1" "onnx==1.17.0" "numpy<2.3"
+  fi
+  python="$tools/bin/python"
+}

@@ -7,6 +7,7 @@ use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 
+use superdense::expand::s3::S3Params;
 use superdense::expand::{ExpandParams, ExpansionKind};
 use superdense::export::table::{cell as f, Table};
 use superdense::export::{self, figure, write_atomic, Staging};
@@ -43,6 +44,78 @@ pub enum Command {
     Bench(BenchArgs),
     /// The inspection app (the same scene options as the other commands).
     Gui(GuiArgs),
+    /// Error vs sparse density for each expansion (paper Fig. 7): sweep.csv and sweep.png in --out.
+    Sweep(SweepArgs),
+    /// Trains an S³ confidence model on synthetic scenes and writes it as ONNX (feature `train`).
+    Train(TrainArgs),
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct SweepArgs {
+    #[command(flatten)]
+    pub scene: SceneArgs,
+    /// Uniform densities (fractions of the valid GT pixels), comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "0.002,0.005,0.01,0.03,0.05,0.15"
+    )]
+    pub densities: Vec<f64>,
+    /// Guidance, comma-separated.
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "gsm")]
+    pub guidance: Vec<GuidanceKind>,
+    /// Expansions, comma-separated (default: all).
+    #[arg(long, value_enum, value_delimiter = ',')]
+    pub expansions: Vec<ExpansionKind>,
+    /// Output folder (created if missing).
+    #[arg(long)]
+    pub out: PathBuf,
+    #[command(flatten)]
+    pub expand: ExpandArgs,
+    #[command(flatten)]
+    pub eval: EvalArgs,
+    #[command(flatten)]
+    pub stereo: StereoArgs,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct TrainArgs {
+    /// The ONNX file to write.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Channels at full resolution (8: the default model, 16: the large one).
+    #[arg(long, default_value_t = 8)]
+    pub base: usize,
+    /// Patch side P (a multiple of 4).
+    #[arg(long, default_value_t = 16)]
+    pub patch: usize,
+    #[arg(long, default_value_t = 3000)]
+    pub steps: usize,
+    /// Stop after this many minutes even if --steps are not done (the steps done are recorded).
+    #[arg(long, default_value_t = 30.0)]
+    pub max_minutes: f64,
+    /// At most this many expanded points per step.
+    #[arg(long, default_value_t = 256)]
+    pub max_patches: usize,
+    #[arg(long, default_value_t = 1e-3)]
+    pub lr: f64,
+    /// λ1 of L_S3 (Eq. 5): weight of G_exp's own error (trains the relative confidences).
+    #[arg(long, default_value_t = 5.0)]
+    pub lambda1: f64,
+    /// λ2 of L_S3 (Eq. 5), px per unit of C: C stays high only where G_exp helps by more.
+    #[arg(long, default_value_t = 1.0)]
+    pub lambda2: f64,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Synthetic scenes generated and drawn from.
+    #[arg(long, default_value_t = 400)]
+    pub scenes: usize,
+    /// Synthetic scene size, WxH.
+    #[arg(long, default_value = "192x144", value_parser = parse_window)]
+    pub size: (usize, usize),
+    /// Largest synthetic disparity, px.
+    #[arg(long, default_value_t = 40.0)]
+    pub max_disp: f32,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -137,6 +210,18 @@ pub struct ExpandArgs {
     /// SLIC: iterations.
     #[arg(long, default_value_t = ExpandParams::default().slic_iterations)]
     pub slic_iterations: usize,
+    /// S³: the ONNX confidence model (default: the built-in one; see the README's model contract).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// S³: fraction of the points expanded; the rest stay raw.
+    #[arg(long, default_value_t = S3Params::default().sample_rate)]
+    pub sample_rate: f32,
+    /// S³: patch side P (default: the model's; a multiple of 4 for the models trained here).
+    #[arg(long)]
+    pub patch: Option<usize>,
+    /// S³: patches per network call.
+    #[arg(long, default_value_t = S3Params::default().batch)]
+    pub s3_batch: usize,
 }
 
 impl ExpandArgs {
@@ -148,6 +233,13 @@ impl ExpandArgs {
             slic_segments: self.slic_segments,
             slic_compactness: self.slic_compactness,
             slic_iterations: self.slic_iterations,
+            s3: S3Params {
+                model: self.model.clone(),
+                sample_rate: self.sample_rate,
+                patch: self.patch,
+                batch: self.s3_batch,
+                seed: 0,
+            },
         }
     }
 }
@@ -434,6 +526,12 @@ pub struct BenchArgs {
     pub expand: ExpandArgs,
     #[command(flatten)]
     pub stereo: StereoArgs,
+    /// More S³ models to time per patch (the built-in one is always timed).
+    #[arg(long, value_delimiter = ',')]
+    pub s3_models: Vec<PathBuf>,
+    /// Batch size of the per-patch S³ timing.
+    #[arg(long, default_value_t = 512)]
+    pub s3_bench_batch: usize,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -443,6 +541,8 @@ pub enum BenchWhat {
     Stereo,
     /// GDC on the matcher's D with the raw signal as anchors (needs a calibration).
     Gdc,
+    /// S³ network inference per patch (batch --s3-bench-batch) for the built-in model and --s3-models.
+    S3,
 }
 
 impl SceneArgs {
@@ -482,6 +582,8 @@ pub fn dispatch(cli: Cli) -> Result<()> {
         Some(Command::Slice(a)) => slice(a),
         Some(Command::Bench(a)) => bench(a),
         Some(Command::Gui(a)) => gui(a),
+        Some(Command::Train(a)) => train(a),
+        Some(Command::Sweep(a)) => sweep(a),
         None => {
             // The defaults of every option, as `superdense gui` with no arguments.
             #[derive(Parser)]
@@ -524,6 +626,203 @@ fn gui(_: GuiArgs) -> Result<()> {
     anyhow::bail!(
         "this superdense was built without the `gui` feature; use run / compare / slice / bench"
     )
+}
+
+#[cfg(feature = "train")]
+fn train(a: TrainArgs) -> Result<()> {
+    use superdense::learn::arch::Arch;
+    use superdense::learn::train::{train, TrainConfig};
+    let command = std::iter::once("superdense".to_string())
+        .chain(std::env::args().skip(1))
+        .collect::<Vec<_>>()
+        .join(" ");
+    let cfg = TrainConfig {
+        arch: Arch {
+            base: a.base,
+            in_channels: 0,
+        },
+        patch: a.patch,
+        steps: a.steps,
+        max_minutes: a.max_minutes,
+        max_patches: a.max_patches,
+        lr: a.lr,
+        lambda1: a.lambda1,
+        lambda2: a.lambda2,
+        seed: a.seed,
+        scenes: a.scenes,
+        width: a.size.0,
+        height: a.size.1,
+        max_disp: a.max_disp,
+        out: a.out.clone(),
+        command,
+    };
+    eprintln!(
+        "training {} (P = {}) for {} steps or {} min on {} synthetic scenes …",
+        Arch {
+            base: a.base,
+            in_channels: 6
+        }
+        .name(),
+        a.patch,
+        a.steps,
+        a.max_minutes,
+        a.scenes
+    );
+    let bytes = train(&cfg, |l| {
+        eprintln!(
+            "step {:>5}  {:>6.0} s  L_sup {:.3} px  (matcher alone {:.3} px)",
+            l.step, l.seconds, l.sup, l.base
+        )
+    })?;
+    println!("wrote {} ({} bytes)", a.out.display(), bytes.len());
+    Ok(())
+}
+
+#[cfg(not(feature = "train"))]
+fn train(_: TrainArgs) -> Result<()> {
+    anyhow::bail!("this build has no training; rebuild with `--features train`")
+}
+
+fn sweep(a: SweepArgs) -> Result<()> {
+    use superdense::export::plot::{panels_png, Panel, Series};
+    if a.scene.sample.is_some() || a.scene.sparse.is_some() || a.scene.lidar.is_some() {
+        anyhow::bail!("sweep draws its own uniform signals: drop --sample/--sparse/--lidar");
+    }
+    if a.densities.is_empty() || a.densities.iter().any(|d| !(*d > 0.0 && *d <= 1.0)) {
+        anyhow::bail!("--densities: every density must be in (0, 1]");
+    }
+    let params = a.expand.params();
+    params.validate()?;
+    let scene = load_scene(&a.scene.spec())?;
+    let kinds: Vec<ExpansionKind> = if a.expansions.is_empty() {
+        ExpansionKind::ALL.to_vec()
+    } else {
+        a.expansions.clone()
+    };
+    let stage = Staging::new(&a.out)?;
+    let mut table = Table {
+        header: [
+            "density",
+            "points",
+            "expansion",
+            "guidance",
+            "avg",
+            "bad3",
+            "avg_edges",
+            "bad3_edges",
+            "avg_noguide",
+            "expanded_density",
+            "expand_ms",
+        ]
+        .map(String::from)
+        .to_vec(),
+        rows: Vec::new(),
+    };
+    // (guidance, expansion) → (density, Avg, bad-3); the matcher alone as a reference line.
+    type Line = ((String, String), Vec<(f64, f64, f64)>);
+    let mut lines: Vec<Line> = Vec::new();
+    let mut push = |key: (String, String), x: f64, m: &superdense::metrics::MetricSet| {
+        let (Some(avg), Some(b3)) = (m.avg, m.bad3) else {
+            return;
+        };
+        match lines.iter_mut().find(|(k, _)| *k == key) {
+            Some((_, v)) => v.push((x, avg, b3)),
+            None => lines.push((key, vec![(x, avg, b3)])),
+        }
+    };
+    let bar = ProgressBar::new((a.densities.len() * kinds.len() * a.guidance.len()) as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{bar:30} {pos}/{len} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    for &d in &a.densities {
+        let signal = build_signal(&scene, Some(SampleSpec::Uniform(d)), a.scene.seed)?;
+        let ev = evaluator(&scene, &signal, &a.eval, &a.stereo)?;
+        let x = signal
+            .info(scene.gt.as_ref())
+            .density_of_valid_gt
+            .unwrap_or(d);
+        if let Some(m) = ev.report(&params, vec![]).base.and_then(|b| b.metrics) {
+            push(("matcher D".into(), "no hints".into()), x, &m.all);
+        }
+        for &g in &a.guidance {
+            for &k in &kinds {
+                bar.set_message(format!("{:.1} % {} {}", 100.0 * d, k.as_str(), g.as_str()));
+                let out = ev.run(k, g, &params)?;
+                let r = &out.record;
+                let m = r.metrics.as_ref();
+                table.rows.push(vec![
+                    format!("{x:.5}"),
+                    signal.points.len().to_string(),
+                    k.as_str().into(),
+                    g.as_str().into(),
+                    f(m.and_then(|m| m.all.avg), 4),
+                    f(m.and_then(|m| m.all.bad3), 3),
+                    f(m.and_then(|m| m.edges.avg), 4),
+                    f(m.and_then(|m| m.edges.bad3), 3),
+                    f(m.and_then(|m| m.noguide.avg), 4),
+                    format!("{:.4}", r.expanded.density),
+                    format!("{:.1}", r.timings_ms.expansion),
+                ]);
+                if let Some(m) = m {
+                    push((g.as_str().into(), k.as_str().into()), x, &m.all);
+                }
+                bar.inc(1);
+            }
+        }
+    }
+    bar.finish_and_clear();
+    let series = |pick: fn(&(f64, f64, f64)) -> f64| -> Vec<Series> {
+        lines
+            .iter()
+            .map(|((g, k), v)| Series {
+                name: if g == "matcher D" {
+                    "matcher D, no hints".into()
+                } else if a.guidance.len() > 1 {
+                    format!("{k} ({g})")
+                } else {
+                    k.clone()
+                },
+                points: v.iter().map(|p| (p.0, pick(p))).collect(),
+            })
+            .collect()
+    };
+    let guide: Vec<&str> = a.guidance.iter().map(|g| g.as_str()).collect();
+    let unit = if scene.representation == Representation::Disparity {
+        "px"
+    } else {
+        "m"
+    };
+    let panels = [
+        Panel {
+            title: format!(
+                "{}: Avg error vs density ({})",
+                scene.name,
+                guide.join(", ")
+            ),
+            x_label: "sparse density (fraction of valid GT pixels, log)".into(),
+            y_label: format!("Avg error, {unit}"),
+            series: series(|p| p.1),
+            log_x: true,
+        },
+        Panel {
+            title: format!("bad-3 vs density ({})", guide.join(", ")),
+            x_label: "sparse density (fraction of valid GT pixels, log)".into(),
+            y_label: "bad-3, %".into(),
+            series: series(|p| p.2),
+            log_x: true,
+        },
+    ];
+    panels_png(&stage.path("sweep.png"), &panels, 760, 520)?;
+    write_atomic(&stage.path("sweep.csv"), table.csv().as_bytes())?;
+    write_atomic(&stage.path("sweep.md"), table.markdown().as_bytes())?;
+    stage.commit()?;
+    println!("{}", table.markdown());
+    eprintln!(
+        "wrote sweep.csv, sweep.md, sweep.png into {}",
+        a.out.display()
+    );
+    Ok(())
 }
 
 fn describe(scene: &Scene, signal: &SparseSignal) {
@@ -837,6 +1136,77 @@ fn peak_rss_mib() -> Option<f64> {
     Some(kb / 1024.0)
 }
 
+/// Per-patch S³ inference: 4 batches (so every core has work), median of `repeat` runs.
+fn bench_s3(a: &BenchArgs, scene: &Scene, signal: &SparseSignal, repeat: usize) -> Result<Table> {
+    use superdense::expand::s3::{Control, S3Model};
+    use superdense::learn::{arch::Arch, meta};
+    let batch = a.s3_bench_batch.max(1);
+    if signal.points.is_empty() {
+        anyhow::bail!("bench --what s3 needs sparse points");
+    }
+    let n = 4 * batch;
+    let centres: Vec<_> = (0..n)
+        .map(|i| signal.points[i % signal.points.len()])
+        .collect();
+    let mut models = vec![S3Model::load(None)?];
+    for p in &a.s3_models {
+        models.push(S3Model::load(Some(p))?);
+    }
+    let mut table = Table {
+        header: [
+            "S³ model",
+            "network",
+            "parameters",
+            "P",
+            "batch",
+            "threads",
+            "ms per patch (median)",
+            "min",
+            "patches / s",
+        ]
+        .map(String::from)
+        .to_vec(),
+        rows: Vec::new(),
+    };
+    for m in models {
+        let patch = m.patch(a.expand.patch)?;
+        let arch = m.info.prop(meta::ARCH).unwrap_or("?").to_string();
+        let params = Arch::parse(&arch, m.info.spec.channels.len())
+            .map_or("?".to_string(), |x| x.parameters().to_string());
+        let run = || {
+            m.predict(
+                &scene.left,
+                signal,
+                &centres,
+                patch,
+                batch,
+                &Control::default(),
+            )
+        };
+        run()?;
+        let mut ts: Vec<f64> = (0..repeat)
+            .map(|_| {
+                let t = Instant::now();
+                run().map(|_| t.elapsed().as_secs_f64() * 1000.0 / n as f64)
+            })
+            .collect::<superdense::Result<_>>()?;
+        ts.sort_by(f64::total_cmp);
+        let med = ts[ts.len() / 2];
+        table.rows.push(vec![
+            m.name.clone(),
+            arch,
+            params,
+            patch.to_string(),
+            batch.to_string(),
+            rayon::current_num_threads().to_string(),
+            format!("{med:.4}"),
+            format!("{:.4}", ts[0]),
+            format!("{:.0}", 1000.0 / med),
+        ]);
+    }
+    Ok(table)
+}
+
 fn bench(a: BenchArgs) -> Result<()> {
     let (scene, signal) = a.scene.load()?;
     let params = a.expand.params();
@@ -902,6 +1272,7 @@ fn bench(a: BenchArgs) -> Result<()> {
                 &format!("expand {}", kind.as_str()),
                 points.clone(),
                 &|| {
+                    superdense::expand::s3::clear_cache();
                     std::hint::black_box(ev.expand(kind, &params)?);
                     Ok(())
                 },
@@ -1010,6 +1381,9 @@ fn bench(a: BenchArgs) -> Result<()> {
         )?;
     }
     println!("{}", table.markdown());
+    if matches!(a.what, BenchWhat::All | BenchWhat::S3) {
+        println!("{}", bench_s3(&a, &scene, &signal, repeat)?.markdown());
+    }
     if let Some(mib) = peak_rss_mib() {
         println!("peak resident memory of this process: {mib:.0} MiB");
     }

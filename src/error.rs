@@ -22,6 +22,9 @@ pub enum Error {
     /// An output file could not be written.
     #[error("{}: cannot write: {reason}", path.display())]
     Write { path: PathBuf, reason: String },
+    /// The user stopped a long computation.
+    #[error("cancelled")]
+    Cancelled,
 }
 
 impl Error {
@@ -51,7 +54,7 @@ impl Error {
     }
     /// True when the error was caused by the user's input (CLI exit code 2).
     pub fn is_bad_input(&self) -> bool {
-        !matches!(self, Error::Write { .. })
+        !matches!(self, Error::Write { .. } | Error::Cancelled)
     }
 }
 

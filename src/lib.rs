@@ -14,6 +14,7 @@ pub mod error;
 pub mod expand;
 pub mod export;
 pub mod guide;
+pub mod learn;
 pub mod map;
 pub mod metrics;
 pub mod pipeline;

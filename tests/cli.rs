@@ -102,7 +102,7 @@ fn output_guidance_improves_a_biased_base() {
     assert!((base_avg - 3.0).abs() < 1e-3, "{base_avg}");
     let runs = j["runs"].as_array().unwrap();
     // The sample has a calibration, so GDC runs on the file's D too.
-    assert_eq!(runs.len(), 12, "4 expansions × (none, output, gdc)");
+    assert_eq!(runs.len(), 15, "5 expansions × (none, output, gdc)");
     let gdc = runs
         .iter()
         .find(|r| r["expansion"] == "none" && r["guidance"] == "gdc")
@@ -163,9 +163,9 @@ fn compare_without_base_lists_every_expansion() {
         .iter()
         .map(|r| r["expansion"].as_str().unwrap())
         .collect();
-    assert_eq!(names, ["none", "nearest", "adhoc", "slic"]);
+    assert_eq!(names, ["none", "nearest", "adhoc", "slic", "s3"]);
     let csv = std::fs::read_to_string(out.join("table.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 5);
+    assert_eq!(csv.lines().count(), 6);
 }
 
 #[test]
@@ -560,7 +560,7 @@ fn matcher_is_the_default_base_and_gsm_improves_it() {
     let raw = j["base"]["raw_density"].as_f64().unwrap();
     assert!(raw > 0.5 && raw < 1.0, "raw density {raw}");
     let runs = j["runs"].as_array().unwrap();
-    assert_eq!(runs.len(), 16, "4 expansions × (none, output, gsm, gdc)");
+    assert_eq!(runs.len(), 20, "5 expansions × (none, output, gsm, gdc)");
     let gsm = runs
         .iter()
         .find(|r| r["expansion"] == "none" && r["guidance"] == "gsm")
@@ -576,9 +576,9 @@ fn matcher_is_the_default_base_and_gsm_improves_it() {
         .iter()
         .map(|r| r["guidance"].as_str().unwrap())
         .collect();
-    assert_eq!(&order[..4], ["none"; 4]);
-    assert_eq!(&order[8..12], ["gsm"; 4]);
-    assert_eq!(&order[12..], ["gdc"; 4]);
+    assert_eq!(&order[..5], ["none"; 5]);
+    assert_eq!(&order[10..15], ["gsm"; 5]);
+    assert_eq!(&order[15..], ["gdc"; 5]);
     // GDC (the sample has a calibration): the raw points anchor the graph and the correction
     // lowers the matcher's error, also away from the hints (`noguide`).
     let gdc = runs
@@ -641,4 +641,118 @@ fn slice_writes_six_slices_and_the_curves() {
         "d,raw,raw_aggregated,gsm,gsm_aggregated,s3,s3_aggregated"
     );
     assert_eq!(lines.count(), 64);
+}
+
+#[test]
+fn s3_expands_with_the_built_in_model_and_refuses_a_bad_one() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("s3");
+    ok(&[
+        "run",
+        "--expansion",
+        "s3",
+        "--guidance",
+        "none",
+        "--no-stereo",
+        "--sample-rate",
+        "0.5",
+        "--out",
+        s(&out),
+    ]);
+    let j = json(&out);
+    let run = &j["runs"][0];
+    assert_eq!(run["expansion"], "s3");
+    let points = j["sparse"]["points"].as_u64().unwrap() as f64;
+    let patches = run["expanded"]["patches"].as_u64().unwrap() as f64;
+    assert!(
+        (patches / points - 0.5).abs() < 0.01,
+        "{patches} of {points}"
+    );
+    let density = run["expanded"]["density"].as_f64().unwrap();
+    assert!(density > 0.5, "S³ covers {density}");
+    assert_eq!(j["expand_params"]["s3"]["sample_rate"].as_f64(), Some(0.5));
+    // A file that is not a model, and a model for another contract: exit 2, file named.
+    let junk = d.path().join("junk.onnx");
+    std::fs::write(&junk, b"definitely not protobuf").unwrap();
+    let bad = |extra: &[&str], name: &str, needle: &str| {
+        let o = d.path().join(name);
+        let mut args = vec!["run", "--expansion", "s3", "--no-stereo", "--out", s(&o)];
+        args.extend_from_slice(extra);
+        expect_bad_input(&args, &o, needle);
+    };
+    bad(&["--model", s(&junk)], "o1", "junk.onnx");
+    bad(&["--patch", "18"], "o2", "--patch");
+    bad(&["--sample-rate", "0"], "o3", "--sample-rate");
+}
+
+#[test]
+fn sweep_writes_the_csv_and_the_plot() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("sweep");
+    ok(&[
+        "sweep",
+        "--densities",
+        "0.01,0.05",
+        "--expansions",
+        "none,s3",
+        "--guidance",
+        "gsm",
+        "--scale",
+        "0.5",
+        "--out",
+        s(&out),
+    ]);
+    let csv = std::fs::read_to_string(out.join("sweep.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 2 * 2, "{csv}");
+    assert!(csv.lines().nth(1).unwrap().contains(",none,gsm,"), "{csv}");
+    let png = image::open(out.join("sweep.png")).unwrap();
+    assert_eq!((png.width(), png.height()), (1520, 520));
+    // Not a blank canvas: lines and text make many non-white pixels.
+    let ink = png
+        .to_rgb8()
+        .pixels()
+        .filter(|p| p.0 != [255, 255, 255])
+        .count();
+    assert!(ink > 20_000, "{ink}");
+}
+
+#[cfg(feature = "train")]
+#[test]
+fn train_writes_a_model_that_run_loads() {
+    let d = tempfile::tempdir().unwrap();
+    let model = d.path().join("tiny.onnx");
+    ok(&[
+        "train",
+        "--out",
+        s(&model),
+        "--base",
+        "4",
+        "--steps",
+        "6",
+        "--scenes",
+        "2",
+        "--size",
+        "96x64",
+        "--max-disp",
+        "16",
+        "--max-patches",
+        "16",
+    ]);
+    let out = d.path().join("r");
+    ok(&[
+        "run",
+        "--expansion",
+        "s3",
+        "--model",
+        s(&model),
+        "--guidance",
+        "none",
+        "--no-stereo",
+        "--scale",
+        "0.25",
+        "--out",
+        s(&out),
+    ]);
+    assert_eq!(json(&out)["runs"][0]["expansion"], "s3");
+    assert!(!d.path().join("tiny.onnx.partial").exists());
 }

@@ -512,6 +512,37 @@ impl App {
             ui.add(egui::Slider::new(&mut p.slic_segments, 0..=5000).text("segments (0 = auto)"));
             ui.add(egui::Slider::new(&mut p.slic_compactness, 1.0..=40.0).text("compactness"));
         }
+        if self.settings.expansion == ExpansionKind::S3 {
+            ui.add(egui::Slider::new(&mut p.s3.sample_rate, 0.05..=1.0).text("sample rate"));
+            let mut patch = p.s3.patch.unwrap_or(16);
+            let slider = egui::Slider::new(&mut patch, 8..=32)
+                .step_by(4.0)
+                .text("patch P");
+            if ui.add(slider).changed() {
+                p.s3.patch = Some(patch);
+            }
+            ui.horizontal(|ui| {
+                let name =
+                    p.s3.model
+                        .as_ref()
+                        .map_or("built-in s3-b8".to_string(), |m| {
+                            m.file_name()
+                                .map_or(m.display().to_string(), |f| f.to_string_lossy().into())
+                        });
+                ui.label(format!("model: {name}"));
+                if ui.small_button("model…").clicked() {
+                    if let Some(f) = rfd::FileDialog::new()
+                        .add_filter("ONNX", &["onnx"])
+                        .pick_file()
+                    {
+                        p.s3.model = Some(f);
+                    }
+                }
+                if p.s3.model.is_some() && ui.small_button("built-in").clicked() {
+                    p.s3.model = None;
+                }
+            });
+        }
         ui.separator();
         ui.heading("Display");
         if let (Some(l), Some((lo, hi))) = (&self.loaded, self.range.as_mut()) {
@@ -1060,6 +1091,7 @@ impl App {
                 (egui::Key::Num2, ExpansionKind::Nearest),
                 (egui::Key::Num3, ExpansionKind::Adhoc),
                 (egui::Key::Num4, ExpansionKind::Slic),
+                (egui::Key::Num5, ExpansionKind::S3),
             ] {
                 if i.key_pressed(key) {
                     self.settings.expansion = kind;

@@ -40,7 +40,7 @@ impl Accumulator {
         }
     }
 
-    fn merge(mut self, other: Accumulator) -> Accumulator {
+    pub fn merge(mut self, other: Accumulator) -> Accumulator {
         for i in 0..self.num.len() {
             self.num[i] += other.num[i];
             self.den[i] += other.den[i];

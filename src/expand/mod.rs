@@ -9,6 +9,7 @@ pub mod adhoc;
 pub mod aggregate;
 pub mod nearest;
 pub mod none;
+pub mod s3;
 pub mod slic;
 
 use image::RgbImage;
@@ -55,14 +56,17 @@ pub enum ExpansionKind {
     Adhoc,
     /// SLIC superpixels (Achanta et al. 2012).
     Slic,
+    /// Learned S³ confidence patches (an ONNX model; paper §3.2).
+    S3,
 }
 
 impl ExpansionKind {
-    pub const ALL: [ExpansionKind; 4] = [
+    pub const ALL: [ExpansionKind; 5] = [
         ExpansionKind::None,
         ExpansionKind::Nearest,
         ExpansionKind::Adhoc,
         ExpansionKind::Slic,
+        ExpansionKind::S3,
     ];
     pub fn as_str(self) -> &'static str {
         match self {
@@ -70,6 +74,7 @@ impl ExpansionKind {
             ExpansionKind::Nearest => "nearest",
             ExpansionKind::Adhoc => "adhoc",
             ExpansionKind::Slic => "slic",
+            ExpansionKind::S3 => "s3",
         }
     }
 }
@@ -87,6 +92,9 @@ pub struct ExpandParams {
     pub slic_segments: usize,
     pub slic_compactness: f32,
     pub slic_iterations: usize,
+    /// The learned expansion.
+    #[serde(default)]
+    pub s3: s3::S3Params,
 }
 
 impl Default for ExpandParams {
@@ -98,6 +106,7 @@ impl Default for ExpandParams {
             slic_segments: 0,
             slic_compactness: 10.0,
             slic_iterations: 10,
+            s3: s3::S3Params::default(),
         }
     }
 }
@@ -128,7 +137,7 @@ impl ExpandParams {
         if self.slic_iterations == 0 {
             return Err(Error::input("--slic-iterations", "must be at least 1"));
         }
-        Ok(())
+        self.s3.validate()
     }
 }
 
@@ -194,6 +203,7 @@ pub fn make_expander(kind: ExpansionKind, params: &ExpandParams) -> Result<Box<d
                 enforce_connectivity: true,
             },
         }),
+        ExpansionKind::S3 => Box::new(s3::S3Expander::new(&params.s3)?),
     })
 }
 

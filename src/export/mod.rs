@@ -2,6 +2,7 @@
 
 pub mod colormap;
 pub mod figure;
+pub mod plot;
 #[cfg(feature = "rerun")]
 pub mod recording;
 pub mod table;

@@ -1,0 +1,409 @@
+//! `s3`: the learned expansion (paper §3.2). A sampled fraction of the points (the sample
+//! rate, supplementary §1; the rest stay raw) is expanded into P×P patches whose confidence
+//! the ONNX model predicts from the image crop (and the sparse points) around each one; the
+//! patches merge by Eq. 1 / Eq. 2 in [`super::aggregate`], G_exp taking the centre's value.
+//!
+//! Inference runs on tract: one optimised plan per (batch, P), shared by the rayon workers, each
+//! with its own state, so both cores work. Predicted patches are cached per (model, image,
+//! signal, P) and point: changing the sample rate, or coming back to a setting, reruns the
+//! network only for points not seen yet.
+
+use std::collections::HashMap;
+use std::hash::{Hash, Hasher};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex, OnceLock};
+
+use image::RgbImage;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use tract_onnx::prelude::*;
+
+use super::aggregate::Accumulator;
+use super::{check_sizes, Expander, Expansion};
+use crate::learn::onnx::{check_contract, decode, ModelInfo};
+use crate::learn::{check_patch, extract_patches, sample_points, SparseLookup};
+use crate::signal::{SparsePoint, SparseSignal};
+use crate::{Error, Result};
+
+/// The model shipped in `assets/models/` and built into the binary (see docs/TRAINING.md).
+pub const BUILTIN_NAME: &str = "built-in s3-b8 (assets/models/s3-b8.onnx)";
+
+fn builtin_bytes() -> Option<&'static [u8]> {
+    Some(include_bytes!("../../assets/models/s3-b8.onnx"))
+}
+
+/// S³ settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct S3Params {
+    /// The ONNX model (`None` = the built-in one).
+    pub model: Option<PathBuf>,
+    /// Fraction of the points expanded (supplementary §1; 25 % by default).
+    pub sample_rate: f32,
+    /// Patch side P (`None` = the model's own).
+    pub patch: Option<usize>,
+    /// Patches per network call.
+    pub batch: usize,
+    /// Seed of the sample-rate draw.
+    pub seed: u64,
+}
+
+impl Default for S3Params {
+    fn default() -> Self {
+        S3Params {
+            model: None,
+            sample_rate: 0.25,
+            patch: None,
+            batch: 64,
+            seed: 0,
+        }
+    }
+}
+
+impl S3Params {
+    pub fn validate(&self) -> Result<()> {
+        if !(self.sample_rate > 0.0 && self.sample_rate <= 1.0) {
+            return Err(Error::input(
+                "--sample-rate",
+                format!("must be in (0, 1], got {}", self.sample_rate),
+            ));
+        }
+        if self.batch == 0 || self.batch > 4096 {
+            return Err(Error::input("--s3-batch", "must be in 1..=4096"));
+        }
+        Ok(())
+    }
+}
+
+type Plan = Arc<TypedRunnableModel>;
+
+/// A loaded, checked model.
+pub struct S3Model {
+    /// The file, or [`BUILTIN_NAME`].
+    pub name: String,
+    pub info: ModelInfo,
+    model: InferenceModel,
+    digest: u64,
+    plans: Mutex<HashMap<(usize, usize), Plan>>,
+}
+
+fn digest(bytes: &[u8]) -> u64 {
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    bytes.hash(&mut h);
+    h.finish()
+}
+
+impl S3Model {
+    /// Parses and checks a model (`path` names it in errors).
+    pub fn from_bytes(path: &Path, name: String, bytes: &[u8]) -> Result<S3Model> {
+        let proto = decode(path, bytes)?;
+        let info = check_contract(path, &proto)?;
+        let model = tract_onnx::onnx()
+            .model_for_proto_model(&proto)
+            .map_err(|e| Error::format(path, format!("tract cannot load it: {e:#}")))?;
+        Ok(S3Model {
+            name,
+            info,
+            model,
+            digest: digest(bytes),
+            plans: Mutex::new(HashMap::new()),
+        })
+    }
+
+    /// The model of `params` (loaded once per file and kept).
+    pub fn load(model: Option<&Path>) -> Result<Arc<S3Model>> {
+        static LOADED: OnceLock<Mutex<HashMap<Option<PathBuf>, Arc<S3Model>>>> = OnceLock::new();
+        let key = model.map(Path::to_path_buf);
+        let cache = LOADED.get_or_init(Default::default);
+        if let Some(m) = cache.lock().ok().and_then(|c| c.get(&key).cloned()) {
+            return Ok(m);
+        }
+        let m = Arc::new(match model {
+            Some(p) => {
+                let bytes = std::fs::read(p).map_err(|e| Error::read(p, e))?;
+                S3Model::from_bytes(p, p.display().to_string(), &bytes)?
+            }
+            None => {
+                let bytes = builtin_bytes().ok_or_else(|| {
+                    Error::input(
+                        "--model",
+                        "this build has no built-in S³ model; pass --model FILE.onnx",
+                    )
+                })?;
+                S3Model::from_bytes(Path::new(BUILTIN_NAME), BUILTIN_NAME.into(), bytes)?
+            }
+        });
+        if let Ok(mut c) = cache.lock() {
+            c.insert(key, m.clone());
+        }
+        Ok(m)
+    }
+
+    /// The optimised plan for `[batch, C, patch, patch]`.
+    pub fn plan(&self, batch: usize, patch: usize) -> Result<Plan> {
+        let key = (batch, patch);
+        if let Some(p) = self.plans.lock().ok().and_then(|p| p.get(&key).cloned()) {
+            return Ok(p);
+        }
+        let c = self.info.spec.channels.len();
+        let path = Path::new(&self.name);
+        let plan = self
+            .model
+            .clone()
+            .with_input_fact(0, f32::fact([batch, c, patch, patch]).into())
+            .and_then(|m| m.into_optimized())
+            .and_then(|m| m.into_runnable())
+            .map_err(|e| {
+                Error::format(
+                    path,
+                    format!("cannot run it on [{batch}, {c}, {patch}, {patch}]: {e:#}"),
+                )
+            })?;
+        if let Ok(mut p) = self.plans.lock() {
+            p.insert(key, plan.clone());
+        }
+        Ok(plan)
+    }
+
+    /// The patch side for a request (`None` = the model's own), checked.
+    pub fn patch(&self, requested: Option<usize>) -> Result<usize> {
+        let p = requested.unwrap_or(self.info.patch);
+        check_patch(p, self.info.patch, self.info.patch_multiple)?;
+        Ok(p)
+    }
+
+    /// Runs the network on every centre: `[centres.len(), P, P]` confidences. Work is split in
+    /// batches of `batch` (the last one padded); `done` counts finished patches; `cancel`
+    /// stops between batches.
+    pub fn predict(
+        &self,
+        image: &RgbImage,
+        signal: &SparseSignal,
+        centres: &[SparsePoint],
+        patch: usize,
+        batch: usize,
+        ctl: &Control,
+    ) -> Result<Vec<f32>> {
+        let plan = self.plan(batch, patch)?;
+        let spec = &self.info.spec;
+        let c = spec.channels.len();
+        let pp = patch * patch;
+        let lookup = SparseLookup::new(signal);
+        let path = Path::new(&self.name);
+        let mut out = vec![0f32; centres.len() * pp];
+        out.par_chunks_mut(batch * pp)
+            .zip(centres.par_chunks(batch))
+            .map_init(
+                || (plan.spawn(), vec![0f32; batch * c * pp]),
+                |(state, input), (dst, pts)| -> Result<()> {
+                    if ctl.cancelled() {
+                        return Err(Error::Cancelled);
+                    }
+                    let state = state
+                        .as_mut()
+                        .map_err(|e| Error::format(path, format!("tract: {e:#}")))?;
+                    input.fill(0.0);
+                    extract_patches(spec, patch, image, &lookup, pts, &mut input[..pts.len() * c * pp]);
+                    let t = Tensor::from_shape(&[batch, c, patch, patch], input)
+                        .map_err(|e| Error::format(path, format!("tract: {e:#}")))?;
+                    let res = state
+                        .run(tvec!(t.into_tvalue()))
+                        .map_err(|e| Error::format(path, format!("inference failed: {e:#}")))?;
+                    let conf = res[0]
+                        .to_plain_array_view::<f32>()
+                        .map_err(|e| Error::format(path, format!("output: {e:#}")))?;
+                    let conf: Vec<f32> = conf.iter().copied().collect();
+                    if conf.len() != batch * pp {
+                        return Err(Error::format(
+                            path,
+                            format!(
+                                "the output has {} values, the contract needs [{batch}, 1, {patch}, {patch}]",
+                                conf.len()
+                            ),
+                        ));
+                    }
+                    dst.copy_from_slice(&conf[..dst.len()]);
+                    ctl.advance(pts.len());
+                    Ok(())
+                },
+            )
+            .collect::<Result<Vec<()>>>()?;
+        Ok(out)
+    }
+}
+
+/// Progress and cancellation for long expansions (the GUI's worker passes one).
+#[derive(Clone, Default)]
+pub struct Control {
+    pub cancel: Option<Arc<AtomicBool>>,
+    /// Patches done so far / to do, updated as batches finish.
+    pub done: Option<Arc<AtomicUsize>>,
+    pub total: Option<Arc<AtomicUsize>>,
+}
+
+impl Control {
+    pub fn cancelled(&self) -> bool {
+        self.cancel
+            .as_ref()
+            .is_some_and(|c| c.load(Ordering::Relaxed))
+    }
+    fn advance(&self, n: usize) {
+        if let Some(d) = &self.done {
+            d.fetch_add(n, Ordering::Relaxed);
+        }
+    }
+    fn set_total(&self, n: usize) {
+        if let Some(t) = &self.total {
+            t.store(n, Ordering::Relaxed);
+        }
+        if let Some(d) = &self.done {
+            d.store(0, Ordering::Relaxed);
+        }
+    }
+}
+
+/// Cached patches of one (model, image, signal, P): point index → P² confidences.
+struct CacheEntry {
+    key: (u64, u64, u64, usize),
+    patches: HashMap<usize, Arc<[f32]>>,
+}
+
+/// At most this many cached confidence values (4 B each): 256 MiB.
+const CACHE_VALUES: usize = 64 << 20;
+
+fn cache() -> &'static Mutex<Vec<CacheEntry>> {
+    static CACHE: OnceLock<Mutex<Vec<CacheEntry>>> = OnceLock::new();
+    CACHE.get_or_init(Default::default)
+}
+
+/// Forgets every cached patch (benchmarks time the network, not the cache).
+pub fn clear_cache() {
+    if let Ok(mut c) = cache().lock() {
+        c.clear();
+    }
+}
+
+fn signal_digest(image: &RgbImage, signal: &SparseSignal) -> (u64, u64) {
+    let img = digest(image.as_raw());
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    for p in &signal.points {
+        (p.x, p.y, p.value.to_bits()).hash(&mut h);
+    }
+    (img, h.finish())
+}
+
+/// The S³ expander.
+pub struct S3Expander {
+    pub model: Arc<S3Model>,
+    pub patch: usize,
+    pub params: S3Params,
+    pub control: Control,
+}
+
+impl S3Expander {
+    pub fn new(params: &S3Params) -> Result<S3Expander> {
+        params.validate()?;
+        let model = S3Model::load(params.model.as_deref())?;
+        let patch = model.patch(params.patch)?;
+        Ok(S3Expander {
+            model,
+            patch,
+            params: params.clone(),
+            control: Control::default(),
+        })
+    }
+
+    /// The confidence patch of every chosen point, from the cache or the network.
+    fn patches(
+        &self,
+        image: &RgbImage,
+        signal: &SparseSignal,
+        chosen: &[usize],
+    ) -> Result<Vec<Arc<[f32]>>> {
+        let (img, sig) = signal_digest(image, signal);
+        let key = (self.model.digest, img, sig, self.patch);
+        let cached: HashMap<usize, Arc<[f32]>> = cache()
+            .lock()
+            .ok()
+            .and_then(|c| c.iter().find(|e| e.key == key).map(|e| e.patches.clone()))
+            .unwrap_or_default();
+        let missing: Vec<usize> = chosen
+            .iter()
+            .copied()
+            .filter(|i| !cached.contains_key(i))
+            .collect();
+        self.control.set_total(missing.len());
+        let centres: Vec<SparsePoint> = missing.iter().map(|&i| signal.points[i]).collect();
+        let pp = self.patch * self.patch;
+        let conf = self.model.predict(
+            image,
+            signal,
+            &centres,
+            self.patch,
+            self.params.batch,
+            &self.control,
+        )?;
+        let mut all = cached;
+        for (k, &i) in missing.iter().enumerate() {
+            all.insert(i, Arc::from(&conf[k * pp..(k + 1) * pp]));
+        }
+        let out = chosen.iter().filter_map(|i| all.get(i).cloned()).collect();
+        if let Ok(mut c) = cache().lock() {
+            c.retain(|e| e.key != key);
+            c.insert(0, CacheEntry { key, patches: all });
+            // Keep the newest entries within the budget.
+            let mut used = 0;
+            c.retain(|e| {
+                used += e.patches.len() * pp;
+                used <= CACHE_VALUES
+            });
+        }
+        Ok(out)
+    }
+}
+
+impl Expander for S3Expander {
+    fn name(&self) -> &'static str {
+        "s3"
+    }
+
+    fn expand(&self, image: &RgbImage, signal: &SparseSignal) -> Result<Expansion> {
+        check_sizes(image, signal)?;
+        let chosen = sample_points(
+            signal.points.len(),
+            self.params.sample_rate,
+            self.params.seed,
+        );
+        let patches = self.patches(image, signal, &chosen)?;
+        let (w, h) = (signal.width, signal.height);
+        let p = self.patch;
+        let half = (p / 2) as i64;
+        let workers = rayon::current_num_threads().max(1);
+        let chunk = chosen.len().div_ceil(workers).max(1);
+        let acc = chosen
+            .par_chunks(chunk)
+            .zip(patches.par_chunks(chunk))
+            .map(|(idx, conf)| {
+                let mut acc = Accumulator::new(w, h);
+                for (&i, c) in idx.iter().zip(conf) {
+                    let pt = &signal.points[i];
+                    for r in 0..p {
+                        let y = pt.y as i64 - half + r as i64;
+                        if y < 0 || y >= h as i64 {
+                            continue;
+                        }
+                        for q in 0..p {
+                            let x = pt.x as i64 - half + q as i64;
+                            if x >= 0 && x < w as i64 {
+                                acc.add(y as usize * w + x as usize, pt.value, c[r * p + q]);
+                            }
+                        }
+                    }
+                }
+                acc
+            })
+            .reduce_with(Accumulator::merge)
+            .unwrap_or_else(|| Accumulator::new(w, h));
+        Ok(acc.finish(signal, chosen.len()))
+    }
+}

@@ -1,0 +1,136 @@
+//! Line plots as PNG (plotters on a bitmap, text in DejaVu Sans, shipped in `assets/fonts/`).
+
+use std::path::Path;
+use std::sync::OnceLock;
+
+use plotters::prelude::*;
+
+use crate::{Error, Result};
+
+/// DejaVu Sans (Bitstream Vera licence, `assets/fonts/LICENSE-DejaVu.txt`).
+static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+
+fn font() -> Result<()> {
+    static REGISTERED: OnceLock<bool> = OnceLock::new();
+    let ok = *REGISTERED.get_or_init(|| {
+        plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_ok()
+    });
+    if ok {
+        Ok(())
+    } else {
+        Err(Error::input("plot", "the built-in font did not load"))
+    }
+}
+
+/// One line: a name and its (x, y) points.
+pub struct Series {
+    pub name: String,
+    pub points: Vec<(f64, f64)>,
+}
+
+/// One panel of a figure.
+pub struct Panel {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    pub series: Vec<Series>,
+    pub log_x: bool,
+}
+
+fn pe<E: std::fmt::Debug>(path: &Path) -> impl Fn(E) -> Error + '_ {
+    move |e| Error::write(path, format!("plot: {e:?}"))
+}
+
+fn range(vals: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
+    let (lo, hi) = vals
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+    (lo <= hi).then_some((lo, hi))
+}
+
+fn draw_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    p: &Panel,
+    path: &Path,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let pts = || p.series.iter().flat_map(|s| s.points.iter());
+    let (x0, x1) = range(pts().map(|q| q.0)).unwrap_or((0.001, 1.0));
+    let (_, y1) = range(pts().map(|q| q.1)).unwrap_or((0.0, 1.0));
+    let y1 = if y1 > 0.0 { y1 * 1.08 } else { 1.0 };
+    let mut builder = ChartBuilder::on(area);
+    builder
+        .caption(&p.title, ("sans-serif", 22))
+        .margin(14)
+        .x_label_area_size(44)
+        .y_label_area_size(60);
+    let colours = |i: usize| Palette99::pick(i).mix(0.95);
+    macro_rules! body {
+        ($chart:expr) => {{
+            let mut chart = $chart;
+            chart
+                .configure_mesh()
+                .x_labels(8)
+                .max_light_lines(1)
+                .x_desc(&p.x_label)
+                .y_desc(&p.y_label)
+                .label_style(("sans-serif", 15))
+                .draw()
+                .map_err(pe(path))?;
+            for (i, s) in p.series.iter().enumerate() {
+                let c = colours(i);
+                chart
+                    .draw_series(LineSeries::new(s.points.clone(), c.stroke_width(2)))
+                    .map_err(pe(path))?
+                    .label(&s.name)
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(3))
+                    });
+                chart
+                    .draw_series(s.points.iter().map(|&q| Circle::new(q, 3, c.filled())))
+                    .map_err(pe(path))?;
+            }
+            chart
+                .configure_series_labels()
+                .label_font(("sans-serif", 15))
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .position(SeriesLabelPosition::UpperRight)
+                .draw()
+                .map_err(pe(path))?;
+        }};
+    }
+    if p.log_x {
+        body!(builder
+            .build_cartesian_2d((x0 * 0.9..x1 * 1.1).log_scale(), 0.0..y1)
+            .map_err(pe(path))?);
+    } else {
+        body!(builder
+            .build_cartesian_2d(x0..x1, 0.0..y1)
+            .map_err(pe(path))?);
+    }
+    Ok(())
+}
+
+/// Draws the panels side by side into a PNG at `path` (written atomically).
+pub fn panels_png(path: &Path, panels: &[Panel], panel_w: u32, h: u32) -> Result<()> {
+    font()?;
+    let w = panel_w * panels.len().max(1) as u32;
+    let mut buf = vec![255u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(pe(path))?;
+        let areas = root.split_evenly((1, panels.len().max(1)));
+        for (area, p) in areas.iter().zip(panels) {
+            draw_panel(area, p, path)?;
+        }
+        root.present().map_err(pe(path))?;
+    }
+    let img = image::RgbImage::from_raw(w, h, buf)
+        .ok_or_else(|| Error::write(path, "plot buffer has the wrong size"))?;
+    super::write_png(path, &img)
+}

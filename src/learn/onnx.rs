@@ -1,0 +1,463 @@
+//! Writing the S³ network as a standard ONNX file (opset 13), and reading back and checking a
+//! model against the contract.
+//!
+//! The file is built from tract's own protobuf structs (`tract_onnx::pb`) and encoded with
+//! prost; no ONNX exporter exists for candle, and these structs are the ONNX schema itself.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use prost::Message;
+use tract_onnx::pb;
+
+use super::arch::Arch;
+use super::{meta, Channel, InputSpec, CONTRACT};
+use crate::{Error, Result};
+
+/// Named parameter tensors: `<conv>.weight` (OIHW) and `<conv>.bias`.
+pub type Weights = BTreeMap<String, (Vec<usize>, Vec<f32>)>;
+
+/// What a model file says about itself, checked against the contract.
+#[derive(Clone, Debug)]
+pub struct ModelInfo {
+    pub spec: InputSpec,
+    /// The P it was trained on.
+    pub patch: usize,
+    /// Any multiple of this works (0 = only `patch`).
+    pub patch_multiple: usize,
+    /// Every `metadata_props` entry, for display.
+    pub props: Vec<(String, String)>,
+}
+
+impl ModelInfo {
+    pub fn prop(&self, key: &str) -> Option<&str> {
+        self.props
+            .iter()
+            .find(|(k, _)| k == key)
+            .map(|(_, v)| v.as_str())
+    }
+}
+
+fn attr_ints(name: &str, v: &[i64]) -> pb::AttributeProto {
+    pb::AttributeProto {
+        name: name.into(),
+        r#type: pb::attribute_proto::AttributeType::Ints as i32,
+        ints: v.to_vec(),
+        ..Default::default()
+    }
+}
+
+fn attr_int(name: &str, v: i64) -> pb::AttributeProto {
+    pb::AttributeProto {
+        name: name.into(),
+        r#type: pb::attribute_proto::AttributeType::Int as i32,
+        i: v,
+        ..Default::default()
+    }
+}
+
+fn attr_str(name: &str, v: &str) -> pb::AttributeProto {
+    pb::AttributeProto {
+        name: name.into(),
+        r#type: pb::attribute_proto::AttributeType::String as i32,
+        s: v.as_bytes().to_vec(),
+        ..Default::default()
+    }
+}
+
+fn node(op: &str, name: &str, inputs: &[&str], attrs: Vec<pb::AttributeProto>) -> pb::NodeProto {
+    pb::NodeProto {
+        op_type: op.into(),
+        name: name.into(),
+        input: inputs.iter().map(|s| s.to_string()).collect(),
+        output: vec![name.to_string()],
+        attribute: attrs,
+        ..Default::default()
+    }
+}
+
+fn tensor(name: &str, dims: &[usize], data: &[f32]) -> pb::TensorProto {
+    pb::TensorProto {
+        name: name.into(),
+        dims: dims.iter().map(|&d| d as i64).collect(),
+        data_type: pb::tensor_proto::DataType::Float as i32,
+        raw_data: data.iter().flat_map(|v| v.to_le_bytes()).collect(),
+        ..Default::default()
+    }
+}
+
+fn value_info(name: &str, dims: &[Result<i64, &str>]) -> pb::ValueInfoProto {
+    use pb::tensor_shape_proto::{dimension::Value, Dimension};
+    let dim = dims
+        .iter()
+        .map(|d| Dimension {
+            value: Some(match d {
+                Ok(v) => Value::DimValue(*v),
+                Err(p) => Value::DimParam(p.to_string()),
+            }),
+            ..Default::default()
+        })
+        .collect();
+    pb::ValueInfoProto {
+        name: name.into(),
+        r#type: Some(pb::TypeProto {
+            value: Some(pb::type_proto::Value::TensorType(pb::type_proto::Tensor {
+                elem_type: pb::tensor_proto::DataType::Float as i32,
+                shape: Some(pb::TensorShapeProto { dim }),
+            })),
+            ..Default::default()
+        }),
+        ..Default::default()
+    }
+}
+
+/// The ONNX bytes of `arch` with `weights`. `record` is the training record, added to the
+/// contract keys in `metadata_props`.
+pub fn model_bytes(
+    arch: &Arch,
+    weights: &Weights,
+    spec: &InputSpec,
+    patch: usize,
+    record: &[(&str, String)],
+) -> Result<Vec<u8>> {
+    let mut nodes = Vec::new();
+    let mut init = Vec::new();
+    for c in arch.convs() {
+        for (suffix, dims) in [
+            ("weight", vec![c.out_ch, c.in_ch, c.kernel, c.kernel]),
+            ("bias", vec![c.out_ch]),
+        ] {
+            let key = format!("{}.{suffix}", c.name);
+            let (shape, data) = weights
+                .get(&key)
+                .ok_or_else(|| Error::input("model weights", format!("{key} is missing")))?;
+            if *shape != dims || data.len() != dims.iter().product::<usize>() {
+                return Err(Error::input(
+                    "model weights",
+                    format!("{key} has shape {shape:?}, the network needs {dims:?}"),
+                ));
+            }
+            init.push(tensor(&key, shape, data));
+        }
+    }
+    init.push(tensor("up.scales", &[4], &[1.0, 1.0, 2.0, 2.0]));
+    let conv = |nodes: &mut Vec<pb::NodeProto>, name: &'static str, x: &str, k: usize| {
+        let p = (k / 2) as i64;
+        nodes.push(node(
+            "Conv",
+            &format!("{name}.conv"),
+            &[x, &format!("{name}.weight"), &format!("{name}.bias")],
+            vec![
+                attr_ints("kernel_shape", &[k as i64, k as i64]),
+                attr_ints("pads", &[p, p, p, p]),
+                attr_ints("strides", &[1, 1]),
+            ],
+        ));
+        format!("{name}.conv")
+    };
+    let relu = |nodes: &mut Vec<pb::NodeProto>, x: String| {
+        let name = format!("{x}.relu");
+        nodes.push(node("Relu", &name, &[&x], vec![]));
+        name
+    };
+    let pool = |nodes: &mut Vec<pb::NodeProto>, x: &str, name: &str| {
+        nodes.push(node(
+            "MaxPool",
+            name,
+            &[x],
+            vec![
+                attr_ints("kernel_shape", &[2, 2]),
+                attr_ints("strides", &[2, 2]),
+            ],
+        ));
+        name.to_string()
+    };
+    let up = |nodes: &mut Vec<pb::NodeProto>, x: &str, name: &str| {
+        nodes.push(node(
+            "Resize",
+            name,
+            &[x, "", "up.scales"],
+            vec![
+                attr_str("mode", "nearest"),
+                attr_str("coordinate_transformation_mode", "asymmetric"),
+                attr_str("nearest_mode", "floor"),
+            ],
+        ));
+        name.to_string()
+    };
+    let cat = |nodes: &mut Vec<pb::NodeProto>, a: &str, b: &str, name: &str| {
+        nodes.push(node("Concat", name, &[a, b], vec![attr_int("axis", 1)]));
+        name.to_string()
+    };
+    let k3 = 3;
+    let x = conv(&mut nodes, "enc0a", "patches", k3);
+    let x = relu(&mut nodes, x);
+    let x = conv(&mut nodes, "enc0b", &x, k3);
+    let e0 = relu(&mut nodes, x);
+    let x = pool(&mut nodes, &e0, "pool1");
+    let x = conv(&mut nodes, "enc1a", &x, k3);
+    let x = relu(&mut nodes, x);
+    let x = conv(&mut nodes, "enc1b", &x, k3);
+    let e1 = relu(&mut nodes, x);
+    let x = pool(&mut nodes, &e1, "pool2");
+    let x = conv(&mut nodes, "mid", &x, k3);
+    let x = relu(&mut nodes, x);
+    let x = up(&mut nodes, &x, "up1");
+    let x = cat(&mut nodes, &x, &e1, "cat1");
+    let x = conv(&mut nodes, "dec1", &x, k3);
+    let x = relu(&mut nodes, x);
+    let x = up(&mut nodes, &x, "up0");
+    let x = cat(&mut nodes, &x, &e0, "cat0");
+    let x = conv(&mut nodes, "dec0", &x, k3);
+    let x = relu(&mut nodes, x);
+    let x = conv(&mut nodes, "head", &x, 1);
+    let mut last = node("Sigmoid", "confidence", &[&x], vec![]);
+    last.output = vec!["confidence".into()];
+    nodes.push(last);
+
+    let c = spec.channels.len() as i64;
+    let mut props = vec![
+        (meta::CONTRACT, CONTRACT.to_string()),
+        (meta::PATCH, patch.to_string()),
+        (meta::PATCH_MULTIPLE, "4".to_string()),
+        (meta::CHANNELS, spec.channel_list()),
+        (meta::RGB_MEAN, join(&spec.rgb_mean)),
+        (meta::RGB_STD, join(&spec.rgb_std)),
+        (meta::LOGRATIO_SCALE, spec.logratio_scale.to_string()),
+        (meta::LOGRATIO_CLIP, spec.logratio_clip.to_string()),
+        (meta::ARCH, arch.name()),
+    ];
+    props.extend(record.iter().cloned());
+    let model = pb::ModelProto {
+        ir_version: 8,
+        opset_import: vec![pb::OperatorSetIdProto {
+            domain: String::new(),
+            version: 13,
+        }],
+        producer_name: "superdense".into(),
+        producer_version: env!("CARGO_PKG_VERSION").into(),
+        graph: Some(pb::GraphProto {
+            name: "s3".into(),
+            node: nodes,
+            initializer: init,
+            input: vec![value_info(
+                "patches",
+                &[Err("N"), Ok(c), Err("P"), Err("P")],
+            )],
+            output: vec![value_info(
+                "confidence",
+                &[Err("N"), Ok(1), Err("P"), Err("P")],
+            )],
+            ..Default::default()
+        }),
+        metadata_props: props
+            .into_iter()
+            .map(|(k, v)| pb::StringStringEntryProto {
+                key: k.to_string(),
+                value: v,
+            })
+            .collect(),
+        ..Default::default()
+    };
+    Ok(model.encode_to_vec())
+}
+
+fn join(v: &[f32; 3]) -> String {
+    v.iter()
+        .map(|x| x.to_string())
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
+/// Parses the ONNX protobuf of `bytes` (`path` names it in errors).
+pub fn decode(path: &Path, bytes: &[u8]) -> Result<pb::ModelProto> {
+    pb::ModelProto::decode(bytes)
+        .map_err(|e| Error::format(path, format!("not an ONNX model (protobuf: {e})")))
+}
+
+fn floats(path: &Path, key: &str, v: &str) -> Result<[f32; 3]> {
+    let parts: Vec<f32> = v
+        .split(',')
+        .map(|s| s.trim().parse::<f32>())
+        .collect::<std::result::Result<_, _>>()
+        .map_err(|_| Error::format(path, format!("metadata {key} = '{v}' is not numbers")))?;
+    match parts.as_slice() {
+        [a] => Ok([*a; 3]),
+        [a, b, c] => Ok([*a, *b, *c]),
+        _ => Err(Error::format(
+            path,
+            format!("metadata {key} = '{v}' needs 1 or 3 values"),
+        )),
+    }
+}
+
+fn dims_of(v: &pb::ValueInfoProto) -> Option<Vec<Option<i64>>> {
+    use pb::tensor_shape_proto::dimension::Value;
+    let pb::type_proto::Value::TensorType(t) = v.r#type.as_ref()?.value.as_ref()?;
+    if t.elem_type != pb::tensor_proto::DataType::Float as i32 {
+        return None;
+    }
+    Some(
+        t.shape
+            .as_ref()?
+            .dim
+            .iter()
+            .map(|d| match d.value {
+                Some(Value::DimValue(v)) => Some(v),
+                _ => None,
+            })
+            .collect(),
+    )
+}
+
+/// Checks `model` against the contract: one f32 input `patches` [N, C, P, P] with C the
+/// declared channels, one f32 output `confidence` [N, 1, P, P], and the metadata keys.
+pub fn check_contract(path: &Path, model: &pb::ModelProto) -> Result<ModelInfo> {
+    let props: Vec<(String, String)> = model
+        .metadata_props
+        .iter()
+        .map(|e| (e.key.clone(), e.value.clone()))
+        .collect();
+    let get = |key: &str| -> Result<&str> {
+        props
+            .iter()
+            .find(|(k, _)| k == key)
+            .map(|(_, v)| v.as_str())
+            .ok_or_else(|| {
+                Error::format(
+                    path,
+                    format!("metadata_props has no '{key}' (see the README's S³ model contract)"),
+                )
+            })
+    };
+    let contract = get(meta::CONTRACT)?;
+    if contract != CONTRACT {
+        return Err(Error::format(
+            path,
+            format!("model contract '{contract}', this build reads '{CONTRACT}'"),
+        ));
+    }
+    let patch: usize = get(meta::PATCH)?
+        .parse()
+        .ok()
+        .filter(|&p: &usize| (2..=128).contains(&p))
+        .ok_or_else(|| Error::format(path, format!("metadata {} must be 2..=128", meta::PATCH)))?;
+    let patch_multiple: usize = match props.iter().find(|(k, _)| k == meta::PATCH_MULTIPLE) {
+        Some((_, v)) => v.parse().map_err(|_| {
+            Error::format(
+                path,
+                format!("metadata {} is not a count", meta::PATCH_MULTIPLE),
+            )
+        })?,
+        None => 0,
+    };
+    let mut channels = Vec::new();
+    for name in get(meta::CHANNELS)?.split(',') {
+        channels.push(Channel::parse(name).ok_or_else(|| {
+            Error::format(
+                path,
+                format!(
+                    "unknown input channel '{}' (known: r, g, b, gray, sparse_logratio, sparse_mask, radius)",
+                    name.trim()
+                ),
+            )
+        })?);
+    }
+    let defaults = InputSpec::default();
+    let num = |key: &str, default: f32| -> Result<f32> {
+        match props.iter().find(|(k, _)| k == key) {
+            Some((_, v)) => v.parse().map_err(|_| {
+                Error::format(path, format!("metadata {key} = '{v}' is not a number"))
+            }),
+            None => Ok(default),
+        }
+    };
+    let spec = InputSpec {
+        rgb_mean: floats(path, meta::RGB_MEAN, get(meta::RGB_MEAN)?)?,
+        rgb_std: floats(path, meta::RGB_STD, get(meta::RGB_STD)?)?,
+        logratio_scale: num(meta::LOGRATIO_SCALE, defaults.logratio_scale)?,
+        logratio_clip: num(meta::LOGRATIO_CLIP, defaults.logratio_clip)?,
+        channels,
+    };
+    if spec.rgb_std.iter().any(|s| !(s.abs() > 0.0)) {
+        return Err(Error::format(path, "metadata rgb_std must not be 0"));
+    }
+    let graph = model
+        .graph
+        .as_ref()
+        .ok_or_else(|| Error::format(path, "the model has no graph"))?;
+    let inits: std::collections::HashSet<&str> =
+        graph.initializer.iter().map(|t| t.name.as_str()).collect();
+    let inputs: Vec<&pb::ValueInfoProto> = graph
+        .input
+        .iter()
+        .filter(|i| !inits.contains(i.name.as_str()))
+        .collect();
+    let [input] = inputs.as_slice() else {
+        return Err(Error::format(
+            path,
+            format!(
+                "the model must have one input 'patches', it has {}",
+                inputs.len()
+            ),
+        ));
+    };
+    let [output] = graph.output.as_slice() else {
+        return Err(Error::format(
+            path,
+            format!(
+                "the model must have one output 'confidence', it has {}",
+                graph.output.len()
+            ),
+        ));
+    };
+    if input.name != "patches" || output.name != "confidence" {
+        return Err(Error::format(
+            path,
+            format!(
+                "input/output are named '{}'/'{}', the contract needs 'patches'/'confidence'",
+                input.name, output.name
+            ),
+        ));
+    }
+    let c = spec.channels.len() as i64;
+    let check = |v: &pb::ValueInfoProto, want_c: i64| -> Result<()> {
+        let dims = dims_of(v).ok_or_else(|| {
+            Error::format(
+                path,
+                format!("'{}' must be an f32 tensor with a shape", v.name),
+            )
+        })?;
+        let ok = dims.len() == 4
+            && dims[1] == Some(want_c)
+            && [dims[2], dims[3]]
+                .iter()
+                .all(|d| d.is_none() || *d == Some(patch as i64));
+        if ok {
+            Ok(())
+        } else {
+            let shown: Vec<String> = dims
+                .iter()
+                .map(|d| d.map_or("?".into(), |v| v.to_string()))
+                .collect();
+            Err(Error::format(
+                path,
+                format!(
+                    "'{}' has shape [{}], the contract needs [N, {want_c}, {patch}, {patch}]",
+                    v.name,
+                    shown.join(", ")
+                ),
+            ))
+        }
+    };
+    check(input, c)?;
+    check(output, 1)?;
+    // A model with fixed spatial dims only takes its own P.
+    let fixed = dims_of(input).is_some_and(|d| d[2].is_some() || d[3].is_some());
+    Ok(ModelInfo {
+        spec,
+        patch,
+        patch_multiple: if fixed { 0 } else { patch_multiple },
+        props,
+    })
+}
