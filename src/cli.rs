@@ -632,6 +632,15 @@ fn gui(_: GuiArgs) -> Result<()> {
 fn train(a: TrainArgs) -> Result<()> {
     use superdense::learn::arch::Arch;
     use superdense::learn::train::{train, TrainConfig};
+    // Fail before the training minutes, not after them.
+    let parent = a.out.parent().filter(|p| !p.as_os_str().is_empty());
+    if parent.is_some_and(|p| !p.is_dir()) {
+        return Err(superdense::Error::input(
+            "--out",
+            format!("{}: the folder does not exist", a.out.display()),
+        )
+        .into());
+    }
     let command = std::iter::once("superdense".to_string())
         .chain(std::env::args().skip(1))
         .collect::<Vec<_>>()

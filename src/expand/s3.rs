@@ -22,7 +22,7 @@ use tract_onnx::prelude::*;
 use super::aggregate::Accumulator;
 use super::{check_sizes, Expander, Expansion};
 use crate::learn::onnx::{check_contract, decode, ModelInfo};
-use crate::learn::{check_patch, extract_patches, sample_points, SparseLookup};
+use crate::learn::{check_patch, extract_patches, patch_pixel, sample_points, SparseLookup};
 use crate::signal::{SparsePoint, SparseSignal};
 use crate::{Error, Result};
 
@@ -377,7 +377,6 @@ impl Expander for S3Expander {
         let patches = self.patches(image, signal, &chosen)?;
         let (w, h) = (signal.width, signal.height);
         let p = self.patch;
-        let half = (p / 2) as i64;
         let workers = rayon::current_num_threads().max(1);
         let chunk = chosen.len().div_ceil(workers).max(1);
         let acc = chosen
@@ -388,14 +387,9 @@ impl Expander for S3Expander {
                 for (&i, c) in idx.iter().zip(conf) {
                     let pt = &signal.points[i];
                     for r in 0..p {
-                        let y = pt.y as i64 - half + r as i64;
-                        if y < 0 || y >= h as i64 {
-                            continue;
-                        }
                         for q in 0..p {
-                            let x = pt.x as i64 - half + q as i64;
-                            if x >= 0 && x < w as i64 {
-                                acc.add(y as usize * w + x as usize, pt.value, c[r * p + q]);
+                            if let Some(k) = patch_pixel(pt, r, q, p, w, h) {
+                                acc.add(k, pt.value, c[r * p + q]);
                             }
                         }
                     }

@@ -154,6 +154,23 @@ impl SparseLookup {
     }
 }
 
+/// The image pixel under pixel (i, j) of the P×P patch centred on `p`, as a row-major index
+/// into a `w`×`h` image (the contract's placement: (x − P/2 + j, y − P/2 + i)); `None` outside.
+#[inline]
+pub fn patch_pixel(
+    p: &SparsePoint,
+    i: usize,
+    j: usize,
+    patch: usize,
+    w: usize,
+    h: usize,
+) -> Option<usize> {
+    let half = patch / 2;
+    let x = (p.x as usize + j).checked_sub(half)?;
+    let y = (p.y as usize + i).checked_sub(half)?;
+    (x < w && y < h).then_some(y * w + x)
+}
+
 /// Writes the `[N, C, P, P]` input for the patches centred on `centres` into `out`
 /// (`out.len()` = N·C·P·P). Pixel (i, j) of a patch is image pixel
 /// (cx − P/2 + j, cy − P/2 + i); outside the image the colour of the nearest border pixel is
@@ -316,6 +333,20 @@ mod tests {
         assert_eq!(out8[4 * 64 + 5 * 8 + 6], 1.0);
         // Radius channel: 1 at P/2 from the centre.
         assert_eq!(out8[5 * 64 + 4 * 8], 1.0);
+    }
+
+    #[test]
+    fn patch_pixels_follow_the_contract_placement() {
+        let p = SparsePoint {
+            x: 5,
+            y: 0,
+            value: 1.0,
+        };
+        // P = 4: the point is at row/column 2; (i, j) = (2, 2) is the point itself.
+        assert_eq!(patch_pixel(&p, 2, 2, 4, 6, 5), Some(5));
+        assert_eq!(patch_pixel(&p, 1, 2, 4, 6, 5), None, "above the image");
+        assert_eq!(patch_pixel(&p, 2, 3, 4, 6, 5), None, "right of the image");
+        assert_eq!(patch_pixel(&p, 3, 0, 4, 6, 5), Some(6 + 3));
     }
 
     #[test]

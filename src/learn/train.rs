@@ -63,6 +63,22 @@ impl TrainConfig {
                 "--steps, --scenes and --max-patches must be at least 1",
             ));
         }
+        if self.width < 32 || self.height < 32 || self.width > 4096 || self.height > 4096 {
+            return Err(Error::input(
+                "--size",
+                "scenes must be 32..=4096 px on each side",
+            ));
+        }
+        if !(self.max_disp >= 2.0 && self.max_disp <= self.width as f32 / 2.0) {
+            return Err(Error::input(
+                "--max-disp",
+                format!(
+                    "must be in 2..={} for {} px wide scenes",
+                    self.width / 2,
+                    self.width
+                ),
+            ));
+        }
         if !(self.lr > 0.0 && self.lambda1 >= 0.0 && self.lambda2 >= 0.0) {
             return Err(Error::input("train", "need --lr > 0, λ1 ≥ 0, λ2 ≥ 0"));
         }
@@ -257,19 +273,13 @@ fn build_batch(
         chosen,
         &mut input,
     );
-    let half = (patch / 2) as i64;
     let mut pix = Vec::with_capacity(chosen.len() * pp);
     let mut vals = Vec::with_capacity(chosen.len() * pp);
     for p in chosen {
-        for i in 0..patch as i64 {
-            for j in 0..patch as i64 {
-                let (x, y) = (p.x as i64 - half + j, p.y as i64 - half + i);
-                let inside = x >= 0 && y >= 0 && x < w as i64 && y < h as i64;
-                pix.push(if inside {
-                    (y as usize * w + x as usize) as u32
-                } else {
-                    (w * h) as u32
-                });
+        for i in 0..patch {
+            for j in 0..patch {
+                let q = super::patch_pixel(p, i, j, patch, w, h).unwrap_or(w * h);
+                pix.push(q as u32);
                 vals.push(p.value);
             }
         }
