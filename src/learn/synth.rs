@@ -214,12 +214,14 @@ pub fn render(w: usize, h: usize, max_disp: f32, rng: &mut impl Rng) -> SynthSce
         let aspect: f32 = rng.random_range(0.4..2.5);
         let th: f32 = rng.random_range(0.0..std::f32::consts::PI);
         let (cos, sin) = (th.cos(), th.sin());
+        // Half-axes of the ellipse, or half-sides of the rectangle.
+        let (ax, ay) = (size * aspect.sqrt(), size / aspect.sqrt());
         let shape = if rng.random::<bool>() {
             Shape::Ellipse {
                 cx,
                 cy,
-                rx: size * aspect.sqrt(),
-                ry: size / aspect.sqrt(),
+                rx: ax,
+                ry: ay,
                 cos,
                 sin,
             }
@@ -227,8 +229,8 @@ pub fn render(w: usize, h: usize, max_disp: f32, rng: &mut impl Rng) -> SynthSce
             Shape::Rect {
                 cx,
                 cy,
-                hx: size * aspect.sqrt(),
-                hy: size / aspect.sqrt(),
+                hx: ax,
+                hy: ay,
                 cos,
                 sin,
             }
