@@ -7,12 +7,9 @@ cd "$(dirname "$0")/.."
 . scripts/setup.sh
 need_display_tools
 bin="${1:-target/release/superdense}"
-export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-$(mktemp -d)}"
-export DISPLAY=:87
-Xvfb "$DISPLAY" -screen 0 1600x1000x24 >/dev/null 2>&1 &
-xvfb=$!
+start_xvfb :87
+app=
 trap 'kill $app $xvfb 2>/dev/null || true' EXIT
-sleep 1
 "$bin" gui >/tmp/superdense-gui.log 2>&1 &
 app=$!
 # Wait for the window and the first result (the matcher runs first).
@@ -23,6 +20,8 @@ done
 sleep 6
 win=$(xdotool search --name '^superdense$' | head -1)
 xdotool windowmove "$win" 0 0 windowsize "$win" 1600 1000
+# No window manager: give the window the keyboard, or the shortcuts go nowhere.
+xdotool windowfocus "$win" 2>/dev/null || true
 sleep 1
 # Hover the motorcycle in the G_exp view: crosshair in every view, readout at the bottom.
 xdotool mousemove 930 230
@@ -39,4 +38,18 @@ xdotool key e
 for _ in 1 2 3 4 5 6; do xdotool click 4; sleep 0.2; done
 sleep 1
 import -window root screenshots/app_edges_zoom.png
-echo "wrote screenshots/app_sample.png, screenshots/app_slice.png, screenshots/app_edges_zoom.png"
+# Compare mode (C): ad-hoc | SLIC | S³ in columns; S³'s network runs with a progress bar.
+xdotool key e
+xdotool key r
+xdotool key c
+sleep 2
+import -window root screenshots/app_columns_progress.png
+sleep 14
+xdotool mousemove 700 300
+sleep 1
+import -window root screenshots/app_columns.png
+kill $app 2>/dev/null || true
+wait $app 2>/dev/null || true
+# The titled figure of the columns, as the app exports it.
+"$bin" gui --columns --figure screenshots/figure_columns.png >>/tmp/superdense-gui.log 2>&1
+echo "wrote screenshots/app_sample.png, app_slice.png, app_edges_zoom.png, app_columns_progress.png, app_columns.png, figure_columns.png"

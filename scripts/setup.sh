@@ -32,3 +32,14 @@ need_onnxruntime() {
   fi
   python="$tools/bin/python"
 }
+
+# A virtual display for the real window: Xvfb on display $1 (1600×1000), a fresh settings
+# store (so an earlier run's persisted layout does not leak in); sets $xvfb to its pid.
+start_xvfb() {
+  export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-$(mktemp -d)}"
+  export XDG_DATA_HOME="$(mktemp -d)"
+  export DISPLAY="$1"
+  Xvfb "$DISPLAY" -screen 0 1600x1000x24 >/dev/null 2>&1 &
+  xvfb=$!
+  sleep 1
+}

@@ -7,6 +7,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 . scripts/setup.sh
+need_display_tools
 need_rerun_cli
 need_onnxruntime
 export SUPERDENSE_PYTHON="$python"

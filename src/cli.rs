@@ -129,6 +129,23 @@ pub struct GuiArgs {
     /// Save a screenshot of the window here once the first result shows, then quit.
     #[arg(long)]
     pub screenshot: Option<PathBuf>,
+    /// Frame-time benchmark: once the results show, drive N frames (hover, pan at 4× zoom,
+    /// range changes), print median / p95 / max frame times and quit.
+    #[arg(long)]
+    pub bench_frames: Option<usize>,
+    /// Also write the benchmark's Markdown rows to this file.
+    #[arg(long, requires = "bench_frames")]
+    pub bench_out: Option<PathBuf>,
+    /// Where the views are colour-mapped: auto = the GPU on a hardware adapter, the CPU on a
+    /// software rasteriser.
+    #[arg(long, value_enum, default_value_t = superdense::app::Colours::Auto)]
+    pub colours: superdense::app::Colours,
+    /// Show the methods in columns (ad-hoc | SLIC | S³) from the start.
+    #[arg(long)]
+    pub columns: bool,
+    /// Once the results show, export the grid as a titled figure (.png or .svg), then quit.
+    #[arg(long)]
+    pub figure: Option<PathBuf>,
 }
 
 /// Where the scene and the sparse signal come from. With no PATH and no --left: the built-in sample.
@@ -617,6 +634,10 @@ fn gui(a: GuiArgs) -> Result<()> {
     superdense::app::launch(superdense::app::LaunchOptions {
         load,
         screenshot: a.screenshot,
+        bench: a.bench_frames.map(|n| (n, a.bench_out)),
+        colours: a.colours,
+        columns: a.columns,
+        figure: a.figure,
     })
     .map_err(|e| anyhow::anyhow!("cannot open the window: {e}"))
 }
@@ -697,17 +718,23 @@ fn sweep(a: SweepArgs) -> Result<()> {
     if a.scene.sample.is_some() || a.scene.sparse.is_some() || a.scene.lidar.is_some() {
         anyhow::bail!("sweep draws its own uniform signals: drop --sample/--sparse/--lidar");
     }
-    if a.densities.is_empty() || a.densities.iter().any(|d| !(*d > 0.0 && *d <= 1.0)) {
-        anyhow::bail!("--densities: every density must be in (0, 1]");
-    }
-    let params = a.expand.params();
-    params.validate()?;
-    let scene = load_scene(&a.scene.spec())?;
-    let kinds: Vec<ExpansionKind> = if a.expansions.is_empty() {
-        ExpansionKind::ALL.to_vec()
-    } else {
-        a.expansions.clone()
+    let spec = superdense::sweep::SweepSpec {
+        densities: a.densities.clone(),
+        seed: a.scene.seed,
+        expansions: if a.expansions.is_empty() {
+            ExpansionKind::ALL.to_vec()
+        } else {
+            a.expansions.clone()
+        },
+        guidance: a.guidance.clone(),
+        params: a.expand.params(),
+        eval: a.eval.params(),
+        stereo: a.stereo.params(),
+        gsm: a.stereo.gsm(),
+        gdc: a.stereo.gdc(),
     };
+    spec.validate()?;
+    let scene = load_scene(&a.scene.spec())?;
     let stage = Staging::new(&a.out)?;
     let mut table = Table {
         header: [
@@ -730,56 +757,46 @@ fn sweep(a: SweepArgs) -> Result<()> {
     // (guidance, expansion) → (density, Avg, bad-3); the matcher alone as a reference line.
     type Line = ((String, String), Vec<(f64, f64, f64)>);
     let mut lines: Vec<Line> = Vec::new();
-    let mut push = |key: (String, String), x: f64, m: &superdense::metrics::MetricSet| {
-        let (Some(avg), Some(b3)) = (m.avg, m.bad3) else {
-            return;
-        };
-        match lines.iter_mut().find(|(k, _)| *k == key) {
-            Some((_, v)) => v.push((x, avg, b3)),
-            None => lines.push((key, vec![(x, avg, b3)])),
-        }
-    };
-    let bar = ProgressBar::new((a.densities.len() * kinds.len() * a.guidance.len()) as u64);
+    let bar = ProgressBar::new(spec.runs() as u64);
     bar.set_style(
         ProgressStyle::with_template("{bar:30} {pos}/{len} {msg}")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
-    for &d in &a.densities {
-        let signal = build_signal(&scene, Some(SampleSpec::Uniform(d)), a.scene.seed)?;
-        let ev = evaluator(&scene, &signal, &a.eval, &a.stereo)?;
-        let x = signal
-            .info(scene.gt.as_ref())
-            .density_of_valid_gt
-            .unwrap_or(d);
-        if let Some(m) = ev.report(&params, vec![]).base.and_then(|b| b.metrics) {
-            push(("matcher D".into(), "no hints".into()), x, &m.all);
-        }
-        for &g in &a.guidance {
-            for &k in &kinds {
-                bar.set_message(format!("{:.1} % {} {}", 100.0 * d, k.as_str(), g.as_str()));
-                let out = ev.run(k, g, &params)?;
-                let r = &out.record;
-                let m = r.metrics.as_ref();
+    superdense::sweep::run(&scene, &spec, &Default::default(), &mut |r| {
+        let m = r.metrics.as_ref();
+        let key = match r.expansion {
+            None => ("matcher D".to_string(), "no hints".to_string()),
+            Some(k) => {
                 table.rows.push(vec![
-                    format!("{x:.5}"),
-                    signal.points.len().to_string(),
+                    format!("{:.5}", r.density),
+                    r.points.to_string(),
                     k.as_str().into(),
-                    g.as_str().into(),
+                    r.guidance.as_str().into(),
                     f(m.and_then(|m| m.all.avg), 4),
                     f(m.and_then(|m| m.all.bad3), 3),
                     f(m.and_then(|m| m.edges.avg), 4),
                     f(m.and_then(|m| m.edges.bad3), 3),
                     f(m.and_then(|m| m.noguide.avg), 4),
-                    format!("{:.4}", r.expanded.density),
-                    format!("{:.1}", r.timings_ms.expansion),
+                    format!("{:.4}", r.expanded_density),
+                    format!("{:.1}", r.expand_ms),
                 ]);
-                if let Some(m) = m {
-                    push((g.as_str().into(), k.as_str().into()), x, &m.all);
-                }
+                bar.set_message(format!(
+                    "{:.1} % {} {}",
+                    100.0 * r.density,
+                    k.as_str(),
+                    r.guidance.as_str()
+                ));
                 bar.inc(1);
+                (r.guidance.as_str().to_string(), k.as_str().to_string())
+            }
+        };
+        if let Some((avg, b3)) = m.and_then(|m| m.all.avg.zip(m.all.bad3)) {
+            match lines.iter_mut().find(|(k, _)| *k == key) {
+                Some((_, v)) => v.push((r.density, avg, b3)),
+                None => lines.push((key, vec![(r.density, avg, b3)])),
             }
         }
-    }
+    })?;
     bar.finish_and_clear();
     let series = |pick: fn(&(f64, f64, f64)) -> f64| -> Vec<Series> {
         lines

@@ -10,6 +10,7 @@
 
 #[cfg(feature = "gui")]
 pub mod app;
+pub mod control;
 pub mod error;
 pub mod expand;
 pub mod export;
@@ -21,6 +22,7 @@ pub mod pipeline;
 pub mod scene;
 pub mod signal;
 pub mod stereo;
+pub mod sweep;
 
 pub use error::{Error, Result};
 pub use map::Map;

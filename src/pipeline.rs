@@ -7,7 +7,8 @@ use std::time::Instant;
 use image::RgbImage;
 use serde::Serialize;
 
-use crate::expand::{make_expander, ExpandParams, Expansion, ExpansionKind};
+use crate::control::Control;
+use crate::expand::{make_expander_with, ExpandParams, Expansion, ExpansionKind};
 use crate::export::{self, figure};
 use crate::guide::gdc::{self, GdcParams, GdcStats};
 use crate::guide::gsm::{self, GsmParams};
@@ -493,7 +494,18 @@ impl<'a> Evaluator<'a> {
 
     /// Expands only (no guidance, no metrics).
     pub fn expand(&self, kind: ExpansionKind, params: &ExpandParams) -> Result<Expansion> {
-        make_expander(kind, params)?.expand(&self.scene.left, self.signal)
+        self.expand_with(kind, params, &Control::default())
+    }
+
+    /// Expands with progress and cancellation (S³ reports its patches on `control`).
+    pub fn expand_with(
+        &self,
+        kind: ExpansionKind,
+        params: &ExpandParams,
+        control: &Control,
+    ) -> Result<Expansion> {
+        control.check()?;
+        make_expander_with(kind, params, control)?.expand(&self.scene.left, self.signal)
     }
 
     /// One expansion under one guidance, evaluated.
@@ -503,10 +515,23 @@ impl<'a> Evaluator<'a> {
         guidance: GuidanceKind,
         params: &ExpandParams,
     ) -> Result<RunOutput> {
+        self.run_with(kind, guidance, params, &Control::default())
+    }
+
+    /// [`Self::run`], stopping with `Error::Cancelled` between stages (and inside S³'s network)
+    /// once `control` is cancelled.
+    pub fn run_with(
+        &self,
+        kind: ExpansionKind,
+        guidance: GuidanceKind,
+        params: &ExpandParams,
+        control: &Control,
+    ) -> Result<RunOutput> {
         self.check_guidance(guidance)?;
         let t0 = Instant::now();
-        let expansion = self.expand(kind, params)?;
+        let expansion = self.expand_with(kind, params, control)?;
         let t_exp = ms(t0);
+        control.check()?;
         self.guide(kind, guidance, expansion, t_exp)
     }
 

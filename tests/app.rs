@@ -15,26 +15,37 @@ use superdense::pipeline::EvalParams;
 use superdense::scene::SceneSpec;
 use superdense::stereo::StereoParams;
 
-fn harness() -> Harness<'static, App> {
-    let load = LoadSpec {
+fn sample_load() -> LoadSpec {
+    LoadSpec {
         scene: SceneSpec::default(),
         sample: None,
         seed: 0,
         eval: EvalParams::default(),
         stereo: Some(StereoParams::default()),
         gsm: GsmParams::default(),
-    };
-    Harness::builder()
-        .with_size([1600.0, 1000.0])
-        .build_eframe(|cc| {
-            App::new(
-                cc,
-                LaunchOptions {
-                    load,
-                    screenshot: None,
-                },
-            )
-        })
+    }
+}
+
+/// The app without a renderer: maps are coloured on the CPU.
+fn harness() -> Harness<'static, App> {
+    harness_with(sample_load(), false)
+}
+
+/// `wgpu`: the app renders through wgpu (lavapipe here), with GPU colour mapping and
+/// snapshots.
+fn harness_with(load: LoadSpec, wgpu: bool) -> Harness<'static, App> {
+    let mut b = Harness::builder().with_size([1600.0, 1000.0]);
+    if wgpu {
+        b = b.wgpu();
+    }
+    b.build_eframe(|cc| {
+        let mut opts = LaunchOptions::new(load);
+        if wgpu {
+            // lavapipe is a software adapter, where `auto` colours on the CPU.
+            opts.colours = superdense::app::Colours::Gpu;
+        }
+        App::new(cc, opts)
+    })
 }
 
 /// Steps the UI until `done` holds (the worker computes in the background).
@@ -93,12 +104,19 @@ fn open_the_sample_hover_switch_click_and_export() {
     assert_eq!(s.volumes[0].curve.len(), 64);
     h.get_by_label_contains("each curve min–max normalised");
 
-    // Export the grid and the metrics table.
+    // Export the grid as a titled figure (PNG and SVG) and the metrics table.
     let d = tempfile::tempdir().unwrap();
     let png = d.path().join("grid.png");
-    h.state().export_grid(&png).unwrap();
+    h.state().export_figure(&png).unwrap();
     let img = image::open(&png).unwrap();
-    assert_eq!((img.width(), img.height()), (3 * 741 + 16, 2 * 500 + 8));
+    assert!(img.width() > 3 * 741 && img.height() > 2 * 500, "{img:?}");
+    let svg = d.path().join("grid.svg");
+    h.state().export_figure(&svg).unwrap();
+    let text = std::fs::read_to_string(&svg).unwrap();
+    assert_eq!(text.matches("<image ").count(), 6, "six panels");
+    assert!(text.contains(">confidence C<") && text.contains(">G_exp<"));
+    let bad = d.path().join("grid.bmp");
+    assert!(h.state().export_figure(&bad).is_err() && !bad.exists());
     let tex = d.path().join("metrics.tex");
     h.state().export_table(&tex).unwrap();
     let t = std::fs::read_to_string(&tex).unwrap();
@@ -133,9 +151,14 @@ fn open_the_sample_hover_switch_click_and_export() {
 fn the_signal_picker_redraws_the_sparse_signal() {
     let mut h = harness();
     wait(&mut h, "the first result", App::has_result);
-    h.get_by_role(egui::accesskit::Role::TextInput).click();
+    h.get_all_by_role(egui::accesskit::Role::TextInput)
+        .next()
+        .expect("the signal text")
+        .click();
     h.run_steps(1);
-    h.get_by_role(egui::accesskit::Role::TextInput)
+    h.get_all_by_role(egui::accesskit::Role::TextInput)
+        .next()
+        .expect("the signal text")
         .type_text("lines:8");
     h.run_steps(2);
     assert!(
@@ -148,9 +171,14 @@ fn the_signal_picker_redraws_the_sparse_signal() {
         a.signal_source().is_some_and(|s| s.starts_with("lines:8")) && a.has_result()
     });
     // A wrong spec is an error in the window; the scene stays.
-    h.get_by_role(egui::accesskit::Role::TextInput).click();
+    h.get_all_by_role(egui::accesskit::Role::TextInput)
+        .next()
+        .expect("the signal text")
+        .click();
     h.run_steps(1);
-    h.get_by_role(egui::accesskit::Role::TextInput)
+    h.get_all_by_role(egui::accesskit::Role::TextInput)
+        .next()
+        .expect("the signal text")
         .type_text("x");
     h.run_steps(2);
     h.get_by_label("apply").click();
@@ -173,4 +201,210 @@ fn a_scene_that_fails_to_load_leaves_the_previous_one() {
     assert!(h.state().error().unwrap().contains("no-such-scene"));
     assert!(h.state().has_result(), "the sample is still shown");
     h.get_by_label_contains("no-such-scene");
+}
+
+/// Compare mode on the real renderer: one column per method, the maps coloured on the GPU, a
+/// range change that uploads nothing, and snapshots of what a user sees.
+#[test]
+fn methods_in_columns_on_the_gpu() {
+    let mut h = harness_with(sample_load(), true);
+    wait(&mut h, "the first result", App::has_result);
+    assert!(
+        h.state().gpu_colouring(),
+        "the wgpu renderer has a render state"
+    );
+    h.run_steps(4);
+    wait(&mut h, "an idle worker", |a| a.activity().is_none());
+    h.snapshot("app_sample_gpu");
+
+    // The GPU colours what the CPU export colours. Zoomed 8× onto the pixel with the largest
+    // error, the centre of each view shows that pixel, coloured as figure::render_* colours it
+    // (the GPU's turbo table has 1024 entries, so allow a level or two).
+    let out = h
+        .state()
+        .run_of(ExpansionKind::Adhoc)
+        .unwrap()
+        .output
+        .clone();
+    let conf = h
+        .state()
+        .run_of(ExpansionKind::Adhoc)
+        .unwrap()
+        .expansion
+        .confidence
+        .clone();
+    let gt = h.state().gt().unwrap().clone();
+    let worst = (0..gt.len())
+        .filter(|&i| !gt.data[i].is_nan() && !out.data[i].is_nan())
+        .max_by(|&a, &b| {
+            let e = |i: usize| (out.data[i] - gt.data[i]).abs();
+            e(a).total_cmp(&e(b))
+        })
+        .unwrap();
+    let (px, py) = ((worst % gt.width) as u32, (worst / gt.width) as u32);
+    h.state_mut().settings.transform = superdense::app::view::Transform {
+        zoom: 8.0,
+        center: [px as f32 + 0.5, py as f32 + 0.5],
+    };
+    h.run_steps(2);
+    let frame = h.render().expect("a frame");
+    let (lo, hi) = h.state().range().unwrap();
+    use superdense::export::figure;
+    for (label, cpu) in [
+        ("guided D_out", figure::render_values(&out, lo, hi)),
+        ("error (KITTI colours)", figure::render_error(&out, &gt)),
+        ("confidence C", figure::render_confidence(&conf)),
+    ] {
+        let c = h.get_by_label(label).rect().center();
+        let gpu = frame.get_pixel(c.x as u32, c.y as u32).0;
+        let want = cpu.get_pixel(px, py).0;
+        assert!(
+            (0..3).all(|i| (want[i] as i32 - gpu[i] as i32).abs() <= 2),
+            "{label} at ({px}, {py}): GPU {gpu:?}, CPU {want:?}"
+        );
+    }
+    h.state_mut().settings.transform = Default::default();
+    h.run_steps(2);
+
+    // C toggles the columns: ad-hoc | SLIC | S³, rows G_exp / C / error.
+    h.key_press(egui::Key::C);
+    wait(&mut h, "the three columns", |a| {
+        a.settings.columns && a.has_result()
+    });
+    assert_eq!(h.state().shown_keys().len(), 3);
+    assert_eq!(h.state().cached_runs(), 3, "adhoc (first) + slic + s3");
+    h.get_by_label_contains("confidence C · slic").hover();
+    h.run_steps(3);
+    assert!(h.state().hovered().is_some());
+    let (x, y) = h.state().hovered().unwrap();
+    let readout = h.state().readout(x, y);
+    let names: Vec<&str> = readout.iter().map(|(n, _)| n.as_str()).collect();
+    assert!(
+        names.contains(&"C s3") && names.contains(&"G_exp adhoc"),
+        "{names:?}"
+    );
+    assert!(readout
+        .iter()
+        .all(|(n, v)| !n.starts_with("C ") || v.is_some()));
+    h.get_by_label("|error|");
+    wait(&mut h, "an idle worker", |a| a.activity().is_none());
+    h.snapshot("app_columns_gpu");
+
+    // Every map is on the GPU now; a new range re-colours without one more upload.
+    let before = h.state().gpu_uploaded_texels().expect("GPU path");
+    assert!(before > 0);
+    let (lo, hi) = h.state().range().unwrap();
+    h.state_mut().set_range(lo + 10.0, hi - 10.0);
+    h.run_steps(3);
+    assert_eq!(h.state().gpu_uploaded_texels(), Some(before));
+}
+
+/// The S³ run reports its patches and stops when cancelled; Recompute runs it again.
+#[test]
+fn s3_shows_progress_and_cancels() {
+    // A signal of its own, so no other test has its patches cached.
+    let mut load = sample_load();
+    load.sample = Some(superdense::signal::SampleSpec::Uniform(0.15));
+    load.seed = 7;
+    let mut h = harness_with(load, false);
+    wait(&mut h, "the first result", App::has_result);
+    h.key_press(egui::Key::Num5);
+    wait(&mut h, "S³ progress", |a| {
+        a.activity()
+            .and_then(|x| x.control.progress())
+            .is_some_and(|(_, total)| total > 1000)
+    });
+    h.get_by_label_contains("patches");
+    h.get_by_label("Cancel").click();
+    wait(&mut h, "the cancelled run to stop", |a| {
+        a.activity().is_none()
+    });
+    assert!(h.state().is_stopped(ExpansionKind::S3));
+    assert!(!h.state().has_result());
+    h.run_steps(5);
+    assert!(h.state().activity().is_none(), "not asked for again");
+    h.get_by_label("Recompute").click();
+    wait(&mut h, "the S³ result", App::has_result);
+    assert_eq!(h.state().settings.expansion, ExpansionKind::S3);
+}
+
+/// The sparse source picker: a map file, then a raw LiDAR scan (KITTI object frame, when the
+/// shared data is present).
+#[test]
+fn the_source_picker_loads_a_map_file_and_a_lidar_scan() {
+    let root =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/kitti_object_000000");
+    if !root.exists() {
+        eprintln!("skipped: {} is not here", root.display());
+        return;
+    }
+    let mut load = sample_load();
+    load.scene = SceneSpec {
+        path: Some(root.clone()),
+        ..Default::default()
+    };
+    let mut h = harness_with(load, false);
+    wait(&mut h, "the KITTI frame", |a| a.signal_source().is_some());
+    let own = h.state().signal_source().unwrap().to_string();
+    let d = tempfile::tempdir().unwrap();
+    let (w, hh) = image::image_dimensions(root.join("image_2_000000.png")).unwrap();
+    let mut pts = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::new(w, hh);
+    for i in 0..500u32 {
+        pts.put_pixel((i * 7) % w, (i * 13) % hh, image::Luma([256 * 20]));
+    }
+    let file = d.path().join("pts.png");
+    pts.save(&file).unwrap();
+    h.state_mut().load_sparse_file(file);
+    wait(&mut h, "the map file", |a| {
+        a.signal_source().is_some_and(|s| s.contains("pts.png"))
+    });
+    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    h.state_mut().load_lidar(root.join("velodyne_000000.bin"));
+    wait(&mut h, "the LiDAR scan", |a| {
+        a.signal_source().is_some_and(|s| !s.contains("pts.png"))
+    });
+    assert_eq!(
+        h.state().signal_source().unwrap(),
+        own,
+        "the scan is the folder's own signal"
+    );
+    // A file that is not a scan: an error naming it; the map stays.
+    let bad = d.path().join("bad.bin");
+    std::fs::write(&bad, b"12345").unwrap();
+    h.state_mut().load_lidar(bad);
+    wait(&mut h, "the load error", |a| a.error().is_some());
+    assert!(
+        h.state().error().unwrap().contains("bad.bin"),
+        "{:?}",
+        h.state().error()
+    );
+}
+
+/// The density sweep from the side panel: rows for the matcher and the shown method at each
+/// density, plotted in its window.
+#[test]
+fn a_density_sweep_runs_and_plots() {
+    let mut h = harness_with(sample_load(), true);
+    wait(&mut h, "the first result", App::has_result);
+    h.state_mut().set_sweep_densities("0.01, 0.15");
+    h.get_by_label("run sweep").click();
+    wait(&mut h, "the sweep", |a| a.sweep_rows().is_some());
+    let rows = h.state().sweep_rows().unwrap();
+    assert_eq!(rows.len(), 2 * 2, "matcher + adhoc at two densities");
+    let adhoc: Vec<f64> = rows
+        .iter()
+        .filter(|r| r.expansion == Some(ExpansionKind::Adhoc))
+        .map(|r| r.metrics.as_ref().unwrap().all.avg.unwrap())
+        .collect();
+    assert!(adhoc[1] < adhoc[0], "more hints, lower error: {adhoc:?}");
+    h.get_by_label_contains("uniform signals drawn from GT");
+    h.run_steps(3);
+    wait(&mut h, "an idle worker", |a| a.activity().is_none());
+    h.snapshot("app_sweep_gpu");
+    // A bad density list is an error in the window; the last sweep stays.
+    h.state_mut().set_sweep_densities("0.5, two");
+    h.get_by_label("run sweep").click();
+    h.run_steps(2);
+    assert!(h.state().error().is_some_and(|e| e.contains("two")));
+    assert!(h.state().sweep_rows().is_some());
 }

@@ -2,10 +2,12 @@
 //! state (zoom, pan, hovered pixel, ranges, selections); every computation runs on the
 //! [`worker`] thread and arrives as a finished result, cached so switching back is instant.
 
+pub mod bench;
+pub mod gpu;
 pub mod view;
 pub mod worker;
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -14,12 +16,13 @@ use image::RgbImage;
 use serde::{Deserialize, Serialize};
 
 use crate::expand::{ExpandParams, ExpansionKind};
+use crate::export::composite::{Figure, FigurePanel, Legend};
 use crate::export::{colormap, figure, table::Table, write_atomic, write_png};
 use crate::guide::GuidanceKind;
 use crate::metrics::MetricSet;
 use crate::pipeline::{RunOutput, Slices};
 use crate::Map;
-use view::{colorbar_ui, map_view_ui, texture, Transform, ViewKind};
+use view::{colorbar_ui, map_view_ui, texture, Transform, ViewImage, ViewKind};
 use worker::{LoadSpec, Loaded, Request, Response, RunKey, Worker};
 
 /// Settings that persist between runs (eframe storage).
@@ -36,6 +39,10 @@ pub struct Settings {
     pub slice_aggregated: bool,
     /// Which volume the x–d slice image shows: 0 raw, 1 GSM, 2 S³.
     pub slice_volume: usize,
+    /// Compare mode: the same views for several methods, one column per method.
+    pub columns: bool,
+    pub column_methods: Vec<ExpansionKind>,
+    pub column_views: Vec<ViewKind>,
 }
 
 impl Default for Settings {
@@ -57,8 +64,24 @@ impl Default for Settings {
             recent: Vec::new(),
             slice_aggregated: true,
             slice_volume: 2,
+            columns: false,
+            column_methods: vec![ExpansionKind::Adhoc, ExpansionKind::Slic, ExpansionKind::S3],
+            column_views: vec![ViewKind::Expanded, ViewKind::Confidence, ViewKind::Error],
         }
     }
+}
+
+/// Where the views' maps are coloured.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum Colours {
+    /// The GPU on a hardware adapter; the CPU on a software rasteriser (lavapipe/llvmpipe),
+    /// where panning a zoomed GPU-coloured view measured 4× slower (docs/BENCHMARKS.md).
+    #[default]
+    Auto,
+    /// A wgpu shader colours float textures: range changes cost no CPU work and no upload.
+    Gpu,
+    /// egui textures coloured on the CPU, redone on every range change.
+    Cpu,
 }
 
 /// How the app starts.
@@ -66,6 +89,28 @@ pub struct LaunchOptions {
     pub load: LoadSpec,
     /// Save a screenshot of the window here once the first result shows, then quit.
     pub screenshot: Option<PathBuf>,
+    /// Frame-time benchmark: frames to drive, and a file for its Markdown rows.
+    pub bench: Option<(usize, Option<PathBuf>)>,
+    /// Where the maps are coloured.
+    pub colours: Colours,
+    /// Start in compare mode (methods in columns).
+    pub columns: bool,
+    /// Export the grid as a figure here once the results show, then quit.
+    pub figure: Option<PathBuf>,
+}
+
+impl LaunchOptions {
+    /// Opens `load`, nothing else.
+    pub fn new(load: LoadSpec) -> LaunchOptions {
+        LaunchOptions {
+            load,
+            screenshot: None,
+            bench: None,
+            colours: Colours::Auto,
+            columns: false,
+            figure: None,
+        }
+    }
 }
 
 /// Opens the window.
@@ -77,6 +122,11 @@ pub fn launch(opts: LaunchOptions) -> eframe::Result<()> {
         renderer: eframe::Renderer::Wgpu,
         ..Default::default()
     };
+    let mut native = native;
+    if opts.bench.is_some() {
+        // The benchmark times frames, not the display's refresh.
+        native.wgpu_options.surface.present_mode = eframe::wgpu::PresentMode::AutoNoVsync;
+    }
     eframe::run_native(
         "superdense",
         native,
@@ -84,24 +134,38 @@ pub fn launch(opts: LaunchOptions) -> eframe::Result<()> {
     )
 }
 
-/// The pictures of one run, colour-mapped once per range.
-struct RunTextures {
-    range: (f32, f32),
+/// One run's maps as the views show them (shared with the GPU path, which uploads each once),
+/// with CPU-coloured textures where there is no GPU path.
+struct RunViews {
+    expanded: Arc<Map>,
+    confidence: Arc<Map>,
+    output: Arc<Map>,
+    /// (C, |G_exp − GT|) of expanded pixels in the GT edge band (source points excluded),
+    /// subsampled to at most 5000 points.
+    scatter: Vec<[f64; 2]>,
+    cpu: Option<((f32, f32), CpuRun)>,
+}
+
+struct CpuRun {
     expanded: TextureHandle,
     confidence: TextureHandle,
     output: TextureHandle,
     error: Option<TextureHandle>,
-    /// (C, |G_exp − GT|) of expanded pixels in the GT edge band (source points excluded),
-    /// subsampled to at most 5000 points.
-    scatter: Vec<[f64; 2]>,
 }
 
-struct SceneTextures {
-    range: (f32, f32),
+struct SceneViews {
+    left: Arc<RgbImage>,
+    sparse: Arc<Map>,
+    gt: Option<Arc<Map>>,
+    base: Option<Arc<Map>>,
+    edges: Option<TextureHandle>,
+    cpu: Option<((f32, f32), CpuScene)>,
+}
+
+struct CpuScene {
     sparse: TextureHandle,
     gt: Option<TextureHandle>,
     base: Option<TextureHandle>,
-    edges: Option<TextureHandle>,
 }
 
 pub struct App {
@@ -111,11 +175,26 @@ pub struct App {
     loaded: Option<Box<Loaded>>,
     error: Option<String>,
     cache: HashMap<String, Arc<RunOutput>>,
-    run_tex: HashMap<String, RunTextures>,
-    scene_tex: Option<SceneTextures>,
-    requested: Option<String>,
-    /// A selection whose computation the user cancelled.
-    cancelled: Option<String>,
+    run_views: HashMap<String, RunViews>,
+    scene_views: Option<SceneViews>,
+    /// The run ids last sent to the worker (it computes them in this order).
+    sent: Vec<String>,
+    /// Runs the user cancelled, or that failed: not asked for again until the selection changes.
+    stopped: HashSet<String>,
+    /// The shown runs' ids when `stopped` was last cleared.
+    selection: Vec<String>,
+    /// Maps are coloured on the GPU (a wgpu render state exists).
+    gpu: bool,
+    render_state: Option<eframe::egui_wgpu::RenderState>,
+    bench: Option<bench::FrameBench>,
+    /// The last density sweep of this scene, and whether its window is open.
+    sweep: Option<Vec<crate::sweep::SweepRow>>,
+    show_sweep: bool,
+    sweep_text: String,
+    /// The phase the benchmark drove this frame.
+    bench_phase: Option<bench::Phase>,
+    /// Where the grid of views lies (the benchmark points there).
+    grid_rect: egui::Rect,
     range: Option<(f32, f32)>,
     hover: Option<(usize, usize)>,
     slices: Option<Box<Slices>>,
@@ -123,6 +202,7 @@ pub struct App {
     slice_tex: Option<(usize, bool, TextureHandle)>,
     sample_text: String,
     screenshot: Option<PathBuf>,
+    figure_out: Option<PathBuf>,
     frames_since_result: u32,
     status_line: String,
     /// A rerun recording being built or sent (3D button): its outcome arrives here.
@@ -131,11 +211,22 @@ pub struct App {
 
 impl App {
     pub fn new(cc: &eframe::CreationContext<'_>, opts: LaunchOptions) -> App {
-        let settings: Settings = cc
+        let mut settings: Settings = cc
             .storage
             .and_then(|s| eframe::get_value(s, eframe::APP_KEY))
             .unwrap_or_default();
         let ctx = cc.egui_ctx.clone();
+        let rs = cc.wgpu_render_state.as_ref();
+        let software =
+            rs.is_some_and(|r| r.adapter.get_info().device_type == eframe::wgpu::DeviceType::Cpu);
+        let gpu = match opts.colours {
+            Colours::Gpu => gpu::install(rs),
+            Colours::Auto if !software => gpu::install(rs),
+            _ => false,
+        };
+        if opts.columns {
+            settings.columns = true;
+        }
         let worker = Worker::spawn(move || ctx.request_repaint());
         worker.send(Request::Load(Box::new(opts.load.clone())));
         let sample_text = opts.load.sample.map(sample_text).unwrap_or_default();
@@ -146,16 +237,30 @@ impl App {
             loaded: None,
             error: None,
             cache: HashMap::new(),
-            run_tex: HashMap::new(),
-            scene_tex: None,
-            requested: None,
-            cancelled: None,
+            run_views: HashMap::new(),
+            scene_views: None,
+            sent: Vec::new(),
+            stopped: HashSet::new(),
+            selection: Vec::new(),
+            gpu,
+            render_state: cc.wgpu_render_state.clone(),
+            bench: opts.bench.map(|(n, out)| bench::FrameBench::new(n, out)),
+            bench_phase: None,
+            sweep: None,
+            show_sweep: false,
+            sweep_text: crate::sweep::SweepSpec::FIG7
+                .iter()
+                .map(|d| d.to_string())
+                .collect::<Vec<_>>()
+                .join(","),
+            grid_rect: egui::Rect::NOTHING,
             range: None,
             hover: None,
             slices: None,
             slice_tex: None,
             sample_text,
             screenshot: opts.screenshot,
+            figure_out: opts.figure,
             frames_since_result: 0,
             status_line: String::new(),
             recording: None,
@@ -170,14 +275,113 @@ impl App {
         }
     }
 
-    /// The run for the current selection, if computed.
-    fn current(&self) -> Option<&Arc<RunOutput>> {
-        self.cache.get(&self.key().id())
+    /// The runs the grid shows: the current method, or one per column in compare mode.
+    pub fn shown_keys(&self) -> Vec<RunKey> {
+        if self.settings.columns && !self.settings.column_methods.is_empty() {
+            self.settings
+                .column_methods
+                .iter()
+                .map(|&m| RunKey {
+                    expansion: m,
+                    ..self.key()
+                })
+                .collect()
+        } else {
+            vec![self.key()]
+        }
     }
 
-    /// True once the scene is loaded and the current selection's result has arrived.
+    /// Shown runs that are neither computed nor stopped.
+    fn wanted(&self) -> Vec<RunKey> {
+        if self.loaded.is_none() {
+            return Vec::new();
+        }
+        self.shown_keys()
+            .into_iter()
+            .filter(|k| {
+                let id = k.id();
+                !self.cache.contains_key(&id) && !self.stopped.contains(&id)
+            })
+            .collect()
+    }
+
+    /// True once the scene is loaded and every shown run has arrived.
     pub fn has_result(&self) -> bool {
-        self.loaded.is_some() && self.current().is_some()
+        self.loaded.is_some()
+            && self
+                .shown_keys()
+                .iter()
+                .all(|k| self.cache.contains_key(&k.id()))
+    }
+
+    /// True when the GPU colours the maps (a wgpu render state exists).
+    pub fn gpu_colouring(&self) -> bool {
+        self.gpu
+    }
+
+    /// Map texels the GPU path has uploaded so far (`None` without it): a range change, zoom
+    /// or pan adds none.
+    pub fn gpu_uploaded_texels(&self) -> Option<u64> {
+        gpu::uploaded_texels(self.render_state.as_ref())
+    }
+
+    /// Sets the shared colour range of the value maps.
+    pub fn set_range(&mut self, lo: f32, hi: f32) {
+        self.range = Some((lo, hi));
+    }
+
+    /// The shared colour range of the value maps.
+    pub fn range(&self) -> Option<(f32, f32)> {
+        self.range
+    }
+
+    /// The computed run of `expansion` under the current guidance and parameters.
+    pub fn run_of(&self, expansion: ExpansionKind) -> Option<&RunOutput> {
+        let key = RunKey {
+            expansion,
+            ..self.key()
+        };
+        self.cache.get(&key.id()).map(|r| r.as_ref())
+    }
+
+    /// The shown scene's ground truth.
+    pub fn gt(&self) -> Option<&Map> {
+        self.loaded.as_ref().and_then(|l| l.scene.gt.as_ref())
+    }
+
+    /// The worker's current activity (what, which run, its control).
+    pub fn activity(&self) -> Option<worker::Activity> {
+        self.worker.status.lock().ok().and_then(|g| g.clone())
+    }
+
+    /// True when the shown run `expansion` was cancelled (or failed) and is not asked for again.
+    pub fn is_stopped(&self, expansion: ExpansionKind) -> bool {
+        let key = RunKey {
+            expansion,
+            ..self.key()
+        };
+        self.stopped.contains(&key.id())
+    }
+
+    /// Cancels the running computation and every shown run not computed yet (the Cancel
+    /// button): the network stops at its next batch, other stages at their next boundary.
+    pub fn cancel(&mut self) {
+        if let Some(a) = self.activity() {
+            if let Some(r) = a.run {
+                a.control.cancel();
+                self.stopped.insert(r);
+            }
+        }
+        for k in self.wanted() {
+            self.stopped.insert(k.id());
+        }
+        self.worker.send(Request::Runs(Vec::new()));
+        self.sent.clear();
+    }
+
+    /// Asks again for the shown runs that were cancelled or failed.
+    pub fn retry(&mut self) {
+        self.stopped.clear();
     }
 
     /// How many runs are cached (switching back to any of them is instant).
@@ -231,33 +435,47 @@ impl App {
                     self.load.seed = l.spec.seed;
                     self.loaded = Some(l);
                     self.cache.clear();
-                    self.run_tex.clear();
-                    self.scene_tex = None;
+                    self.run_views.clear();
+                    self.scene_views = None;
                     self.slices = None;
-                    self.requested = None;
+                    self.sweep = None;
+                    self.sent.clear();
+                    self.stopped.clear();
                     self.error = None;
                 }
                 Response::Failed(e) => {
                     self.error = Some(e);
-                    self.requested = None;
+                }
+                Response::RunFailed {
+                    generation,
+                    key,
+                    error,
+                } => {
+                    if self.same_generation(generation) {
+                        self.error = Some(error);
+                        self.stopped.insert(key.id());
+                        self.sent.retain(|s| s != &key.id());
+                    }
+                }
+                Response::Cancelled { generation, key } => {
+                    if self.same_generation(generation) {
+                        self.sent.retain(|s| s != &key.id());
+                    }
                 }
                 Response::Run {
                     generation,
                     key,
                     output,
                 } => {
-                    let cancelled = self.cancelled.as_deref() == Some(&key.id());
-                    if !cancelled
-                        && self
-                            .loaded
-                            .as_ref()
-                            .is_some_and(|l| l.generation == generation)
-                    {
+                    if self.same_generation(generation) {
                         self.cache.insert(key.id(), Arc::new(*output));
                         self.frames_since_result = 0;
                     }
-                    if self.requested.as_deref() == Some(&key.id()) {
-                        self.requested = None;
+                }
+                Response::Sweep { generation, rows } => {
+                    if self.same_generation(generation) {
+                        self.sweep = Some(rows);
+                        self.show_sweep = true;
                     }
                 }
                 Response::Slice { generation, slices } => {
@@ -273,30 +491,48 @@ impl App {
         }
     }
 
-    /// Asks the worker for the current selection unless it is cached or already asked for.
-    fn request_current(&mut self) {
+    fn same_generation(&self, generation: u64) -> bool {
+        self.loaded
+            .as_ref()
+            .is_some_and(|l| l.generation == generation)
+    }
+
+    /// Tells the worker which runs are wanted now, when that changed; a running computation
+    /// that is no longer wanted is cancelled (a slider drag does not queue every value).
+    fn sync_requests(&mut self) {
         if self.loaded.is_none() {
             return;
         }
-        let key = self.key();
-        let id = key.id();
-        if self.cache.contains_key(&id)
-            || self.requested.as_deref() == Some(&id)
-            || self.cancelled.as_deref() == Some(&id)
-        {
+        let shown: Vec<String> = self.shown_keys().iter().map(RunKey::id).collect();
+        if shown != self.selection {
+            self.stopped.clear();
+            self.selection = shown;
+        }
+        let wanted = self.wanted();
+        let ids: Vec<String> = wanted.iter().map(RunKey::id).collect();
+        if ids == self.sent {
             return;
         }
-        self.cancelled = None;
-        self.requested = Some(id);
-        self.worker.send(Request::Run(key));
+        if let Some(a) = self.activity() {
+            if a.run
+                .as_ref()
+                .is_some_and(|r| r != worker::SWEEP_ID && !ids.contains(r))
+            {
+                a.control.cancel();
+            }
+        }
+        self.worker.send(Request::Runs(wanted));
+        self.sent = ids;
     }
 
-    fn ensure_textures(&mut self, ctx: &egui::Context) {
+    /// Builds the views' maps for the scene and every shown run (and, without the GPU path,
+    /// their CPU-coloured textures for the current range).
+    fn ensure_views(&mut self, ctx: &egui::Context) {
         let (Some(l), Some(range)) = (&self.loaded, self.range) else {
             return;
         };
         let (lo, hi) = range;
-        if self.scene_tex.as_ref().is_none_or(|t| t.range != range) {
+        if self.scene_views.is_none() {
             let edges = l.regions.as_ref().map(|r| {
                 let img = RgbImage::from_fn(l.info.width as u32, l.info.height as u32, |x, y| {
                     let e = r.edges[y as usize * l.info.width + x as usize];
@@ -304,85 +540,150 @@ impl App {
                 });
                 overlay_texture(ctx, &img)
             });
-            self.scene_tex = Some(SceneTextures {
-                range,
-                sparse: texture(
-                    ctx,
-                    "sparse",
-                    &figure::render_sparse_over(&l.scene.left, &l.signal, lo, hi),
-                ),
-                gt: l
-                    .scene
-                    .gt
-                    .as_ref()
-                    .map(|g| texture(ctx, "gt", &figure::render_values(g, lo, hi))),
-                base: l
-                    .base
-                    .as_ref()
-                    .map(|(b, _)| texture(ctx, "base", &figure::render_values(b, lo, hi))),
+            self.scene_views = Some(SceneViews {
+                left: Arc::new(l.scene.left.clone()),
+                sparse: Arc::new(l.sparse_map.clone()),
+                gt: l.scene.gt.clone().map(Arc::new),
+                base: l.base.as_ref().map(|(b, _)| Arc::new(b.clone())),
                 edges,
+                cpu: None,
             });
         }
-        let id = self.key().id();
-        if let Some(run) = self.cache.get(&id) {
-            if self.run_tex.get(&id).is_none_or(|t| t.range != range) {
-                let t = RunTextures {
-                    range,
-                    expanded: texture(
+        if let Some(sv) = self.scene_views.as_mut() {
+            if !self.gpu && sv.cpu.as_ref().is_none_or(|(r, _)| *r != range) {
+                let cpu = CpuScene {
+                    sparse: texture(
                         ctx,
-                        "expanded",
-                        &figure::render_values(&run.expansion.value, lo, hi),
+                        "sparse",
+                        &figure::render_sparse_over(&l.scene.left, &l.signal, lo, hi),
                     ),
-                    confidence: texture(
-                        ctx,
-                        "confidence",
-                        &figure::render_confidence(&run.expansion.confidence),
-                    ),
-                    output: texture(ctx, "output", &figure::render_values(&run.output, lo, hi)),
-                    error: l
+                    gt: sv
+                        .gt
+                        .as_ref()
+                        .map(|g| texture(ctx, "gt", &figure::render_values(g, lo, hi))),
+                    base: sv
+                        .base
+                        .as_ref()
+                        .map(|b| texture(ctx, "base", &figure::render_values(b, lo, hi))),
+                };
+                sv.cpu = Some((range, cpu));
+            }
+        }
+        for key in self.shown_keys() {
+            let id = key.id();
+            let Some(run) = self.cache.get(&id) else {
+                continue;
+            };
+            let rv = self.run_views.entry(id).or_insert_with(|| RunViews {
+                expanded: Arc::new(run.expansion.value.clone()),
+                confidence: Arc::new(run.expansion.confidence.clone()),
+                output: Arc::new(run.output.clone()),
+                scatter: edge_scatter(l, run),
+                cpu: None,
+            });
+            if !self.gpu && rv.cpu.as_ref().is_none_or(|(r, _)| *r != range) {
+                let error = match &rv.cpu {
+                    Some((_, c)) => c.error.clone(),
+                    None => l
                         .scene
                         .gt
                         .as_ref()
-                        .map(|g| texture(ctx, "error", &figure::render_error(&run.output, g))),
-                    scatter: edge_scatter(l, run),
+                        .map(|g| texture(ctx, "error", &figure::render_error(&rv.output, g))),
                 };
-                self.run_tex.insert(id, t);
+                let cpu = CpuRun {
+                    expanded: texture(
+                        ctx,
+                        "expanded",
+                        &figure::render_values(&rv.expanded, lo, hi),
+                    ),
+                    confidence: match &rv.cpu {
+                        Some((_, c)) => c.confidence.clone(),
+                        None => texture(
+                            ctx,
+                            "confidence",
+                            &figure::render_confidence(&rv.confidence),
+                        ),
+                    },
+                    output: texture(ctx, "output", &figure::render_values(&rv.output, lo, hi)),
+                    error,
+                };
+                rv.cpu = Some((range, cpu));
             }
         }
     }
 
-    fn view_texture(&self, kind: ViewKind) -> Option<&TextureHandle> {
-        let st = self.scene_tex.as_ref()?;
-        let rt = self.run_tex.get(&self.key().id());
-        match kind {
-            ViewKind::Sparse => Some(&st.sparse),
-            ViewKind::Gt => st.gt.as_ref(),
-            ViewKind::Base => st.base.as_ref(),
-            ViewKind::Expanded => rt.map(|t| &t.expanded),
-            ViewKind::Confidence => rt.map(|t| &t.confidence),
-            ViewKind::Output => rt.map(|t| &t.output),
-            ViewKind::Error => rt.and_then(|t| t.error.as_ref()),
+    /// The picture of view `kind` for run `id` (method-independent views ignore it).
+    fn view_image(&self, kind: ViewKind, id: &str) -> Option<ViewImage> {
+        let sv = self.scene_views.as_ref()?;
+        let rv = self.run_views.get(id);
+        let (lo, hi) = self.range?;
+        if self.gpu {
+            use gpu::Source;
+            let src = match kind {
+                ViewKind::Sparse => Source::sparse(sv.left.clone(), sv.sparse.clone(), lo, hi),
+                ViewKind::Gt => Source::values(sv.gt.clone()?, lo, hi),
+                ViewKind::Base => Source::values(sv.base.clone()?, lo, hi),
+                ViewKind::Expanded => Source::values(rv?.expanded.clone(), lo, hi),
+                ViewKind::Confidence => Source::confidence(rv?.confidence.clone()),
+                ViewKind::Output => Source::values(rv?.output.clone(), lo, hi),
+                ViewKind::Error => Source::error(rv?.output.clone(), sv.gt.clone()?),
+            };
+            return Some(ViewImage::Gpu(src));
         }
+        let (_, cs) = sv.cpu.as_ref()?;
+        let cr = rv.and_then(|r| r.cpu.as_ref()).map(|(_, c)| c);
+        let t = match kind {
+            ViewKind::Sparse => Some(&cs.sparse),
+            ViewKind::Gt => cs.gt.as_ref(),
+            ViewKind::Base => cs.base.as_ref(),
+            ViewKind::Expanded => cr.map(|c| &c.expanded),
+            ViewKind::Confidence => cr.map(|c| &c.confidence),
+            ViewKind::Output => cr.map(|c| &c.output),
+            ViewKind::Error => cr.and_then(|c| c.error.as_ref()),
+        };
+        t.map(|t| ViewImage::Texture(t.id()))
     }
 
-    /// Every map's value at a pixel, for the readout.
-    pub fn readout(&self, x: usize, y: usize) -> Vec<(&'static str, Option<f32>)> {
+    /// Every map's value at a pixel, for the readout: the scene's maps, then each shown run's
+    /// (named by method in compare mode).
+    pub fn readout(&self, x: usize, y: usize) -> Vec<(String, Option<f32>)> {
         let Some(l) = &self.loaded else {
             return Vec::new();
         };
         let at = |m: Option<&Map>| m.map(|m| m.get(x, y)).filter(|v| !v.is_nan());
-        let run = self.current();
         let gt = at(l.scene.gt.as_ref());
-        let out = at(run.map(|r| &r.output));
-        vec![
-            ("GT", gt),
-            ("sparse", at(Some(&l.sparse_map))),
-            ("G_exp", at(run.map(|r| &r.expansion.value))),
-            ("C", run.map(|r| r.expansion.confidence.get(x, y))),
-            ("D", at(l.base.as_ref().map(|(b, _)| b))),
-            ("D_out", out),
-            ("|error|", gt.zip(out).map(|(g, o)| (o - g).abs())),
-        ]
+        let mut out = vec![
+            ("GT".to_string(), gt),
+            ("sparse".to_string(), at(Some(&l.sparse_map))),
+            ("D".to_string(), at(l.base.as_ref().map(|(b, _)| b))),
+        ];
+        let keys = self.shown_keys();
+        let named = keys.len() > 1;
+        for k in keys {
+            let run = self.cache.get(&k.id());
+            let suffix = if named {
+                format!(" {}", k.expansion.as_str())
+            } else {
+                String::new()
+            };
+            let o = at(run.map(|r| &r.output));
+            out.extend([
+                (
+                    format!("G_exp{suffix}"),
+                    at(run.map(|r| &r.expansion.value)),
+                ),
+                (
+                    format!("C{suffix}"),
+                    run.map(|r| r.expansion.confidence.get(x, y)),
+                ),
+                (format!("D_out{suffix}"), o),
+                (
+                    format!("|error|{suffix}"),
+                    gt.zip(o).map(|(g, o)| (o - g).abs()),
+                ),
+            ]);
+        }
+        out
     }
 
     fn open_dialog(&mut self, folder: bool) {
@@ -430,19 +731,39 @@ impl App {
             });
             ui.separator();
             ui.label(&self.status_line);
-            let status = self.worker.status.lock().ok().and_then(|g| g.clone());
-            if let Some(s) = status {
+            if let Some(a) = self.activity() {
                 ui.separator();
-                ui.spinner();
-                ui.label(s);
-                if ui
-                    .button("Cancel")
-                    .on_hover_text("Discard the running result")
-                    .clicked()
+                match a.control.progress() {
+                    Some((done, total)) => {
+                        ui.add(
+                            egui::ProgressBar::new(done as f32 / total as f32)
+                                .desired_width(200.0)
+                                .text(format!("{}: {done}/{total} {}", a.what, a.unit)),
+                        );
+                    }
+                    None => {
+                        ui.spinner();
+                        ui.label(&a.what);
+                    }
+                }
+                if a.run.is_some()
+                    && ui
+                        .button("Cancel")
+                        .on_hover_text("Stop this run (and the other shown runs not computed yet)")
+                        .clicked()
                 {
-                    // The core cannot stop mid-computation: the result is dropped when it
-                    // arrives, and this selection is not asked for again until it changes.
-                    self.cancelled = self.requested.take();
+                    self.cancel();
+                }
+            } else if !self.stopped.is_empty()
+                && self
+                    .shown_keys()
+                    .iter()
+                    .any(|k| self.stopped.contains(&k.id()))
+            {
+                ui.separator();
+                ui.label("cancelled");
+                if ui.button("Recompute").clicked() {
+                    self.retry();
                 }
             }
         });
@@ -460,6 +781,47 @@ impl App {
 
     fn side_ui(&mut self, ui: &mut egui::Ui) {
         ui.heading("Sparse signal");
+        if let Some(src) = self.signal_source() {
+            ui.label(RichText::new(format!("now: {src}")).weak());
+        }
+        ui.horizontal(|ui| {
+            if ui
+                .button("map file…")
+                .on_hover_text("A sparse map (.pfm, .npy, .npz, .png; invalid or 0 = no point)")
+                .clicked()
+            {
+                if let Some(f) = rfd::FileDialog::new()
+                    .add_filter("sparse map", &["pfm", "npy", "npz", "png"])
+                    .pick_file()
+                {
+                    self.load_sparse_file(f);
+                }
+            }
+            if ui
+                .button("LiDAR scan…")
+                .on_hover_text("A raw KITTI Velodyne scan (.bin), projected with the scene's calib")
+                .clicked()
+            {
+                if let Some(f) = rfd::FileDialog::new()
+                    .add_filter("Velodyne scan", &["bin"])
+                    .pick_file()
+                {
+                    self.load_lidar(f);
+                }
+            }
+            if ui
+                .button("scene's own")
+                .on_hover_text("The signal the scene folder provides (or 15 % drawn from GT)")
+                .clicked()
+            {
+                self.sample_text.clear();
+                self.reload_with(|l| {
+                    l.scene.sparse = None;
+                    l.scene.lidar = None;
+                    l.sample = None;
+                });
+            }
+        });
         ui.horizontal(|ui| {
             ui.label("draw");
             ui.add(
@@ -502,6 +864,25 @@ impl App {
                     ui.selectable_value(&mut self.settings.guidance, *g, g.as_str());
                 }
             });
+        ui.checkbox(&mut self.settings.columns, "compare methods in columns (C)");
+        if self.settings.columns {
+            ui.horizontal_wrapped(|ui| {
+                ui.label("columns:");
+                for k in ExpansionKind::ALL {
+                    let mut on = self.settings.column_methods.contains(&k);
+                    if ui.checkbox(&mut on, k.as_str()).changed() {
+                        self.settings.column_methods.retain(|m| *m != k);
+                        if on {
+                            self.settings.column_methods.push(k);
+                            let order =
+                                |m: &ExpansionKind| ExpansionKind::ALL.iter().position(|a| a == m);
+                            self.settings.column_methods.sort_by_key(order);
+                        }
+                    }
+                }
+            });
+            ui.label(RichText::new("parameters below apply to every column").weak());
+        }
         let p = &mut self.settings.params;
         ui.add(egui::Slider::new(&mut p.radius, 1..=32).text("L (patch 2L+1)"));
         ui.add(egui::Slider::new(&mut p.falloff_px, 0.5..=16.0).text("falloff px"));
@@ -549,8 +930,8 @@ impl App {
             let unit = l.info.unit;
             ui.horizontal(|ui| {
                 ui.label(format!("range ({unit})"));
-                ui.add(egui::DragValue::new(lo).speed(0.1));
-                ui.add(egui::DragValue::new(hi).speed(0.1));
+                ui.add(egui::DragValue::new(lo).speed(0.1).prefix("lo "));
+                ui.add(egui::DragValue::new(hi).speed(0.1).prefix("hi "));
             });
             if ui.small_button("reset range").clicked() {
                 self.range = Some(l.display_range);
@@ -564,30 +945,67 @@ impl App {
             &mut self.settings.show_edges,
             "overlay GT depth edges (edges region)",
         );
-        ui.collapsing("views", |ui| {
-            for k in ViewKind::ALL {
-                let mut on = self.settings.views.contains(&k);
-                if ui.checkbox(&mut on, k.title()).changed() {
-                    if on {
-                        self.settings.views.push(k);
-                    } else {
-                        self.settings.views.retain(|v| *v != k);
+        let columns = self.settings.columns;
+        ui.collapsing(
+            if columns {
+                "views (rows of the columns)"
+            } else {
+                "views"
+            },
+            |ui| {
+                let views = if columns {
+                    &mut self.settings.column_views
+                } else {
+                    &mut self.settings.views
+                };
+                for k in ViewKind::ALL {
+                    let mut on = views.contains(&k);
+                    if ui.checkbox(&mut on, k.title()).changed() {
+                        if on {
+                            views.push(k);
+                        } else {
+                            views.retain(|v| *v != k);
+                        }
                     }
                 }
-            }
-        });
+            },
+        );
         if ui.button("reset zoom (R)").clicked() {
             self.settings.transform = Transform::default();
         }
         ui.separator();
-        ui.heading("Export");
-        if ui.button("grid as PNG… (Ctrl+S)").clicked() {
-            if let Some(p) = rfd::FileDialog::new()
-                .set_file_name("superdense_grid.png")
-                .save_file()
+        ui.heading("Density sweep");
+        ui.horizontal(|ui| {
+            ui.label("densities");
+            ui.add(
+                egui::TextEdit::singleline(&mut self.sweep_text)
+                    .desired_width(150.0)
+                    .hint_text("0.002,0.01,0.15"),
+            );
+        });
+        ui.horizontal(|ui| {
+            if ui
+                .button("run sweep")
+                .on_hover_text(
+                    "Uniform signals at these densities; the shown methods under the current \
+                     guidance (paper Fig. 7)",
+                )
+                .clicked()
             {
-                self.report_export(self.export_grid(&p), &p);
+                self.start_sweep();
             }
+            if self.sweep.is_some() && ui.button("show").clicked() {
+                self.show_sweep = true;
+            }
+        });
+        ui.separator();
+        ui.heading("Export");
+        if ui
+            .button("figure… (.png/.svg, Ctrl+S)")
+            .on_hover_text("The grid with titles and colour bars, at native resolution")
+            .clicked()
+        {
+            self.save_figure_dialog();
         }
         if ui.button("metrics table… (.md/.csv/.tex)").clicked() {
             if let Some(p) = rfd::FileDialog::new()
@@ -706,6 +1124,136 @@ impl App {
         self.recording.is_some()
     }
 
+    /// Starts a density sweep of the shown scene: the shown methods under the current guidance
+    /// at the densities typed in the side panel (the plot opens when it is done).
+    pub fn start_sweep(&mut self) {
+        let parsed: Result<Vec<f64>, _> = self
+            .sweep_text
+            .split(',')
+            .map(|t| t.trim().parse::<f64>())
+            .collect();
+        let densities = match parsed {
+            Ok(d) if !d.is_empty() && d.iter().all(|d| *d > 0.0 && *d <= 1.0) => d,
+            _ => {
+                self.error = Some(format!(
+                    "sweep: densities {:?} are not comma-separated fractions in (0, 1]",
+                    self.sweep_text
+                ));
+                return;
+            }
+        };
+        let mut expansions: Vec<ExpansionKind> =
+            self.shown_keys().iter().map(|k| k.expansion).collect();
+        expansions.dedup();
+        self.worker.send(Request::Sweep {
+            densities,
+            expansions,
+            guidance: self.settings.guidance,
+            params: self.settings.params.clone(),
+        });
+    }
+
+    /// The last sweep's rows.
+    pub fn sweep_rows(&self) -> Option<&[crate::sweep::SweepRow]> {
+        self.sweep.as_deref()
+    }
+
+    /// Sets the densities the next sweep uses (the side panel's text).
+    pub fn set_sweep_densities(&mut self, text: &str) {
+        self.sweep_text = text.into();
+    }
+
+    /// The sweep's window: Avg and bad-3 against density (log), one line per method, the
+    /// matcher alone as reference.
+    fn sweep_window(&mut self, ctx: &egui::Context) {
+        let Some(rows) = &self.sweep else { return };
+        let mut open = self.show_sweep;
+        let unit = self.loaded.as_ref().map(|l| l.info.unit).unwrap_or("");
+        egui::Window::new("density sweep")
+            .open(&mut open)
+            .default_pos([560.0, 420.0])
+            .default_size([760.0, 330.0])
+            .show(ctx, |ui| {
+                ui.label(format!(
+                    "uniform signals drawn from GT · guidance {} · x: density of valid GT pixels (log)",
+                    rows.iter()
+                        .find(|r| r.expansion.is_some())
+                        .map_or("–", |r| r.guidance.as_str())
+                ));
+                ui.columns(2, |cols| {
+                    for (c, (title, pick)) in cols.iter_mut().zip([
+                        (format!("Avg ({unit})"), 0usize),
+                        ("bad-3 (%)".to_string(), 1usize),
+                    ]) {
+                        c.strong(&title);
+                        egui_plot::Plot::new(format!("sweep_{pick}"))
+                            .height(240.0)
+                            .legend(egui_plot::Legend::default())
+                            .x_axis_label("density")
+                            .x_axis_formatter(|m, _| format!("{:.2}%", 100.0 * 10f64.powf(m.value)))
+                            .show(c, |p| {
+                                let mut names: Vec<Option<ExpansionKind>> = Vec::new();
+                                for r in rows.iter() {
+                                    if !names.contains(&r.expansion) {
+                                        names.push(r.expansion);
+                                    }
+                                }
+                                for n in names {
+                                    let pts: Vec<[f64; 2]> = rows
+                                        .iter()
+                                        .filter(|r| r.expansion == n)
+                                        .filter_map(|r| {
+                                            let m = &r.metrics.as_ref()?.all;
+                                            let v = if pick == 0 { m.avg } else { m.bad3 }?;
+                                            Some([r.density.log10(), v])
+                                        })
+                                        .collect();
+                                    let name = n.map_or("matcher D, no hints", |k| k.as_str());
+                                    let c = method_colour(n);
+                                    p.line(egui_plot::Line::new(name, pts.clone()).color(c));
+                                    p.points(
+                                        egui_plot::Points::new(name, pts).radius(3.0).color(c),
+                                    );
+                                }
+                            });
+                    }
+                });
+            });
+        self.show_sweep = open;
+    }
+
+    /// Reloads the shown scene with its load spec changed by `f` (errors show in the window;
+    /// the current scene stays until the new one has loaded).
+    fn reload_with(&mut self, f: impl FnOnce(&mut LoadSpec)) {
+        let mut load = self
+            .loaded
+            .as_ref()
+            .map(|l| l.spec.clone())
+            .unwrap_or_else(|| self.load.clone());
+        f(&mut load);
+        self.worker.send(Request::Load(Box::new(load)));
+    }
+
+    /// Uses a sparse map file as the signal of the shown scene.
+    pub fn load_sparse_file(&mut self, p: PathBuf) {
+        self.sample_text.clear();
+        self.reload_with(|l| {
+            l.scene.sparse = Some(p);
+            l.scene.lidar = None;
+            l.sample = None;
+        });
+    }
+
+    /// Uses a raw Velodyne scan as the signal of the shown scene (needs its KITTI calib).
+    pub fn load_lidar(&mut self, p: PathBuf) {
+        self.sample_text.clear();
+        self.reload_with(|l| {
+            l.scene.lidar = Some(p);
+            l.scene.sparse = None;
+            l.sample = None;
+        });
+    }
+
     /// Redraws the sparse signal of the current scene (the scene stays if the text is wrong).
     fn apply_sample(&mut self) {
         let text = self.sample_text.trim();
@@ -721,14 +1269,22 @@ impl App {
             }
         };
         // Reload the scene that is shown with the new signal.
-        let mut load = self
-            .loaded
-            .as_ref()
-            .map(|l| l.spec.clone())
-            .unwrap_or_else(|| self.load.clone());
-        load.sample = sample;
-        load.seed = self.load.seed;
-        self.worker.send(Request::Load(Box::new(load)));
+        let seed = self.load.seed;
+        self.reload_with(|l| {
+            l.sample = sample;
+            l.seed = seed;
+        });
+    }
+
+    fn save_figure_dialog(&mut self) {
+        if let Some(p) = rfd::FileDialog::new()
+            .add_filter("PNG", &["png"])
+            .add_filter("SVG", &["svg"])
+            .set_file_name("superdense_figure.png")
+            .save_file()
+        {
+            self.report_export(self.export_figure(&p), &p);
+        }
     }
 
     fn report_export(&mut self, r: crate::Result<()>, p: &std::path::Path) {
@@ -738,18 +1294,19 @@ impl App {
         }
     }
 
-    /// The current grid at native resolution, views side by side (3 per row).
-    pub fn export_grid(&self, path: &std::path::Path) -> crate::Result<()> {
+    /// The current grid as a figure at native resolution: the same cells and titles as the
+    /// window (method columns included), a colour bar per map kind shown, the scene as caption.
+    pub fn figure(&self) -> crate::Result<Figure> {
         let Some(l) = &self.loaded else {
             return Err(crate::Error::input("export", "no scene loaded"));
         };
         let (lo, hi) = self.range.unwrap_or(l.display_range);
-        let run = self.current();
-        let pictures: Vec<RgbImage> = self
-            .settings
-            .views
-            .iter()
-            .filter_map(|k| match k {
+        let (cells, cols) = self.cells();
+        let mut panels = Vec::new();
+        let mut kinds = Vec::new();
+        for (k, id, title) in cells {
+            let run = self.cache.get(&id);
+            let image = match k {
                 ViewKind::Sparse => {
                     Some(figure::render_sparse_over(&l.scene.left, &l.signal, lo, hi))
                 }
@@ -772,24 +1329,60 @@ impl App {
                 ViewKind::Error => run
                     .zip(l.scene.gt.as_ref())
                     .map(|(r, g)| figure::render_error(&r.output, g)),
-            })
-            .collect();
-        if pictures.is_empty() {
-            return Err(crate::Error::input("export", "no view to export"));
+            };
+            if let Some(image) = image {
+                panels.push(FigurePanel { title, image });
+                kinds.push(k);
+            }
         }
-        let (w, h) = (l.info.width as u32, l.info.height as u32);
-        let cols = pictures.len().min(3) as u32;
-        let rows = (pictures.len() as u32).div_ceil(cols);
-        let mut out = RgbImage::from_pixel(
-            cols * w + (cols - 1) * 8,
-            rows * h + (rows - 1) * 8,
-            image::Rgb([255, 255, 255]),
+        if panels.is_empty() {
+            return Err(crate::Error::input("export", "no computed view to export"));
+        }
+        let mut legends = Vec::new();
+        let values = [
+            ViewKind::Sparse,
+            ViewKind::Gt,
+            ViewKind::Base,
+            ViewKind::Expanded,
+            ViewKind::Output,
+        ];
+        if kinds.iter().any(|k| values.contains(k)) {
+            legends.push(Legend::Values {
+                label: format!("{} ({})", l.info.representation, l.info.unit),
+                lo,
+                hi,
+            });
+        }
+        if kinds.contains(&ViewKind::Confidence) {
+            legends.push(Legend::Confidence);
+        }
+        if kinds.contains(&ViewKind::Error) {
+            legends.push(Legend::Error);
+        }
+        let k = self.key();
+        let caption = format!(
+            "{} · sparse {} ({:.2} %) · guidance {}{}",
+            l.info.name,
+            l.signal_info.source,
+            100.0 * l.signal_info.density,
+            k.guidance.as_str(),
+            if self.settings.columns {
+                String::new()
+            } else {
+                format!(" · expansion {}", k.expansion.as_str())
+            }
         );
-        for (i, p) in pictures.iter().enumerate() {
-            let (c, r) = (i as u32 % cols, i as u32 / cols);
-            image::imageops::replace(&mut out, p, (c * (w + 8)) as i64, (r * (h + 8)) as i64);
-        }
-        write_png(path, &out)
+        Ok(Figure {
+            caption,
+            panels,
+            cols,
+            legends,
+        })
+    }
+
+    /// Writes [`Self::figure`] as PNG or SVG (by extension), atomically.
+    pub fn export_figure(&self, path: &std::path::Path) -> crate::Result<()> {
+        self.figure()?.write(path)
     }
 
     /// The metrics of the cached runs as a table; the format follows the extension.
@@ -869,16 +1462,42 @@ impl App {
     fn bottom_ui(&mut self, ui: &mut egui::Ui) {
         ui.horizontal_top(|ui| {
             ui.vertical(|ui| {
-                ui.set_width(200.0);
+                ui.set_width(220.0);
                 ui.strong("readout");
                 match self.hover.or(self.slices.as_ref().map(|s| (s.x, s.row))) {
                     Some((x, y)) => {
                         ui.monospace(format!("x {x:>5}  y {y:>5}"));
                         let unit = self.loaded.as_ref().map(|l| l.info.unit).unwrap_or("");
-                        for (name, v) in self.readout(x, y) {
-                            let v = v.map(|v| format!("{v:.3}")).unwrap_or_else(|| "–".into());
-                            let u = if name == "C" { "" } else { unit };
-                            ui.monospace(format!("{name:<8} {v:>9} {u}"));
+                        let fmt =
+                            |v: Option<f32>| v.map(|v| format!("{v:.3}")).unwrap_or("–".into());
+                        let values = self.readout(x, y);
+                        let keys = self.shown_keys();
+                        if keys.len() == 1 {
+                            for (name, v) in values {
+                                let u = if name == "C" { "" } else { unit };
+                                ui.monospace(format!("{name:<8} {:>9} {u}", fmt(v)));
+                            }
+                        } else {
+                            // Scene maps as lines, then one column per method.
+                            for (name, v) in &values[..3] {
+                                ui.monospace(format!("{name:<8} {:>9} {unit}", fmt(*v)));
+                            }
+                            egui::Grid::new("readout_grid").show(ui, |ui| {
+                                ui.monospace(unit);
+                                for k in &keys {
+                                    ui.monospace(k.expansion.as_str());
+                                }
+                                ui.end_row();
+                                for (r, name) in
+                                    ["G_exp", "C", "D_out", "|error|"].iter().enumerate()
+                                {
+                                    ui.monospace(*name);
+                                    for m in 0..keys.len() {
+                                        ui.monospace(fmt(values[3 + 4 * m + r].1));
+                                    }
+                                    ui.end_row();
+                                }
+                            });
                         }
                     }
                     None => {
@@ -921,28 +1540,42 @@ impl App {
         });
     }
 
-    /// Confidence against error in the GT edge band: where the expansion is sure, is it right?
+    /// Confidence against error in the GT edge band, per shown method: where the expansion is
+    /// sure, is it right?
     fn scatter_ui(&mut self, ui: &mut egui::Ui) {
         ui.strong("confidence vs |error| (edge band)");
-        let Some(t) = self.run_tex.get(&self.key().id()) else {
+        let series: Vec<(ExpansionKind, &'static str, Vec<[f64; 2]>)> = self
+            .shown_keys()
+            .iter()
+            .filter_map(|k| {
+                self.run_views
+                    .get(&k.id())
+                    .map(|r| (k.expansion, k.expansion.as_str(), r.scatter.clone()))
+            })
+            .collect();
+        if series.iter().all(|(_, _, p)| p.is_empty()) {
             ui.label("needs a computed run and a GT");
             return;
-        };
+        }
         let unit = self.loaded.as_ref().map(|l| l.info.unit).unwrap_or("");
-        ui.label(format!(
-            "{} expanded pixels near GT depth edges",
-            t.scatter.len()
-        ));
-        let pts = t.scatter.clone();
+        let n: usize = series.iter().map(|(_, _, p)| p.len()).sum();
+        ui.label(format!("{n} expanded pixels near GT depth edges"));
         egui_plot::Plot::new("scatter")
             .height(180.0)
+            .legend(egui_plot::Legend::default())
             .x_axis_label("C")
             .y_axis_label(format!("|G_exp − GT| ({unit})"))
             .include_x(0.0)
             .include_x(1.0)
             .include_y(0.0)
             .show(ui, |p| {
-                p.points(egui_plot::Points::new(self.settings.expansion.as_str(), pts).radius(1.0));
+                for (kind, name, pts) in series {
+                    p.points(
+                        egui_plot::Points::new(name, pts)
+                            .radius(1.0)
+                            .color(method_colour(Some(kind))),
+                    );
+                }
             });
     }
 
@@ -1021,6 +1654,39 @@ impl App {
         }
     }
 
+    /// The cells of the grid: (view, run id, title), and the number of columns.
+    fn cells(&self) -> (Vec<(ViewKind, String, String)>, usize) {
+        if self.settings.columns && !self.settings.column_methods.is_empty() {
+            let keys = self.shown_keys();
+            let cells = self
+                .settings
+                .column_views
+                .iter()
+                .flat_map(|v| {
+                    keys.iter().map(move |k| {
+                        (
+                            *v,
+                            k.id(),
+                            format!("{} · {}", v.title(), k.expansion.as_str()),
+                        )
+                    })
+                })
+                .collect();
+            (cells, keys.len())
+        } else {
+            let id = self.key().id();
+            let n = self.settings.views.len().max(1);
+            let cols = if n <= 3 { n } else { n.div_ceil(2) };
+            let cells = self
+                .settings
+                .views
+                .iter()
+                .map(|v| (*v, id.clone(), v.title().to_string()))
+                .collect();
+            (cells, cols)
+        }
+    }
+
     fn grid_ui(&mut self, ui: &mut egui::Ui) {
         let Some(l) = &self.loaded else {
             ui.centered_and_justified(|ui| {
@@ -1029,38 +1695,47 @@ impl App {
             return;
         };
         let (w, h) = (l.info.width, l.info.height);
-        let views = self.settings.views.clone();
-        let n = views.len().max(1);
-        let cols = if n <= 3 { n } else { n.div_ceil(2) };
-        let rows = n.div_ceil(cols);
+        let has_right = l.info.has_right;
+        let (cells, cols) = self.cells();
+        let rows = cells.len().div_ceil(cols.max(1)).max(1);
         let avail = ui.available_size();
-        let cell = Vec2::new(avail.x / cols as f32 - 6.0, avail.y / rows as f32 - 6.0);
+        self.grid_rect = ui.max_rect();
+        let cell = Vec2::new(
+            avail.x / cols.max(1) as f32 - 6.0,
+            avail.y / rows as f32 - 6.0,
+        );
         let mut tf = self.settings.transform;
         let cross = self.hover;
         let mut hovered = None;
         let mut clicked = None;
         let overlay = if self.settings.show_edges {
-            self.scene_tex.as_ref().and_then(|t| t.edges.clone())
+            self.scene_views.as_ref().and_then(|t| t.edges.clone())
         } else {
             None
         };
         egui::Grid::new("views")
             .spacing(Vec2::splat(6.0))
             .show(ui, |ui| {
-                for (i, k) in views.iter().enumerate() {
+                for (i, (k, id, title)) in cells.iter().enumerate() {
+                    let title = if self.stopped.contains(id) {
+                        format!("{title} (cancelled)")
+                    } else {
+                        title.clone()
+                    };
                     let ev = map_view_ui(
                         ui,
-                        self.view_texture(*k),
+                        self.view_image(*k, id),
                         overlay.as_ref(),
-                        k.title(),
+                        &title,
                         cell,
                         (w, h),
                         &mut tf,
                         cross,
+                        i as u64,
                     );
                     hovered = hovered.or(ev.hovered);
                     clicked = clicked.or(ev.clicked);
-                    if (i + 1) % cols == 0 {
+                    if (i + 1) % cols.max(1) == 0 {
                         ui.end_row();
                     }
                 }
@@ -1068,7 +1743,7 @@ impl App {
         self.settings.transform = tf;
         self.hover = hovered;
         if let Some((x, y)) = clicked {
-            if l.info.has_right {
+            if has_right {
                 self.worker.send(Request::Slice {
                     key: self.key(),
                     row: y,
@@ -1100,15 +1775,13 @@ impl App {
             if i.key_pressed(egui::Key::E) {
                 self.settings.show_edges = !self.settings.show_edges;
             }
+            if i.key_pressed(egui::Key::C) {
+                self.settings.columns = !self.settings.columns;
+            }
         });
         let save = ctx.input(|i| i.modifiers.command && i.key_pressed(egui::Key::S));
         if save {
-            if let Some(p) = rfd::FileDialog::new()
-                .set_file_name("superdense_grid.png")
-                .save_file()
-            {
-                self.report_export(self.export_grid(&p), &p);
-            }
+            self.save_figure_dialog();
         }
         // Files dropped onto the window open as a scene.
         let dropped: Vec<PathBuf> = ctx.input(|i| {
@@ -1124,15 +1797,76 @@ impl App {
         }
     }
 
+    /// Times the frame the benchmark drove; at the end prints the report and closes.
+    fn bench_frame(&mut self, ctx: &egui::Context, cpu_s: Option<f32>) {
+        self.frames_since_result = self.frames_since_result.saturating_add(1);
+        let Some(b) = self.bench.as_mut() else { return };
+        if b.done {
+            return;
+        }
+        ctx.request_repaint();
+        let Some(phase) = self.bench_phase else {
+            return;
+        };
+        if !b.tick(phase, cpu_s) {
+            return;
+        }
+        b.done = true;
+        let views = self.cells().0.len();
+        let (w, h) = self
+            .loaded
+            .as_ref()
+            .map_or((0, 0), |l| (l.info.width, l.info.height));
+        let adapter = self
+            .render_state
+            .as_ref()
+            .map_or("no wgpu".to_string(), |r| r.adapter.get_info().name);
+        let what = format!(
+            "{} colours ({}), {views} views of {w}×{h}",
+            if self.gpu { "GPU" } else { "CPU" },
+            adapter
+        );
+        let Some(b) = self.bench.as_ref() else { return };
+        let rows = b.report(&what);
+        println!(
+            "| setting | phase | frames | median ms | p95 ms | max ms | fps (median) | app CPU ms (median) |"
+        );
+        println!("|---|---|---|---|---|---|---|---|");
+        print!("{rows}");
+        if let Some(p) = b.out() {
+            if let Err(e) = write_atomic(p, rows.as_bytes()) {
+                eprintln!("bench: {e}");
+            }
+        }
+        ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+    }
+
+    /// `--figure`: exports the grid once the results show, then closes the window.
+    fn maybe_figure(&mut self, ctx: &egui::Context) {
+        if self.figure_out.is_none() {
+            return;
+        }
+        if !self.has_result() || self.frames_since_result < 2 {
+            ctx.request_repaint();
+            return;
+        }
+        if let Some(p) = self.figure_out.take() {
+            match self.export_figure(&p) {
+                Ok(()) => println!("wrote {}", p.display()),
+                Err(e) => eprintln!("figure: {e}"),
+            }
+            ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+        }
+    }
+
     fn maybe_screenshot(&mut self, ctx: &egui::Context) {
         let Some(path) = self.screenshot.clone() else {
             return;
         };
-        if self.current().is_none() {
+        if !self.has_result() {
             ctx.request_repaint();
             return;
         }
-        self.frames_since_result += 1;
         if self.frames_since_result == 5 {
             let c = ctx.clone();
             ctx.request_screenshot(move |img| {
@@ -1151,6 +1885,18 @@ impl App {
             });
         }
         ctx.request_repaint();
+    }
+}
+
+/// One colour per method in every plot (the matcher alone: `None`).
+fn method_colour(k: Option<ExpansionKind>) -> Color32 {
+    match k {
+        None => Color32::from_gray(200),
+        Some(ExpansionKind::None) => Color32::from_rgb(150, 150, 150),
+        Some(ExpansionKind::Nearest) => Color32::from_rgb(255, 160, 40),
+        Some(ExpansionKind::Adhoc) => Color32::from_rgb(80, 150, 255),
+        Some(ExpansionKind::Slic) => Color32::from_rgb(90, 210, 110),
+        Some(ExpansionKind::S3) => Color32::from_rgb(240, 70, 90),
     }
 }
 
@@ -1196,12 +1942,12 @@ fn overlay_texture(ctx: &egui::Context, mask: &RgbImage) -> TextureHandle {
 }
 
 impl eframe::App for App {
-    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+    fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
         let ctx = ui.ctx().clone();
         self.receive();
         self.receive_recording();
-        self.request_current();
-        self.ensure_textures(&ctx);
+        self.sync_requests();
+        self.ensure_views(&ctx);
         self.shortcuts(&ctx);
         egui::Panel::top("top").show(ui, |ui| self.top_ui(ui));
         egui::Panel::left("side")
@@ -1215,10 +1961,30 @@ impl eframe::App for App {
             .default_size(250.0)
             .show(ui, |ui| self.bottom_ui(ui));
         egui::CentralPanel::default().show(ui, |ui| self.grid_ui(ui));
-        if self.requested.is_some() {
+        self.sweep_window(&ctx);
+        if !self.wanted().is_empty() || self.activity().is_some() {
             ctx.request_repaint_after(std::time::Duration::from_millis(100));
         }
         self.maybe_screenshot(&ctx);
+        self.maybe_figure(&ctx);
+        self.bench_frame(&ctx, frame.info().cpu_usage);
+    }
+
+    fn raw_input_hook(&mut self, _ctx: &egui::Context, raw: &mut egui::RawInput) {
+        let ready = self.has_result() && self.frames_since_result >= 10;
+        self.bench_phase = None;
+        if let Some(b) = self.bench.as_mut().filter(|b| !b.done && ready) {
+            let phase = b.drive(self.grid_rect, raw);
+            if phase == bench::Phase::Pan && self.settings.transform.zoom < 4.0 {
+                self.settings.transform.zoom = 4.0;
+            }
+            if phase == bench::Phase::Range {
+                if let Some(l) = &self.loaded {
+                    self.range = Some(b.range_for(l.display_range));
+                }
+            }
+            self.bench_phase = Some(phase);
+        }
     }
 
     fn save(&mut self, storage: &mut dyn eframe::Storage) {

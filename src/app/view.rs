@@ -88,6 +88,13 @@ pub fn texture(ctx: &egui::Context, name: &str, img: &RgbImage) -> TextureHandle
     ctx.load_texture(name, ci, TextureOptions::NEAREST)
 }
 
+/// A view's picture: a colour-mapped texture (CPU path) or maps coloured on the GPU.
+#[derive(Clone)]
+pub enum ViewImage {
+    Texture(egui::TextureId),
+    Gpu(super::gpu::Source),
+}
+
 /// What the pointer did in a view this frame.
 #[derive(Default)]
 pub struct ViewEvents {
@@ -100,23 +107,29 @@ pub struct ViewEvents {
 #[allow(clippy::too_many_arguments)]
 pub fn map_view_ui(
     ui: &mut egui::Ui,
-    tex: Option<&TextureHandle>,
+    image: Option<ViewImage>,
     overlay: Option<&TextureHandle>,
     title: &str,
     size: Vec2,
     (w, h): (usize, usize),
     tf: &mut Transform,
     cross: Option<(usize, usize)>,
+    slot: u64,
 ) -> ViewEvents {
     let (rect, resp) = ui.allocate_exact_size(size, Sense::click_and_drag());
+    // The view's title is its accessible name (screen readers, and the tests' queries).
+    resp.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Image, true, title));
     let painter = ui.painter_at(rect);
     painter.rect_filled(rect, 0.0, Color32::from_gray(24));
     let (wf, hf) = (w as f32, h as f32);
     let (img_rect, scale) = tf.layout(rect, wf, hf);
     let uv = Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0));
-    match tex {
-        Some(t) => {
-            painter.image(t.id(), img_rect, uv, Color32::WHITE);
+    match image {
+        Some(ViewImage::Texture(t)) => {
+            painter.image(t, img_rect, uv, Color32::WHITE);
+        }
+        Some(ViewImage::Gpu(src)) => {
+            painter.add(super::gpu::paint(rect, img_rect, scale, slot, src));
         }
         None => {
             painter.text(

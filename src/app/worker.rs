@@ -1,9 +1,11 @@
 //! The background worker: loads scenes, runs the matcher, expansions and guidance, and slices,
 //! off the UI thread. The UI sends [`Request`]s and polls [`Response`]s; the frame never waits.
 
+use std::collections::VecDeque;
 use std::sync::mpsc::{channel, Receiver, Sender, TryRecvError};
 use std::sync::{Arc, Mutex};
 
+use crate::control::Control;
 use crate::expand::{ExpandParams, ExpansionKind};
 use crate::guide::gsm::GsmParams;
 use crate::guide::GuidanceKind;
@@ -12,6 +14,10 @@ use crate::pipeline::{BaseRecord, EvalParams, Evaluator, RunOutput, SceneInfo, S
 use crate::scene::{load_scene, Scene, SceneSpec};
 use crate::signal::{build_signal, SampleSpec, SignalInfo, SparseSignal};
 use crate::stereo::StereoParams;
+use crate::sweep::{SweepRow, SweepSpec};
+
+/// The activity id of a running density sweep (cancelled like a run).
+pub const SWEEP_ID: &str = "sweep";
 use crate::Map;
 
 /// What to load: the scene, how to draw its signal, and the evaluation/matcher settings.
@@ -64,8 +70,21 @@ pub struct Loaded {
 
 pub enum Request {
     Load(Box<LoadSpec>),
-    Run(RunKey),
-    Slice { key: RunKey, row: usize, x: usize },
+    /// The runs the UI wants, computed in this order; a later set replaces an earlier one
+    /// (runs of the old set not started yet are dropped).
+    Runs(Vec<RunKey>),
+    Slice {
+        key: RunKey,
+        row: usize,
+        x: usize,
+    },
+    /// A density sweep of the shown scene (its matcher and evaluation settings).
+    Sweep {
+        densities: Vec<f64>,
+        expansions: Vec<ExpansionKind>,
+        guidance: GuidanceKind,
+        params: ExpandParams,
+    },
 }
 
 pub enum Response {
@@ -77,14 +96,40 @@ pub enum Response {
         key: RunKey,
         output: Box<RunOutput>,
     },
+    /// A run stopped by its cancel flag.
+    Cancelled {
+        generation: u64,
+        key: RunKey,
+    },
+    /// A run failed (e.g. a model file that does not load); the UI does not ask for it again.
+    RunFailed {
+        generation: u64,
+        key: RunKey,
+        error: String,
+    },
     Slice {
         generation: u64,
         slices: Box<Slices>,
     },
+    Sweep {
+        generation: u64,
+        rows: Vec<SweepRow>,
+    },
 }
 
-/// What the worker is doing now (shown with a progress spinner).
-pub type Status = Arc<Mutex<Option<String>>>;
+/// What the worker is doing now: shown with a spinner, or a progress bar where the stage
+/// counts its work; the UI cancels a run through its control.
+#[derive(Clone)]
+pub struct Activity {
+    pub what: String,
+    /// The run being computed ([`RunKey::id`]), if it is a run.
+    pub run: Option<String>,
+    /// What the control's progress counts ("patches", "runs").
+    pub unit: &'static str,
+    pub control: Control,
+}
+
+pub type Status = Arc<Mutex<Option<Activity>>>;
 
 pub struct Worker {
     tx: Sender<Request>,
@@ -113,28 +158,33 @@ impl Worker {
 
 fn set(status: &Status, s: Option<&str>) {
     if let Ok(mut g) = status.lock() {
-        *g = s.map(String::from);
+        *g = s.map(|what| Activity {
+            what: what.into(),
+            run: None,
+            unit: "",
+            control: Control::default(),
+        });
     }
+}
+
+/// Publishes a run as the current activity and returns its fresh control.
+fn set_run(status: &Status, key: &RunKey) -> Control {
+    let control = Control::new();
+    if let Ok(mut g) = status.lock() {
+        *g = Some(Activity {
+            what: format!("{} × {}", key.expansion.as_str(), key.guidance.as_str()),
+            run: Some(key.id()),
+            unit: "patches",
+            control: control.clone(),
+        });
+    }
+    control
 }
 
 fn load(spec: &LoadSpec) -> Result<(Scene, SparseSignal), String> {
     let scene = load_scene(&spec.scene).map_err(|e| e.to_string())?;
     let signal = build_signal(&scene, spec.sample, spec.seed).map_err(|e| e.to_string())?;
     Ok((scene, signal))
-}
-
-/// Takes the newest request of a burst: runs superseded by a later run are dropped (the UI
-/// only wants the latest), loads are never dropped.
-fn next_request(rx: &Receiver<Request>, first: Request) -> Option<Request> {
-    let mut latest = first;
-    loop {
-        match rx.try_recv() {
-            Ok(r @ Request::Load(_)) => return Some(r),
-            Ok(r) => latest = r,
-            Err(TryRecvError::Empty) => return Some(latest),
-            Err(TryRecvError::Disconnected) => return None,
-        }
-    }
 }
 
 fn serve(rx: Receiver<Request>, tx: Sender<Response>, status: Status, wake: impl Fn()) {
@@ -199,57 +249,119 @@ fn serve(rx: Receiver<Request>, tx: Sender<Response>, status: Status, wake: impl
             scene: shared_scene,
             signal: shared_signal,
         })));
-        // Serve this scene until another one loads.
+        // Serve this scene until another one loads: a clicked pixel's slices first, then the
+        // wanted runs in order; requests that arrive meanwhile update both.
+        let mut runs: VecDeque<RunKey> = VecDeque::new();
+        let mut slice: Option<(RunKey, usize, usize)> = None;
+        let mut sweep: Option<SweepSpec> = None;
         loop {
-            let Ok(first) = rx.recv() else { return };
-            let Some(req) = next_request(&rx, first) else {
-                return;
+            let first = if runs.is_empty() && slice.is_none() && sweep.is_none() {
+                match rx.recv() {
+                    Ok(r) => Some(r),
+                    Err(_) => return,
+                }
+            } else {
+                None
             };
-            match req {
-                Request::Load(spec) => {
-                    set(&status, Some("loading scene"));
-                    let r = load(&spec);
-                    set(&status, None);
-                    match r {
-                        Ok((sc, sg)) => {
-                            next = Some((sc, sg, *spec));
-                            break;
-                        }
-                        Err(e) => send(Response::Failed(e)),
+            let mut load_next: Option<Box<LoadSpec>> = None;
+            let mut take = |r: Request| match r {
+                Request::Load(spec) => load_next = Some(spec),
+                Request::Runs(keys) => runs = keys.into(),
+                Request::Slice { key, row, x } => slice = Some((key, row, x)),
+                Request::Sweep {
+                    densities,
+                    expansions,
+                    guidance,
+                    params,
+                } => {
+                    sweep = Some(SweepSpec {
+                        densities,
+                        seed: spec.seed,
+                        expansions,
+                        guidance: vec![guidance],
+                        params,
+                        eval: spec.eval.clone(),
+                        stereo: spec.stereo.clone(),
+                        gsm: spec.gsm.clone(),
+                        gdc: ev.gdc.clone(),
+                    })
+                }
+            };
+            if let Some(r) = first {
+                take(r);
+            }
+            loop {
+                match rx.try_recv() {
+                    Ok(r) => take(r),
+                    Err(TryRecvError::Empty) => break,
+                    Err(TryRecvError::Disconnected) => return,
+                }
+            }
+            if let Some(spec) = load_next {
+                set(&status, Some("loading scene"));
+                let r = load(&spec);
+                set(&status, None);
+                match r {
+                    Ok((sc, sg)) => {
+                        next = Some((sc, sg, *spec));
+                        break;
+                    }
+                    Err(e) => {
+                        send(Response::Failed(e));
+                        continue;
                     }
                 }
-                Request::Run(key) => {
-                    set(
-                        &status,
-                        Some(&format!(
-                            "{} × {}",
-                            key.expansion.as_str(),
-                            key.guidance.as_str()
-                        )),
-                    );
-                    let r = ev.run(key.expansion, key.guidance, &key.params);
-                    set(&status, None);
-                    match r {
-                        Ok(output) => send(Response::Run {
-                            generation,
-                            key,
-                            output: Box::new(output),
-                        }),
-                        Err(e) => send(Response::Failed(e.to_string())),
-                    }
+            }
+            if let Some((key, row, x)) = slice.take() {
+                set(&status, Some("cost-volume slices"));
+                let r = ev.slices(key.expansion, &key.params, row, x);
+                set(&status, None);
+                match r {
+                    Ok(s) => send(Response::Slice {
+                        generation,
+                        slices: Box::new(s),
+                    }),
+                    Err(e) => send(Response::Failed(e.to_string())),
                 }
-                Request::Slice { key, row, x } => {
-                    set(&status, Some("cost-volume slices"));
-                    let r = ev.slices(key.expansion, &key.params, row, x);
-                    set(&status, None);
-                    match r {
-                        Ok(s) => send(Response::Slice {
-                            generation,
-                            slices: Box::new(s),
-                        }),
-                        Err(e) => send(Response::Failed(e.to_string())),
-                    }
+                continue;
+            }
+            if let Some(sw) = sweep.take() {
+                let control = Control::new();
+                if let Ok(mut g) = status.lock() {
+                    *g = Some(Activity {
+                        what: "density sweep".into(),
+                        run: Some(SWEEP_ID.into()),
+                        unit: "runs",
+                        control: control.clone(),
+                    });
                 }
+                let r = crate::sweep::run(&scene, &sw, &control, &mut |_| {});
+                set(&status, None);
+                match r {
+                    Ok(rows) => send(Response::Sweep { generation, rows }),
+                    Err(crate::Error::Cancelled) => {}
+                    Err(e) => send(Response::Failed(format!("sweep: {e}"))),
+                }
+                continue;
+            }
+            let Some(key) = runs.pop_front() else {
+                continue;
+            };
+            let control = set_run(&status, &key);
+            let r = ev.run_with(key.expansion, key.guidance, &key.params, &control);
+            set(&status, None);
+            match r {
+                Ok(output) => send(Response::Run {
+                    generation,
+                    key,
+                    output: Box::new(output),
+                }),
+                Err(crate::Error::Cancelled) => send(Response::Cancelled { generation, key }),
+                Err(e) => send(Response::RunFailed {
+                    generation,
+                    key,
+                    error: e.to_string(),
+                }),
             }
         }
     }

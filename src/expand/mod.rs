@@ -181,6 +181,16 @@ impl PatchConfidence {
 
 /// The expander for a kind.
 pub fn make_expander(kind: ExpansionKind, params: &ExpandParams) -> Result<Box<dyn Expander>> {
+    make_expander_with(kind, params, &crate::control::Control::default())
+}
+
+/// The expander for a kind, reporting progress to and stopping on `control` where the method
+/// runs long enough to need it (S³'s network).
+pub fn make_expander_with(
+    kind: ExpansionKind,
+    params: &ExpandParams,
+    control: &crate::control::Control,
+) -> Result<Box<dyn Expander>> {
     params.validate()?;
     Ok(match kind {
         ExpansionKind::None => Box::new(none::NoExpansion),
@@ -203,7 +213,11 @@ pub fn make_expander(kind: ExpansionKind, params: &ExpandParams) -> Result<Box<d
                 enforce_connectivity: true,
             },
         }),
-        ExpansionKind::S3 => Box::new(s3::S3Expander::new(&params.s3)?),
+        ExpansionKind::S3 => {
+            let mut e = s3::S3Expander::new(&params.s3)?;
+            e.control = control.clone();
+            Box::new(e)
+        }
     })
 }
 

@@ -11,7 +11,6 @@
 use std::collections::HashMap;
 use std::hash::{Hash, Hasher};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 
 use image::RgbImage;
@@ -21,6 +20,7 @@ use tract_onnx::prelude::*;
 
 use super::aggregate::Accumulator;
 use super::{check_sizes, Expander, Expansion};
+pub use crate::control::Control;
 use crate::learn::onnx::{check_contract, decode, ModelInfo};
 use crate::learn::{check_patch, extract_patches, patch_pixel, sample_points, SparseLookup};
 use crate::signal::{SparsePoint, SparseSignal};
@@ -229,36 +229,6 @@ impl S3Model {
             )
             .collect::<Result<Vec<()>>>()?;
         Ok(out)
-    }
-}
-
-/// Progress and cancellation for long expansions (the GUI's worker passes one).
-#[derive(Clone, Default)]
-pub struct Control {
-    pub cancel: Option<Arc<AtomicBool>>,
-    /// Patches done so far / to do, updated as batches finish.
-    pub done: Option<Arc<AtomicUsize>>,
-    pub total: Option<Arc<AtomicUsize>>,
-}
-
-impl Control {
-    pub fn cancelled(&self) -> bool {
-        self.cancel
-            .as_ref()
-            .is_some_and(|c| c.load(Ordering::Relaxed))
-    }
-    fn advance(&self, n: usize) {
-        if let Some(d) = &self.done {
-            d.fetch_add(n, Ordering::Relaxed);
-        }
-    }
-    fn set_total(&self, n: usize) {
-        if let Some(t) = &self.total {
-            t.store(n, Ordering::Relaxed);
-        }
-        if let Some(d) = &self.done {
-            d.store(0, Ordering::Relaxed);
-        }
     }
 }
 

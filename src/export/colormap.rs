@@ -18,23 +18,26 @@ pub fn confidence(c: f32) -> [u8; 3] {
     [c.r, c.g, c.b]
 }
 
-/// KITTI stereo devkit error colours: bins of `min(err / 3 px, (err / gt) / 5 %)`, blue (good)
-/// to red (bad); 1 on that scale is the D1 outlier boundary.
+/// The KITTI devkit's ten error bins: (upper edge on the min(err / 3 px, err / GT / 5 %) scale,
+/// colour), blue (good) to red (bad); 1 on that scale is the D1 outlier boundary.
+pub const KITTI_BINS: [(f32, [u8; 3]); 10] = [
+    (0.0625, [49, 54, 149]),
+    (0.125, [69, 117, 180]),
+    (0.25, [116, 173, 209]),
+    (0.5, [171, 217, 233]),
+    (1.0, [224, 243, 248]),
+    (2.0, [254, 224, 144]),
+    (4.0, [253, 174, 97]),
+    (8.0, [244, 109, 67]),
+    (16.0, [215, 48, 39]),
+    (f32::INFINITY, [165, 0, 38]),
+];
+
+/// KITTI stereo devkit error colours: the bin of `min(err / 3 px, (err / gt) / 5 %)`.
 pub fn kitti_error(err: f32, gt: f32) -> [u8; 3] {
-    const BINS: [(f32, [u8; 3]); 10] = [
-        (0.0625, [49, 54, 149]),
-        (0.125, [69, 117, 180]),
-        (0.25, [116, 173, 209]),
-        (0.5, [171, 217, 233]),
-        (1.0, [224, 243, 248]),
-        (2.0, [254, 224, 144]),
-        (4.0, [253, 174, 97]),
-        (8.0, [244, 109, 67]),
-        (16.0, [215, 48, 39]),
-        (f32::INFINITY, [165, 0, 38]),
-    ];
     let e = (err / 3.0).min(err / gt.abs().max(1e-6) / 0.05);
-    BINS.iter()
+    KITTI_BINS
+        .iter()
         .find(|(hi, _)| e < *hi)
         .map(|b| b.1)
         .unwrap_or([165, 0, 38])

@@ -1,6 +1,7 @@
 //! Pictures, maps, tables and reports on disk.
 
 pub mod colormap;
+pub mod composite;
 pub mod figure;
 pub mod plot;
 #[cfg(feature = "rerun")]
