@@ -115,6 +115,18 @@ fn open_the_sample_hover_switch_click_and_export() {
     let text = std::fs::read_to_string(&svg).unwrap();
     assert_eq!(text.matches("<image ").count(), 6, "six panels");
     assert!(text.contains(">confidence C<") && text.contains(">G_exp<"));
+    // One view at native resolution, as its context menu saves it.
+    let one = d.path().join("confidence_slic.png");
+    let id = superdense::app::worker::RunKey {
+        expansion: ExpansionKind::Slic,
+        ..h.state().shown_keys()[0].clone()
+    }
+    .id();
+    h.state()
+        .export_view(superdense::app::view::ViewKind::Confidence, &id, &one)
+        .unwrap();
+    let img = image::open(&one).unwrap();
+    assert_eq!((img.width(), img.height()), (741, 500));
     let bad = d.path().join("grid.bmp");
     assert!(h.state().export_figure(&bad).is_err() && !bad.exists());
     let tex = d.path().join("metrics.tex");
@@ -189,6 +201,31 @@ fn the_signal_picker_redraws_the_sparse_signal() {
         h.state().error()
     );
     assert!(h.state().signal_source().unwrap().starts_with("lines:8"));
+}
+
+/// The edge-band width re-evaluates the runs: a wider band holds more pixels, so the edges
+/// region's error changes.
+#[test]
+fn the_edge_band_width_reevaluates() {
+    let mut h = harness();
+    wait(&mut h, "the first result", App::has_result);
+    let edges_avg = |a: &App| {
+        a.metrics_table()
+            .rows
+            .iter()
+            .find(|r| r[0] == "adhoc" && r[2] == "edges")
+            .map(|r| r[4].clone())
+    };
+    let before = edges_avg(h.state()).unwrap();
+    assert_eq!(h.state().edge_width(), (2, Some(2)));
+    h.state_mut().set_edge_width(6);
+    h.run_steps(1);
+    h.get_by_label("apply band").click();
+    wait(&mut h, "the wider band", |a| {
+        a.edge_width().1 == Some(6) && a.has_result()
+    });
+    let after = edges_avg(h.state()).unwrap();
+    assert_ne!(before, after, "edges Avg {before} → {after}");
 }
 
 #[test]

@@ -385,7 +385,14 @@ impl Resources {
         cached(&mut self.maps, &mut self.uploaded_texels, m, |m| {
             let bytes: Vec<u8> = m.data.iter().flat_map(|v| v.to_le_bytes()).collect();
             let size = (m.width as u32, m.height as u32);
-            texture(device, queue, size, wgpu::TextureFormat::R32Float, &bytes, 4)
+            texture(
+                device,
+                queue,
+                size,
+                wgpu::TextureFormat::R32Float,
+                &bytes,
+                4,
+            )
         })
     }
 
@@ -401,7 +408,14 @@ impl Resources {
                 .flat_map(|p| [p.0[0], p.0[1], p.0[2], 255])
                 .collect();
             let size = img.dimensions();
-            texture(device, queue, size, wgpu::TextureFormat::Rgba8Unorm, &bytes, 4)
+            texture(
+                device,
+                queue,
+                size,
+                wgpu::TextureFormat::Rgba8Unorm,
+                &bytes,
+                4,
+            )
         })
     }
 }

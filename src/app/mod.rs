@@ -39,6 +39,8 @@ pub struct Settings {
     pub slice_aggregated: bool,
     /// Which volume the x–d slice image shows: 0 raw, 1 GSM, 2 S³.
     pub slice_volume: usize,
+    /// Overlay the left image's intensity edges (gradient magnitude above a threshold).
+    pub show_image_edges: bool,
     /// Compare mode: the same views for several methods, one column per method.
     pub columns: bool,
     pub column_methods: Vec<ExpansionKind>,
@@ -64,6 +66,7 @@ impl Default for Settings {
             recent: Vec::new(),
             slice_aggregated: true,
             slice_volume: 2,
+            show_image_edges: false,
             columns: false,
             column_methods: vec![ExpansionKind::Adhoc, ExpansionKind::Slic, ExpansionKind::S3],
             column_views: vec![ViewKind::Expanded, ViewKind::Confidence, ViewKind::Error],
@@ -159,6 +162,7 @@ struct SceneViews {
     gt: Option<Arc<Map>>,
     base: Option<Arc<Map>>,
     edges: Option<TextureHandle>,
+    image_edges: Option<TextureHandle>,
     cpu: Option<((f32, f32), CpuScene)>,
 }
 
@@ -191,6 +195,8 @@ pub struct App {
     sweep: Option<Vec<crate::sweep::SweepRow>>,
     show_sweep: bool,
     sweep_text: String,
+    /// The edge-band half-width the side panel shows (applied by reloading).
+    edge_width: usize,
     /// The phase the benchmark drove this frame.
     bench_phase: Option<bench::Phase>,
     /// Where the grid of views lies (the benchmark points there).
@@ -230,6 +236,7 @@ impl App {
         let worker = Worker::spawn(move || ctx.request_repaint());
         worker.send(Request::Load(Box::new(opts.load.clone())));
         let sample_text = opts.load.sample.map(sample_text).unwrap_or_default();
+        let edge_width = opts.load.eval.regions.edge_width;
         App {
             settings,
             worker,
@@ -248,6 +255,7 @@ impl App {
             bench_phase: None,
             sweep: None,
             show_sweep: false,
+            edge_width,
             sweep_text: crate::sweep::SweepSpec::FIG7
                 .iter()
                 .map(|d| d.to_string())
@@ -342,6 +350,19 @@ impl App {
             ..self.key()
         };
         self.cache.get(&key.id()).map(|r| r.as_ref())
+    }
+
+    /// The edge-band half-width: the one the side panel holds, and the shown scene's.
+    pub fn edge_width(&self) -> (usize, Option<usize>) {
+        (
+            self.edge_width,
+            self.loaded.as_ref().map(|l| l.spec.eval.regions.edge_width),
+        )
+    }
+
+    /// Sets the side panel's edge-band half-width (applied with its button).
+    pub fn set_edge_width(&mut self, w: usize) {
+        self.edge_width = w;
     }
 
     /// The shown scene's ground truth.
@@ -538,7 +559,7 @@ impl App {
                     let e = r.edges[y as usize * l.info.width + x as usize];
                     image::Rgb(if e { [255, 0, 255] } else { [0, 0, 0] })
                 });
-                overlay_texture(ctx, &img)
+                overlay_texture(ctx, &img, Color32::from_rgba_unmultiplied(255, 0, 255, 150))
             });
             self.scene_views = Some(SceneViews {
                 left: Arc::new(l.scene.left.clone()),
@@ -546,6 +567,11 @@ impl App {
                 gt: l.scene.gt.clone().map(Arc::new),
                 base: l.base.as_ref().map(|(b, _)| Arc::new(b.clone())),
                 edges,
+                image_edges: Some(overlay_texture(
+                    ctx,
+                    &image_edges(&l.scene.left),
+                    Color32::from_rgba_unmultiplied(0, 255, 255, 140),
+                )),
                 cpu: None,
             });
         }
@@ -940,11 +966,44 @@ impl App {
         if let Some((lo, hi)) = self.range {
             colorbar_ui(ui, "values", lo, hi, |v| colormap::turbo(v, lo, hi));
             colorbar_ui(ui, "C", 0.0, 1.0, colormap::confidence);
+            colorbar_ui(ui, "error", 0.0, 1.0, |t| {
+                colormap::KITTI_BINS[((t * 10.0) as usize).min(9)].1
+            });
+            ui.label(
+                RichText::new(
+                    "error bins double from 1/16 of min(3 px, 5 %); the 5th/6th edge is D1",
+                )
+                .weak()
+                .small(),
+            );
         }
         ui.checkbox(
             &mut self.settings.show_edges,
-            "overlay GT depth edges (edges region)",
+            "overlay GT depth edges (edges region, E)",
         );
+        ui.checkbox(
+            &mut self.settings.show_image_edges,
+            "overlay image edges (|grad I| > 40)",
+        );
+        if let Some(l) = &self.loaded {
+            let now = l.spec.eval.regions.edge_width;
+            ui.horizontal(|ui| {
+                ui.add(
+                    egui::DragValue::new(&mut self.edge_width)
+                        .range(1..=32)
+                        .prefix("edge band ±")
+                        .suffix(" px"),
+                );
+                if ui
+                    .add_enabled(self.edge_width != now, egui::Button::new("apply band"))
+                    .on_hover_text("Re-evaluates every run with this band (reloads the scene)")
+                    .clicked()
+                {
+                    let w = self.edge_width;
+                    self.reload_with(|l| l.eval.regions.edge_width = w);
+                }
+            });
+        }
         let columns = self.settings.columns;
         ui.collapsing(
             if columns {
@@ -1305,31 +1364,7 @@ impl App {
         let mut panels = Vec::new();
         let mut kinds = Vec::new();
         for (k, id, title) in cells {
-            let run = self.cache.get(&id);
-            let image = match k {
-                ViewKind::Sparse => {
-                    Some(figure::render_sparse_over(&l.scene.left, &l.signal, lo, hi))
-                }
-                ViewKind::Gt => l
-                    .scene
-                    .gt
-                    .as_ref()
-                    .map(|g| figure::render_values(g, lo, hi)),
-                ViewKind::Base => l
-                    .base
-                    .as_ref()
-                    .map(|(b, _)| figure::render_values(b, lo, hi)),
-                ViewKind::Expanded => {
-                    run.map(|r| figure::render_values(&r.expansion.value, lo, hi))
-                }
-                ViewKind::Confidence => {
-                    run.map(|r| figure::render_confidence(&r.expansion.confidence))
-                }
-                ViewKind::Output => run.map(|r| figure::render_values(&r.output, lo, hi)),
-                ViewKind::Error => run
-                    .zip(l.scene.gt.as_ref())
-                    .map(|(r, g)| figure::render_error(&r.output, g)),
-            };
+            let image = self.render_cell(k, &id);
             if let Some(image) = image {
                 panels.push(FigurePanel { title, image });
                 kinds.push(k);
@@ -1378,6 +1413,40 @@ impl App {
             cols,
             legends,
         })
+    }
+
+    /// One view at native resolution, coloured as on screen (method-independent views ignore
+    /// `id`); `None` until its run is computed.
+    pub fn render_cell(&self, k: ViewKind, id: &str) -> Option<RgbImage> {
+        let l = self.loaded.as_ref()?;
+        let (lo, hi) = self.range.unwrap_or(l.display_range);
+        let run = self.cache.get(id);
+        match k {
+            ViewKind::Sparse => Some(figure::render_sparse_over(&l.scene.left, &l.signal, lo, hi)),
+            ViewKind::Gt => l
+                .scene
+                .gt
+                .as_ref()
+                .map(|g| figure::render_values(g, lo, hi)),
+            ViewKind::Base => l
+                .base
+                .as_ref()
+                .map(|(b, _)| figure::render_values(b, lo, hi)),
+            ViewKind::Expanded => run.map(|r| figure::render_values(&r.expansion.value, lo, hi)),
+            ViewKind::Confidence => run.map(|r| figure::render_confidence(&r.expansion.confidence)),
+            ViewKind::Output => run.map(|r| figure::render_values(&r.output, lo, hi)),
+            ViewKind::Error => run
+                .zip(l.scene.gt.as_ref())
+                .map(|(r, g)| figure::render_error(&r.output, g)),
+        }
+    }
+
+    /// Writes one view at native resolution as PNG (a view's context menu).
+    pub fn export_view(&self, k: ViewKind, id: &str, path: &std::path::Path) -> crate::Result<()> {
+        let img = self.render_cell(k, id).ok_or_else(|| {
+            crate::Error::input("export", format!("{} is not computed", k.title()))
+        })?;
+        write_png(path, &img)
     }
 
     /// Writes [`Self::figure`] as PNG or SVG (by extension), atomically.
@@ -1521,9 +1590,18 @@ impl App {
                                     ui.strong(h);
                                 }
                                 ui.end_row();
-                                for r in &t.rows {
-                                    for c in r {
-                                        ui.label(c);
+                                let best = best_cells(&t);
+                                for (i, r) in t.rows.iter().enumerate() {
+                                    for (j, c) in r.iter().enumerate() {
+                                        if best.contains(&(i, j)) {
+                                            ui.label(
+                                                RichText::new(c)
+                                                    .strong()
+                                                    .color(Color32::from_rgb(120, 230, 140)),
+                                            );
+                                        } else {
+                                            ui.label(c);
+                                        }
                                     }
                                     ui.end_row();
                                 }
@@ -1708,11 +1786,18 @@ impl App {
         let cross = self.hover;
         let mut hovered = None;
         let mut clicked = None;
-        let overlay = if self.settings.show_edges {
-            self.scene_views.as_ref().and_then(|t| t.edges.clone())
-        } else {
-            None
-        };
+        let mut export = None;
+        let sv = self.scene_views.as_ref();
+        let overlays: Vec<TextureHandle> = [
+            (self.settings.show_edges, sv.and_then(|t| t.edges.clone())),
+            (
+                self.settings.show_image_edges,
+                sv.and_then(|t| t.image_edges.clone()),
+            ),
+        ]
+        .into_iter()
+        .filter_map(|(on, t)| t.filter(|_| on))
+        .collect();
         egui::Grid::new("views")
             .spacing(Vec2::splat(6.0))
             .show(ui, |ui| {
@@ -1725,7 +1810,7 @@ impl App {
                     let ev = map_view_ui(
                         ui,
                         self.view_image(*k, id),
-                        overlay.as_ref(),
+                        &overlays,
                         &title,
                         cell,
                         (w, h),
@@ -1735,6 +1820,9 @@ impl App {
                     );
                     hovered = hovered.or(ev.hovered);
                     clicked = clicked.or(ev.clicked);
+                    if ev.export {
+                        export = Some((*k, id.clone(), title.clone()));
+                    }
                     if (i + 1) % cols.max(1) == 0 {
                         ui.end_row();
                     }
@@ -1742,6 +1830,17 @@ impl App {
             });
         self.settings.transform = tf;
         self.hover = hovered;
+        if let Some((k, id, title)) = export {
+            let name = format!("{}.png", title.replace([' ', '·', '(', ')'], "_"));
+            if let Some(p) = rfd::FileDialog::new()
+                .add_filter("PNG", &["png"])
+                .set_file_name(name)
+                .save_file()
+            {
+                let r = self.export_view(k, &id, &p);
+                self.report_export(r, &p);
+            }
+        }
         if let Some((x, y)) = clicked {
             if has_right {
                 self.worker.send(Request::Slice {
@@ -1888,6 +1987,35 @@ impl App {
     }
 }
 
+/// The (row, column) of the best value of each error metric column within each region (the
+/// table's third column): the lowest Avg, >1 %, >3 %, D1 % and RMSE; coverage is not ranked.
+pub fn best_cells(t: &Table) -> HashSet<(usize, usize)> {
+    let mut best = HashSet::new();
+    let regions: HashSet<&str> = t
+        .rows
+        .iter()
+        .filter_map(|r| r.get(2))
+        .map(|s| s.as_str())
+        .collect();
+    for region in regions {
+        for j in 4..t.header.len() {
+            let vals: Vec<(usize, f64)> = t
+                .rows
+                .iter()
+                .enumerate()
+                .filter(|(_, r)| r.get(2).map(|s| s.as_str()) == Some(region))
+                .filter_map(|(i, r)| r.get(j)?.parse::<f64>().ok().map(|v| (i, v)))
+                .collect();
+            if vals.len() < 2 {
+                continue;
+            }
+            let lo = vals.iter().map(|v| v.1).fold(f64::INFINITY, f64::min);
+            best.extend(vals.iter().filter(|v| v.1 == lo).map(|v| (v.0, j)));
+        }
+    }
+    best
+}
+
 /// One colour per method in every plot (the matcher alone: `None`).
 fn method_colour(k: Option<ExpansionKind>) -> Color32 {
     match k {
@@ -1926,12 +2054,28 @@ fn edge_scatter(l: &Loaded, run: &RunOutput) -> Vec<[f64; 2]> {
         .collect()
 }
 
-fn overlay_texture(ctx: &egui::Context, mask: &RgbImage) -> TextureHandle {
+/// The left image's intensity edges: central-difference gradient magnitude of the luma above
+/// 40 (of 255), as a mask (non-zero = edge).
+fn image_edges(img: &RgbImage) -> RgbImage {
+    let (w, h) = img.dimensions();
+    let luma = |x: u32, y: u32| {
+        let p = img.get_pixel(x.min(w - 1), y.min(h - 1)).0;
+        0.299 * p[0] as f32 + 0.587 * p[1] as f32 + 0.114 * p[2] as f32
+    };
+    RgbImage::from_fn(w, h, |x, y| {
+        let gx = luma(x + 1, y) - luma(x.saturating_sub(1), y);
+        let gy = luma(x, y + 1) - luma(x, y.saturating_sub(1));
+        let e = (gx * gx + gy * gy).sqrt() / 2.0 > 40.0;
+        image::Rgb(if e { [255, 255, 255] } else { [0, 0, 0] })
+    })
+}
+
+fn overlay_texture(ctx: &egui::Context, mask: &RgbImage, colour: Color32) -> TextureHandle {
     let pixels: Vec<Color32> = mask
         .pixels()
         .map(|p| {
             if p.0[0] > 0 {
-                Color32::from_rgba_unmultiplied(255, 0, 255, 150)
+                colour
             } else {
                 Color32::TRANSPARENT
             }
@@ -1989,5 +2133,45 @@ impl eframe::App for App {
 
     fn save(&mut self, storage: &mut dyn eframe::Storage) {
         eframe::set_value(storage, eframe::APP_KEY, &self.settings);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_best_value_of_each_metric_is_found_per_region() {
+        let row = |m: &str, region: &str, avg: &str, b3: &str| {
+            [m, "output", region, "100.0", avg, b3]
+                .map(String::from)
+                .to_vec()
+        };
+        let t = Table {
+            header: ["method", "guidance", "region", "coverage %", "Avg", ">3 %"]
+                .map(String::from)
+                .to_vec(),
+            rows: vec![
+                row("adhoc", "all", "0.55", "3.64"),
+                row("s3", "all", "0.62", "2.73"),
+                row("adhoc", "edges", "2.20", "–"),
+                row("s3", "edges", "2.89", "15.86"),
+            ],
+        };
+        let best = best_cells(&t);
+        // all: adhoc's Avg, s3's bad-3; edges: adhoc's Avg only (one bad-3 value: not ranked).
+        let want: HashSet<(usize, usize)> = [(0, 4), (1, 5), (2, 4)].into_iter().collect();
+        assert_eq!(best, want);
+    }
+
+    #[test]
+    fn image_edges_mark_a_step_and_not_a_flat_area() {
+        let img = RgbImage::from_fn(20, 10, |x, _| {
+            image::Rgb(if x < 10 { [0, 0, 0] } else { [200, 200, 200] })
+        });
+        let e = image_edges(&img);
+        assert!(e.get_pixel(10, 5).0[0] > 0 && e.get_pixel(9, 5).0[0] > 0);
+        assert_eq!(e.get_pixel(3, 5).0[0], 0);
+        assert_eq!(e.get_pixel(16, 5).0[0], 0);
     }
 }

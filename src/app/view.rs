@@ -100,6 +100,8 @@ pub enum ViewImage {
 pub struct ViewEvents {
     pub hovered: Option<(usize, usize)>,
     pub clicked: Option<(usize, usize)>,
+    /// The user asked to save this view (its context menu).
+    pub export: bool,
 }
 
 /// Draws one view: the texture under the shared transform, the crosshair at `cross`, edge
@@ -108,7 +110,7 @@ pub struct ViewEvents {
 pub fn map_view_ui(
     ui: &mut egui::Ui,
     image: Option<ViewImage>,
-    overlay: Option<&TextureHandle>,
+    overlays: &[TextureHandle],
     title: &str,
     size: Vec2,
     (w, h): (usize, usize),
@@ -141,10 +143,16 @@ pub fn map_view_ui(
             );
         }
     }
-    if let Some(o) = overlay {
+    for o in overlays {
         painter.image(o.id(), img_rect, uv, Color32::WHITE);
     }
     let mut ev = ViewEvents::default();
+    resp.context_menu(|ui| {
+        if ui.button("save this view as PNG…").clicked() {
+            ev.export = true;
+            ui.close();
+        }
+    });
     if let Some(p) = resp.hover_pos() {
         let (x, y) = tf.to_image(rect, wf, hf, p);
         if x >= 0.0 && y >= 0.0 && x < wf && y < hf {
