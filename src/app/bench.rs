@@ -121,10 +121,6 @@ impl FrameBench {
         (base.0 + s * span, base.1 - s * span)
     }
 
-    pub fn phase_now(&self) -> Phase {
-        self.phase()
-    }
-
     /// Median, 95th percentile and maximum frame time (ms) per phase, as Markdown rows.
     pub fn report(&self, what: &str) -> String {
         let mut s = String::new();

@@ -736,6 +736,17 @@ impl App {
             path: Some(p),
             ..Default::default()
         };
+        self.send_load(load);
+    }
+
+    /// Asks for a scene; a run in progress is cancelled first (its result would belong to the
+    /// scene being replaced). If the load fails, the shown scene's runs are asked for again.
+    fn send_load(&mut self, load: LoadSpec) {
+        if let Some(a) = self.activity() {
+            if a.run.is_some() {
+                a.control.cancel();
+            }
+        }
         self.worker.send(Request::Load(Box::new(load)));
     }
 
@@ -1290,7 +1301,7 @@ impl App {
             .map(|l| l.spec.clone())
             .unwrap_or_else(|| self.load.clone());
         f(&mut load);
-        self.worker.send(Request::Load(Box::new(load)));
+        self.send_load(load);
     }
 
     /// Uses a sparse map file as the signal of the shown scene.
