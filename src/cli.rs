@@ -1015,6 +1015,7 @@ pub fn comparison_table(report: &Report) -> Table {
         "Expanded density (%)".into(),
         "Conf. density (%)".into(),
         format!("Conf. err ({unit})"),
+        format!("Edge top-¼ err ({unit})"),
         "Expand ms".into(),
         "Guide ms".into(),
     ];
@@ -1028,7 +1029,7 @@ pub fn comparison_table(report: &Report) -> Table {
         r.extend(metric_cells(m.map(|m| &m.all)));
         r.push(f(m.and_then(|m| m.edges.avg), 3));
         r.push(f(m.and_then(|m| m.edges.bad3), 2));
-        r.extend(["–", "–", "–", "–", "–", "–"].map(String::from));
+        r.extend(["–", "–", "–", "–", "–", "–", "–"].map(String::from));
         r.push(format!("{:.1}", base.time_ms));
         rows.push(r);
     }
@@ -1067,6 +1068,7 @@ fn run_row(run: &RunRecord, delta_vs_nearest: String) -> Vec<String> {
     r.push(format!("{:.2}", 100.0 * run.expanded.density));
     r.push(format!("{:.2}", 100.0 * run.expanded.confident_density));
     r.push(f(run.expanded.avg_error_confident, 3));
+    r.push(f(run.expanded.edge_top_quarter_error, 3));
     r.push(format!("{:.1}", run.timings_ms.expansion));
     r.push(format!("{:.1}", run.timings_ms.guidance));
     r

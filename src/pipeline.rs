@@ -87,6 +87,11 @@ pub struct ExpandedStats {
     /// Mean |G_exp − GT| over all expanded pixels (not source points) with valid GT.
     pub avg_error_expanded: Option<f64>,
     pub conf_threshold: f32,
+    /// Confidence near edges at matched density: mean |G_exp − GT| of the most confident
+    /// expanded pixels in the `edges` band, as many as a quarter of the band's pixels (valid GT,
+    /// not source points) — the same count for every method. `None` without GT, or when the
+    /// method expands fewer pixels than that in the band.
+    pub edge_top_quarter_error: Option<f64>,
 }
 
 #[derive(Clone, Debug, Serialize, PartialEq)]
@@ -467,10 +472,15 @@ impl<'a> Evaluator<'a> {
         let n = e.confidence.len().max(1) as f64;
         let confident = e.confidence.data.iter().filter(|&&c| c > tau).count() as f64 / n;
         let (mut errors_conf, mut errors_all) = (Vec::new(), Vec::new());
+        // (C, error) of the expanded pixels in the edges band, and the band's size.
+        let (mut band, mut band_pixels) = (Vec::new(), 0usize);
         if let Some(gt) = &self.scene.gt {
             let src = self.signal.mask();
+            let edges = self.regions.as_ref().map(|r| &r.edges);
             for i in 0..gt.len() {
                 let (g, v, c) = (gt.data[i], e.value.data[i], e.confidence.data[i]);
+                let in_band = !src[i] && !g.is_nan() && edges.is_some_and(|m| m[i]);
+                band_pixels += in_band as usize;
                 if src[i] || g.is_nan() || v.is_nan() || c <= 0.0 {
                     continue;
                 }
@@ -479,9 +489,18 @@ impl<'a> Evaluator<'a> {
                 if c > tau {
                     errors_conf.push(err);
                 }
+                if in_band {
+                    band.push((c, err));
+                }
             }
         }
         let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+        let k = band_pixels / 4;
+        let edge_top_quarter_error = (k > 0 && band.len() >= k).then(|| {
+            // Most confident first; ties keep pixel order, so the pick is deterministic.
+            band.sort_by(|a, b| b.0.total_cmp(&a.0));
+            band[..k].iter().map(|p| p.1).sum::<f64>() / k as f64
+        });
         ExpandedStats {
             density: e.density(),
             patches: e.patches,
@@ -489,6 +508,7 @@ impl<'a> Evaluator<'a> {
             avg_error_confident: mean(&errors_conf),
             avg_error_expanded: mean(&errors_all),
             conf_threshold: tau,
+            edge_top_quarter_error,
         }
     }
 
@@ -950,4 +970,42 @@ pub struct Slices {
     pub conf_row: Vec<f32>,
     /// The raw sparse signal (disparity) along the row: GSM's hints.
     pub sparse_row: Vec<f32>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::{load_scene, SceneSpec};
+    use crate::signal::{build_signal, SampleSpec};
+
+    #[test]
+    fn edge_error_at_matched_density_needs_a_quarter_of_the_band() {
+        let scene = load_scene(&SceneSpec {
+            scale: Some(0.5),
+            ..Default::default()
+        })
+        .unwrap();
+        let signal = build_signal(&scene, Some(SampleSpec::Uniform(0.05)), 0).unwrap();
+        let ev = Evaluator::new(
+            &scene,
+            &signal,
+            EvalParams::default(),
+            None,
+            GsmParams::default(),
+        )
+        .unwrap();
+        let p = ExpandParams::default();
+        let run = |k| ev.run(k, GuidanceKind::None, &p).unwrap().record.expanded;
+        // The raw signal expands nothing: no quarter of the band to rank.
+        assert_eq!(run(ExpansionKind::None).edge_top_quarter_error, None);
+        // Nearest and ad-hoc (L = 8) cover a quarter of the band: their most confident quarter
+        // has an error.
+        let n = run(ExpansionKind::Nearest);
+        let top = n
+            .edge_top_quarter_error
+            .expect("nearest covers a quarter of the band");
+        assert!(top.is_finite() && top >= 0.0);
+        let a = run(ExpansionKind::Adhoc).edge_top_quarter_error;
+        assert!(a.is_some_and(|a| a.is_finite()));
+    }
 }
