@@ -167,24 +167,30 @@ fn set(status: &Status, s: Option<&str>) {
     }
 }
 
-/// Publishes a run as the current activity and returns its fresh control.
-fn set_run(status: &Status, key: &RunKey) -> Control {
+/// Publishes a cancellable activity (a run, or the sweep under [`SWEEP_ID`]) and returns its
+/// fresh control.
+fn start(status: &Status, what: String, id: String, unit: &'static str) -> Control {
     let control = Control::new();
     if let Ok(mut g) = status.lock() {
         *g = Some(Activity {
-            what: format!("{} × {}", key.expansion.as_str(), key.guidance.as_str()),
-            run: Some(key.id()),
-            unit: "patches",
+            what,
+            run: Some(id),
+            unit,
             control: control.clone(),
         });
     }
     control
 }
 
-fn load(spec: &LoadSpec) -> Result<(Scene, SparseSignal), String> {
-    let scene = load_scene(&spec.scene).map_err(|e| e.to_string())?;
-    let signal = build_signal(&scene, spec.sample, spec.seed).map_err(|e| e.to_string())?;
-    Ok((scene, signal))
+/// Loads a scene and its signal, showing "loading scene" meanwhile.
+fn load(status: &Status, spec: &LoadSpec) -> Result<(Scene, SparseSignal), String> {
+    set(status, Some("loading scene"));
+    let r = load_scene(&spec.scene).and_then(|scene| {
+        let signal = build_signal(&scene, spec.sample, spec.seed)?;
+        Ok((scene, signal))
+    });
+    set(status, None);
+    r.map_err(|e| e.to_string())
 }
 
 fn serve(rx: Receiver<Request>, tx: Sender<Response>, status: Status, wake: impl Fn()) {
@@ -200,9 +206,7 @@ fn serve(rx: Receiver<Request>, tx: Sender<Response>, status: Status, wake: impl
             Some(n) => n,
             None => match rx.recv() {
                 Ok(Request::Load(spec)) => {
-                    set(&status, Some("loading scene"));
-                    let r = load(&spec);
-                    set(&status, None);
+                    let r = load(&status, &spec);
                     match r {
                         Ok((sc, sg)) => (sc, sg, *spec),
                         Err(e) => {
@@ -298,9 +302,7 @@ fn serve(rx: Receiver<Request>, tx: Sender<Response>, status: Status, wake: impl
                 }
             }
             if let Some(spec) = load_next {
-                set(&status, Some("loading scene"));
-                let r = load(&spec);
-                set(&status, None);
+                let r = load(&status, &spec);
                 match r {
                     Ok((sc, sg)) => {
                         next = Some((sc, sg, *spec));
@@ -326,15 +328,7 @@ fn serve(rx: Receiver<Request>, tx: Sender<Response>, status: Status, wake: impl
                 continue;
             }
             if let Some(sw) = sweep.take() {
-                let control = Control::new();
-                if let Ok(mut g) = status.lock() {
-                    *g = Some(Activity {
-                        what: "density sweep".into(),
-                        run: Some(SWEEP_ID.into()),
-                        unit: "runs",
-                        control: control.clone(),
-                    });
-                }
+                let control = start(&status, "density sweep".into(), SWEEP_ID.into(), "runs");
                 let r = crate::sweep::run(&scene, &sw, &control, &mut |_| {});
                 set(&status, None);
                 match r {
@@ -347,7 +341,8 @@ fn serve(rx: Receiver<Request>, tx: Sender<Response>, status: Status, wake: impl
             let Some(key) = runs.pop_front() else {
                 continue;
             };
-            let control = set_run(&status, &key);
+            let what = format!("{} × {}", key.expansion.as_str(), key.guidance.as_str());
+            let control = start(&status, what, key.id(), "patches");
             let r = ev.run_with(key.expansion, key.guidance, &key.params, &control);
             set(&status, None);
             match r {
