@@ -103,7 +103,9 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = 5.0)]
     pub lambda1: f64,
     /// λ2 of L_S3 (Eq. 5), px per unit of C: C stays high only where G_exp helps by more.
-    #[arg(long, default_value_t = 1.0)]
+    /// 0 by default: the paper needs it against excessive confidence while its backbone is
+    /// pretrained; here D is a fixed matcher, and any λ2 > 0 tipped the net into C ≡ 0.
+    #[arg(long, default_value_t = 0.0)]
     pub lambda2: f64,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -114,8 +116,24 @@ pub struct TrainArgs {
     #[arg(long, default_value = "192x144", value_parser = parse_window)]
     pub size: (usize, usize),
     /// Largest synthetic disparity, px.
-    #[arg(long, default_value_t = 40.0)]
+    #[arg(long, default_value_t = 24.0)]
     pub max_disp: f32,
+    /// Share of nearly textureless layers in the synthetic scenes.
+    #[arg(long, default_value_t = 0.1)]
+    pub textureless: f32,
+    /// Keep the learning rate constant (no cosine decay to 0 over the run).
+    #[arg(long)]
+    pub constant_lr: bool,
+    /// Recipe 1: draw each step's patches from the whole scene (at most --max-patches), not
+    /// from a window where they overlap as densely as at inference (recipe 2, the default).
+    #[arg(long)]
+    pub no_window: bool,
+    /// Held-out synthetic scenes scored during and after training.
+    #[arg(long, default_value_t = 8)]
+    pub val_scenes: usize,
+    /// Score the held-out scenes every this many steps (0: only at the end).
+    #[arg(long, default_value_t = 1000)]
+    pub val_every: usize,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -683,8 +701,13 @@ fn train(a: TrainArgs) -> Result<()> {
         width: a.size.0,
         height: a.size.1,
         max_disp: a.max_disp,
+        textureless: a.textureless,
+        cosine: !a.constant_lr,
         out: a.out.clone(),
         command,
+        window: !a.no_window,
+        val_scenes: a.val_scenes,
+        val_every: a.val_every,
     };
     eprintln!(
         "training {} (P = {}) for {} steps or {} min on {} synthetic scenes …",
@@ -699,10 +722,15 @@ fn train(a: TrainArgs) -> Result<()> {
         a.scenes
     );
     let bytes = train(&cfg, |l| {
-        eprintln!(
-            "step {:>5}  {:>6.0} s  L_sup {:.3} px  (matcher alone {:.3} px)",
-            l.step, l.seconds, l.sup, l.base
-        )
+        if l.sup.is_finite() {
+            eprintln!(
+                "step {:>5}  {:>6.0} s  L_sup {:.3} px  (matcher alone {:.3} px)",
+                l.step, l.seconds, l.sup, l.base
+            )
+        }
+        for r in &l.val {
+            eprintln!("  held-out after step {}: {r}", l.step);
+        }
     })?;
     println!("wrote {} ({} bytes)", a.out.display(), bytes.len());
     Ok(())

@@ -737,7 +737,18 @@ fn train_writes_a_model_that_run_loads() {
         "16",
         "--max-patches",
         "16",
+        "--val-scenes",
+        "1",
     ]);
+    // The held-out scores are part of the training record.
+    let bytes = std::fs::read(&model).unwrap();
+    let proto = superdense::learn::onnx::decode(&model, &bytes).unwrap();
+    let info = superdense::learn::onnx::check_contract(&model, &proto).unwrap();
+    let val = info.prop(superdense::learn::meta::VALIDATION).unwrap();
+    assert!(
+        val.contains("15.0 %: s3 ") && val.contains("2.0 %: s3 "),
+        "{val}"
+    );
     let out = d.path().join("r");
     ok(&[
         "run",

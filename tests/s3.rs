@@ -134,16 +134,41 @@ fn models_that_break_the_contract_are_refused_with_the_reason() {
     assert!(err(b"not a model at all").contains("not an ONNX model"));
 }
 
-/// The exported file read by onnxruntime from PyPI, the reference ONNX runtime: set
-/// SUPERDENSE_PYTHON to a Python with `onnxruntime` and `numpy` (scripts/test.sh does).
-#[test]
-fn onnxruntime_agrees_with_candle() {
-    let Ok(python) = std::env::var("SUPERDENSE_PYTHON") else {
+/// The Python with `onnxruntime`, `onnx` and `numpy` (SUPERDENSE_PYTHON; scripts/test.sh sets
+/// it); `None` skips the test unless SUPERDENSE_REQUIRE_ORT says it must run.
+fn ort_python() -> Option<String> {
+    let python = std::env::var("SUPERDENSE_PYTHON").ok();
+    if python.is_none() {
         assert!(
             std::env::var_os("SUPERDENSE_REQUIRE_ORT").is_none(),
             "SUPERDENSE_REQUIRE_ORT is set but SUPERDENSE_PYTHON is not"
         );
         eprintln!("skipped: SUPERDENSE_PYTHON is not set");
+    }
+    python
+}
+
+/// Runs `model` on `dir/x.npy` in onnxruntime (`bench/onnx_parity.py`: `onnx.checker`, then
+/// max abs difference to `dir/y.npy` under 1e-4).
+fn onnx_parity(python: &str, model: &Path, dir: &Path) {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/onnx_parity.py");
+    let out = std::process::Command::new(python)
+        .arg(&script)
+        .arg(model)
+        .arg(dir.join("x.npy"))
+        .arg(dir.join("y.npy"))
+        .output()
+        .expect("python");
+    let text =
+        String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{}: {text}", model.display());
+    assert!(text.contains("max_abs_diff"), "{}: {text}", model.display());
+}
+
+/// The exported file read by onnxruntime from PyPI, the reference ONNX runtime.
+#[test]
+fn onnxruntime_agrees_with_candle() {
+    let Some(python) = ort_python() else {
         return;
     };
     let dir = tempfile::tempdir().expect("tmp");
@@ -167,16 +192,65 @@ fn onnxruntime_agrees_with_candle() {
     ndarray_npy::write_npy(dir.path().join("x.npy"), &arr).expect("npy");
     let want = ndarray::Array4::from_shape_vec((n, 1, p, p), want).expect("shape");
     ndarray_npy::write_npy(dir.path().join("y.npy"), &want).expect("npy");
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/onnx_parity.py");
-    let out = std::process::Command::new(python)
-        .arg(&script)
-        .arg(&model_path)
-        .arg(dir.path().join("x.npy"))
-        .arg(dir.path().join("y.npy"))
-        .output()
-        .expect("python");
-    let text =
-        String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{text}");
-    assert!(text.contains("max_abs_diff"), "{text}");
+    onnx_parity(&python, &model_path, dir.path());
+}
+
+/// The shipped model files: onnxruntime reads them and agrees with tract on the built-in
+/// sample's patches (the trained weights, not random ones).
+#[test]
+fn onnxruntime_agrees_with_tract_on_the_shipped_models() {
+    let Some(python) = ort_python() else {
+        return;
+    };
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let left = image::open(root.join("assets/sample/motorcycle_left.png"))
+        .expect("sample image")
+        .to_rgb8();
+    let (w, h) = (left.width(), left.height());
+    // A 15 % signal of plausible disparities, corners included (border padding).
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    let mut points: Vec<SparsePoint> = (0..(w as usize * h as usize * 15 / 100))
+        .map(|_| SparsePoint {
+            x: rng.random_range(0..w),
+            y: rng.random_range(0..h),
+            value: rng.random_range(10.0..60.0),
+        })
+        .collect();
+    points.sort_by_key(|p| (p.y, p.x));
+    points.dedup_by_key(|p| (p.y, p.x));
+    let signal = SparseSignal {
+        width: w as usize,
+        height: h as usize,
+        points,
+        source: "test".into(),
+    };
+    let step = signal.points.len() / 30;
+    let mut centres: Vec<SparsePoint> = signal.points.iter().step_by(step).copied().collect();
+    centres.push(signal.points[0]);
+    centres.push(signal.points[signal.points.len() - 1]);
+    let scene_left = left;
+    let dir = tempfile::tempdir().expect("tmp");
+    for file in ["assets/models/s3-b8.onnx", "assets/models/s3-b16.onnx"] {
+        let path = root.join(file);
+        let model = S3Model::load(Some(&path)).expect("load");
+        let spec = &model.info.spec;
+        let (n, c, p) = (centres.len(), spec.channels.len(), model.info.patch);
+        let mut input = vec![0.0; n * c * p * p];
+        extract_patches(
+            spec,
+            p,
+            &scene_left,
+            &SparseLookup::new(&signal),
+            &centres,
+            &mut input,
+        );
+        let got = model
+            .predict(&scene_left, &signal, &centres, p, 16, &Control::default())
+            .expect("tract");
+        let x = ndarray::Array4::from_shape_vec((n, c, p, p), input).expect("shape");
+        ndarray_npy::write_npy(dir.path().join("x.npy"), &x).expect("npy");
+        let y = ndarray::Array4::from_shape_vec((n, 1, p, p), got).expect("shape");
+        ndarray_npy::write_npy(dir.path().join("y.npy"), &y).expect("npy");
+        onnx_parity(&python, &path, dir.path());
+    }
 }

@@ -28,6 +28,14 @@ impl Accumulator {
         }
     }
 
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
     /// Adds C_k(p) = `conf` for a point of value `value` at pixel index `i`.
     #[inline]
     pub fn add(&mut self, i: usize, value: f32, conf: f32) {

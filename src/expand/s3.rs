@@ -262,6 +262,19 @@ fn signal_digest(image: &RgbImage, signal: &SparseSignal) -> (u64, u64) {
     (img, h.finish())
 }
 
+/// Adds the P×P confidence patch `conf` of point `pt` (row-major, the contract's placement) to
+/// the Eq. 1 / Eq. 2 accumulator; pixels outside the image are dropped.
+pub fn add_patch(acc: &mut Accumulator, pt: &SparsePoint, conf: &[f32], patch: usize) {
+    let (w, h) = (acc.width(), acc.height());
+    for r in 0..patch {
+        for q in 0..patch {
+            if let Some(k) = patch_pixel(pt, r, q, patch, w, h) {
+                acc.add(k, pt.value, conf[r * patch + q]);
+            }
+        }
+    }
+}
+
 /// The S³ expander.
 pub struct S3Expander {
     pub model: Arc<S3Model>,
@@ -355,14 +368,7 @@ impl Expander for S3Expander {
             .map(|(idx, conf)| {
                 let mut acc = Accumulator::new(w, h);
                 for (&i, c) in idx.iter().zip(conf) {
-                    let pt = &signal.points[i];
-                    for r in 0..p {
-                        for q in 0..p {
-                            if let Some(k) = patch_pixel(pt, r, q, p, w, h) {
-                                acc.add(k, pt.value, c[r * p + q]);
-                            }
-                        }
-                    }
+                    add_patch(&mut acc, &signal.points[i], c, p);
                 }
                 acc
             })

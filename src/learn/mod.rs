@@ -48,6 +48,8 @@ pub mod meta {
     pub const SEED: &str = "superdense.seed";
     pub const STEPS: &str = "superdense.steps";
     pub const LOSS: &str = "superdense.loss";
+    /// Scores on held-out synthetic scenes at the end of training.
+    pub const VALIDATION: &str = "superdense.validation";
 }
 
 /// The contract version this build reads.

@@ -95,14 +95,14 @@ struct Texture {
 }
 
 impl Texture {
-    fn random(rng: &mut impl Rng, w: usize, h: usize) -> Texture {
+    fn random(rng: &mut impl Rng, w: usize, h: usize, textureless: f32) -> Texture {
         let base = [
             rng.random_range(20.0..235.0),
             rng.random_range(20.0..235.0),
             rng.random_range(20.0..235.0),
         ];
         // Some surfaces are nearly textureless: where matching fails and hints matter.
-        let strength: f32 = if rng.random::<f32>() < 0.25 {
+        let strength: f32 = if rng.random::<f32>() < textureless {
             rng.random_range(0.0..6.0)
         } else {
             rng.random_range(10.0..60.0)
@@ -195,7 +195,15 @@ impl Layer {
 }
 
 /// Renders a `w`×`h` pair with disparities in about [1, `max_disp`] px.
-pub fn render(w: usize, h: usize, max_disp: f32, rng: &mut impl Rng) -> SynthScene {
+/// A scene of `w`×`h` with disparities up to `max_disp`; a share `textureless` of the layers is
+/// nearly textureless (texture amplitude below 6 grey levels).
+pub fn render(
+    w: usize,
+    h: usize,
+    max_disp: f32,
+    textureless: f32,
+    rng: &mut impl Rng,
+) -> SynthScene {
     let (wf, hf) = (w as f32, h as f32);
     let mut layers = Vec::new();
     // The background: a gently slanted plane behind everything.
@@ -205,7 +213,7 @@ pub fn render(w: usize, h: usize, max_disp: f32, rng: &mut impl Rng) -> SynthSce
         b: rng.random_range(-0.3..0.3) * d0 / wf,
         c: rng.random_range(0.0..0.5) * d0 / hf,
         shape: Shape::All,
-        texture: Texture::random(rng, w, h),
+        texture: Texture::random(rng, w, h, textureless),
     });
     for _ in 0..rng.random_range(2..7) {
         let cx = rng.random_range(0.0..wf);
@@ -244,7 +252,7 @@ pub fn render(w: usize, h: usize, max_disp: f32, rng: &mut impl Rng) -> SynthSce
             b,
             c,
             shape,
-            texture: Texture::random(rng, w, h),
+            texture: Texture::random(rng, w, h, textureless),
         });
     }
     let noise = Normal::new(0.0f32, 2.0).unwrap_or_else(|_| unreachable!("σ = 2 is valid"));
@@ -303,7 +311,7 @@ mod tests {
     #[test]
     fn the_pair_is_consistent_with_its_disparity() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
-        let s = render(96, 64, 20.0, &mut rng);
+        let s = render(96, 64, 20.0, 0.25, &mut rng);
         assert!(s.disparity.data.iter().all(|d| (0.5..=25.0).contains(d)));
         // Where the warped pixel lands on the same surface, left and right colours agree up to
         // the image noise (σ = 2 each) for most pixels.

@@ -46,9 +46,22 @@ pub struct TrainConfig {
     pub width: usize,
     pub height: usize,
     pub max_disp: f32,
+    /// Share of nearly textureless layers in the synthetic scenes.
+    pub textureless: f32,
+    /// Cosine decay of the learning rate to 0 over the run (by steps, or by the time limit
+    /// when that comes first).
+    pub cosine: bool,
     pub out: PathBuf,
     /// The command line, for the record.
     pub command: String,
+    /// Recipe 2 (the default): each step's patches come from one window of the scene, sized so
+    /// that the patches overlap there as densely as at inference, and the loss is taken inside
+    /// that window only. `false` is recipe 1: the chosen points come from the whole scene
+    /// (at most `max_patches` of them, so dense signals overlapped far less than at inference).
+    pub window: bool,
+    /// Held-out synthetic scenes (their own seeds) scored every `val_every` steps and at the end.
+    pub val_scenes: usize,
+    pub val_every: usize,
 }
 
 impl TrainConfig {
@@ -78,6 +91,9 @@ impl TrainConfig {
                     self.width
                 ),
             ));
+        }
+        if !(0.0..=1.0).contains(&self.textureless) {
+            return Err(Error::input("--textureless", "must be in [0, 1]"));
         }
         if !(self.lr > 0.0 && self.lambda1 >= 0.0 && self.lambda2 >= 0.0) {
             return Err(Error::input("train", "need --lr > 0, λ1 ≥ 0, λ2 ≥ 0"));
@@ -218,14 +234,31 @@ pub struct Sample {
     pub base: Map,
 }
 
+/// The training scenes of `cfg`.
 pub fn make_samples(cfg: &TrainConfig) -> Result<Vec<Sample>> {
+    make_samples_from(cfg, 0, cfg.scenes)
+}
+
+/// Held-out scenes: seeds no training scene of any `--scenes` count below 2⁴⁰ uses.
+pub fn make_val_samples(cfg: &TrainConfig) -> Result<Vec<Sample>> {
+    make_samples_from(cfg, 1 << 40, cfg.val_scenes)
+}
+
+fn make_samples_from(cfg: &TrainConfig, first: u64, count: usize) -> Result<Vec<Sample>> {
     use rayon::prelude::*;
     let ndisp = (cfg.max_disp.ceil() as usize + 8).min(cfg.width - 1);
-    (0..cfg.scenes)
+    (0..count)
         .into_par_iter()
         .map(|i| {
-            let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed.wrapping_mul(1_000_003) + i as u64);
-            let scene = render(cfg.width, cfg.height, cfg.max_disp, &mut rng);
+            let stream = cfg.seed.wrapping_mul(1_000_003) + first + i as u64;
+            let mut rng = ChaCha8Rng::seed_from_u64(stream);
+            let scene = render(
+                cfg.width,
+                cfg.height,
+                cfg.max_disp,
+                cfg.textureless,
+                &mut rng,
+            );
             let base =
                 match_pair(&scene.left, &scene.right, ndisp, &StereoParams::default())?.disparity;
             Ok(Sample { scene, base })
@@ -242,6 +275,154 @@ fn draw_signal(gt: &Map, rng: &mut ChaCha8Rng) -> Result<SparseSignal> {
         let n = rng.random_range(4..20);
         sample::row_lines(gt, n, "synthetic GT")
     }
+}
+
+/// A step's window of the scene, pixels `[x0, x1) × [y0, y1)` (recipe 2).
+#[derive(Clone, Copy, Debug)]
+struct Window {
+    x0: usize,
+    y0: usize,
+    x1: usize,
+    y1: usize,
+}
+
+impl Window {
+    fn contains(&self, x: usize, y: usize) -> bool {
+        (self.x0..self.x1).contains(&x) && (self.y0..self.y1).contains(&y)
+    }
+
+    /// Whether the patch centred on `p` reaches into the window, so that every window pixel
+    /// gets all the patches it would get at inference.
+    fn feeds(&self, p: &SparsePoint, patch: usize) -> bool {
+        let half = patch / 2;
+        let (x, y) = (p.x as usize, p.y as usize);
+        x + patch > self.x0 + half
+            && x < self.x1 + half
+            && y + patch > self.y0 + half
+            && y < self.y1 + half
+    }
+}
+
+/// A square window (clipped to the scene) whose expected number of feeding patches at this
+/// density and sample rate is about `max_patches`: dense signals train on a small window with
+/// every patch of it, as inference merges them; sparse ones on the whole scene.
+fn draw_window(
+    signal: &SparseSignal,
+    rate: f64,
+    patch: usize,
+    max_patches: usize,
+    rng: &mut ChaCha8Rng,
+) -> Window {
+    let (w, h) = (signal.width, signal.height);
+    let per_px = (signal.points.len() as f64 / (w * h) as f64 * rate).max(1e-9);
+    let side = ((0.9 * max_patches as f64 / per_px).sqrt() - patch as f64).max(4.0) as usize;
+    let (sw, sh) = (side.min(w), side.min(h));
+    let x0 = rng.random_range(0..=w - sw);
+    let y0 = rng.random_range(0..=h - sh);
+    Window {
+        x0,
+        y0,
+        x1: x0 + sw,
+        y1: y0 + sh,
+    }
+}
+
+/// One held-out score: output guidance (Eq. 3) at one density, over every non-source pixel
+/// with a GT and a matcher value, averaged over the held-out scenes.
+#[derive(Clone, Debug)]
+pub struct ValRow {
+    /// Uniform density of the signal.
+    pub density: f64,
+    /// Mean |D_out − D*| (px) with S³ (sample rate 25 %, as the CLI's default), `nearest`,
+    /// and the matcher alone.
+    pub s3: f64,
+    pub nearest: f64,
+    pub matcher: f64,
+    /// Bad-3 (%) of S³ and `nearest`.
+    pub s3_bad3: f64,
+    pub nearest_bad3: f64,
+}
+
+impl std::fmt::Display for ValRow {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{:.1} %: s3 {:.3} px / {:.2} %, nearest {:.3} px / {:.2} %, matcher {:.3} px",
+            self.density * 100.0,
+            self.s3,
+            self.s3_bad3,
+            self.nearest,
+            self.nearest_bad3,
+            self.matcher
+        )
+    }
+}
+
+/// The densities the held-out scenes are scored at.
+pub const VAL_DENSITIES: [f64; 2] = [0.15, 0.02];
+
+/// Scores `net` on held-out scenes (see [`ValRow`]): the same patches, merge (Eq. 1/2, the
+/// inference code's accumulator) and fusion as `superdense run --expansion s3 --guidance output`.
+pub fn validate(net: &Net, patch: usize, val: &[Sample]) -> Result<Vec<ValRow>> {
+    use crate::expand::aggregate::Accumulator;
+    use crate::expand::s3::{add_patch, S3Params};
+    use crate::expand::{make_expander, ExpandParams, ExpansionKind};
+    use crate::guide::output::fuse;
+    let spec = InputSpec::default();
+    // The CLI's defaults: sample rate 25 %, seed 0.
+    let cli = S3Params::default();
+    let nearest = make_expander(ExpansionKind::Nearest, &ExpandParams::default())?;
+    let c = spec.channels.len();
+    let pp = patch * patch;
+    let mut rows = Vec::new();
+    for &density in &VAL_DENSITIES {
+        // Sums over scenes of: S³ error, nearest error, matcher error, S³ bad, nearest bad, n.
+        let mut sum = [0f64; 6];
+        for (i, s) in val.iter().enumerate() {
+            let gt = &s.scene.disparity;
+            let mut rng = ChaCha8Rng::seed_from_u64(i as u64);
+            let signal = sample::uniform(gt, density, &mut rng, "held-out synthetic GT", 0)?;
+            let chosen = super::sample_points(signal.points.len(), cli.sample_rate, cli.seed);
+            let centres: Vec<SparsePoint> = chosen.iter().map(|&k| signal.points[k]).collect();
+            let (w, h) = (signal.width, signal.height);
+            let mut acc = Accumulator::new(w, h);
+            if !centres.is_empty() {
+                let mut input = vec![0f32; centres.len() * c * pp];
+                let lookup = SparseLookup::new(&signal);
+                extract_patches(&spec, patch, &s.scene.left, &lookup, &centres, &mut input);
+                let conf = forward_values(net, input, [centres.len(), c, patch, patch])?;
+                for (pt, cp) in centres.iter().zip(conf.chunks(pp)) {
+                    add_patch(&mut acc, pt, cp, patch);
+                }
+            }
+            let s3 = fuse(&acc.finish(&signal, centres.len()), &s.base)?;
+            let nn = fuse(&nearest.expand(&s.scene.left, &signal)?, &s.base)?;
+            let source = signal.mask();
+            for p in 0..w * h {
+                let (t, d) = (gt.data[p], s.base.data[p]);
+                if source[p] || !t.is_finite() || !d.is_finite() {
+                    continue;
+                }
+                let (e3, en) = ((s3.data[p] - t).abs(), (nn.data[p] - t).abs());
+                sum[0] += e3 as f64;
+                sum[1] += en as f64;
+                sum[2] += (d - t).abs() as f64;
+                sum[3] += (e3 > 3.0) as u8 as f64;
+                sum[4] += (en > 3.0) as u8 as f64;
+                sum[5] += 1.0;
+            }
+        }
+        let n = sum[5].max(1.0);
+        rows.push(ValRow {
+            density,
+            s3: sum[0] / n,
+            nearest: sum[1] / n,
+            matcher: sum[2] / n,
+            s3_bad3: 100.0 * sum[3] / n,
+            nearest_bad3: 100.0 * sum[4] / n,
+        });
+    }
+    Ok(rows)
 }
 
 /// One step's tensors and the plain numbers behind them.
@@ -307,6 +488,7 @@ fn losses(
     s: &Sample,
     signal: &SparseSignal,
     batch: &Batch,
+    region: Option<Window>,
 ) -> candle_core::Result<Option<Losses>> {
     let dev = Device::Cpu;
     let (w, h) = (signal.width, signal.height);
@@ -325,7 +507,8 @@ fn losses(
     let (mut tp, mut ta, mut d, mut dstar) = (vec![], vec![], vec![], vec![]);
     for p in 0..hw {
         // The matcher's fill can leave a pixel without a value; it has no D to blend with.
-        if best[p].1 != u32::MAX && !source[p] && s.base.data[p].is_finite() {
+        let inside = region.is_none_or(|r| r.contains(p % w, p / w));
+        if inside && best[p].1 != u32::MAX && !source[p] && s.base.data[p].is_finite() {
             tp.push(p as u32);
             ta.push(best[p].1);
             d.push(s.base.data[p]);
@@ -373,6 +556,8 @@ pub struct StepLog {
     /// Mean L_sup (px) over the last steps, and the matcher's error on the same pixels.
     pub sup: f32,
     pub base: f32,
+    /// Held-out scores, on the steps they were taken.
+    pub val: Vec<ValRow>,
 }
 
 /// Trains, writes the ONNX model to `cfg.out` (atomically) and returns its bytes.
@@ -385,6 +570,7 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
     };
     let t0 = Instant::now();
     let samples = make_samples(cfg)?;
+    let val = make_val_samples(cfg)?;
     let net = init_net(arch, cfg.seed)?;
     let mut opt = candle_nn::AdamW::new(
         net.vars(),
@@ -408,10 +594,18 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
             continue;
         }
         // The sample rate: a random fraction of the points is expanded, at most max_patches.
-        let rate: f64 = rng.random_range(0.1..0.6);
+        let rate: f64 = if cfg.window {
+            rng.random_range(0.1..1.0)
+        } else {
+            rng.random_range(0.1..0.6)
+        };
+        let region = cfg
+            .window
+            .then(|| draw_window(&signal, rate, cfg.patch, cfg.max_patches, &mut rng));
         let mut chosen: Vec<SparsePoint> = signal
             .points
             .iter()
+            .filter(|p| region.is_none_or(|r| r.feeds(p, cfg.patch)))
             .filter(|_| rng.random::<f64>() < rate)
             .copied()
             .collect();
@@ -424,7 +618,7 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
         }
         let batch = build_batch(&spec, cfg.patch, s, &signal, &chosen)?;
         debug_assert_eq!(batch.k, chosen.len());
-        let Some(l) = losses(&net, cfg, s, &signal, &batch).map_err(ce)? else {
+        let Some(l) = losses(&net, cfg, s, &signal, &batch, region).map_err(ce)? else {
             continue;
         };
         if !l.sup.is_finite() {
@@ -433,38 +627,71 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
                 format!("the loss became {} at step {}", l.sup, step + 1),
             ));
         }
+        if cfg.cosine {
+            let progress = (step as f64 / cfg.steps as f64)
+                .max(t0.elapsed().as_secs_f64() / (cfg.max_minutes * 60.0))
+                .min(1.0);
+            opt.set_learning_rate(cfg.lr * 0.5 * (1.0 + (std::f64::consts::PI * progress).cos()));
+        }
         opt.backward_step(&l.total).map_err(ce)?;
         sum_sup += l.sup as f64;
         sum_base += l.base_err as f64;
         count += 1;
         done = step + 1;
         if count == 50 || done == cfg.steps {
+            let scored = cfg.val_every > 0 && done % cfg.val_every < 50 && done >= cfg.val_every;
             log(&StepLog {
                 step: done,
                 seconds: t0.elapsed().as_secs_f64(),
                 sup: (sum_sup / count.max(1) as f64) as f32,
                 base: (sum_base / count.max(1) as f64) as f32,
+                val: if scored && done != cfg.steps {
+                    validate(&net, cfg.patch, &val)?
+                } else {
+                    Vec::new()
+                },
             });
             (sum_sup, sum_base, count) = (0.0, 0.0, 0);
         }
     }
+    let final_val = validate(&net, cfg.patch, &val)?;
+    log(&StepLog {
+        step: done,
+        seconds: t0.elapsed().as_secs_f64(),
+        sup: f32::NAN,
+        base: f32::NAN,
+        val: final_val.clone(),
+    });
     let weights = weights_of(&net)?;
     let record = [
         (
             meta::TRAINING_DATA,
             format!(
-                "{} synthetic layered stereo scenes {}x{} (superdense::learn::synth, max disparity {}), \
-                 D from the superdense matcher; signals uniform 0.3-20 % or 4-19 scan lines of the exact GT",
-                cfg.scenes, cfg.width, cfg.height, cfg.max_disp
+                "{} synthetic layered stereo scenes {}x{} (superdense::learn::synth, max disparity {}, \
+                 {} % nearly textureless layers), D from the superdense matcher; signals uniform \
+                 0.3-20 % or 4-19 scan lines of the exact GT",
+                cfg.scenes, cfg.width, cfg.height, cfg.max_disp, cfg.textureless * 100.0
             ),
         ),
         (
             meta::RECIPE,
-            format!(
-                "superdense-train/1: Adam lr {}, up to {} patches per step, sample rate U(0.1, 0.6), \
-                 P = {}, seeded init",
-                cfg.lr, cfg.max_patches, cfg.patch
-            ),
+            if cfg.window {
+                format!(
+                    "superdense-train/2: Adam lr {}{}, up to {} patches per step from one window of \
+                     the scene sized to inference's patch overlap, loss inside the window, sample \
+                     rate U(0.1, 1.0), P = {}, seeded init",
+                    cfg.lr,
+                    if cfg.cosine { " with cosine decay to 0" } else { "" },
+                    cfg.max_patches,
+                    cfg.patch
+                )
+            } else {
+                format!(
+                    "superdense-train/1: Adam lr {}, up to {} patches per step, sample rate U(0.1, 0.6), \
+                     P = {}, seeded init",
+                    cfg.lr, cfg.max_patches, cfg.patch
+                )
+            },
         ),
         (
             meta::LOSS,
@@ -476,6 +703,18 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
         (meta::COMMAND, cfg.command.clone()),
         (meta::SEED, cfg.seed.to_string()),
         (meta::STEPS, done.to_string()),
+        (
+            meta::VALIDATION,
+            format!(
+                "{} held-out synthetic scenes, output guidance, sample rate 25 %: {}",
+                cfg.val_scenes,
+                final_val
+                    .iter()
+                    .map(|r| r.to_string())
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            ),
+        ),
     ];
     let bytes = super::onnx::model_bytes(&arch, &weights, &spec, cfg.patch, &record)?;
     crate::export::write_atomic(&cfg.out, &bytes)?;
@@ -490,4 +729,101 @@ pub fn forward_values(net: &Net, input: Vec<f32>, shape: [usize; 4]) -> Result<V
         .and_then(|y| y.flatten_all())
         .and_then(|y| y.to_vec1::<f32>())
         .map_err(ce)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn points(w: usize, h: usize, step: usize) -> SparseSignal {
+        let mut m = Map::filled(w, h, f32::NAN);
+        for y in (0..h).step_by(step) {
+            for x in (0..w).step_by(step) {
+                m.data[y * w + x] = 10.0;
+            }
+        }
+        SparseSignal::from_map(&m, "test")
+    }
+
+    #[test]
+    fn a_window_is_fed_by_exactly_the_patches_that_reach_into_it() {
+        let signal = points(60, 40, 3);
+        let patch = 16;
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        for _ in 0..20 {
+            let win = draw_window(&signal, 0.5, patch, 40, &mut rng);
+            assert!(win.x1 <= 60 && win.y1 <= 40 && win.x0 < win.x1 && win.y0 < win.y1);
+            for p in &signal.points {
+                let reaches = (0..patch).any(|i| {
+                    (0..patch).any(|j| {
+                        crate::learn::patch_pixel(p, i, j, patch, 60, 40)
+                            .is_some_and(|q| win.contains(q % 60, q / 60))
+                    })
+                });
+                assert_eq!(win.feeds(p, patch), reaches, "{p:?} {win:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_window_shrinks_as_the_signal_gets_denser() {
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let dense = draw_window(&points(192, 144, 2), 1.0, 16, 256, &mut rng);
+        let sparse = draw_window(&points(192, 144, 24), 1.0, 16, 256, &mut rng);
+        let side = |w: Window| (w.x1 - w.x0).max(w.y1 - w.y0);
+        // 25 % density at rate 1: √(0.9·256 / 0.25) − 16 ≈ 14 px; 0.17 %: the whole scene.
+        assert!(side(dense) < 20, "{dense:?}");
+        assert_eq!((sparse.x1 - sparse.x0, sparse.y1 - sparse.y0), (192, 144));
+    }
+
+    #[test]
+    fn held_out_scores_fall_back_to_the_matcher_when_nothing_is_trusted() {
+        let cfg = TrainConfig {
+            arch: Arch {
+                base: 4,
+                in_channels: 6,
+            },
+            patch: 16,
+            steps: 1,
+            max_minutes: 1.0,
+            max_patches: 16,
+            lr: 1e-3,
+            lambda1: 5.0,
+            lambda2: 0.0,
+            seed: 0,
+            scenes: 1,
+            width: 96,
+            height: 64,
+            max_disp: 16.0,
+            textureless: 0.1,
+            cosine: true,
+            out: PathBuf::from("unused.onnx"),
+            command: String::new(),
+            window: true,
+            val_scenes: 2,
+            val_every: 0,
+        };
+        let val = make_val_samples(&cfg).unwrap();
+        let net = init_net(
+            Arch {
+                base: 4,
+                in_channels: 6,
+            },
+            0,
+        )
+        .unwrap();
+        // The head's bias at −40: C ≈ 0 everywhere, so D_out is the matcher's D.
+        let head = net.convs.last().unwrap();
+        head.b
+            .set(&Tensor::full(-40f32, (1, 1), &Device::Cpu).unwrap())
+            .unwrap();
+        let rows = validate(&net, 16, &val).unwrap();
+        assert_eq!(rows.len(), VAL_DENSITIES.len());
+        for r in &rows {
+            assert!(r.matcher > 0.0 && r.nearest.is_finite(), "{r}");
+            assert!((r.s3 - r.matcher).abs() < 1e-4, "{r}");
+        }
+        // An untrusting S³ is not the nearest fill.
+        assert!(rows.iter().any(|r| (r.s3 - r.nearest).abs() > 1e-3));
+    }
 }
