@@ -152,7 +152,34 @@ pub struct Report {
     pub stereo_params: Option<StereoParams>,
     pub gsm_params: GsmParams,
     pub gdc_params: GdcParams,
+    /// The S³ model of the `s3` runs, with its training record (absent without `s3` runs).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub s3_model: Option<S3ModelRecord>,
     pub runs: Vec<RunRecord>,
+}
+
+/// Which S³ model a report's `s3` runs used: its name and every `superdense.*` key of its
+/// `metadata_props` (contract, channels, arch, training data, recipe, command, steps, held-out
+/// scores).
+#[derive(Clone, Debug, Serialize)]
+pub struct S3ModelRecord {
+    pub name: String,
+    pub metadata: BTreeMap<String, String>,
+}
+
+impl S3ModelRecord {
+    pub fn of(model: &crate::expand::s3::S3Model) -> S3ModelRecord {
+        S3ModelRecord {
+            name: model.name.clone(),
+            metadata: model
+                .info
+                .props
+                .iter()
+                .filter(|(k, _)| k.starts_with("superdense."))
+                .cloned()
+                .collect(),
+        }
+    }
 }
 
 /// The stereo pair's matcher state, kept so that guided runs reuse the raw volume.
@@ -816,6 +843,13 @@ impl<'a> Evaluator<'a> {
             stereo_params: self.stereo.as_ref().map(|s| s.params.clone()),
             gsm_params: self.gsm.clone(),
             gdc_params: self.gdc.clone(),
+            // Loaded (and cached) already by the runs that used it.
+            s3_model: runs
+                .iter()
+                .any(|r| r.expansion == ExpansionKind::S3.as_str())
+                .then(|| crate::expand::s3::S3Model::load(expand_params.s3.model.as_deref()).ok())
+                .flatten()
+                .map(|m| S3ModelRecord::of(&m)),
             runs,
         }
     }

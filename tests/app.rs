@@ -363,6 +363,13 @@ fn s3_shows_progress_and_cancels() {
     h.get_by_label("Recompute").click();
     wait(&mut h, "the S³ result", App::has_result);
     assert_eq!(h.state().settings.expansion, ExpansionKind::S3);
+    // Resting on the model's name shows its training record.
+    h.get_by_label("model: built-in s3-b8").hover();
+    // egui shows a tooltip once the pointer has rested for its delay; three steps were not
+    // enough here, so give it plenty.
+    h.run_steps(60);
+    h.get_by_label_contains("held-out synthetic scenes");
+    h.get_by_label("steps");
 }
 
 /// The sparse source picker: a map file, then a raw LiDAR scan (KITTI object frame, when the

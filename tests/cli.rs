@@ -764,6 +764,23 @@ fn train_writes_a_model_that_run_loads() {
         "--out",
         s(&out),
     ]);
-    assert_eq!(json(&out)["runs"][0]["expansion"], "s3");
+    let report = json(&out);
+    assert_eq!(report["runs"][0]["expansion"], "s3");
+    // The report names the model and carries its training record.
+    let rec = &report["s3_model"];
+    assert!(
+        rec["name"].as_str().unwrap().ends_with("tiny.onnx"),
+        "{rec}"
+    );
+    let steps: usize = rec["metadata"]["superdense.steps"]
+        .as_str()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!((1..=6).contains(&steps), "{rec}");
+    assert!(
+        rec["metadata"]["superdense.validation"].is_string(),
+        "{rec}"
+    );
     assert!(!d.path().join("tiny.onnx.partial").exists());
 }

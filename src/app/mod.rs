@@ -947,7 +947,8 @@ impl App {
                             m.file_name()
                                 .map_or(m.display().to_string(), |f| f.to_string_lossy().into())
                         });
-                ui.label(format!("model: {name}"));
+                ui.label(format!("model: {name}"))
+                    .on_hover_ui(|ui| model_record_ui(ui, p.s3.model.as_deref()));
                 if ui.small_button("model…").clicked() {
                     if let Some(f) = rfd::FileDialog::new()
                         .add_filter("ONNX", &["onnx"])
@@ -2144,6 +2145,31 @@ impl eframe::App for App {
 
     fn save(&mut self, storage: &mut dyn eframe::Storage) {
         eframe::set_value(storage, eframe::APP_KEY, &self.settings);
+    }
+}
+
+/// The training record of an S³ model (`None` = the built-in one), shown when the pointer
+/// rests on its name: the same `superdense.*` keys `metrics.json` reports. The model is loaded
+/// through the process-wide cache the runs use, so this parses a file once.
+fn model_record_ui(ui: &mut egui::Ui, model: Option<&std::path::Path>) {
+    ui.set_max_width(560.0);
+    match crate::expand::s3::S3Model::load(model) {
+        Ok(m) => {
+            ui.strong(&m.name);
+            let record = crate::pipeline::S3ModelRecord::of(&m);
+            egui::Grid::new("s3-model-record")
+                .num_columns(2)
+                .show(ui, |ui| {
+                    for (k, v) in &record.metadata {
+                        ui.label(k.trim_start_matches("superdense."));
+                        ui.add(egui::Label::new(v).wrap());
+                        ui.end_row();
+                    }
+                });
+        }
+        Err(e) => {
+            ui.colored_label(Color32::from_rgb(230, 80, 80), e.to_string());
+        }
     }
 }
 
