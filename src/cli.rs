@@ -722,10 +722,10 @@ fn train(a: TrainArgs) -> Result<()> {
         a.scenes
     );
     let bytes = train(&cfg, |l| {
-        if l.sup.is_finite() {
+        if let Some((sup, base)) = l.loss {
             eprintln!(
-                "step {:>5}  {:>6.0} s  L_sup {:.3} px  (matcher alone {:.3} px)",
-                l.step, l.seconds, l.sup, l.base
+                "step {:>5}  {:>6.0} s  L_sup {sup:.3} px  (matcher alone {base:.3} px)",
+                l.step, l.seconds
             )
         }
         for r in &l.val {

@@ -553,9 +553,9 @@ fn losses(
 pub struct StepLog {
     pub step: usize,
     pub seconds: f64,
-    /// Mean L_sup (px) over the last steps, and the matcher's error on the same pixels.
-    pub sup: f32,
-    pub base: f32,
+    /// Mean L_sup (px) over the last steps, and the matcher's error on the same pixels;
+    /// `None` on the entry after the last step, which carries only the final held-out scores.
+    pub loss: Option<(f32, f32)>,
     /// Held-out scores, on the steps they were taken.
     pub val: Vec<ValRow>,
 }
@@ -643,8 +643,10 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
             log(&StepLog {
                 step: done,
                 seconds: t0.elapsed().as_secs_f64(),
-                sup: (sum_sup / count.max(1) as f64) as f32,
-                base: (sum_base / count.max(1) as f64) as f32,
+                loss: Some((
+                    (sum_sup / count.max(1) as f64) as f32,
+                    (sum_base / count.max(1) as f64) as f32,
+                )),
                 val: if scored && done != cfg.steps {
                     validate(&net, cfg.patch, &val)?
                 } else {
@@ -658,8 +660,7 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
     log(&StepLog {
         step: done,
         seconds: t0.elapsed().as_secs_f64(),
-        sup: f32::NAN,
-        base: f32::NAN,
+        loss: None,
         val: final_val.clone(),
     });
     let weights = weights_of(&net)?;
