@@ -2,7 +2,7 @@
 //! training data's realism was tuned by (docs/TRAINING.md): real scenes give ≈ 1.2 px.
 //!
 //! ```text
-//! cargo run --example synth_matcher -- [MAX_DISP] [TEXTURELESS] [WIDTH]
+//! cargo run --example synth_matcher -- [MAX_DISP] [TEXTURELESS] [WIDTH] [GROUND]
 //! ```
 //!
 //! Renders 16 scenes (seeds 0..16, WIDTH×¾WIDTH, 192 by default) as `superdense train` does and
@@ -10,7 +10,7 @@
 //! error in the left band that the right camera does not see.
 
 use rand::SeedableRng;
-use superdense::learn::synth::render;
+use superdense::learn::synth::{render, SynthParams};
 use superdense::stereo::{match_pair, StereoParams};
 
 fn main() -> anyhow::Result<()> {
@@ -18,12 +18,18 @@ fn main() -> anyhow::Result<()> {
     let max_disp: f32 = args.next().map(|s| s.parse()).transpose()?.unwrap_or(24.0);
     let textureless: f32 = args.next().map(|s| s.parse()).transpose()?.unwrap_or(0.1);
     let w: usize = args.next().map(|s| s.parse()).transpose()?.unwrap_or(192);
+    let ground: f32 = args.next().map(|s| s.parse()).transpose()?.unwrap_or(0.0);
     let h = w * 3 / 4;
+    let params = SynthParams {
+        max_disp,
+        textureless,
+        ground,
+    };
     let ndisp = (max_disp.ceil() as usize + 8).min(w - 1);
     let (mut seen, mut bad, mut n, mut band, mut nb) = (0f64, 0f64, 0f64, 0f64, 0f64);
     for seed in 0..16u64 {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-        let scene = render(w, h, max_disp, textureless, &mut rng);
+        let scene = render(w, h, &params, &mut rng);
         let d = match_pair(&scene.left, &scene.right, ndisp, &StereoParams::default())?.disparity;
         for y in 0..h {
             for x in 0..w {
@@ -44,9 +50,10 @@ fn main() -> anyhow::Result<()> {
         }
     }
     println!(
-        "max disparity {max_disp}, {:.0} % textureless, {w}x{h}: mean error {:.3} px, bad-3 {:.2} % \
+        "max disparity {max_disp}, {:.0} % textureless, {:.0} % ground, {w}x{h}: mean error {:.3} px, bad-3 {:.2} % \
          where the right view sees the point; {:.3} px in the unseen left band ({:.1} % of pixels)",
         textureless * 100.0,
+        ground * 100.0,
         seen / n.max(1.0),
         100.0 * bad / n.max(1.0),
         band / nb.max(1.0),

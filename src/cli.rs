@@ -121,6 +121,17 @@ pub struct TrainArgs {
     /// Share of nearly textureless layers in the synthetic scenes.
     #[arg(long, default_value_t = 0.1)]
     pub textureless: f32,
+    /// Share of the synthetic scenes with a road-like ground plane (recipe 2: --ground 0
+    /// --lidar 0 --clip 0).
+    #[arg(long, default_value_t = 0.5)]
+    pub ground: f32,
+    /// Share of the steps with a LiDAR-like signal: every k-th row (k in 2..=7), 5–60 % of each.
+    #[arg(long, default_value_t = 0.3)]
+    pub lidar: f32,
+    /// Clip the global gradient norm to this (0: off, as recipes 1 and 2). Recipe 3's ground
+    /// planes and LiDAR rows bring gradient spikes of 30–50 that, unclipped, tipped C to 0.
+    #[arg(long, default_value_t = 5.0)]
+    pub clip: f64,
     /// Keep the learning rate constant (no cosine decay to 0 over the run).
     #[arg(long)]
     pub constant_lr: bool,
@@ -702,6 +713,9 @@ fn train(a: TrainArgs) -> Result<()> {
         height: a.size.1,
         max_disp: a.max_disp,
         textureless: a.textureless,
+        ground: a.ground,
+        lidar: a.lidar,
+        clip: a.clip,
         cosine: !a.constant_lr,
         out: a.out.clone(),
         command,
@@ -722,10 +736,11 @@ fn train(a: TrainArgs) -> Result<()> {
         a.scenes
     );
     let bytes = train(&cfg, |l| {
-        if let Some((sup, base)) = l.loss {
+        if let Some(m) = l.loss {
             eprintln!(
-                "step {:>5}  {:>6.0} s  L_sup {sup:.3} px  (matcher alone {base:.3} px)",
-                l.step, l.seconds
+                "step {:>5}  {:>6.0} s  L_sup {:.3} px  (matcher alone {:.3} px)  mean C {:.3}  \
+                 max |grad| {:.3}",
+                l.step, l.seconds, m.sup, m.matcher, m.confidence, m.max_grad_norm
             )
         }
         for r in &l.val {

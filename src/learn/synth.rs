@@ -24,6 +24,8 @@ pub struct SynthScene {
 enum Shape {
     /// Whole image.
     All,
+    /// The rows below `y` (a ground plane under a horizon).
+    Below { y: f32 },
     Ellipse {
         cx: f32,
         cy: f32,
@@ -46,6 +48,7 @@ impl Shape {
     fn contains(&self, x: f32, y: f32) -> bool {
         match *self {
             Shape::All => true,
+            Shape::Below { y: horizon } => y >= horizon,
             Shape::Ellipse {
                 cx,
                 cy,
@@ -194,16 +197,27 @@ impl Layer {
     }
 }
 
-/// Renders a `w`×`h` pair with disparities in about [1, `max_disp`] px.
-/// A scene of `w`×`h` with disparities up to `max_disp`; a share `textureless` of the layers is
-/// nearly textureless (texture amplitude below 6 grey levels).
-pub fn render(
-    w: usize,
-    h: usize,
-    max_disp: f32,
-    textureless: f32,
-    rng: &mut impl Rng,
-) -> SynthScene {
+/// How the scenes are drawn.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SynthParams {
+    /// Largest disparity, px (disparities lie in about [1, `max_disp`]).
+    pub max_disp: f32,
+    /// Share of the layers that are nearly textureless (texture amplitude below 6 grey levels).
+    pub textureless: f32,
+    /// Share of the scenes with a ground plane: the rows below a horizon (30–70 % of the height)
+    /// form a plane whose disparity grows from the background's at the horizon to 50–100 % of
+    /// `max_disp` at the bottom row, up to about 0.4 px of disparity per row, like a road seen by
+    /// a car's camera. 0 draws no random number for it (older recipes stay draw-for-draw).
+    pub ground: f32,
+}
+
+/// Renders a `w`×`h` pair (see [`SynthParams`]).
+pub fn render(w: usize, h: usize, params: &SynthParams, rng: &mut impl Rng) -> SynthScene {
+    let SynthParams {
+        max_disp,
+        textureless,
+        ground,
+    } = *params;
     let (wf, hf) = (w as f32, h as f32);
     let mut layers = Vec::new();
     // The background: a gently slanted plane behind everything.
@@ -215,6 +229,20 @@ pub fn render(
         shape: Shape::All,
         texture: Texture::random(rng, w, h, textureless),
     });
+    if ground > 0.0 && rng.random::<f32>() < ground {
+        let horizon = rng.random_range(0.3..0.7) * hf;
+        // The background's disparity where the ground meets it, at the image's centre column.
+        let at_horizon = layers[0].d(wf / 2.0, horizon);
+        let bottom = rng.random_range(0.5..1.0) * max_disp;
+        let c = (bottom - at_horizon).max(0.0) / (hf - horizon);
+        layers.push(Layer {
+            a: at_horizon - c * horizon,
+            b: 0.0,
+            c,
+            shape: Shape::Below { y: horizon },
+            texture: Texture::random(rng, w, h, textureless),
+        });
+    }
     for _ in 0..rng.random_range(2..7) {
         let cx = rng.random_range(0.0..wf);
         let cy = rng.random_range(0.0..hf);
@@ -311,7 +339,12 @@ mod tests {
     #[test]
     fn the_pair_is_consistent_with_its_disparity() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
-        let s = render(96, 64, 20.0, 0.25, &mut rng);
+        let params = SynthParams {
+            max_disp: 20.0,
+            textureless: 0.25,
+            ground: 0.0,
+        };
+        let s = render(96, 64, &params, &mut rng);
         assert!(s.disparity.data.iter().all(|d| (0.5..=25.0).contains(d)));
         // Where the warped pixel lands on the same surface, left and right colours agree up to
         // the image noise (σ = 2 each) for most pixels.
@@ -335,5 +368,37 @@ mod tests {
             }
         }
         assert!(close as f64 > 0.7 * n as f64, "{close} of {n}");
+    }
+
+    #[test]
+    fn a_ground_plane_slants_down_the_rows() {
+        let params = SynthParams {
+            max_disp: 24.0,
+            textureless: 0.1,
+            ground: 1.0,
+        };
+        // Per seed: the share of bottom-row pixels where the disparity grows by 0.08–0.6 px per
+        // row, the same over three rows (a plane, not an object edge).
+        let shares: Vec<f64> = (0..5)
+            .map(|seed| {
+                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+                let s = render(192, 144, &params, &mut rng);
+                let d = |x: usize, y: usize| s.disparity.get(x, y);
+                let ramp = (0..192)
+                    .filter(|&x| {
+                        let (g1, g2) = (d(x, 143) - d(x, 142), d(x, 142) - d(x, 141));
+                        (0.08..0.6).contains(&g1) && (g1 - g2).abs() < 1e-3
+                    })
+                    .count();
+                ramp as f64 / 192.0
+            })
+            .collect();
+        assert!(
+            shares.iter().filter(|&&s| s > 0.3).count() >= 4,
+            "ramp shares {shares:?}"
+        );
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let s = render(96, 64, &params, &mut rng);
+        assert!(s.disparity.data.iter().all(|d| (0.5..=25.0).contains(d)));
     }
 }

@@ -21,7 +21,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::arch::Arch;
 use super::onnx::Weights;
-use super::synth::{render, SynthScene};
+use super::synth::{render, SynthParams, SynthScene};
 use super::{extract_patches, meta, InputSpec, SparseLookup};
 use crate::signal::{sample, SparsePoint, SparseSignal};
 use crate::stereo::{match_pair, StereoParams};
@@ -48,6 +48,13 @@ pub struct TrainConfig {
     pub max_disp: f32,
     /// Share of nearly textureless layers in the synthetic scenes.
     pub textureless: f32,
+    /// Share of the synthetic scenes with a road-like ground plane (recipe 3).
+    pub ground: f32,
+    /// Clip the global gradient norm to this (0: no clipping, as recipes 1 and 2).
+    pub clip: f64,
+    /// Share of the steps whose signal is LiDAR-like: every k-th row (k in 2..=7), a
+    /// log-uniform 5–60 % of each (recipe 3).
+    pub lidar: f32,
     /// Cosine decay of the learning rate to 0 over the run (by steps, or by the time limit
     /// when that comes first).
     pub cosine: bool,
@@ -92,8 +99,14 @@ impl TrainConfig {
                 ),
             ));
         }
-        if !(0.0..=1.0).contains(&self.textureless) {
-            return Err(Error::input("--textureless", "must be in [0, 1]"));
+        for (flag, v) in [
+            ("--textureless", self.textureless),
+            ("--ground", self.ground),
+            ("--lidar", self.lidar),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(Error::input(flag, "must be in [0, 1]"));
+            }
         }
         if !(self.lr > 0.0 && self.lambda1 >= 0.0 && self.lambda2 >= 0.0) {
             return Err(Error::input("train", "need --lr > 0, λ1 ≥ 0, λ2 ≥ 0"));
@@ -252,13 +265,12 @@ fn make_samples_from(cfg: &TrainConfig, first: u64, count: usize) -> Result<Vec<
         .map(|i| {
             let stream = cfg.seed.wrapping_mul(1_000_003) + first + i as u64;
             let mut rng = ChaCha8Rng::seed_from_u64(stream);
-            let scene = render(
-                cfg.width,
-                cfg.height,
-                cfg.max_disp,
-                cfg.textureless,
-                &mut rng,
-            );
+            let params = SynthParams {
+                max_disp: cfg.max_disp,
+                textureless: cfg.textureless,
+                ground: cfg.ground,
+            };
+            let scene = render(cfg.width, cfg.height, &params, &mut rng);
             let base =
                 match_pair(&scene.left, &scene.right, ndisp, &StereoParams::default())?.disparity;
             Ok(Sample { scene, base })
@@ -266,8 +278,16 @@ fn make_samples_from(cfg: &TrainConfig, first: u64, count: usize) -> Result<Vec<
         .collect()
 }
 
-/// A random signal as the CLI draws them: uniform (log-uniform density) or scan lines.
-fn draw_signal(gt: &Map, rng: &mut ChaCha8Rng) -> Result<SparseSignal> {
+/// A random signal: with probability `lidar` LiDAR-like rows ([`lidar_rows`], every k-th
+/// row, k in 2..=7, a log-uniform 5–60 % of each), else as the CLI draws them: uniform
+/// (log-uniform density) or scan lines. `lidar` = 0 draws exactly as recipe 2.
+fn draw_signal(gt: &Map, lidar: f32, rng: &mut ChaCha8Rng) -> Result<SparseSignal> {
+    if lidar > 0.0 && rng.random::<f32>() < lidar {
+        let every = rng.random_range(2..8);
+        let offset = rng.random_range(0..every);
+        let fraction = (rng.random_range(0.05f64.ln()..0.6f64.ln())).exp();
+        return lidar_rows(gt, every, offset, fraction, rng);
+    }
     if rng.random::<f32>() < 0.75 {
         let density = (rng.random_range(0.003f64.ln()..0.2f64.ln())).exp();
         sample::uniform(gt, density, rng, "synthetic GT", 0)
@@ -275,6 +295,25 @@ fn draw_signal(gt: &Map, rng: &mut ChaCha8Rng) -> Result<SparseSignal> {
         let n = rng.random_range(4..20);
         sample::row_lines(gt, n, "synthetic GT")
     }
+}
+
+/// A LiDAR-like signal: rows `offset`, `offset + every`, … of `gt`, a `fraction` of each row's
+/// pixels drawn at random. KITTI's LiDAR GT (and any uniform draw from it) has this shape: dense
+/// along the scan rows, nothing between them.
+fn lidar_rows(
+    gt: &Map,
+    every: usize,
+    offset: usize,
+    fraction: f64,
+    rng: &mut ChaCha8Rng,
+) -> Result<SparseSignal> {
+    let mut rows = gt.clone();
+    for y in (0..gt.height).filter(|y| y % every != offset % every) {
+        for x in 0..gt.width {
+            rows.set(x, y, f32::NAN);
+        }
+    }
+    sample::uniform(&rows, fraction, rng, "synthetic GT rows", 0)
 }
 
 /// A step's window of the scene, pixels `[x0, x1) × [y0, y1)` (recipe 2).
@@ -331,8 +370,7 @@ fn draw_window(
 /// with a GT and a matcher value, averaged over the held-out scenes.
 #[derive(Clone, Debug)]
 pub struct ValRow {
-    /// Uniform density of the signal.
-    pub density: f64,
+    pub signal: ValSignal,
     /// Mean |D_out − D*| (px) with S³ (sample rate 25 %, as the CLI's default), `nearest`,
     /// and the matcher alone.
     pub s3: f64,
@@ -347,19 +385,42 @@ impl std::fmt::Display for ValRow {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "{:.1} %: s3 {:.3} px / {:.2} %, nearest {:.3} px / {:.2} %, matcher {:.3} px",
-            self.density * 100.0,
-            self.s3,
-            self.s3_bad3,
-            self.nearest,
-            self.nearest_bad3,
-            self.matcher
+            "{}: s3 {:.3} px / {:.2} %, nearest {:.3} px / {:.2} %, matcher {:.3} px",
+            self.signal, self.s3, self.s3_bad3, self.nearest, self.nearest_bad3, self.matcher
         )
     }
 }
 
-/// The densities the held-out scenes are scored at.
-pub const VAL_DENSITIES: [f64; 2] = [0.15, 0.02];
+/// A signal the held-out scenes are scored with.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ValSignal {
+    /// Uniform at this density.
+    Uniform(f64),
+    /// [`lidar_rows`]: every `every`-th row, a `fraction` of each.
+    Rows { every: usize, fraction: f64 },
+}
+
+impl std::fmt::Display for ValSignal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            ValSignal::Uniform(d) => write!(f, "{:.1} %", 100.0 * d),
+            ValSignal::Rows { every, fraction } => {
+                write!(f, "rows every {every} px at {:.0} %", 100.0 * fraction)
+            }
+        }
+    }
+}
+
+/// The signals the held-out scenes are scored with: uniform 15 % and 2 %, and LiDAR-like rows
+/// (every 4th row at 40 %, 10 % of the pixels, about KITTI's layout).
+pub const VAL_SIGNALS: [ValSignal; 3] = [
+    ValSignal::Uniform(0.15),
+    ValSignal::Uniform(0.02),
+    ValSignal::Rows {
+        every: 4,
+        fraction: 0.4,
+    },
+];
 
 /// Scores `net` on held-out scenes (see [`ValRow`]): the same patches, merge (Eq. 1/2, the
 /// inference code's accumulator) and fusion as `superdense run --expansion s3 --guidance output`.
@@ -375,13 +436,20 @@ pub fn validate(net: &Net, patch: usize, val: &[Sample]) -> Result<Vec<ValRow>> 
     let c = spec.channels.len();
     let pp = patch * patch;
     let mut rows = Vec::new();
-    for &density in &VAL_DENSITIES {
+    for &kind in &VAL_SIGNALS {
         // Sums over scenes of: S³ error, nearest error, matcher error, S³ bad, nearest bad, n.
         let mut sum = [0f64; 6];
         for (i, s) in val.iter().enumerate() {
             let gt = &s.scene.disparity;
             let mut rng = ChaCha8Rng::seed_from_u64(i as u64);
-            let signal = sample::uniform(gt, density, &mut rng, "held-out synthetic GT", 0)?;
+            let signal = match kind {
+                ValSignal::Uniform(d) => {
+                    sample::uniform(gt, d, &mut rng, "held-out synthetic GT", 0)?
+                }
+                ValSignal::Rows { every, fraction } => {
+                    lidar_rows(gt, every, i % every, fraction, &mut rng)?
+                }
+            };
             let chosen = super::sample_points(signal.points.len(), cli.sample_rate, cli.seed);
             let centres: Vec<SparsePoint> = chosen.iter().map(|&k| signal.points[k]).collect();
             let (w, h) = (signal.width, signal.height);
@@ -414,7 +482,7 @@ pub fn validate(net: &Net, patch: usize, val: &[Sample]) -> Result<Vec<ValRow>> 
         }
         let n = sum[5].max(1.0);
         rows.push(ValRow {
-            density,
+            signal: kind,
             s3: sum[0] / n,
             nearest: sum[1] / n,
             matcher: sum[2] / n,
@@ -480,6 +548,8 @@ struct Losses {
     total: Tensor,
     sup: f32,
     base_err: f32,
+    /// Mean C (Eq. 2) over the same pixels: near 0 means the net stopped trusting any patch.
+    mean_c: f32,
 }
 
 fn losses(
@@ -544,20 +614,51 @@ fn losses(
         / n as f32;
     Ok(Some(Losses {
         sup: l_sup.to_scalar::<f32>()?,
+        mean_c: c.mean_all()?.to_scalar::<f32>()?,
         total,
         base_err,
     }))
+}
+
+/// Means over the steps since the previous log entry.
+#[derive(Clone, Copy, Debug)]
+pub struct StepLoss {
+    /// L_sup (px).
+    pub sup: f32,
+    /// The matcher's error on the same pixels (px).
+    pub matcher: f32,
+    /// Mean C over the same pixels.
+    pub confidence: f32,
+    /// The largest global gradient norm, before clipping.
+    pub max_grad_norm: f32,
 }
 
 /// Progress of a run, for the caller's log.
 pub struct StepLog {
     pub step: usize,
     pub seconds: f64,
-    /// Mean L_sup (px) over the last steps, and the matcher's error on the same pixels;
-    /// `None` on the entry after the last step, which carries only the final held-out scores.
-    pub loss: Option<(f32, f32)>,
+    /// The last steps' means; `None` on the entry after the last step, which carries only the
+    /// final held-out scores.
+    pub loss: Option<StepLoss>,
     /// Held-out scores, on the steps they were taken.
     pub val: Vec<ValRow>,
+}
+
+/// A share as a percentage for the record, without f32 noise (0.3 → "30", not "30.000002").
+fn percent(share: f32) -> String {
+    let p = (share as f64 * 1e4).round() / 100.0;
+    format!("{p}")
+}
+
+/// The global L2 norm of the gradients of `vars`.
+fn grad_norm(grads: &candle_core::backprop::GradStore, vars: &[Var]) -> candle_core::Result<f32> {
+    let mut sum = 0f32;
+    for v in vars {
+        if let Some(g) = grads.get(v.as_tensor()) {
+            sum += g.sqr()?.sum_all()?.to_scalar::<f32>()?;
+        }
+    }
+    Ok(sum.sqrt())
 }
 
 /// Trains, writes the ONNX model to `cfg.out` (atomically) and returns its bytes.
@@ -582,14 +683,16 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
     )
     .map_err(ce)?;
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5353);
-    let (mut sum_sup, mut sum_base, mut count) = (0f64, 0f64, 0usize);
+    let (mut sum_sup, mut sum_base, mut sum_c, mut max_norm, mut count) =
+        (0f64, 0f64, 0f64, 0f32, 0usize);
+    let vars = net.vars();
     let mut done = 0;
     for step in 0..cfg.steps {
         if t0.elapsed().as_secs_f64() > cfg.max_minutes * 60.0 {
             break;
         }
         let s = &samples[rng.random_range(0..samples.len())];
-        let signal = draw_signal(&s.scene.disparity, &mut rng)?;
+        let signal = draw_signal(&s.scene.disparity, cfg.lidar, &mut rng)?;
         if signal.points.is_empty() {
             continue;
         }
@@ -633,9 +736,21 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
                 .min(1.0);
             opt.set_learning_rate(cfg.lr * 0.5 * (1.0 + (std::f64::consts::PI * progress).cos()));
         }
-        opt.backward_step(&l.total).map_err(ce)?;
+        let mut grads = l.total.backward().map_err(ce)?;
+        let norm = grad_norm(&grads, &vars).map_err(ce)?;
+        if cfg.clip > 0.0 && norm as f64 > cfg.clip {
+            let scale = cfg.clip / norm as f64;
+            for v in &vars {
+                if let Some(g) = grads.remove(v.as_tensor()) {
+                    grads.insert(v.as_tensor(), (g * scale).map_err(ce)?);
+                }
+            }
+        }
+        opt.step(&grads).map_err(ce)?;
         sum_sup += l.sup as f64;
         sum_base += l.base_err as f64;
+        sum_c += l.mean_c as f64;
+        max_norm = max_norm.max(norm);
         count += 1;
         done = step + 1;
         if count == 50 || done == cfg.steps {
@@ -643,17 +758,19 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
             log(&StepLog {
                 step: done,
                 seconds: t0.elapsed().as_secs_f64(),
-                loss: Some((
-                    (sum_sup / count.max(1) as f64) as f32,
-                    (sum_base / count.max(1) as f64) as f32,
-                )),
+                loss: Some(StepLoss {
+                    sup: (sum_sup / count.max(1) as f64) as f32,
+                    matcher: (sum_base / count.max(1) as f64) as f32,
+                    confidence: (sum_c / count.max(1) as f64) as f32,
+                    max_grad_norm: max_norm,
+                }),
                 val: if scored && done != cfg.steps {
                     validate(&net, cfg.patch, &val)?
                 } else {
                     Vec::new()
                 },
             });
-            (sum_sup, sum_base, count) = (0.0, 0.0, 0);
+            (sum_sup, sum_base, sum_c, max_norm, count) = (0.0, 0.0, 0.0, 0.0, 0);
         }
     }
     let final_val = validate(&net, cfg.patch, &val)?;
@@ -669,22 +786,45 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
             meta::TRAINING_DATA,
             format!(
                 "{} synthetic layered stereo scenes {}x{} (superdense::learn::synth, max disparity {}, \
-                 {} % nearly textureless layers), D from the superdense matcher; signals uniform \
-                 0.3-20 % or 4-19 scan lines of the exact GT",
-                cfg.scenes, cfg.width, cfg.height, cfg.max_disp, cfg.textureless * 100.0
+                 {} % nearly textureless layers, {} % with a ground plane), D from the superdense \
+                 matcher; signals {}uniform 0.3-20 % or 4-19 scan lines of the exact GT",
+                cfg.scenes,
+                cfg.width,
+                cfg.height,
+                cfg.max_disp,
+                percent(cfg.textureless),
+                percent(cfg.ground),
+                if cfg.lidar > 0.0 {
+                    format!(
+                        "{} % LiDAR-like (every 2nd-7th row, 5-60 % of each), else ",
+                        percent(cfg.lidar)
+                    )
+                } else {
+                    String::new()
+                }
             ),
         ),
         (
             meta::RECIPE,
             if cfg.window {
                 format!(
-                    "superdense-train/2: Adam lr {}{}, up to {} patches per step from one window of \
+                    "superdense-train/{}: Adam lr {}{}, up to {} patches per step from one window of \
                      the scene sized to inference's patch overlap, loss inside the window, sample \
-                     rate U(0.1, 1.0), P = {}, seeded init",
+                     rate U(0.1, 1.0), P = {}, seeded init{}",
+                    if cfg.ground > 0.0 || cfg.lidar > 0.0 || cfg.clip > 0.0 {
+                        3
+                    } else {
+                        2
+                    },
                     cfg.lr,
                     if cfg.cosine { " with cosine decay to 0" } else { "" },
                     cfg.max_patches,
-                    cfg.patch
+                    cfg.patch,
+                    if cfg.clip > 0.0 {
+                        format!(", global gradient norm clipped to {}", cfg.clip)
+                    } else {
+                        String::new()
+                    }
                 )
             } else {
                 format!(
@@ -767,6 +907,40 @@ mod tests {
     }
 
     #[test]
+    fn shares_print_as_plain_percentages() {
+        assert_eq!(percent(0.3), "30");
+        assert_eq!(percent(0.1), "10");
+        assert_eq!(percent(0.125), "12.5");
+        assert_eq!(percent(0.0), "0");
+    }
+
+    #[test]
+    fn the_gradient_norm_is_global_over_every_variable() {
+        let a = Var::from_slice(&[3f32, 4.0], 2, &Device::Cpu).unwrap();
+        let b = Var::from_slice(&[1f32], 1, &Device::Cpu).unwrap();
+        // d/da of 0.5·|a|² is a = (3, 4); d/db of 12·b is 12: norm √(9 + 16 + 144) = 13.
+        let loss = ((a.as_tensor().sqr().unwrap().sum_all().unwrap() * 0.5).unwrap()
+            + (b.as_tensor().sum_all().unwrap() * 12.0).unwrap())
+        .unwrap();
+        let grads = loss.backward().unwrap();
+        let norm = grad_norm(&grads, &[a, b]).unwrap();
+        assert!((norm - 13.0).abs() < 1e-5, "{norm}");
+    }
+
+    #[test]
+    fn lidar_rows_keep_only_their_rows() {
+        let gt = Map::filled(50, 30, 7.0);
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let s = lidar_rows(&gt, 4, 1, 0.5, &mut rng).unwrap();
+        assert!(s.points.iter().all(|p| p.y % 4 == 1 && p.value == 7.0));
+        // Rows 1, 5, …, 29: 8 rows of 50 px, half of them.
+        let n = s.points.len() as f64;
+        assert!((n - 200.0).abs() < 40.0, "{n} points");
+        let rows: std::collections::BTreeSet<u32> = s.points.iter().map(|p| p.y).collect();
+        assert_eq!(rows.len(), 8);
+    }
+
+    #[test]
     fn the_window_shrinks_as_the_signal_gets_denser() {
         let mut rng = ChaCha8Rng::seed_from_u64(2);
         let dense = draw_window(&points(192, 144, 2), 1.0, 16, 256, &mut rng);
@@ -797,6 +971,9 @@ mod tests {
             height: 64,
             max_disp: 16.0,
             textureless: 0.1,
+            ground: 0.5,
+            lidar: 0.3,
+            clip: 0.0,
             cosine: true,
             out: PathBuf::from("unused.onnx"),
             command: String::new(),
@@ -819,7 +996,7 @@ mod tests {
             .set(&Tensor::full(-40f32, (1, 1), &Device::Cpu).unwrap())
             .unwrap();
         let rows = validate(&net, 16, &val).unwrap();
-        assert_eq!(rows.len(), VAL_DENSITIES.len());
+        assert_eq!(rows.len(), VAL_SIGNALS.len());
         for r in &rows {
             assert!(r.matcher > 0.0 && r.nearest.is_finite(), "{r}");
             assert!((r.s3 - r.matcher).abs() < 1e-4, "{r}");
