@@ -128,8 +128,8 @@ pub struct TrainArgs {
     /// Share of the steps with a LiDAR-like signal: every k-th row (k in 2..=7), 5–60 % of each.
     #[arg(long, default_value_t = 0.3)]
     pub lidar: f32,
-    /// Clip the global gradient norm to this (0: off, as recipes 1 and 2). Recipe 3's ground
-    /// planes and LiDAR rows bring gradient spikes of 30–50 that, unclipped, tipped C to 0.
+    /// Clip the global gradient norm to this (0: off, as recipes 1 and 2). The norm is 2–5 on
+    /// most steps with spikes of 30–50; unclipped, one tipped recipe 3's first run to C ≡ 0.
     #[arg(long, default_value_t = 5.0)]
     pub clip: f64,
     /// Keep the learning rate constant (no cosine decay to 0 over the run).
@@ -723,6 +723,8 @@ fn train(a: TrainArgs) -> Result<()> {
         val_scenes: a.val_scenes,
         val_every: a.val_every,
     };
+    // Refuse bad flags before announcing a run (train() checks again).
+    cfg.validate()?;
     eprintln!(
         "training {} (P = {}) for {} steps or {} min on {} synthetic scenes …",
         Arch {

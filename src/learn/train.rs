@@ -108,6 +108,12 @@ impl TrainConfig {
                 return Err(Error::input(flag, "must be in [0, 1]"));
             }
         }
+        if !(self.clip >= 0.0 && self.clip.is_finite()) {
+            return Err(Error::input(
+                "--clip",
+                "must be a finite number ≥ 0 (0: no clipping)",
+            ));
+        }
         if !(self.lr > 0.0 && self.lambda1 >= 0.0 && self.lambda2 >= 0.0) {
             return Err(Error::input("train", "need --lr > 0, λ1 ≥ 0, λ2 ≥ 0"));
         }
@@ -781,6 +787,11 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
         val: final_val.clone(),
     });
     let weights = weights_of(&net)?;
+    let clipped = if cfg.clip > 0.0 {
+        format!(", global gradient norm clipped to {}", cfg.clip)
+    } else {
+        String::new()
+    };
     let record = [
         (
             meta::TRAINING_DATA,
@@ -820,17 +831,13 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
                     if cfg.cosine { " with cosine decay to 0" } else { "" },
                     cfg.max_patches,
                     cfg.patch,
-                    if cfg.clip > 0.0 {
-                        format!(", global gradient norm clipped to {}", cfg.clip)
-                    } else {
-                        String::new()
-                    }
+                    clipped
                 )
             } else {
                 format!(
                     "superdense-train/1: Adam lr {}, up to {} patches per step, sample rate U(0.1, 0.6), \
-                     P = {}, seeded init",
-                    cfg.lr, cfg.max_patches, cfg.patch
+                     P = {}, seeded init{}",
+                    cfg.lr, cfg.max_patches, cfg.patch, clipped
                 )
             },
         ),
@@ -951,9 +958,9 @@ mod tests {
         assert_eq!((sparse.x1 - sparse.x0, sparse.y1 - sparse.y0), (192, 144));
     }
 
-    #[test]
-    fn held_out_scores_fall_back_to_the_matcher_when_nothing_is_trusted() {
-        let cfg = TrainConfig {
+    /// A small valid configuration.
+    fn small_config() -> TrainConfig {
+        TrainConfig {
             arch: Arch {
                 base: 4,
                 in_channels: 6,
@@ -980,7 +987,50 @@ mod tests {
             window: true,
             val_scenes: 2,
             val_every: 0,
-        };
+        }
+    }
+
+    #[test]
+    fn bad_shares_and_clip_values_are_refused_by_flag() {
+        assert!(small_config().validate().is_ok());
+        for (flag, cfg) in [
+            (
+                "--ground",
+                TrainConfig {
+                    ground: 1.5,
+                    ..small_config()
+                },
+            ),
+            (
+                "--lidar",
+                TrainConfig {
+                    lidar: -0.1,
+                    ..small_config()
+                },
+            ),
+            (
+                "--clip",
+                TrainConfig {
+                    clip: -1.0,
+                    ..small_config()
+                },
+            ),
+            (
+                "--clip",
+                TrainConfig {
+                    clip: f64::NAN,
+                    ..small_config()
+                },
+            ),
+        ] {
+            let e = cfg.validate().unwrap_err().to_string();
+            assert!(e.contains(flag), "{flag}: {e}");
+        }
+    }
+
+    #[test]
+    fn held_out_scores_fall_back_to_the_matcher_when_nothing_is_trusted() {
+        let cfg = small_config();
         let val = make_val_samples(&cfg).unwrap();
         let net = init_net(
             Arch {
