@@ -367,6 +367,10 @@ pub struct StereoArgs {
     /// S³ shift s: a number in [0, 1], or `1-c` (s = 1 − C; equals GSM for the raw signal).
     #[arg(long, default_value = "1-c", value_parser = parse_shift)]
     pub gsm_s: Shift,
+    /// GSM / S³: guided pixels with C ≥ this (and > 0) that agree with their hint skip the
+    /// consistency check (1: only the sparse points)
+    #[arg(long, default_value_t = GsmParams::default().trust)]
+    pub gsm_trust: f32,
     /// GDC: neighbours per 3D point.
     #[arg(long, default_value_t = GdcParams::default().k)]
     pub gdc_k: usize,
@@ -431,6 +435,7 @@ impl StereoArgs {
             height: self.gsm_h,
             width: self.gsm_w,
             shift: self.gsm_s,
+            trust: self.gsm_trust,
         }
     }
 }

@@ -728,8 +728,11 @@ impl<'a> Evaluator<'a> {
         } else {
             Map::invalid(left.width, left.height)
         };
-        // The sparse points themselves (C = 1) are trusted through the consistency check where
-        // the guided matcher agrees with them (within 1 px).
+        // Guided pixels (C > 0, and C ≥ `trust`) where the guided matcher agrees with the hint
+        // (within 1 px) keep their disparity through the consistency check and speckle removal:
+        // the agreement of two sources stands in for the check. With `trust` = 1 only the sparse
+        // points themselves (C = 1) are kept, which leaves every expanded pixel to the check and
+        // to the fill (docs/BENCHMARKS.md, "GSM: which guided pixels pass the consistency check").
         let hints = repr_to_disparity(
             &expansion.value,
             self.scene.representation,
@@ -738,7 +741,8 @@ impl<'a> Evaluator<'a> {
         .unwrap_or_else(|| Map::invalid(left.width, left.height));
         let trusted: Vec<bool> = (0..left.len())
             .map(|i| {
-                expansion.confidence.data[i] >= 1.0 && (left.data[i] - hints.data[i]).abs() <= 1.0
+                let c = expansion.confidence.data[i];
+                c > 0.0 && c >= self.gsm.trust && (left.data[i] - hints.data[i]).abs() <= 1.0
             })
             .collect();
         Ok(stereo::finish(left, &right, &params, Some(&trusted)))

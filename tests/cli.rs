@@ -415,6 +415,11 @@ fn bad_input_names_the_file_exits_2_and_writes_nothing() {
         &out,
         "--gsm-h",
     );
+    expect_bad_input(
+        &["run", "--guidance", "gsm", "--gsm-trust", "1.5", "--out", o],
+        &out,
+        "--gsm-trust",
+    );
     // A malformed calib.
     let cal = d.path().join("calib.txt");
     std::fs::write(&cal, "cam0=[1 0 0; 0 1 0; 0 0 1]\n").unwrap();

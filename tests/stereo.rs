@@ -57,3 +57,66 @@ fn a_correct_hint_moves_the_wta_disparity_to_the_hint() {
         picked.len()
     );
 }
+
+/// GSM's consistency check: with the default trust (every guided pixel that agrees with its
+/// hint skips the check) the nearest expansion keeps more of its guided pixels than with
+/// `trust` = 1 (only the sparse points themselves), and the hole-filled result is closer to
+/// the GT — on the real sample, at half size. The raw signal (C = 1 at its points only) is the
+/// same under both rules.
+#[test]
+fn trusting_agreeing_guided_pixels_keeps_them_through_the_consistency_check() {
+    use superdense::expand::{ExpandParams, ExpansionKind};
+    use superdense::guide::GuidanceKind;
+    use superdense::pipeline::{EvalParams, Evaluator};
+    use superdense::signal::{build_signal, SampleSpec};
+
+    let scene = load_scene(&SceneSpec {
+        scale: Some(0.5),
+        ..Default::default()
+    })
+    .unwrap();
+    let signal = build_signal(&scene, Some(SampleSpec::Uniform(0.15)), 0).unwrap();
+    let run = |kind, trust| {
+        let gsm = GsmParams {
+            trust,
+            ..GsmParams::default()
+        };
+        assert!(gsm.validate().is_ok());
+        let ev = Evaluator::new(
+            &scene,
+            &signal,
+            EvalParams::default(),
+            Some(StereoParams::default()),
+            gsm,
+        )
+        .unwrap();
+        let r = ev
+            .run(kind, GuidanceKind::Gsm, &ExpandParams::default())
+            .unwrap()
+            .record;
+        (
+            r.stereo_raw_density.unwrap(),
+            r.metrics.unwrap().all.avg.unwrap(),
+        )
+    };
+    assert_eq!(GsmParams::default().trust, 0.0);
+    let (kept_all, avg_all) = run(ExpansionKind::Nearest, 0.0);
+    let (kept_points, avg_points) = run(ExpansionKind::Nearest, 1.0);
+    assert!(
+        kept_all > kept_points + 0.02,
+        "kept {kept_all:.3} with trust 0, {kept_points:.3} with trust 1"
+    );
+    assert!(
+        avg_all < avg_points,
+        "Avg {avg_all:.3} px with trust 0, {avg_points:.3} px with trust 1"
+    );
+    assert_eq!(run(ExpansionKind::None, 0.0), run(ExpansionKind::None, 1.0));
+    for bad in [-0.1, 1.5, f32::NAN] {
+        let p = GsmParams {
+            trust: bad,
+            ..GsmParams::default()
+        };
+        let e = p.validate().unwrap_err().to_string();
+        assert!(e.contains("--gsm-trust"), "{e}");
+    }
+}

@@ -40,6 +40,15 @@ pub struct GsmParams {
     /// Width of the Gaussian, px of disparity.
     pub width: f32,
     pub shift: Shift,
+    /// Guided pixels (C > 0) with C ≥ this whose guided disparity agrees with their hint
+    /// (within 1 px) keep it through the consistency check and speckle removal. 0 (the default,
+    /// chosen on held-out synthetic scenes): every guided pixel; 1: only the sparse points.
+    #[serde(default = "default_trust")]
+    pub trust: f32,
+}
+
+fn default_trust() -> f32 {
+    0.0
 }
 
 impl Default for GsmParams {
@@ -48,6 +57,7 @@ impl Default for GsmParams {
             height: 10.0,
             width: 1.0,
             shift: Shift::OneMinusC,
+            trust: default_trust(),
         }
     }
 }
@@ -62,6 +72,9 @@ impl GsmParams {
         }
         if !(self.width > 0.0 && self.width.is_finite()) {
             return Err(Error::input("--gsm-w", "must be a positive number"));
+        }
+        if !(0.0..=1.0).contains(&self.trust) {
+            return Err(Error::input("--gsm-trust", "must be in [0, 1]"));
         }
         if let Shift::Constant(s) = self.shift {
             if !(0.0..=1.0).contains(&s) {

@@ -1,0 +1,42 @@
+#!/usr/bin/env bash
+# Chooses GSM's consistency-check rule (`--gsm-trust`) on held-out synthetic scenes, never on a
+# real one: renders COUNT scenes with examples/synth_scenes.rs (as `superdense train` renders
+# them, from seeds no training run uses), runs every expansion under GSM on each for each trust
+# value and signal, and prints the pixel-weighted Avg px / bad-3 % over the scenes.
+#
+# usage: bash bench/gsm_trust.sh [COUNT] [SIGNALS] [TRUSTS]
+#   defaults: 16 "uniform:0.15 uniform:0.02 lines:8" "1 0.99 0.95 0.9 0.8 0.7 0.5 0.3 0.1 0.01 0"
+set -euo pipefail
+cd "$(dirname "$0")/.."
+count=${1:-16}
+signals=${2:-"uniform:0.15 uniform:0.02 lines:8"}
+trusts=${3:-"1 0.99 0.95 0.9 0.8 0.7 0.5 0.3 0.1 0.01 0"}
+cargo build --release --bin superdense --example synth_scenes >&2
+target=${CARGO_TARGET_DIR:-target}
+bin=$target/release/superdense
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+"$target/release/examples/synth_scenes" "$work/scenes" "$count" >&2
+for signal in $signals; do
+  for trust in $trusts; do
+    for scene in "$work"/scenes/*/; do
+      for e in none nearest adhoc slic s3; do
+        "$bin" run --left "$scene/left.png" --right "$scene/right.png" --gt "$scene/disp.npy" \
+          --max-disp 32 --sample "$signal" --expansion "$e" --guidance gsm --gsm-trust "$trust" \
+          --out "$work/runs/$signal/$trust/$(basename "$scene")/$e" >/dev/null
+      done
+    done
+    python3 - "$work/runs/$signal/$trust" "$signal" "$trust" <<'PY'
+import json, pathlib, sys
+root, signal, trust = pathlib.Path(sys.argv[1]), sys.argv[2], sys.argv[3]
+cells = []
+for e in ["none", "nearest", "adhoc", "slic", "s3"]:
+    s = b = n = 0.0
+    for m in sorted(root.glob(f"*/{e}/metrics.json")):
+        a = json.loads(m.read_text())["runs"][0]["metrics"]["all"]
+        s += a["avg"] * a["count"]; b += a["bad3"] * a["count"]; n += a["count"]
+    cells.append(f"{e} {s / n:.3f} / {b / n:.2f}")
+print(f"| {signal} | {trust} | " + " | ".join(cells) + " |")
+PY
+  done
+done
