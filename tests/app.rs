@@ -228,6 +228,39 @@ fn the_edge_band_width_reevaluates() {
     assert_ne!(before, after, "edges Avg {before} → {after}");
 }
 
+/// GSM's trust threshold re-runs GSM: with `--gsm-trust 1` (only the sparse points skip the
+/// consistency check) ad-hoc's expanded pixels face the check, so its GSM error changes.
+#[test]
+fn the_gsm_trust_threshold_reruns_gsm() {
+    use superdense::guide::GuidanceKind;
+    let mut h = harness();
+    wait(&mut h, "the first result", App::has_result);
+    h.state_mut().settings.guidance = GuidanceKind::Gsm;
+    wait(&mut h, "the GSM result", |a| {
+        a.run_of(ExpansionKind::Adhoc)
+            .is_some_and(|r| r.record.guidance == "gsm")
+    });
+    let gsm_avg = |a: &App| {
+        a.metrics_table()
+            .rows
+            .iter()
+            .find(|r| r[0] == "adhoc" && r[1] == "gsm" && r[2] == "all")
+            .map(|r| r[4].clone())
+    };
+    let before = gsm_avg(h.state()).unwrap();
+    assert_eq!(h.state().gsm_trust(), (0.0, Some(0.0)));
+    h.state_mut().set_gsm_trust(1.0);
+    h.run_steps(1);
+    h.get_by_label("apply trust").click();
+    wait(&mut h, "GSM under the other rule", |a| {
+        a.gsm_trust().1 == Some(1.0)
+            && a.run_of(ExpansionKind::Adhoc)
+                .is_some_and(|r| r.record.guidance == "gsm")
+    });
+    let after = gsm_avg(h.state()).unwrap();
+    assert_ne!(before, after, "ad-hoc GSM Avg {before} → {after}");
+}
+
 #[test]
 fn a_scene_that_fails_to_load_leaves_the_previous_one() {
     let mut h = harness();

@@ -197,6 +197,8 @@ pub struct App {
     sweep_text: String,
     /// The edge-band half-width the side panel shows (applied by reloading).
     edge_width: usize,
+    /// GSM's consistency-check trust threshold the side panel shows (applied by reloading).
+    gsm_trust: f32,
     /// The phase the benchmark drove this frame.
     bench_phase: Option<bench::Phase>,
     /// Where the grid of views lies (the benchmark points there).
@@ -237,6 +239,7 @@ impl App {
         worker.send(Request::Load(Box::new(opts.load.clone())));
         let sample_text = opts.load.sample.map(sample_text).unwrap_or_default();
         let edge_width = opts.load.eval.regions.edge_width;
+        let gsm_trust = opts.load.gsm.trust;
         App {
             settings,
             worker,
@@ -256,6 +259,7 @@ impl App {
             sweep: None,
             show_sweep: false,
             edge_width,
+            gsm_trust,
             sweep_text: crate::sweep::SweepSpec::FIG7
                 .iter()
                 .map(|d| d.to_string())
@@ -363,6 +367,20 @@ impl App {
     /// Sets the side panel's edge-band half-width (applied with its button).
     pub fn set_edge_width(&mut self, w: usize) {
         self.edge_width = w;
+    }
+
+    /// GSM's trust threshold (`--gsm-trust`): the one the side panel holds, and the shown
+    /// scene's.
+    pub fn gsm_trust(&self) -> (f32, Option<f32>) {
+        (
+            self.gsm_trust,
+            self.loaded.as_ref().map(|l| l.spec.gsm.trust),
+        )
+    }
+
+    /// Sets the side panel's GSM trust threshold (applied with its button).
+    pub fn set_gsm_trust(&mut self, t: f32) {
+        self.gsm_trust = t.clamp(0.0, 1.0);
     }
 
     /// The shown scene's ground truth.
@@ -901,6 +919,32 @@ impl App {
                     ui.selectable_value(&mut self.settings.guidance, *g, g.as_str());
                 }
             });
+        if self.settings.guidance == GuidanceKind::Gsm {
+            if let Some(l) = &self.loaded {
+                let now = l.spec.gsm.trust;
+                ui.horizontal(|ui| {
+                    ui.add(
+                        egui::DragValue::new(&mut self.gsm_trust)
+                            .range(0.0..=1.0)
+                            .speed(0.01)
+                            .prefix("GSM trust C ≥ "),
+                    )
+                    .on_hover_text(
+                        "Guided pixels with C > 0 and C ≥ this whose guided disparity is within \
+                         1 px of their hint skip the left–right check (0: every guided pixel; \
+                         1: only the sparse points)",
+                    );
+                    if ui
+                        .add_enabled(self.gsm_trust != now, egui::Button::new("apply trust"))
+                        .on_hover_text("Re-runs GSM with this rule (reloads the scene)")
+                        .clicked()
+                    {
+                        let t = self.gsm_trust;
+                        self.reload_with(|l| l.gsm.trust = t);
+                    }
+                });
+            }
+        }
         ui.checkbox(&mut self.settings.columns, "compare methods in columns (C)");
         if self.settings.columns {
             ui.horizontal_wrapped(|ui| {
