@@ -203,19 +203,22 @@ fn the_signal_picker_redraws_the_sparse_signal() {
     assert!(h.state().signal_source().unwrap().starts_with("lines:8"));
 }
 
+/// The Avg cell of one row of the metrics table.
+fn table_avg(a: &App, method: &str, guidance: &str, region: &str) -> Option<String> {
+    a.metrics_table()
+        .rows
+        .iter()
+        .find(|r| r[0] == method && r[1] == guidance && r[2] == region)
+        .map(|r| r[4].clone())
+}
+
 /// The edge-band width re-evaluates the runs: a wider band holds more pixels, so the edges
 /// region's error changes.
 #[test]
 fn the_edge_band_width_reevaluates() {
     let mut h = harness();
     wait(&mut h, "the first result", App::has_result);
-    let edges_avg = |a: &App| {
-        a.metrics_table()
-            .rows
-            .iter()
-            .find(|r| r[0] == "adhoc" && r[2] == "edges")
-            .map(|r| r[4].clone())
-    };
+    let edges_avg = |a: &App| table_avg(a, "adhoc", "output", "edges");
     let before = edges_avg(h.state()).unwrap();
     assert_eq!(h.state().edge_width(), (2, Some(2)));
     h.state_mut().set_edge_width(6);
@@ -240,13 +243,7 @@ fn the_gsm_trust_threshold_reruns_gsm() {
         a.run_of(ExpansionKind::Adhoc)
             .is_some_and(|r| r.record.guidance == "gsm")
     });
-    let gsm_avg = |a: &App| {
-        a.metrics_table()
-            .rows
-            .iter()
-            .find(|r| r[0] == "adhoc" && r[1] == "gsm" && r[2] == "all")
-            .map(|r| r[4].clone())
-    };
+    let gsm_avg = |a: &App| table_avg(a, "adhoc", "gsm", "all");
     let before = gsm_avg(h.state()).unwrap();
     assert_eq!(h.state().gsm_trust(), (0.0, Some(0.0)));
     h.state_mut().set_gsm_trust(1.0);
