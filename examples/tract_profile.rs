@@ -17,7 +17,7 @@ use tract_onnx::tract_core::plan::{eval, SimpleState};
 
 fn main() -> anyhow::Result<()> {
     let mut args = std::env::args().skip(1);
-    let path = PathBuf::from(args.next().unwrap_or("assets/models/s3-b8.onnx".into()));
+    let path = PathBuf::from(args.next().unwrap_or("assets/models/s3-b4.onnx".into()));
     let batch: usize = args.next().map(|s| s.parse()).transpose()?.unwrap_or(512);
     let bytes = std::fs::read(&path)?;
     let model =

@@ -83,8 +83,8 @@ pub struct TrainArgs {
     /// The ONNX file to write.
     #[arg(long)]
     pub out: PathBuf,
-    /// Channels at full resolution (8: the default model, 16: the large one).
-    #[arg(long, default_value_t = 8)]
+    /// Channels at full resolution (4: the built-in default model; 8 and 16: the larger ones).
+    #[arg(long, default_value_t = 4)]
     pub base: usize,
     /// Patch side P (a multiple of 4).
     #[arg(long, default_value_t = 16)]
@@ -265,7 +265,7 @@ pub struct ExpandArgs {
     /// S³: patch side P (default: the model's; a multiple of 4 for the models trained here).
     #[arg(long)]
     pub patch: Option<usize>,
-    /// S³: patches per network call.
+    /// S³: patches per network call (16: fastest per patch here, docs/BENCHMARKS.md).
     #[arg(long, default_value_t = S3Params::default().batch)]
     pub s3_batch: usize,
 }
@@ -1214,7 +1214,9 @@ fn peak_rss_mib() -> Option<f64> {
     Some(kb / 1024.0)
 }
 
-/// Per-patch S³ inference: 4 batches (so every core has work), median of `repeat` runs.
+/// Per-patch S³ inference: at least 4 batches (so every core has work) and at least 2 048
+/// patches (so small batches are timed over as much work as large ones), median of `repeat`
+/// runs.
 fn bench_s3(a: &BenchArgs, scene: &Scene, signal: &SparseSignal, repeat: usize) -> Result<Table> {
     use superdense::expand::s3::{Control, S3Model};
     use superdense::learn::{arch::Arch, meta};
@@ -1222,7 +1224,7 @@ fn bench_s3(a: &BenchArgs, scene: &Scene, signal: &SparseSignal, repeat: usize) 
     if signal.points.is_empty() {
         anyhow::bail!("bench --what s3 needs sparse points");
     }
-    let n = 4 * batch;
+    let n = batch * 2048usize.div_ceil(batch).max(4);
     let centres: Vec<_> = (0..n)
         .map(|i| signal.points[i % signal.points.len()])
         .collect();

@@ -394,7 +394,7 @@ fn s3_shows_progress_and_cancels() {
     wait(&mut h, "the S³ result", App::has_result);
     assert_eq!(h.state().settings.expansion, ExpansionKind::S3);
     // Resting on the model's name shows its training record.
-    h.get_by_label("model: built-in s3-b8").hover();
+    h.get_by_label("model: built-in s3-b4").hover();
     // egui shows a tooltip once the pointer has rested for its delay; three steps were not
     // enough here, so give it plenty.
     h.run_steps(60);

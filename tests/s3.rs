@@ -230,7 +230,11 @@ fn onnxruntime_agrees_with_tract_on_the_shipped_models() {
     centres.push(signal.points[signal.points.len() - 1]);
     let scene_left = left;
     let dir = tempfile::tempdir().expect("tmp");
-    for file in ["assets/models/s3-b8.onnx", "assets/models/s3-b16.onnx"] {
+    for file in [
+        "assets/models/s3-b4.onnx",
+        "assets/models/s3-b8.onnx",
+        "assets/models/s3-b16.onnx",
+    ] {
         let path = root.join(file);
         let model = S3Model::load(Some(&path)).expect("load");
         let spec = &model.info.spec;

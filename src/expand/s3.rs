@@ -27,10 +27,10 @@ use crate::signal::{SparsePoint, SparseSignal};
 use crate::{Error, Result};
 
 /// The model shipped in `assets/models/` and built into the binary (see docs/TRAINING.md).
-pub const BUILTIN_NAME: &str = "built-in s3-b8 (assets/models/s3-b8.onnx)";
+pub const BUILTIN_NAME: &str = "built-in s3-b4 (assets/models/s3-b4.onnx)";
 
 fn builtin_bytes() -> Option<&'static [u8]> {
-    Some(include_bytes!("../../assets/models/s3-b8.onnx"))
+    Some(include_bytes!("../../assets/models/s3-b4.onnx"))
 }
 
 /// S³ settings.
@@ -42,7 +42,9 @@ pub struct S3Params {
     pub sample_rate: f32,
     /// Patch side P (`None` = the model's own).
     pub patch: Option<usize>,
-    /// Patches per network call.
+    /// Patches per network call. 16 by default: tract's time per patch grows with the batch
+    /// once its im2col buffers outgrow the cache (`superdense bench --what s3
+    /// --s3-bench-batch B`, docs/BENCHMARKS.md).
     pub batch: usize,
     /// Seed of the sample-rate draw.
     pub seed: u64,
@@ -54,7 +56,7 @@ impl Default for S3Params {
             model: None,
             sample_rate: 0.25,
             patch: None,
-            batch: 64,
+            batch: 16,
             seed: 0,
         }
     }
