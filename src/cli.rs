@@ -580,9 +580,9 @@ pub struct BenchArgs {
     /// More S³ models to time per patch (the built-in one is always timed).
     #[arg(long, value_delimiter = ',')]
     pub s3_models: Vec<PathBuf>,
-    /// Batch size of the per-patch S³ timing.
-    #[arg(long, default_value_t = 512)]
-    pub s3_bench_batch: usize,
+    /// Batch sizes of the per-patch S³ timing (16: the default `--s3-batch`; 512: the paper's).
+    #[arg(long, value_delimiter = ',', default_values_t = [16, 512])]
+    pub s3_bench_batch: Vec<usize>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -592,7 +592,7 @@ pub enum BenchWhat {
     Stereo,
     /// GDC on the matcher's D with the raw signal as anchors (needs a calibration).
     Gdc,
-    /// S³ network inference per patch (batch --s3-bench-batch) for the built-in model and --s3-models.
+    /// S³ network inference per patch (at each --s3-bench-batch) for the built-in model and --s3-models.
     S3,
 }
 
@@ -1214,20 +1214,22 @@ fn peak_rss_mib() -> Option<f64> {
     Some(kb / 1024.0)
 }
 
-/// Per-patch S³ inference: at least 4 batches (so every core has work) and at least 2 048
-/// patches (so small batches are timed over as much work as large ones), median of `repeat`
-/// runs.
+/// Per-patch S³ inference at each batch size: at least 4 batches (so every core has work) and
+/// at least 2 048 patches (so small batches are timed over as much work as large ones), median
+/// of `repeat` runs.
 fn bench_s3(a: &BenchArgs, scene: &Scene, signal: &SparseSignal, repeat: usize) -> Result<Table> {
     use superdense::expand::s3::{Control, S3Model};
     use superdense::learn::{arch::Arch, meta};
-    let batch = a.s3_bench_batch.max(1);
+    if let Some(bad) = a.s3_bench_batch.iter().find(|&&b| b == 0 || b > 4096) {
+        return Err(superdense::Error::input(
+            "--s3-bench-batch",
+            format!("{bad}: must be in 1..=4096"),
+        )
+        .into());
+    }
     if signal.points.is_empty() {
         anyhow::bail!("bench --what s3 needs sparse points");
     }
-    let n = batch * 2048usize.div_ceil(batch).max(4);
-    let centres: Vec<_> = (0..n)
-        .map(|i| signal.points[i % signal.points.len()])
-        .collect();
     let mut models = vec![S3Model::load(None)?];
     for p in &a.s3_models {
         models.push(S3Model::load(Some(p))?);
@@ -1248,7 +1250,14 @@ fn bench_s3(a: &BenchArgs, scene: &Scene, signal: &SparseSignal, repeat: usize) 
         .to_vec(),
         rows: Vec::new(),
     };
-    for m in models {
+    for (m, &batch) in models
+        .iter()
+        .flat_map(|m| a.s3_bench_batch.iter().map(move |b| (m, b)))
+    {
+        let n = batch * 2048usize.div_ceil(batch).max(4);
+        let centres: Vec<_> = (0..n)
+            .map(|i| signal.points[i % signal.points.len()])
+            .collect();
         let patch = m.patch(a.expand.patch)?;
         let arch = m.info.prop(meta::ARCH).unwrap_or("?").to_string();
         let params = Arch::parse(&arch, m.info.spec.channels.len())

@@ -789,3 +789,35 @@ fn train_writes_a_model_that_run_loads() {
     );
     assert!(!d.path().join("tiny.onnx.partial").exists());
 }
+
+#[test]
+fn bench_times_s3_at_every_requested_batch_and_refuses_batch_0() {
+    let o = ok(&[
+        "bench",
+        "--what",
+        "s3",
+        "--repeat",
+        "1",
+        "--s3-bench-batch",
+        "4,32",
+    ]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    // One row per (model, batch): the built-in model at 4 and at 32 patches per call.
+    let rows: Vec<Vec<&str>> = text
+        .lines()
+        .filter(|l| l.starts_with("| built-in s3-b4"))
+        .map(|l| l.split('|').map(str::trim).collect())
+        .collect();
+    assert_eq!(rows.len(), 2, "{text}");
+    assert_eq!((rows[0][5], rows[1][5]), ("4", "32"), "{text}");
+    for r in &rows {
+        let ms: f64 = r[7].parse().expect("ms per patch");
+        assert!(ms > 0.0 && ms.is_finite(), "{text}");
+    }
+    let d = tempfile::tempdir().unwrap();
+    expect_bad_input(
+        &["bench", "--what", "s3", "--s3-bench-batch", "16,0"],
+        &d.path().join("none"),
+        "--s3-bench-batch",
+    );
+}
