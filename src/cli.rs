@@ -1220,13 +1220,6 @@ fn peak_rss_mib() -> Option<f64> {
 fn bench_s3(a: &BenchArgs, scene: &Scene, signal: &SparseSignal, repeat: usize) -> Result<Table> {
     use superdense::expand::s3::{Control, S3Model};
     use superdense::learn::{arch::Arch, meta};
-    if let Some(bad) = a.s3_bench_batch.iter().find(|&&b| b == 0 || b > 4096) {
-        return Err(superdense::Error::input(
-            "--s3-bench-batch",
-            format!("{bad}: must be in 1..=4096"),
-        )
-        .into());
-    }
     if signal.points.is_empty() {
         anyhow::bail!("bench --what s3 needs sparse points");
     }
@@ -1297,6 +1290,14 @@ fn bench_s3(a: &BenchArgs, scene: &Scene, signal: &SparseSignal, repeat: usize) 
 }
 
 fn bench(a: BenchArgs) -> Result<()> {
+    // Checked before any timing, so a bad value does not cost the whole benchmark first.
+    if let Some(bad) = a.s3_bench_batch.iter().find(|&&b| b == 0 || b > 4096) {
+        return Err(superdense::Error::input(
+            "--s3-bench-batch",
+            format!("{bad}: must be in 1..=4096"),
+        )
+        .into());
+    }
     let (scene, signal) = a.scene.load()?;
     let params = a.expand.params();
     params.validate()?;
