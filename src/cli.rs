@@ -1291,10 +1291,11 @@ fn bench_s3(a: &BenchArgs, scene: &Scene, signal: &SparseSignal, repeat: usize) 
 
 fn bench(a: BenchArgs) -> Result<()> {
     // Checked before any timing, so a bad value does not cost the whole benchmark first.
-    if let Some(bad) = a.s3_bench_batch.iter().find(|&&b| b == 0 || b > 4096) {
+    use superdense::expand::s3::MAX_BATCH;
+    if let Some(bad) = a.s3_bench_batch.iter().find(|&&b| b == 0 || b > MAX_BATCH) {
         return Err(superdense::Error::input(
             "--s3-bench-batch",
-            format!("{bad}: must be in 1..=4096"),
+            format!("{bad}: must be in 1..={MAX_BATCH}"),
         )
         .into());
     }

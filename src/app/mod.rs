@@ -987,7 +987,7 @@ impl App {
                 let name =
                     p.s3.model
                         .as_ref()
-                        .map_or("built-in s3-b4".to_string(), |m| {
+                        .map_or(crate::expand::s3::BUILTIN_LABEL.to_string(), |m| {
                             m.file_name()
                                 .map_or(m.display().to_string(), |f| f.to_string_lossy().into())
                         });

@@ -26,11 +26,34 @@ use crate::learn::{check_patch, extract_patches, patch_pixel, sample_points, Spa
 use crate::signal::{SparsePoint, SparseSignal};
 use crate::{Error, Result};
 
-/// The model shipped in `assets/models/` and built into the binary (see docs/TRAINING.md).
-pub const BUILTIN_NAME: &str = "built-in s3-b4 (assets/models/s3-b4.onnx)";
+/// The stem of the model shipped in `assets/models/` and built into the binary (see
+/// docs/TRAINING.md): the one place that names it.
+macro_rules! builtin_stem {
+    () => {
+        "s3-b4"
+    };
+}
+
+/// The built-in model as the app labels it.
+pub const BUILTIN_LABEL: &str = concat!("built-in ", builtin_stem!());
+/// The built-in model as reports and metrics.json name it.
+pub const BUILTIN_NAME: &str = concat!(
+    "built-in ",
+    builtin_stem!(),
+    " (assets/models/",
+    builtin_stem!(),
+    ".onnx)"
+);
+
+/// The largest `--s3-batch` (and `bench --s3-bench-batch`) accepted.
+pub const MAX_BATCH: usize = 4096;
 
 fn builtin_bytes() -> Option<&'static [u8]> {
-    Some(include_bytes!("../../assets/models/s3-b4.onnx"))
+    Some(include_bytes!(concat!(
+        "../../assets/models/",
+        builtin_stem!(),
+        ".onnx"
+    )))
 }
 
 /// S³ settings.
@@ -70,8 +93,11 @@ impl S3Params {
                 format!("must be in (0, 1], got {}", self.sample_rate),
             ));
         }
-        if self.batch == 0 || self.batch > 4096 {
-            return Err(Error::input("--s3-batch", "must be in 1..=4096"));
+        if self.batch == 0 || self.batch > MAX_BATCH {
+            return Err(Error::input(
+                "--s3-batch",
+                format!("must be in 1..={MAX_BATCH}"),
+            ));
         }
         Ok(())
     }
