@@ -5,6 +5,7 @@
 #
 # usage: bash bench/s3_real.sh [MODEL.onnx] [SUPERDENSE] [extra `run` flags ...]
 #   MODEL: default the built-in model; SUPERDENSE: default `superdense` on PATH
+#   GUIDANCES (environment): the guidances to run, default "output gsm gdc"
 set -euo pipefail
 cd "$(dirname "$0")/.."
 model=${1:-}
@@ -23,7 +24,7 @@ echo "|---|---|---|---|"
 for s in "${settings[@]}"; do
   name=${s%%|*}
   read -r -a args <<<"${s#*|}"
-  for g in output gsm gdc; do
+  for g in ${GUIDANCES:-output gsm gdc}; do
     dir=$out/$name-$g
     # shellcheck disable=SC2086
     "$exe" run "${args[@]}" --expansion s3 ${model:+--model "$model"} --guidance "$g" "$@" \

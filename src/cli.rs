@@ -145,6 +145,10 @@ pub struct TrainArgs {
     /// Score the held-out scenes every this many steps (0: only at the end).
     #[arg(long, default_value_t = 1000)]
     pub val_every: usize,
+    /// Weight of the GSM term (recipe 4; 0 = recipe 3): the log-likelihood of the true
+    /// disparity under the matcher's cost curve modulated by Eq. 7 with the step's C and G_exp.
+    #[arg(long, default_value_t = 0.0)]
+    pub gsm_loss: f64,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -727,6 +731,7 @@ fn train(a: TrainArgs) -> Result<()> {
         window: !a.no_window,
         val_scenes: a.val_scenes,
         val_every: a.val_every,
+        gsm_loss: a.gsm_loss,
     };
     // Refuse bad flags before announcing a run (train() checks again).
     cfg.validate()?;
@@ -748,7 +753,13 @@ fn train(a: TrainArgs) -> Result<()> {
                 "step {:>5}  {:>6.0} s  L_sup {:.3} px  (matcher alone {:.3} px)  mean C {:.3}  \
                  max |grad| {:.3}",
                 l.step, l.seconds, m.sup, m.matcher, m.confidence, m.max_grad_norm
-            )
+            );
+            if let Some([nll, err, base]) = m.gsm {
+                eprintln!(
+                    "             GSM term {nll:.3} nats  stand-in soft-argmin {err:.3} px \
+                     (unguided {base:.3} px)"
+                );
+            }
         }
         for r in &l.val {
             eprintln!("  held-out after step {}: {r}", l.step);

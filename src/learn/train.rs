@@ -23,8 +23,11 @@ use super::arch::Arch;
 use super::onnx::Weights;
 use super::synth::{render, SynthParams, SynthScene};
 use super::{extract_patches, meta, InputSpec, SparseLookup};
+use crate::guide::gsm::GsmParams;
 use crate::signal::{sample, SparsePoint, SparseSignal};
-use crate::stereo::{match_pair, StereoParams};
+use crate::stereo::cost::{matching_cost, MAX_COST};
+use crate::stereo::sgm::aggregate;
+use crate::stereo::{check_pair, gray, match_pair, match_volume, StereoParams};
 use crate::{Error, Map, Result};
 
 /// Every setting of a training run (all recorded in the model's metadata).
@@ -69,6 +72,10 @@ pub struct TrainConfig {
     /// Held-out synthetic scenes (their own seeds) scored every `val_every` steps and at the end.
     pub val_scenes: usize,
     pub val_every: usize,
+    /// Weight μ of the GSM term (recipe 4; 0 = recipe 3): the negative log-likelihood of D*
+    /// under the matcher's cost curve at each loss pixel, modulated by Eq. 7 with this step's
+    /// C and G_exp ([`gsm_terms`]).
+    pub gsm_loss: f64,
 }
 
 impl TrainConfig {
@@ -116,6 +123,12 @@ impl TrainConfig {
         }
         if !(self.lr > 0.0 && self.lambda1 >= 0.0 && self.lambda2 >= 0.0) {
             return Err(Error::input("train", "need --lr > 0, λ1 ≥ 0, λ2 ≥ 0"));
+        }
+        if !(self.gsm_loss >= 0.0 && self.gsm_loss.is_finite()) {
+            return Err(Error::input(
+                "--gsm-loss",
+                "must be a finite number ≥ 0 (0: recipe 3, no GSM term)",
+            ));
         }
         Ok(())
     }
@@ -251,19 +264,35 @@ pub fn weights_of(net: &Net) -> Result<Weights> {
 pub struct Sample {
     pub scene: SynthScene,
     pub base: Map,
+    /// The matcher's cost volumes, kept only for the GSM term.
+    pub volumes: Option<CostCurves>,
+}
+
+/// The matcher's cost curves of a scene, pixel-major (`(y·w + x)·ndisp + d`): the raw
+/// matching cost (which GSM modulates) and the SGM total over all paths.
+pub struct CostCurves {
+    pub ndisp: usize,
+    pub raw: Vec<u8>,
+    pub aggregated: Vec<u16>,
+    pub paths: u8,
 }
 
 /// The training scenes of `cfg`.
 pub fn make_samples(cfg: &TrainConfig) -> Result<Vec<Sample>> {
-    make_samples_from(cfg, 0, cfg.scenes)
+    make_samples_from(cfg, 0, cfg.scenes, cfg.gsm_loss > 0.0)
 }
 
 /// Held-out scenes: seeds no training scene of any `--scenes` count below 2⁴⁰ uses.
 pub fn make_val_samples(cfg: &TrainConfig) -> Result<Vec<Sample>> {
-    make_samples_from(cfg, 1 << 40, cfg.val_scenes)
+    make_samples_from(cfg, 1 << 40, cfg.val_scenes, false)
 }
 
-fn make_samples_from(cfg: &TrainConfig, first: u64, count: usize) -> Result<Vec<Sample>> {
+fn make_samples_from(
+    cfg: &TrainConfig,
+    first: u64,
+    count: usize,
+    keep_volumes: bool,
+) -> Result<Vec<Sample>> {
     use rayon::prelude::*;
     let ndisp = (cfg.max_disp.ceil() as usize + 8).min(cfg.width - 1);
     (0..count)
@@ -277,9 +306,33 @@ fn make_samples_from(cfg: &TrainConfig, first: u64, count: usize) -> Result<Vec<
                 ground: cfg.ground,
             };
             let scene = render(cfg.width, cfg.height, &params, &mut rng);
-            let base =
-                match_pair(&scene.left, &scene.right, ndisp, &StereoParams::default())?.disparity;
-            Ok(Sample { scene, base })
+            let sp = StereoParams::default();
+            if !keep_volumes {
+                let base = match_pair(&scene.left, &scene.right, ndisp, &sp)?.disparity;
+                return Ok(Sample {
+                    scene,
+                    base,
+                    volumes: None,
+                });
+            }
+            // match_pair's stages, keeping the volumes.
+            sp.validate()?;
+            check_pair(&scene.left, &scene.right, ndisp)?;
+            let cv = matching_cost(&scene.left, &scene.right, ndisp, &sp);
+            let gray = gray(&scene.left);
+            let base = match_volume(&cv, &gray, &sp).disparity;
+            let aggregated = aggregate(&cv, &gray, &sp);
+            debug_assert_eq!((cv.offset, aggregated.offset), (0, 0));
+            Ok(Sample {
+                scene,
+                base,
+                volumes: Some(CostCurves {
+                    ndisp,
+                    raw: cv.data,
+                    aggregated: aggregated.data,
+                    paths: sp.paths,
+                }),
+            })
         })
         .collect()
 }
@@ -556,6 +609,127 @@ struct Losses {
     base_err: f32,
     /// Mean C (Eq. 2) over the same pixels: near 0 means the net stopped trusting any patch.
     mean_c: f32,
+    /// The GSM term's numbers, when it is on.
+    gsm: Option<GsmLog>,
+}
+
+/// The GSM term of one step, for the log.
+#[derive(Clone, Copy, Debug, Default)]
+struct GsmLog {
+    /// Mean negative log-likelihood of D* (nats).
+    nll: f32,
+    /// Mean |soft-argmin − D*| of the modulated curves, and of the unmodulated ones (px).
+    err: f32,
+    err_unguided: f32,
+}
+
+/// The temperature grid [`fit_temperature`] searches (cost units).
+const TEMPERATURES: [f32; 7] = [1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0];
+
+/// The temperature T of the GSM term's softmax over −cost/T: the one under which the matcher's
+/// own per-path SGM costs give D* the highest mean log-likelihood on (at most 16 of) the
+/// training scenes, over [`TEMPERATURES`]. The term then reads the aggregated costs as beliefs
+/// as sharp as the matcher's errors warrant.
+fn fit_temperature(samples: &[Sample]) -> f32 {
+    let mut best = (f64::NEG_INFINITY, TEMPERATURES[0]);
+    for &t in &TEMPERATURES {
+        let (mut ll, mut n) = (0f64, 0usize);
+        for s in samples.iter().take(16) {
+            let Some(v) = &s.volumes else { continue };
+            let nd = v.ndisp;
+            for (p, &d) in s.scene.disparity.data.iter().enumerate() {
+                if !d.is_finite() {
+                    continue;
+                }
+                let a = &v.aggregated[p * nd..(p + 1) * nd];
+                let logits: Vec<f32> = a
+                    .iter()
+                    .map(|&a| -(a as f32) / (v.paths as f32 * t))
+                    .collect();
+                let m = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+                let lse = m + logits.iter().map(|l| (l - m).exp()).sum::<f32>().ln();
+                let (k, f) = bin(d, nd);
+                let lp = (1.0 - f) * logits[k] + f * logits[(k + 1).min(nd - 1)] - lse;
+                ll += lp as f64;
+                n += 1;
+            }
+        }
+        let mean = ll / n.max(1) as f64;
+        if mean > best.0 {
+            best = (mean, t);
+        }
+    }
+    best.1
+}
+
+/// A disparity as its lower bin and the weight of the next (clamped to the volume).
+fn bin(d: f32, ndisp: usize) -> (usize, f32) {
+    let d = d.clamp(0.0, (ndisp - 1) as f32);
+    let k = (d.floor() as usize).min(ndisp - 1);
+    (k, d - k as f32)
+}
+
+/// The GSM term (recipe 4). GSM guides the matcher by modulating its cost volume (Eq. 7:
+/// factor f = C·h·exp(−(d − G_exp)²/2w²) + 1 − C on the similarity 255 − c, as
+/// [`crate::guide::gsm::s3`] does), so what C must mean there is "G_exp is within w of D*",
+/// which the output loss (Eq. 3, a linear blend) does not teach. The matcher itself is not
+/// differentiable (winner-takes-all, consistency check), so the term uses a per-pixel
+/// stand-in: at each loss pixel the SGM total per path, with this pixel's own raw cost
+/// modulated as Eq. 7 modulates it, read as a belief over disparities by a softmax over
+/// −cost/T; the loss is the negative log-likelihood of D* (linear between the two bins
+/// around it). The log-likelihood keeps its gradient where a confident wrong hint already
+/// dominates the curve, where a soft-argmin error would saturate. Neighbours' modulation,
+/// which SGM propagates, is left out.
+#[allow(clippy::too_many_arguments)]
+fn gsm_terms(
+    v: &CostCurves,
+    g: &Tensor,
+    c: &Tensor,
+    pixels: &[u32],
+    dstar: &[f32],
+    temp: f32,
+    params: &GsmParams,
+) -> candle_core::Result<(Tensor, GsmLog)> {
+    let dev = Device::Cpu;
+    let (n, nd) = (pixels.len(), v.ndisp);
+    let mut agg = Vec::with_capacity(n * nd);
+    let mut sim = Vec::with_capacity(n * nd);
+    let mut label = vec![0f32; n * nd];
+    for (i, &p) in pixels.iter().enumerate() {
+        let p = p as usize;
+        let cost = &v.aggregated[p * nd..(p + 1) * nd];
+        agg.extend(cost.iter().map(|&a| a as f32 / v.paths as f32));
+        let raw = &v.raw[p * nd..(p + 1) * nd];
+        sim.extend(raw.iter().map(|&r| (MAX_COST - r) as f32));
+        let (k, f) = bin(dstar[i], nd);
+        label[i * nd + k] += 1.0 - f;
+        label[i * nd + (k + 1).min(nd - 1)] += f;
+    }
+    let agg = Tensor::from_vec(agg, (n, nd), &dev)?;
+    let sim = Tensor::from_vec(sim, (n, nd), &dev)?;
+    let label = Tensor::from_vec(label, (n, nd), &dev)?;
+    let grid = Tensor::arange(0f32, nd as f32, &dev)?.reshape((1, nd))?;
+    let diff = grid.broadcast_sub(&g.reshape((n, 1))?)?;
+    let peak = (diff.sqr()? * (-1.0 / (2.0 * params.width as f64 * params.width as f64)))?.exp()?
+        * params.height as f64;
+    // f − 1 = C·(h·G − 1).
+    let f_minus_1 = (peak? - 1.0)?.broadcast_mul(&c.reshape((n, 1))?)?;
+    let guided = (&agg - (f_minus_1 * &sim)?)?;
+    let logp = candle_nn::ops::log_softmax(&(guided * (-1.0 / temp as f64))?, 1)?;
+    let nll = (&label * &logp)?.sum(1)?.mean_all()?.neg()?;
+    // For the log: the soft-argmin's error with and without the modulation.
+    let ds = Tensor::from_vec(dstar.to_vec(), n, &dev)?;
+    let err_of = |logp: &Tensor| -> candle_core::Result<f32> {
+        let est = logp.exp()?.broadcast_mul(&grid)?.sum(1)?;
+        (est - &ds)?.abs()?.mean_all()?.to_scalar::<f32>()
+    };
+    let logp0 = candle_nn::ops::log_softmax(&(agg * (-1.0 / temp as f64))?, 1)?;
+    let log = GsmLog {
+        nll: nll.to_scalar::<f32>()?,
+        err: err_of(&logp.detach())?,
+        err_unguided: err_of(&logp0)?,
+    };
+    Ok((nll, log))
 }
 
 fn losses(
@@ -565,6 +739,7 @@ fn losses(
     signal: &SparseSignal,
     batch: &Batch,
     region: Option<Window>,
+    gsm_temp: f32,
 ) -> candle_core::Result<Option<Losses>> {
     let dev = Device::Cpu;
     let (w, h) = (signal.width, signal.height);
@@ -600,6 +775,7 @@ fn losses(
     let zeros = Tensor::zeros(hw + 1, DType::F32, &dev)?;
     let num = zeros.index_add(&pix, &(&conf * &vals)?, 0)?;
     let den = zeros.index_add(&pix, &conf, 0)?;
+    let pixels = tp.clone();
     let tp = Tensor::from_vec(tp, n, &dev)?;
     let ta = Tensor::from_vec(ta, n, &dev)?;
     let g = (num.index_select(&tp, 0)? / (den.index_select(&tp, 0)? + 1e-6)?)?;
@@ -611,7 +787,13 @@ fn losses(
     let l_sup = (out - &ds_t)?.abs()?.mean_all()?;
     let l1 = (c.detach() * (&ds_t - &g)?.abs()?)?.mean_all()?;
     let l2 = c.mean_all()?;
-    let total = ((&l_sup + (l1 * cfg.lambda1)?)? + (l2 * cfg.lambda2)?)?;
+    let mut total = ((&l_sup + (l1 * cfg.lambda1)?)? + (l2 * cfg.lambda2)?)?;
+    let mut gsm = None;
+    if let (Some(v), true) = (&s.volumes, cfg.gsm_loss > 0.0) {
+        let (nll, log) = gsm_terms(v, &g, &c, &pixels, &dstar, gsm_temp, &GsmParams::default())?;
+        total = (total + (nll * cfg.gsm_loss)?)?;
+        gsm = Some(log);
+    }
     let base_err = d
         .iter()
         .zip(&dstar)
@@ -623,6 +805,7 @@ fn losses(
         mean_c: c.mean_all()?.to_scalar::<f32>()?,
         total,
         base_err,
+        gsm,
     }))
 }
 
@@ -637,6 +820,9 @@ pub struct StepLoss {
     pub confidence: f32,
     /// The largest global gradient norm, before clipping.
     pub max_grad_norm: f32,
+    /// With the GSM term: its mean NLL (nats), and the soft-argmin error of the modulated and
+    /// of the unmodulated cost curves (px), on the same pixels.
+    pub gsm: Option<[f32; 3]>,
 }
 
 /// Progress of a run, for the caller's log.
@@ -678,6 +864,11 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
     let t0 = Instant::now();
     let samples = make_samples(cfg)?;
     let val = make_val_samples(cfg)?;
+    let gsm_temp = if cfg.gsm_loss > 0.0 {
+        fit_temperature(&samples)
+    } else {
+        0.0
+    };
     let net = init_net(arch, cfg.seed)?;
     let mut opt = candle_nn::AdamW::new(
         net.vars(),
@@ -691,8 +882,14 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5353);
     let (mut sum_sup, mut sum_base, mut sum_c, mut max_norm, mut count) =
         (0f64, 0f64, 0f64, 0f32, 0usize);
+    let mut sum_gsm = [0f64; 3];
     let vars = net.vars();
     let mut done = 0;
+    // The schedule's clock starts after scene generation, so that a run which finishes its steps
+    // inside the time limit follows the step count alone and repeats bit for bit (it used to
+    // follow the clock for the first ~90 steps, while the generation time dominated it).
+    let t_steps = Instant::now();
+    let step_budget = (cfg.max_minutes * 60.0 - t0.elapsed().as_secs_f64()).max(1e-9);
     for step in 0..cfg.steps {
         if t0.elapsed().as_secs_f64() > cfg.max_minutes * 60.0 {
             break;
@@ -727,7 +924,7 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
         }
         let batch = build_batch(&spec, cfg.patch, s, &signal, &chosen)?;
         debug_assert_eq!(batch.k, chosen.len());
-        let Some(l) = losses(&net, cfg, s, &signal, &batch, region).map_err(ce)? else {
+        let Some(l) = losses(&net, cfg, s, &signal, &batch, region, gsm_temp).map_err(ce)? else {
             continue;
         };
         if !l.sup.is_finite() {
@@ -738,7 +935,7 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
         }
         if cfg.cosine {
             let progress = (step as f64 / cfg.steps as f64)
-                .max(t0.elapsed().as_secs_f64() / (cfg.max_minutes * 60.0))
+                .max(t_steps.elapsed().as_secs_f64() / step_budget)
                 .min(1.0);
             opt.set_learning_rate(cfg.lr * 0.5 * (1.0 + (std::f64::consts::PI * progress).cos()));
         }
@@ -757,6 +954,11 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
         sum_base += l.base_err as f64;
         sum_c += l.mean_c as f64;
         max_norm = max_norm.max(norm);
+        if let Some(g) = l.gsm {
+            for (a, b) in sum_gsm.iter_mut().zip([g.nll, g.err, g.err_unguided]) {
+                *a += b as f64;
+            }
+        }
         count += 1;
         done = step + 1;
         if count == 50 || done == cfg.steps {
@@ -769,6 +971,8 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
                     matcher: (sum_base / count.max(1) as f64) as f32,
                     confidence: (sum_c / count.max(1) as f64) as f32,
                     max_grad_norm: max_norm,
+                    gsm: (cfg.gsm_loss > 0.0)
+                        .then(|| sum_gsm.map(|v| (v / count.max(1) as f64) as f32)),
                 }),
                 val: if scored && done != cfg.steps {
                     validate(&net, cfg.patch, &val)?
@@ -777,6 +981,7 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
                 },
             });
             (sum_sup, sum_base, sum_c, max_norm, count) = (0.0, 0.0, 0.0, 0.0, 0);
+            sum_gsm = [0.0; 3];
         }
     }
     let final_val = validate(&net, cfg.patch, &val)?;
@@ -822,7 +1027,9 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
                     "superdense-train/{}: Adam lr {}{}, up to {} patches per step from one window of \
                      the scene sized to inference's patch overlap, loss inside the window, sample \
                      rate U(0.1, 1.0), P = {}, seeded init{}",
-                    if cfg.ground > 0.0 || cfg.lidar > 0.0 || cfg.clip > 0.0 {
+                    if cfg.gsm_loss > 0.0 {
+                        4
+                    } else if cfg.ground > 0.0 || cfg.lidar > 0.0 || cfg.clip > 0.0 {
                         3
                     } else {
                         2
@@ -844,8 +1051,21 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
         (
             meta::LOSS,
             format!(
-                "|D_out - D*| (Eq. 3) + {}·C_detached·|D* - G_exp| + {}·C (Eq. 4-5)",
-                cfg.lambda1, cfg.lambda2
+                "|D_out - D*| (Eq. 3) + {}·C_detached·|D* - G_exp| + {}·C (Eq. 4-5){}",
+                cfg.lambda1,
+                cfg.lambda2,
+                if cfg.gsm_loss > 0.0 {
+                    format!(
+                        " + {}·NLL of D* under the per-path SGM cost curve with the pixel's raw \
+                         cost modulated by Eq. 7 (h {}, w {}), softmax temperature {} (fitted)",
+                        cfg.gsm_loss,
+                        GsmParams::default().height,
+                        GsmParams::default().width,
+                        gsm_temp
+                    )
+                } else {
+                    String::new()
+                }
             ),
         ),
         (meta::COMMAND, cfg.command.clone()),
@@ -987,6 +1207,7 @@ mod tests {
             window: true,
             val_scenes: 2,
             val_every: 0,
+            gsm_loss: 0.0,
         }
     }
 
@@ -1022,10 +1243,108 @@ mod tests {
                     ..small_config()
                 },
             ),
+            (
+                "--gsm-loss",
+                TrainConfig {
+                    gsm_loss: -0.1,
+                    ..small_config()
+                },
+            ),
         ] {
             let e = cfg.validate().unwrap_err().to_string();
             assert!(e.contains(flag), "{flag}: {e}");
         }
+    }
+
+    /// Two pixels of a 16-disparity volume with D* = 5: the matcher's curve is right at the
+    /// first (minimum at 5) and wrong at the second (minimum at 11).
+    fn two_pixel_curves() -> CostCurves {
+        let nd = 16;
+        let curve = |min: usize| -> Vec<u8> {
+            (0..nd)
+                .map(|d: usize| (60 + 12 * d.abs_diff(min)).min(250) as u8)
+                .collect()
+        };
+        let raw: Vec<u8> = [curve(5), curve(11)].concat();
+        CostCurves {
+            ndisp: nd,
+            aggregated: raw.iter().map(|&r| 8 * r as u16).collect(),
+            raw,
+            paths: 8,
+        }
+    }
+
+    /// dNLL/dC per pixel, and the step's log, for hints `g` and confidences `c`.
+    fn gsm_gradient(g: [f32; 2], c: [f32; 2]) -> (Vec<f32>, GsmLog) {
+        let v = two_pixel_curves();
+        let dev = Device::Cpu;
+        let c = Var::from_vec(c.to_vec(), 2, &dev).unwrap();
+        let g = Tensor::from_vec(g.to_vec(), 2, &dev).unwrap();
+        let (nll, log) = gsm_terms(
+            &v,
+            &g,
+            c.as_tensor(),
+            &[0, 1],
+            &[5.0, 5.0],
+            8.0,
+            &GsmParams::default(),
+        )
+        .unwrap();
+        let grads = nll.backward().unwrap();
+        let dc = grads.get(c.as_tensor()).unwrap().to_vec1::<f32>().unwrap();
+        (dc, log)
+    }
+
+    #[test]
+    fn the_gsm_term_wants_confidence_only_in_a_hint_near_the_truth() {
+        // A right hint where the matcher is wrong: more C is better. A wrong hint where the
+        // matcher is right: less C is better.
+        let (dc, _) = gsm_gradient([5.0, 11.0], [0.1, 0.1]);
+        assert!(dc[0] < 0.0 && dc[1] > 0.0, "{dc:?}");
+        // Swapped hints: the first pixel's matcher is right and its hint 6 px off.
+        let (dc, _) = gsm_gradient([11.0, 5.0], [0.1, 0.1]);
+        assert!(dc[0] > 0.0 && dc[1] < 0.0, "{dc:?}");
+        // At C = 0 nothing is modulated; a confident right hint moves the soft-argmin to it.
+        let (_, log) = gsm_gradient([5.0, 5.0], [0.0, 0.0]);
+        assert!((log.err - log.err_unguided).abs() < 1e-6, "{log:?}");
+        assert!(log.err_unguided > 1.0, "{log:?}");
+        let (_, log) = gsm_gradient([5.0, 5.0], [0.9, 0.9]);
+        assert!(log.err < 0.05, "{log:?}");
+    }
+
+    #[test]
+    fn kept_volumes_give_the_matchers_own_disparity_and_fit_a_temperature() {
+        let cfg = TrainConfig {
+            gsm_loss: 0.1,
+            ..small_config()
+        };
+        let kept = make_samples(&cfg).unwrap();
+        let plain = make_samples(&small_config()).unwrap();
+        assert!(plain[0].volumes.is_none());
+        let v = kept[0].volumes.as_ref().unwrap();
+        let hw = cfg.width * cfg.height;
+        assert_eq!(
+            (v.raw.len(), v.aggregated.len()),
+            (hw * v.ndisp, hw * v.ndisp)
+        );
+        let (a, b) = (&kept[0].base.data, &plain[0].base.data);
+        assert!(a
+            .iter()
+            .zip(b)
+            .all(|(x, y)| x == y || (x.is_nan() && y.is_nan())));
+        // The matcher errs on these scenes, so its curves are read as soft beliefs ...
+        let t = fit_temperature(&kept);
+        assert!(t > TEMPERATURES[0], "{t}");
+        // ... and as sharp ones where D* is exactly each curve's minimum.
+        let mut perfect = kept;
+        let s = &mut perfect[0];
+        let v = s.volumes.as_ref().unwrap();
+        for (p, d) in s.scene.disparity.data.iter_mut().enumerate() {
+            let curve = &v.aggregated[p * v.ndisp..(p + 1) * v.ndisp];
+            let k = (0..v.ndisp).min_by_key(|&k| curve[k]).unwrap();
+            *d = k as f32;
+        }
+        assert_eq!(fit_temperature(&perfect), TEMPERATURES[0]);
     }
 
     #[test]
