@@ -120,3 +120,22 @@ fn trusting_agreeing_guided_pixels_keeps_them_through_the_consistency_check() {
         assert!(e.contains("--gsm-trust"), "{e}");
     }
 }
+
+/// Keeping the volumes changes nothing the matcher returns: the disparity is `match_pair`'s, the
+/// raw volume is the matching cost, and the kept total is `sgm::aggregate` of it.
+#[test]
+fn keeping_the_volumes_matches_like_match_pair() {
+    let scene = load_scene(&SceneSpec::default()).unwrap();
+    let (left, right) = (&scene.left, scene.right.as_ref().unwrap());
+    let p = StereoParams::default();
+    let (kept, raw, total) = stereo::match_pair_keeping_volumes(left, right, 64, &p).unwrap();
+    let plain = stereo::match_pair(left, right, 64, &p).unwrap();
+    assert!(kept
+        .disparity
+        .data
+        .iter()
+        .zip(&plain.disparity.data)
+        .all(|(a, b)| a == b || (a.is_nan() && b.is_nan())));
+    assert!(raw.data == cost::matching_cost(left, right, 64, &p).data);
+    assert!(total.data == sgm::aggregate(&raw, &stereo::gray(left), &p).data);
+}

@@ -25,9 +25,8 @@ use super::synth::{render, SynthParams, SynthScene};
 use super::{extract_patches, meta, InputSpec, SparseLookup};
 use crate::guide::gsm::GsmParams;
 use crate::signal::{sample, SparsePoint, SparseSignal};
-use crate::stereo::cost::{matching_cost, MAX_COST};
-use crate::stereo::sgm::aggregate;
-use crate::stereo::{check_pair, gray, match_pair, match_volume, StereoParams};
+use crate::stereo::cost::MAX_COST;
+use crate::stereo::{match_pair, match_pair_keeping_volumes, StereoParams};
 use crate::{Error, Map, Result};
 
 /// Every setting of a training run (all recorded in the model's metadata).
@@ -315,13 +314,9 @@ fn make_samples_from(
                     volumes: None,
                 });
             }
-            // match_pair's stages, keeping the volumes.
-            sp.validate()?;
-            check_pair(&scene.left, &scene.right, ndisp)?;
-            let cv = matching_cost(&scene.left, &scene.right, ndisp, &sp);
-            let gray = gray(&scene.left);
-            let base = match_volume(&cv, &gray, &sp).disparity;
-            let aggregated = aggregate(&cv, &gray, &sp);
+            let (matched, cv, aggregated) =
+                match_pair_keeping_volumes(&scene.left, &scene.right, ndisp, &sp)?;
+            let base = matched.disparity;
             debug_assert_eq!((cv.offset, aggregated.offset), (0, 0));
             Ok(Sample {
                 scene,
@@ -630,36 +625,42 @@ const TEMPERATURES: [f32; 7] = [1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0];
 /// own per-path SGM costs give D* the highest mean log-likelihood on (at most 16 of) the
 /// training scenes, over [`TEMPERATURES`]. The term then reads the aggregated costs as beliefs
 /// as sharp as the matcher's errors warrant.
-fn fit_temperature(samples: &[Sample]) -> f32 {
+fn fit_temperature(samples: &[Sample]) -> candle_core::Result<f32> {
+    let dev = Device::Cpu;
+    let scenes: Vec<(&CostCurves, Vec<u32>, Vec<f32>)> = samples
+        .iter()
+        .take(16)
+        .filter_map(|s| {
+            let v = s.volumes.as_ref()?;
+            let (pixels, dstar): (Vec<u32>, Vec<f32>) = s
+                .scene
+                .disparity
+                .data
+                .iter()
+                .enumerate()
+                .filter(|(_, d)| d.is_finite())
+                .map(|(p, &d)| (p as u32, d))
+                .unzip();
+            Some((v, pixels, dstar))
+        })
+        .filter(|(_, pixels, _)| !pixels.is_empty())
+        .collect();
     let mut best = (f64::NEG_INFINITY, TEMPERATURES[0]);
     for &t in &TEMPERATURES {
         let (mut ll, mut n) = (0f64, 0usize);
-        for s in samples.iter().take(16) {
-            let Some(v) = &s.volumes else { continue };
-            let nd = v.ndisp;
-            for (p, &d) in s.scene.disparity.data.iter().enumerate() {
-                if !d.is_finite() {
-                    continue;
-                }
-                let a = &v.aggregated[p * nd..(p + 1) * nd];
-                let logits: Vec<f32> = a
-                    .iter()
-                    .map(|&a| -(a as f32) / (v.paths as f32 * t))
-                    .collect();
-                let m = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-                let lse = m + logits.iter().map(|l| (l - m).exp()).sum::<f32>().ln();
-                let (k, f) = bin(d, nd);
-                let lp = (1.0 - f) * logits[k] + f * logits[(k + 1).min(nd - 1)] - lse;
-                ll += lp as f64;
-                n += 1;
-            }
+        for (v, pixels, dstar) in &scenes {
+            // C = 0: the term's own NLL on the unmodulated curves (G_exp then has no effect).
+            let zeros = Tensor::zeros(pixels.len(), DType::F32, &dev)?;
+            let (_, log) = gsm_terms(v, &zeros, &zeros, pixels, dstar, t, &GsmParams::default())?;
+            ll -= log.nll as f64 * pixels.len() as f64;
+            n += pixels.len();
         }
         let mean = ll / n.max(1) as f64;
         if mean > best.0 {
             best = (mean, t);
         }
     }
-    best.1
+    Ok(best.1)
 }
 
 /// A disparity as its lower bin and the weight of the next (clamped to the volume).
@@ -865,7 +866,7 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
     let samples = make_samples(cfg)?;
     let val = make_val_samples(cfg)?;
     let gsm_temp = if cfg.gsm_loss > 0.0 {
-        fit_temperature(&samples)
+        fit_temperature(&samples).map_err(ce)?
     } else {
         0.0
     };
@@ -1333,7 +1334,7 @@ mod tests {
             .zip(b)
             .all(|(x, y)| x == y || (x.is_nan() && y.is_nan())));
         // The matcher errs on these scenes, so its curves are read as soft beliefs ...
-        let t = fit_temperature(&kept);
+        let t = fit_temperature(&kept).unwrap();
         assert!(t > TEMPERATURES[0], "{t}");
         // ... and as sharp ones where D* is exactly each curve's minimum.
         let mut perfect = kept;
@@ -1344,7 +1345,7 @@ mod tests {
             let k = (0..v.ndisp).min_by_key(|&k| curve[k]).unwrap();
             *d = k as f32;
         }
-        assert_eq!(fit_temperature(&perfect), TEMPERATURES[0]);
+        assert_eq!(fit_temperature(&perfect).unwrap(), TEMPERATURES[0]);
     }
 
     #[test]

@@ -216,6 +216,28 @@ pub fn match_volume(cv: &Volume<u8>, gray: &[u8], params: &StereoParams) -> Ster
     finish(left, &right, params, None)
 }
 
+/// [`match_pair`], also returning the volumes it matched on: the raw matching cost and the SGM
+/// total over all paths (training's GSM term reads them). One aggregation serves the
+/// winner-takes-all and the returned total.
+pub fn match_pair_keeping_volumes(
+    left: &RgbImage,
+    right: &RgbImage,
+    ndisp: usize,
+    params: &StereoParams,
+) -> Result<(StereoResult, Volume<u8>, Volume<u16>)> {
+    params.validate()?;
+    check_pair(left, right, ndisp)?;
+    let cv = cost::matching_cost(left, right, ndisp, params);
+    let halves = sgm::aggregate_halves(&cv, &gray(left), params);
+    let (l, r) = disparity::wta(
+        &[&halves[0], &halves[1]],
+        params.subpixel,
+        params.uniqueness,
+        false,
+    );
+    Ok((finish(l, &r, params, None), cv, sgm::sum_halves(halves)))
+}
+
 /// The whole matcher on a pair, unguided.
 pub fn match_pair(
     left: &RgbImage,

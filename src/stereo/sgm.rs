@@ -27,7 +27,11 @@ fn p2_table(p1: u16, p2: u16) -> [u16; 256] {
 
 /// Aggregates a cost volume along `params.paths` paths; `gray` is the left image's intensity.
 pub fn aggregate<T: Cost>(cv: &Volume<T>, gray: &[u8], params: &StereoParams) -> Volume<u16> {
-    let [mut sum, other] = aggregate_halves(cv, gray, params);
+    sum_halves(aggregate_halves(cv, gray, params))
+}
+
+/// The SGM volume from [`aggregate_halves`]' two partial sums (the second goes back to the pool).
+pub fn sum_halves([mut sum, other]: [Volume<u16>; 2]) -> Volume<u16> {
     sum.data
         .par_chunks_mut(1 << 16)
         .zip(other.data.par_chunks(1 << 16))
