@@ -1,7 +1,9 @@
 """Where a guided run gains or loses against another on the same pixels: |D_out − GT| of two
 `superdense run … --out DIR` folders (e.g. S³ under GSM and the raw signal under GSM), binned by
 the first run's confidence C and its hint's own error |G_exp − GT|, with each bin's share of the
-difference in Avg.
+difference in Avg; then the bad-3 pixels (|D_out − GT| > 3) of one run and not the other, and how
+many of those lie near a depth discontinuity (the GT spans more than 8 px of disparity in the
+17×17 window around the pixel) against the share of every pixel that does.
 
 usage: python bench/gsm_by_confidence.py GT.npz RUN OTHER_RUN   (GT as in error_by_gradient.py)"""
 import sys
@@ -28,6 +30,30 @@ def main():
                 print(f"C {c_lo}-{c_hi}, hint error {h_lo}-{h_hi}: {k.sum():7d} px, "
                       f"{e[k].mean():.3f} against {e_o[k].mean():.3f}, "
                       f"share of the Avg difference {(e[k] - e_o[k]).sum() / n:+.4f}")
+    hint_o = np.load(other + "/expanded.npy")
+    near = discontinuity(gt)
+    bad, bad_o = m & (e > 3), m & (e_o > 3)
+    print(f"bad-3: {bad.sum()} px in {run}, {bad_o.sum()} in {other}, {(bad & bad_o).sum()} in both; "
+          f"{near[m].mean() * 100:.1f} % of all px are near a discontinuity")
+    for name, k, h, h_o in [(run, bad & ~bad_o, hint, hint_o), (other, bad_o & ~bad, hint_o, hint)]:
+        if k.sum() == 0:
+            continue
+        print(f"bad only in {name}: {k.sum()} px, {near[k].mean() * 100:.1f} % near a discontinuity, "
+              f"median |G_exp − GT| {np.nanmedian(np.abs(h - gt)[k]):.2f} there against "
+              f"{np.nanmedian(np.abs(h_o - gt)[k]):.2f} for the other run, "
+              f"median C {np.nanmedian(np.load(name + '/confidence.npy')[k]):.2f}")
+
+
+def discontinuity(gt, half=8, span=8.0):
+    """True where the valid GT inside the (2·half+1)² window spans more than `span`."""
+    from numpy.lib.stride_tricks import sliding_window_view as windows
+
+    size = 2 * half + 1
+    hi = windows(np.pad(np.where(np.isfinite(gt), gt, -np.inf), half, constant_values=-np.inf),
+                 (size, size)).max(axis=(2, 3))
+    lo = windows(np.pad(np.where(np.isfinite(gt), gt, np.inf), half, constant_values=np.inf),
+                 (size, size)).min(axis=(2, 3))
+    return (hi - lo) > span
 
 
 if __name__ == "__main__":

@@ -179,6 +179,19 @@ pub struct GuiArgs {
     /// Once the results show, export the grid as a titled figure (.png or .svg), then quit.
     #[arg(long)]
     pub figure: Option<PathBuf>,
+    /// Start with this expansion (default: the last session's).
+    #[arg(long, value_enum)]
+    pub expansion: Option<ExpansionKind>,
+    /// Start with this guidance (default: the last session's).
+    #[arg(long, value_enum)]
+    pub guidance: Option<GuidanceKind>,
+    /// S³: start with this ONNX confidence model (checked before the window opens; default:
+    /// the last session's).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// S³: start with this fraction of the points expanded (default: the last session's).
+    #[arg(long)]
+    pub sample_rate: Option<f32>,
 }
 
 /// Where the scene and the sparse signal come from. With no PATH and no --left: the built-in sample.
@@ -661,6 +674,17 @@ fn gui(a: GuiArgs) -> Result<()> {
     }
     let gsm = a.stereo.gsm();
     gsm.validate()?;
+    if let Some(rate) = a.sample_rate {
+        S3Params {
+            sample_rate: rate,
+            ..S3Params::default()
+        }
+        .validate()?;
+    }
+    if let Some(m) = &a.model {
+        // A bad file is refused here, naming it, rather than in the window.
+        superdense::expand::s3::S3Model::load(Some(m))?;
+    }
     let load = superdense::app::worker::LoadSpec {
         scene: a.scene.spec(),
         sample: a.scene.sample,
@@ -676,6 +700,10 @@ fn gui(a: GuiArgs) -> Result<()> {
         colours: a.colours,
         columns: a.columns,
         figure: a.figure,
+        expansion: a.expansion,
+        guidance: a.guidance,
+        s3_model: a.model,
+        s3_sample_rate: a.sample_rate,
     })
     .map_err(|e| anyhow::anyhow!("cannot open the window: {e}"))
 }

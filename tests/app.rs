@@ -402,6 +402,45 @@ fn s3_shows_progress_and_cancels() {
     h.get_by_label("steps");
 }
 
+/// `superdense gui --expansion s3 --guidance gsm --model FILE --sample-rate R` starts there:
+/// the run uses that model, whose name the panel shows.
+#[test]
+fn launch_options_choose_the_method_and_the_model() {
+    let model =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/s3-b4-gsm.onnx");
+    let mut h = Harness::builder()
+        .with_size([1600.0, 1000.0])
+        .build_eframe(|cc| {
+            let mut opts = LaunchOptions::new(sample_load());
+            opts.expansion = Some(ExpansionKind::S3);
+            opts.guidance = Some(superdense::guide::GuidanceKind::Gsm);
+            opts.s3_model = Some(model.clone());
+            opts.s3_sample_rate = Some(0.1);
+            App::new(cc, opts)
+        });
+    wait(&mut h, "the S³ result", App::has_result);
+    let st = &h.state().settings;
+    assert_eq!(st.expansion, ExpansionKind::S3);
+    assert_eq!(st.guidance, superdense::guide::GuidanceKind::Gsm);
+    assert_eq!(st.params.s3.sample_rate, 0.1);
+    let run = h.state().run_of(ExpansionKind::S3).expect("the S³ run");
+    assert_eq!(run.record.guidance, "gsm");
+    // Sources keep C = 1; a tenth of them were expanded (a quarter would be the default).
+    let sources = run
+        .expansion
+        .confidence
+        .data
+        .iter()
+        .filter(|&&c| c == 1.0)
+        .count();
+    assert!(
+        run.expansion.patches > 0 && run.expansion.patches * 4 < sources,
+        "{} patches for {sources} sources",
+        run.expansion.patches
+    );
+    h.get_by_label("model: s3-b4-gsm.onnx");
+}
+
 /// The sparse source picker: a map file, then a raw LiDAR scan (KITTI object frame, when the
 /// shared data is present).
 #[test]

@@ -332,6 +332,12 @@ fn bad_input_names_the_file_exits_2_and_writes_nothing() {
     let txt = d.path().join("gt.txt");
     std::fs::write(&txt, "1 2 3").unwrap();
     expect_bad_input(&["run", "--gt", s(&txt), "--out", o], &out, "gt.txt");
+    // The GUI refuses a bad model or sample rate before it opens a window.
+    #[cfg(feature = "gui")]
+    {
+        expect_bad_input(&["gui", "--model", s(&txt)], &out, "gt.txt");
+        expect_bad_input(&["gui", "--sample-rate", "2"], &out, "--sample-rate");
+    }
     // Output guidance without a base.
     // Output guidance without a base: no right image (so no matcher) and no --base.
     let (left, gt) = (
@@ -726,28 +732,50 @@ fn sweep_writes_the_csv_and_the_plot() {
 fn train_writes_a_model_that_run_loads() {
     let d = tempfile::tempdir().unwrap();
     let model = d.path().join("tiny.onnx");
-    ok(&[
-        "train",
-        "--out",
-        s(&model),
-        "--base",
-        "4",
-        "--steps",
-        "6",
-        "--scenes",
-        "2",
-        "--size",
-        "96x64",
-        "--max-disp",
-        "16",
-        "--max-patches",
-        "16",
-        "--val-scenes",
-        "1",
-    ]);
+    let train = |out: &Path| {
+        ok(&[
+            "train",
+            "--out",
+            s(out),
+            "--base",
+            "4",
+            "--steps",
+            "6",
+            "--scenes",
+            "2",
+            "--size",
+            "96x64",
+            "--max-disp",
+            "16",
+            "--max-patches",
+            "16",
+            "--val-scenes",
+            "1",
+        ])
+    };
+    train(&model);
     // The held-out scores are part of the training record.
     let bytes = std::fs::read(&model).unwrap();
     let proto = superdense::learn::onnx::decode(&model, &bytes).unwrap();
+    // The same command again gives the same weights, bit for bit (the record names the seed
+    // and the command, so that the shipped models can be remade).
+    let again = d.path().join("again.onnx");
+    train(&again);
+    let again_bytes = std::fs::read(&again).unwrap();
+    let again_proto = superdense::learn::onnx::decode(&again, &again_bytes).unwrap();
+    let weights = |p: &tract_onnx::pb::ModelProto| -> Vec<(String, Vec<u8>)> {
+        let g = p.graph.as_ref().unwrap();
+        g.initializer
+            .iter()
+            .map(|t| (t.name.clone(), t.raw_data.clone()))
+            .collect()
+    };
+    let (w1, w2) = (weights(&proto), weights(&again_proto));
+    assert!(!w1.is_empty() && w1.iter().all(|(_, b)| !b.is_empty()));
+    assert!(
+        w1 == w2,
+        "two runs of the same command trained different weights"
+    );
     let info = superdense::learn::onnx::check_contract(&model, &proto).unwrap();
     let val = info.prop(superdense::learn::meta::VALIDATION).unwrap();
     assert!(

@@ -100,6 +100,12 @@ pub struct LaunchOptions {
     pub columns: bool,
     /// Export the grid as a figure here once the results show, then quit.
     pub figure: Option<PathBuf>,
+    /// Start with this expansion, guidance, S³ model and sample rate (each `None`: the last
+    /// session's).
+    pub expansion: Option<ExpansionKind>,
+    pub guidance: Option<GuidanceKind>,
+    pub s3_model: Option<PathBuf>,
+    pub s3_sample_rate: Option<f32>,
 }
 
 impl LaunchOptions {
@@ -112,6 +118,10 @@ impl LaunchOptions {
             colours: Colours::Auto,
             columns: false,
             figure: None,
+            expansion: None,
+            guidance: None,
+            s3_model: None,
+            s3_sample_rate: None,
         }
     }
 }
@@ -234,6 +244,20 @@ impl App {
         };
         if opts.columns {
             settings.columns = true;
+        }
+        if let Some(e) = opts.expansion {
+            settings.expansion = e;
+        }
+        if let Some(g) = opts.guidance {
+            settings.guidance = g;
+        }
+        if let Some(m) = &opts.s3_model {
+            settings.params.s3.model = Some(m.clone());
+            // The model's own patch side, not the last session's slider.
+            settings.params.s3.patch = None;
+        }
+        if let Some(r) = opts.s3_sample_rate {
+            settings.params.s3.sample_rate = r;
         }
         let worker = Worker::spawn(move || ctx.request_repaint());
         worker.send(Request::Load(Box::new(opts.load.clone())));
