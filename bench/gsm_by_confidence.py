@@ -35,13 +35,15 @@ def main():
     bad, bad_o = m & (e > 3), m & (e_o > 3)
     print(f"bad-3: {bad.sum()} px in {run}, {bad_o.sum()} in {other}, {(bad & bad_o).sum()} in both; "
           f"{near[m].mean() * 100:.1f} % of all px are near a discontinuity")
-    for name, k, h, h_o in [(run, bad & ~bad_o, hint, hint_o), (other, bad_o & ~bad, hint_o, hint)]:
+    conf_o = np.load(other + "/confidence.npy")
+    for name, k, h, h_o, c in [(run, bad & ~bad_o, hint, hint_o, conf),
+                               (other, bad_o & ~bad, hint_o, hint, conf_o)]:
         if k.sum() == 0:
             continue
         print(f"bad only in {name}: {k.sum()} px, {near[k].mean() * 100:.1f} % near a discontinuity, "
               f"median |G_exp − GT| {np.nanmedian(np.abs(h - gt)[k]):.2f} there against "
               f"{np.nanmedian(np.abs(h_o - gt)[k]):.2f} for the other run, "
-              f"median C {np.nanmedian(np.load(name + '/confidence.npy')[k]):.2f}")
+              f"median C {np.nanmedian(c[k]):.2f}")
 
 
 def discontinuity(gt, half=8, span=8.0):

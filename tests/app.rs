@@ -34,12 +34,16 @@ fn harness() -> Harness<'static, App> {
 /// `wgpu`: the app renders through wgpu (lavapipe here), with GPU colour mapping and
 /// snapshots.
 fn harness_with(load: LoadSpec, wgpu: bool) -> Harness<'static, App> {
+    harness_of(LaunchOptions::new(load), wgpu)
+}
+
+/// The app as `superdense gui` launches it with `opts`.
+fn harness_of(mut opts: LaunchOptions, wgpu: bool) -> Harness<'static, App> {
     let mut b = Harness::builder().with_size([1600.0, 1000.0]);
     if wgpu {
         b = b.wgpu();
     }
     b.build_eframe(|cc| {
-        let mut opts = LaunchOptions::new(load);
         if wgpu {
             // lavapipe is a software adapter, where `auto` colours on the CPU.
             opts.colours = superdense::app::Colours::Gpu;
@@ -408,16 +412,12 @@ fn s3_shows_progress_and_cancels() {
 fn launch_options_choose_the_method_and_the_model() {
     let model =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/s3-b4-gsm.onnx");
-    let mut h = Harness::builder()
-        .with_size([1600.0, 1000.0])
-        .build_eframe(|cc| {
-            let mut opts = LaunchOptions::new(sample_load());
-            opts.expansion = Some(ExpansionKind::S3);
-            opts.guidance = Some(superdense::guide::GuidanceKind::Gsm);
-            opts.s3_model = Some(model.clone());
-            opts.s3_sample_rate = Some(0.1);
-            App::new(cc, opts)
-        });
+    let mut opts = LaunchOptions::new(sample_load());
+    opts.expansion = Some(ExpansionKind::S3);
+    opts.guidance = Some(superdense::guide::GuidanceKind::Gsm);
+    opts.s3_model = Some(model);
+    opts.s3_sample_rate = Some(0.1);
+    let mut h = harness_of(opts, false);
     wait(&mut h, "the S³ result", App::has_result);
     let st = &h.state().settings;
     assert_eq!(st.expansion, ExpansionKind::S3);
