@@ -22,9 +22,18 @@ pub enum Error {
     /// An output file could not be written.
     #[error("{}: cannot write: {reason}", path.display())]
     Write { path: PathBuf, reason: String },
+    /// A setting has a value it cannot take. `id` is the setting's id — the clap argument id of
+    /// the door that sets it (`radius`, `gdc_k`, …): the CLI names it by its flag
+    /// (`--gdc-k`), the app by its label.
+    #[error("{id}: {reason}")]
+    Param { id: &'static str, reason: String },
     /// The user stopped a long computation.
     #[error("cancelled")]
     Cancelled,
+    /// A failure inside the program, not caused by the input: the network runtime, the training
+    /// framework, the rerun SDK, a thread that could not start. CLI exit code 3.
+    #[error("internal error in {what}: {reason} (not caused by the input; please report it)")]
+    Internal { what: &'static str, reason: String },
 }
 
 impl Error {
@@ -46,6 +55,18 @@ impl Error {
             reason: reason.into(),
         }
     }
+    pub fn param(id: &'static str, reason: impl Into<String>) -> Self {
+        Error::Param {
+            id,
+            reason: reason.into(),
+        }
+    }
+    pub fn internal(what: &'static str, reason: impl std::fmt::Display) -> Self {
+        Error::Internal {
+            what,
+            reason: reason.to_string(),
+        }
+    }
     pub fn write(path: &Path, reason: impl std::fmt::Display) -> Self {
         Error::Write {
             path: path.to_path_buf(),
@@ -54,7 +75,24 @@ impl Error {
     }
     /// True when the error was caused by the user's input (CLI exit code 2).
     pub fn is_bad_input(&self) -> bool {
-        !matches!(self, Error::Write { .. } | Error::Cancelled)
+        !matches!(
+            self,
+            Error::Write { .. } | Error::Cancelled | Error::Internal { .. }
+        )
+    }
+
+    /// True for a failure inside the program (CLI exit code 3).
+    pub fn is_internal(&self) -> bool {
+        matches!(self, Error::Internal { .. })
+    }
+
+    /// The message with a [`Error::Param`]'s id shown as `name(id)` gives it (the CLI's flag,
+    /// the app's label); every other error as it displays.
+    pub fn describe(&self, name: impl Fn(&str) -> String) -> String {
+        match self {
+            Error::Param { id, reason } => format!("{}: {reason}", name(id)),
+            e => e.to_string(),
+        }
     }
 }
 

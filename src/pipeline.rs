@@ -2,21 +2,22 @@
 
 use std::collections::BTreeMap;
 use std::path::Path;
+use std::sync::Arc;
 use std::time::Instant;
 
 use image::RgbImage;
 use serde::Serialize;
 
 use crate::control::Control;
-use crate::expand::{make_expander_with, ExpandParams, Expansion, ExpansionKind};
-use crate::export::{self, figure};
-use crate::guide::gdc::{self, GdcParams, GdcStats};
-use crate::guide::gsm::{self, GsmParams};
-use crate::guide::{output, GuidanceKind};
+use crate::expand::{self, make_expander_with, ExpandConfig, Expansion, ExpansionId};
+use crate::export;
+use crate::guide::gsm::{GsmParams, StereoState};
+use crate::guide::{self, GuideConfig, GuidanceId, Input, Offers};
 use crate::metrics::{evaluate_regions, improved_percent, RegionMetrics, RegionParams, Regions};
-use crate::scene::{formats, Calib, Representation, Scene};
+use crate::scene::geometry::{calib_3d, depth_of, disparity_to_repr, repr_to_disparity};
+use crate::scene::{formats, Representation, Scene};
 use crate::signal::{SignalInfo, SparseSignal};
-use crate::stereo::{self, cost, sgm, StereoParams, StereoResult, Volume};
+use crate::stereo::{self, cost, sgm, StereoParams, Volume};
 use crate::{Error, Map, Result};
 
 /// How results are evaluated.
@@ -39,18 +40,55 @@ impl Default for EvalParams {
 impl EvalParams {
     pub fn validate(&self) -> Result<()> {
         if !(self.conf_threshold >= 0.0 && self.conf_threshold < 1.0) {
-            return Err(Error::input("--conf-threshold", "must be in [0, 1)"));
+            return Err(Error::param("conf_threshold", "must be in [0, 1)"));
         }
         if let Some(t) = self.regions.edge_threshold {
             if !(t > 0.0 && t.is_finite()) {
-                return Err(Error::input(
-                    "--edge-threshold",
+                return Err(Error::param(
+                    "edge_threshold",
                     "must be a positive number",
                 ));
             }
         }
         if self.regions.edge_width > 1000 {
-            return Err(Error::input("--edge-width", "must be at most 1000 px"));
+            return Err(Error::param("edge_width", "must be at most 1000 px"));
+        }
+        Ok(())
+    }
+}
+
+/// Everything a run depends on beyond the scene and its signal: built once by a door (the CLI
+/// from its flags, the app from its settings) and carried whole, so no setting is dropped on
+/// the way.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PipelineConfig {
+    pub expand: ExpandConfig,
+    /// Every guidance's own parameters (GSM's h, w, s, trust; GDC's k, tolerance, gate, …).
+    pub guide: GuideConfig,
+    pub eval: EvalParams,
+    /// The built-in matcher (`None`: not run).
+    pub stereo: Option<StereoParams>,
+}
+
+impl Default for PipelineConfig {
+    fn default() -> Self {
+        PipelineConfig {
+            expand: ExpandConfig::default(),
+            guide: GuideConfig::default(),
+            eval: EvalParams::default(),
+            stereo: Some(StereoParams::default()),
+        }
+    }
+}
+
+impl PipelineConfig {
+    /// Checks every part.
+    pub fn validate(&self) -> Result<()> {
+        self.expand.validate()?;
+        self.guide.validate()?;
+        self.eval.validate()?;
+        if let Some(s) = &self.stereo {
+            s.validate()?;
         }
         Ok(())
     }
@@ -104,8 +142,8 @@ pub struct Timings {
 /// One expansion × guidance, as `metrics.json` records it.
 #[derive(Clone, Debug, Serialize)]
 pub struct RunRecord {
-    pub expansion: &'static str,
-    pub guidance: &'static str,
+    pub expansion: ExpansionId,
+    pub guidance: GuidanceId,
     /// `null` without ground truth.
     pub metrics: Option<RegionMetrics>,
     pub expanded: ExpandedStats,
@@ -113,12 +151,11 @@ pub struct RunRecord {
     /// (keys ">2", ">1", ">0.5", ">0", in the scene's unit); `null` without base or GT, or for
     /// guidance `none`.
     pub improved_vs_base: Option<BTreeMap<String, f64>>,
-    /// Guidance `gsm`: fraction of pixels the matcher kept after the consistency check (the
-    /// evaluated map is hole-filled).
-    pub stereo_raw_density: Option<f64>,
-    /// Guidance `gdc`: what the correction did (graph size, anchors, CG iterations).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub gdc: Option<GdcStats>,
+    /// The guidance's own statistics, its fields at this level (`gsm`: `stereo_raw_density`,
+    /// the fraction of pixels the matcher kept after the consistency check; `gdc`: `gdc`, what
+    /// the correction did).
+    #[serde(flatten)]
+    pub stats: BTreeMap<String, serde_json::Value>,
     pub timings_ms: Timings,
 }
 
@@ -147,115 +184,33 @@ pub struct Report {
     pub scene: SceneInfo,
     pub sparse: SignalInfo,
     pub base: Option<BaseRecord>,
-    pub expand_params: ExpandParams,
+    pub expand_params: ExpandConfig,
     pub eval_params: EvalParams,
     pub stereo_params: Option<StereoParams>,
-    pub gsm_params: GsmParams,
-    pub gdc_params: GdcParams,
+    pub guide_params: GuideConfig,
     /// The S³ model of the `s3` runs, with its training record (absent without `s3` runs).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub s3_model: Option<S3ModelRecord>,
     pub runs: Vec<RunRecord>,
 }
 
-/// Which S³ model a report's `s3` runs used: its name and every `superdense.*` key of its
-/// `metadata_props` (contract, channels, arch, training data, recipe, command, steps, held-out
-/// scores).
-#[derive(Clone, Debug, Serialize)]
-pub struct S3ModelRecord {
-    pub name: String,
-    pub metadata: BTreeMap<String, String>,
-}
-
-impl S3ModelRecord {
-    pub fn of(model: &crate::expand::s3::S3Model) -> S3ModelRecord {
-        S3ModelRecord {
-            name: model.name.clone(),
-            metadata: model
-                .info
-                .props
-                .iter()
-                .filter(|(k, _)| k.starts_with("superdense."))
-                .cloned()
-                .collect(),
-        }
-    }
-}
-
-/// The stereo pair's matcher state, kept so that guided runs reuse the raw volume.
-struct Stereo {
-    raw: Volume<u8>,
-    gray: Vec<u8>,
-    gray_right: Vec<u8>,
-    params: StereoParams,
-}
+pub use crate::expand::s3::S3ModelRecord;
 
 /// Runs expansions and guidance on one scene and signal; regions, the base estimate and the raw
 /// cost volume are computed once.
-pub struct Evaluator<'a> {
-    pub scene: &'a Scene,
-    pub signal: &'a SparseSignal,
+pub struct Evaluator {
+    pub scene: Arc<Scene>,
+    pub signal: Arc<SparseSignal>,
     pub eval: EvalParams,
-    pub gsm: GsmParams,
-    /// Settings of guidance `gdc` (defaults: the official implementation's).
-    pub gdc: GdcParams,
+    /// Every guidance's parameters.
+    pub guide: GuideConfig,
     regions: Option<Regions>,
     base: Option<(Map, BaseRecord)>,
-    stereo: Option<Stereo>,
+    stereo: Option<StereoState>,
 }
 
 fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1000.0
-}
-
-/// Disparity → the scene's representation (depth needs a stereo calibration).
-fn disparity_to_repr(d: &Map, repr: Representation, calib: Option<&Calib>) -> Option<Map> {
-    match repr {
-        Representation::Disparity => Some(d.clone()),
-        Representation::Depth => {
-            let c = calib.filter(|c| c.has_stereo())?;
-            Some(d.map_valid(|v| {
-                c.depth_from_disparity(v as f64)
-                    .map(|z| z as f32)
-                    .unwrap_or(f32::NAN)
-            }))
-        }
-    }
-}
-
-fn repr_to_disparity(m: &Map, repr: Representation, calib: Option<&Calib>) -> Option<Map> {
-    match repr {
-        Representation::Disparity => Some(m.clone()),
-        Representation::Depth => {
-            let c = calib.filter(|c| c.has_stereo())?;
-            Some(m.map_valid(|z| {
-                c.disparity_from_depth(z as f64)
-                    .map(|d| d as f32)
-                    .unwrap_or(f32::NAN)
-            }))
-        }
-    }
-}
-
-/// The calibration a scene is back-projected with (GDC, 3D recordings): a focal length, and a
-/// baseline unless the scene is in depth already.
-pub fn calib_3d(scene: &Scene) -> Option<&Calib> {
-    let c = scene.calib.as_ref()?;
-    let ok = match scene.representation {
-        Representation::Disparity => c.has_stereo(),
-        Representation::Depth => c.focal_px > 0.0,
-    };
-    ok.then_some(c)
-}
-
-/// A map of the scene's representation in depth (m); `None` without a calibration.
-pub fn depth_of(scene: &Scene, m: &Map) -> Option<Map> {
-    match scene.representation {
-        Representation::Depth => Some(m.clone()),
-        Representation::Disparity => {
-            disparity_to_repr(m, Representation::Depth, scene.calib.as_ref())
-        }
-    }
 }
 
 /// A rerun recording of a scene: GT, base and every run as depth maps and point clouds, the raw
@@ -314,12 +269,14 @@ pub fn scene_log<'s>(
     let mut expansions: Vec<ExpandedPoints> = Vec::new();
     for r in runs {
         clouds.push(Cloud {
-            path: format!("{}/{}", r.record.guidance, r.record.expansion),
+            path: format!("{}/{}", r.record.guidance.as_str(), r.record.expansion),
             depth: depth(&r.output)?,
             colors: colors(&r.output),
         });
-        let name = r.record.expansion;
-        if name != "none" && !expansions.iter().any(|e| e.expansion == name) {
+        let name = r.record.expansion.as_str();
+        if r.record.expansion != expand::none::ID
+            && !expansions.iter().any(|e| e.expansion == name)
+        {
             expansions.push(ExpandedPoints {
                 expansion: name.to_string(),
                 depth: depth(&r.expansion.value)?,
@@ -351,18 +308,17 @@ pub fn scene_log<'s>(
     })
 }
 
-impl<'a> Evaluator<'a> {
+impl Evaluator {
     /// `stereo`: run the built-in matcher when the scene has a right image (it becomes the base D
     /// unless `--base` gave one, and enables guidance `gsm`).
     pub fn new(
-        scene: &'a Scene,
-        signal: &'a SparseSignal,
-        eval: EvalParams,
-        stereo: Option<StereoParams>,
-        gsm_params: GsmParams,
+        scene: Arc<Scene>,
+        signal: Arc<SparseSignal>,
+        config: &PipelineConfig,
     ) -> Result<Self> {
+        let (eval, stereo) = (config.eval.clone(), config.stereo.clone());
         eval.validate()?;
-        gsm_params.validate()?;
+        config.guide.validate()?;
         if (signal.width, signal.height) != (scene.width(), scene.height()) {
             return Err(Error::input(
                 "sparse signal",
@@ -374,11 +330,10 @@ impl<'a> Evaluator<'a> {
             .as_ref()
             .map(|gt| Regions::new(gt, &signal.mask(), scene.representation, &eval.regions));
         let mut ev = Evaluator {
-            scene,
+            scene: scene.clone(),
             signal,
             eval,
-            gsm: gsm_params,
-            gdc: GdcParams::default(),
+            guide: config.guide.clone(),
             regions,
             base: None,
             stereo: None,
@@ -398,8 +353,8 @@ impl<'a> Evaluator<'a> {
                 return Ok(None);
             };
             let ndisp = scene.max_disp.ok_or_else(|| {
-                Error::input(
-                    "--max-disp",
+                Error::param(
+                    "max_disp",
                     "the stereo matcher needs a disparity range (no calib ndisp, no GT)",
                 )
             })? as usize;
@@ -431,7 +386,7 @@ impl<'a> Evaluator<'a> {
                         ev.base = Some((d, rec));
                     }
                 }
-                ev.stereo = Some(Stereo {
+                ev.stereo = Some(StereoState {
                     raw,
                     gray,
                     gray_right: stereo::gray(right),
@@ -443,7 +398,7 @@ impl<'a> Evaluator<'a> {
     }
 
     pub fn scene_info(&self) -> SceneInfo {
-        let s = self.scene;
+        let s = &self.scene;
         SceneInfo {
             name: s.name.clone(),
             width: s.width(),
@@ -479,19 +434,24 @@ impl<'a> Evaluator<'a> {
         self.base.as_ref().map(|(m, _)| m)
     }
 
-    /// Guidance kinds this scene supports.
-    pub fn available_guidance(&self) -> Vec<GuidanceKind> {
-        let mut g = vec![GuidanceKind::None];
-        if self.base.is_some() {
-            g.push(GuidanceKind::Output);
+    /// What this scene offers the guidances.
+    pub fn offers(&self) -> Offers {
+        Offers {
+            base: self.base.is_some(),
+            stereo: self.stereo.is_some(),
+            calib_3d: calib_3d(&self.scene).is_some(),
         }
-        if self.stereo.is_some() {
-            g.push(GuidanceKind::Gsm);
-        }
-        if self.base.is_some() && calib_3d(self.scene).is_some() {
-            g.push(GuidanceKind::Gdc);
-        }
-        g
+    }
+
+    /// The guidances this scene supports, in registry order.
+    pub fn available_guidance(&self) -> Vec<GuidanceId> {
+        let offers = self.offers();
+        guide::registry()
+            .iter()
+            .map(|g| g.info())
+            .filter(|i| i.requires.missing(offers).is_none())
+            .map(|i| i.id)
+            .collect()
     }
 
     fn expanded_stats(&self, e: &Expansion) -> ExpandedStats {
@@ -540,27 +500,27 @@ impl<'a> Evaluator<'a> {
     }
 
     /// Expands only (no guidance, no metrics).
-    pub fn expand(&self, kind: ExpansionKind, params: &ExpandParams) -> Result<Expansion> {
+    pub fn expand(&self, kind: ExpansionId, params: &ExpandConfig) -> Result<Expansion> {
         self.expand_with(kind, params, &Control::default())
     }
 
     /// Expands with progress and cancellation (S³ reports its patches on `control`).
     pub fn expand_with(
         &self,
-        kind: ExpansionKind,
-        params: &ExpandParams,
+        kind: ExpansionId,
+        params: &ExpandConfig,
         control: &Control,
     ) -> Result<Expansion> {
         control.check()?;
-        make_expander_with(kind, params, control)?.expand(&self.scene.left, self.signal)
+        make_expander_with(kind, params, control)?.expand(&self.scene.left, &self.signal)
     }
 
     /// One expansion under one guidance, evaluated.
     pub fn run(
         &self,
-        kind: ExpansionKind,
-        guidance: GuidanceKind,
-        params: &ExpandParams,
+        kind: ExpansionId,
+        guidance: GuidanceId,
+        params: &ExpandConfig,
     ) -> Result<RunOutput> {
         self.run_with(kind, guidance, params, &Control::default())
     }
@@ -569,9 +529,9 @@ impl<'a> Evaluator<'a> {
     /// once `control` is cancelled.
     pub fn run_with(
         &self,
-        kind: ExpansionKind,
-        guidance: GuidanceKind,
-        params: &ExpandParams,
+        kind: ExpansionId,
+        guidance: GuidanceId,
+        params: &ExpandConfig,
         control: &Control,
     ) -> Result<RunOutput> {
         self.check_guidance(guidance)?;
@@ -582,36 +542,22 @@ impl<'a> Evaluator<'a> {
         self.guide(kind, guidance, expansion, t_exp)
     }
 
-    fn check_guidance(&self, guidance: GuidanceKind) -> Result<()> {
-        match guidance {
-            GuidanceKind::Output if self.base.is_none() => Err(Error::input(
-                "--guidance output",
-                "needs a base estimate D: a right image (the built-in matcher) or --base FILE",
-            )),
-            GuidanceKind::Gsm if self.stereo.is_none() => Err(Error::input(
-                "--guidance gsm",
-                "needs a stereo pair (a right image) and a disparity range",
-            )),
-            GuidanceKind::Gdc if self.base.is_none() => Err(Error::input(
-                "--guidance gdc",
-                "needs a base estimate D: a right image (the built-in matcher) or --base FILE",
-            )),
-            GuidanceKind::Gdc if calib_3d(self.scene).is_none() => Err(Error::input(
-                "--guidance gdc",
-                "needs a calibration to back-project D (calib file, or --focal and --baseline)",
-            )),
-            _ => Ok(()),
+    fn check_guidance(&self, guidance: GuidanceId) -> Result<()> {
+        let info = guidance.guidance()?.info();
+        match info.requires.missing(self.offers()) {
+            Some(why) => Err(Error::param("guidance", format!("{guidance} {why}"))),
+            None => Ok(()),
         }
     }
 
     /// True when the scene can be back-projected (GDC, 3D recordings).
     pub fn has_3d(&self) -> bool {
-        calib_3d(self.scene).is_some()
+        calib_3d(&self.scene).is_some()
     }
 
     /// A map of the scene's representation in depth (m); `None` without a calibration.
     pub fn depth_of(&self, m: &Map) -> Option<Map> {
-        depth_of(self.scene, m)
+        depth_of(&self.scene, m)
     }
 
     /// A rerun recording of the scene, the base and `runs` (see [`scene_log`]).
@@ -623,8 +569,8 @@ impl<'a> Evaluator<'a> {
         error_colors: bool,
     ) -> Result<export::recording::SceneLog<'_>> {
         scene_log(
-            self.scene,
-            self.signal,
+            &self.scene,
+            &self.signal,
             self.base(),
             runs,
             notes,
@@ -632,168 +578,48 @@ impl<'a> Evaluator<'a> {
         )
     }
 
-    /// Guidance in 3D: GDC (raw signal) or S³-GDC (an expansion) on the base D, in depth, back
-    /// in the scene's representation.
-    fn correct_3d(&self, expansion: &Expansion) -> Result<(Map, GdcStats)> {
-        let what = "--guidance gdc";
-        let calib = calib_3d(self.scene).ok_or_else(|| Error::input(what, "no calibration"))?;
-        let base = self
-            .base()
-            .ok_or_else(|| Error::input(what, "no base estimate"))?;
-        let (repr, c) = (self.scene.representation, Some(calib));
-        let to_depth = |m: &Map| self.depth_of(m).unwrap_or_else(|| m.clone());
-        let hints = to_depth(&expansion.value);
-        let (depth, stats) = gdc::correct(
-            &to_depth(base),
-            &gdc::Hints {
-                depth: &hints,
-                confidence: &expansion.confidence,
-            },
-            &self.signal.mask(),
-            calib,
-            &self.gdc,
-        )?;
-        let out = match repr {
-            Representation::Depth => depth,
-            Representation::Disparity => repr_to_disparity(&depth, Representation::Depth, c)
-                .ok_or_else(|| Error::input(what, "no calibration"))?,
-        };
-        Ok((out, stats))
-    }
-
-    /// The guided cost volume of an expansion: GSM (Eq. 6) for the raw signal, the S³ form
-    /// (Eq. 7) for every other expansion. `right`: the right-reference view, guided by the
-    /// expansion warped into the right image.
+    /// The guided cost volume of an expansion (GSM's Eq. 6 for the raw signal, Eq. 7 for an
+    /// expansion); `right`: the right-reference view.
     pub fn guided_volume(
         &self,
-        kind: ExpansionKind,
+        kind: ExpansionId,
         expansion: &Expansion,
         right: bool,
     ) -> Result<Volume<u16>> {
         let st = self
             .stereo
             .as_ref()
-            .ok_or_else(|| Error::input("--guidance gsm", "no stereo pair"))?;
-        let (repr, calib) = (self.scene.representation, self.scene.calib.as_ref());
-        let hints = repr_to_disparity(&expansion.value, repr, calib).ok_or_else(|| {
-            Error::input("--guidance gsm", "depth hints need a stereo calibration")
-        })?;
-        let guide = |raw: &Volume<u8>, hints: &Map, conf: &Map| match kind {
-            ExpansionKind::None => gsm::gsm(raw, hints, &self.gsm),
-            _ => gsm::s3(raw, hints, conf, &self.gsm),
-        };
-        if !right {
-            return guide(&st.raw, &hints, &expansion.confidence);
-        }
-        let (hints_r, conf_r) = gsm::warp_to_right(&hints, &expansion.confidence);
-        let raw_r = gsm::right_view(&st.raw);
-        let vol = guide(&raw_r, &hints_r, &conf_r);
-        stereo::volume::pool::give(raw_r.data);
-        vol
-    }
-
-    /// Aggregates a volume and takes its winner-takes-all disparity (the left-style view of
-    /// whatever image the volume is referenced to).
-    fn wta_of(&self, vol: Volume<u16>, gray: &[u8], right_reference: bool) -> Map {
-        let Some(st) = self.stereo.as_ref() else {
-            return Map::invalid(0, 0);
-        };
-        let (d, _) = stereo::aggregate_wta(&vol, gray, &st.params, 0, right_reference);
-        stereo::volume::pool::give(vol.data);
-        d
-    }
-
-    /// The matcher under cost-volume guidance: both views guided, then the usual consistency
-    /// check, speckle removal and fill.
-    fn match_guided(&self, kind: ExpansionKind, expansion: &Expansion) -> Result<StereoResult> {
-        let st = self
-            .stereo
-            .as_ref()
-            .ok_or_else(|| Error::input("--guidance gsm", "no stereo pair"))?;
-        // The uniqueness ratio compares the costs of one pixel, which guidance rescales by f(p, d):
-        // under guidance it would reject pixels for how strongly they are guided, so it is off.
-        let params = StereoParams {
-            uniqueness: 0,
-            ..st.params.clone()
-        };
-        let left = self.wta_of(self.guided_volume(kind, expansion, false)?, &st.gray, false);
-        let right = if st.params.lr_check {
-            // Integer right-view disparities, as the unguided matcher's.
-            self.wta_of(
-                self.guided_volume(kind, expansion, true)?,
-                &st.gray_right,
-                true,
-            )
-            .map_valid(f32::round)
-        } else {
-            Map::invalid(left.width, left.height)
-        };
-        // Guided pixels (C > 0, and C ≥ `trust`) where the guided matcher agrees with the hint
-        // (within 1 px) keep their disparity through the consistency check and speckle removal:
-        // the agreement of two sources stands in for the check. With `trust` = 1 only the sparse
-        // points themselves (C = 1) are kept, which leaves every expanded pixel to the check and
-        // to the fill (docs/BENCHMARKS.md, "GSM: which guided pixels pass the consistency check").
-        let hints = repr_to_disparity(
-            &expansion.value,
-            self.scene.representation,
-            self.scene.calib.as_ref(),
-        )
-        .unwrap_or_else(|| Map::invalid(left.width, left.height));
-        let trusted: Vec<bool> = (0..left.len())
-            .map(|i| {
-                let c = expansion.confidence.data[i];
-                c > 0.0 && c >= self.gsm.trust && (left.data[i] - hints.data[i]).abs() <= 1.0
-            })
-            .collect();
-        Ok(stereo::finish(left, &right, &params, Some(&trusted)))
+            .ok_or_else(|| Error::param("guidance", "gsm needs a stereo pair"))?;
+        let p: GsmParams = self.guide.get(guide::gsm::ID)?;
+        st.guided_volume(&self.scene, kind, expansion, right, &p)
     }
 
     /// Guidance and evaluation of an expansion already computed (so `compare` expands once
     /// per method and reuses it for every guidance).
     pub fn guide(
         &self,
-        kind: ExpansionKind,
-        guidance: GuidanceKind,
+        kind: ExpansionId,
+        guidance: GuidanceId,
         expansion: Expansion,
         t_exp: f64,
     ) -> Result<RunOutput> {
         self.check_guidance(guidance)?;
         let t1 = Instant::now();
-        let mut stereo_raw_density = None;
-        let mut gdc_stats = None;
-        let output = match guidance {
-            GuidanceKind::None => expansion.value.clone(),
-            GuidanceKind::Output => output::fuse(
-                &expansion,
-                self.base()
-                    .ok_or_else(|| Error::input("--guidance output", "no base"))?,
-            )?,
-            GuidanceKind::Gsm => {
-                let res = self.match_guided(kind, &expansion)?;
-                stereo_raw_density = Some(res.raw_density);
-                disparity_to_repr(
-                    &res.disparity,
-                    self.scene.representation,
-                    self.scene.calib.as_ref(),
-                )
-                .ok_or_else(|| {
-                    Error::input("--guidance gsm", "depth output needs a stereo calibration")
-                })?
-            }
-            GuidanceKind::Gdc => {
-                let (out, stats) = self.correct_3d(&expansion)?;
-                gdc_stats = Some(stats);
-                out
-            }
+        let input = Input {
+            scene: &self.scene,
+            signal: &self.signal,
+            base: self.base(),
+            stereo: self.stereo.as_ref(),
+            expansion: kind,
+            expanded: &expansion,
         };
+        let g = guidance.guidance()?;
+        let guided = g.apply(&input, &self.guide.raw(guidance))?;
+        let (output, stats) = (guided.output, guided.stats);
         let t_guide = ms(t1);
-        let improved_vs_base = match (guidance, self.base(), &self.scene.gt, &self.regions) {
-            (
-                GuidanceKind::Output | GuidanceKind::Gsm | GuidanceKind::Gdc,
-                Some(base),
-                Some(gt),
-                Some(r),
-            ) => {
+        let corrects = g.info().corrects_base;
+        let improved_vs_base = match (self.base(), &self.scene.gt, &self.regions) {
+            (Some(base), Some(gt), Some(r)) if corrects => {
                 let p = improved_percent(base, &output, gt, &r.all, &IMPROVED_THRESHOLDS);
                 Some(
                     IMPROVED_THRESHOLDS
@@ -806,13 +632,12 @@ impl<'a> Evaluator<'a> {
             _ => None,
         };
         let record = RunRecord {
-            expansion: kind.as_str(),
-            guidance: guidance.as_str(),
+            expansion: kind,
+            guidance,
             metrics: self.metrics(&output),
             expanded: self.expanded_stats(&expansion),
             improved_vs_base,
-            stereo_raw_density,
-            gdc: gdc_stats,
+            stats,
             timings_ms: Timings {
                 expansion: t_exp,
                 guidance: t_guide,
@@ -837,7 +662,7 @@ impl<'a> Evaluator<'a> {
             .unwrap_or((0.0, 1.0))
     }
 
-    pub fn report(&self, expand_params: &ExpandParams, runs: Vec<RunRecord>) -> Report {
+    pub fn report(&self, expand_params: &ExpandConfig, runs: Vec<RunRecord>) -> Report {
         Report {
             scene: self.scene_info(),
             sparse: self.signal.info(self.scene.gt.as_ref()),
@@ -845,47 +670,33 @@ impl<'a> Evaluator<'a> {
             expand_params: expand_params.clone(),
             eval_params: self.eval.clone(),
             stereo_params: self.stereo.as_ref().map(|s| s.params.clone()),
-            gsm_params: self.gsm.clone(),
-            gdc_params: self.gdc.clone(),
+            guide_params: self.guide.clone(),
             // Loaded (and cached) already by the runs that used it.
             s3_model: runs
                 .iter()
-                .any(|r| r.expansion == ExpansionKind::S3.as_str())
-                .then(|| crate::expand::s3::S3Model::load(expand_params.s3.model.as_deref()).ok())
+                .any(|r| r.expansion == expand::s3::ID)
+                .then(|| {
+                    let p: crate::expand::s3::S3Params = expand_params.get(expand::s3::ID).ok()?;
+                    crate::expand::s3::S3Model::load(p.model.as_deref()).ok()
+                })
                 .flatten()
                 .map(|m| S3ModelRecord::of(&m)),
             runs,
         }
     }
 
-    /// Writes a run's pictures (PNG) and maps (`.npy`, NaN = invalid) into `dir`.
+    /// Writes a run's pictures (PNG, every view of [`crate::views`] that has its maps) and
+    /// maps (`.npy`, NaN = invalid) into `dir`.
     pub fn write_run(&self, dir: &Path, run: &RunOutput) -> Result<Vec<String>> {
         let (lo, hi) = self.display_range();
         let mut written = Vec::new();
-        let mut png = |name: &str, img: RgbImage| -> Result<()> {
-            export::write_png(&dir.join(name), &img)?;
-            written.push(name.to_string());
-            Ok(())
-        };
-        png(
-            "sparse_over_left.png",
-            figure::render_sparse_over(&self.scene.left, self.signal, lo, hi),
-        )?;
-        png(
-            "expanded.png",
-            figure::render_values(&run.expansion.value, lo, hi),
-        )?;
-        png(
-            "confidence.png",
-            figure::render_confidence(&run.expansion.confidence),
-        )?;
-        png("output.png", figure::render_values(&run.output, lo, hi))?;
-        if let Some(gt) = &self.scene.gt {
-            png("gt.png", figure::render_values(gt, lo, hi))?;
-            png("error.png", figure::render_error(&run.output, gt))?;
-        }
-        if let Some(base) = self.base() {
-            png("base.png", figure::render_values(base, lo, hi))?;
+        let maps = RunMaps { ev: self, run };
+        for v in crate::views::registry() {
+            if let Some(img) = crate::views::render(v, &maps, lo, hi) {
+                let name = format!("{}.png", v.file);
+                export::write_png(&dir.join(&name), &img)?;
+                written.push(name);
+            }
         }
         let mut maps = vec![
             ("expanded.npy", &run.expansion.value),
@@ -906,8 +717,8 @@ impl<'a> Evaluator<'a> {
     /// the raw signal, and S³-guided by `kind`'s expansion, each before and after aggregation.
     pub fn slices(
         &self,
-        kind: ExpansionKind,
-        params: &ExpandParams,
+        kind: ExpansionId,
+        params: &ExpandConfig,
         row: usize,
         x: usize,
     ) -> Result<Slices> {
@@ -917,8 +728,8 @@ impl<'a> Evaluator<'a> {
             .ok_or_else(|| Error::input("slice", "needs a stereo pair (a right image)"))?;
         let (w, h) = (self.scene.width(), self.scene.height());
         if row >= h || x >= w {
-            return Err(Error::input(
-                "--row/--x",
+            return Err(Error::param(
+                "row",
                 format!("({x}, {row}) is outside the {w}x{h} image"),
             ));
         }
@@ -929,10 +740,10 @@ impl<'a> Evaluator<'a> {
             offset: 0,
             data: st.raw.data.iter().map(|&c| c as u16).collect(),
         };
-        let none = self.expand(ExpansionKind::None, params)?;
+        let none = self.expand(expand::none::ID, params)?;
         let exp = self.expand(kind, params)?;
-        let gsm_v = self.guided_volume(ExpansionKind::None, &none, false)?;
-        let s3_v = if kind == ExpansionKind::None {
+        let gsm_v = self.guided_volume(expand::none::ID, &none, false)?;
+        let s3_v = if kind == expand::none::ID {
             gsm_v.clone()
         } else {
             self.guided_volume(kind, &exp, false)?
@@ -968,6 +779,32 @@ impl<'a> Evaluator<'a> {
             conf_row,
             sparse_row,
         })
+    }
+}
+
+/// A run's maps with its scene's, as the views read them.
+pub struct RunMaps<'a> {
+    pub ev: &'a Evaluator,
+    pub run: &'a RunOutput,
+}
+
+impl crate::views::Maps for RunMaps<'_> {
+    fn left(&self) -> &RgbImage {
+        &self.ev.scene.left
+    }
+    fn signal(&self) -> &SparseSignal {
+        &self.ev.signal
+    }
+    fn map(&self, r: crate::views::MapRef) -> Option<&Map> {
+        use crate::views::MapRef;
+        match r {
+            MapRef::Gt => self.ev.scene.gt.as_ref(),
+            MapRef::Base => self.ev.base(),
+            MapRef::Sparse => None,
+            MapRef::Expanded => Some(&self.run.expansion.value),
+            MapRef::Confidence => Some(&self.run.expansion.confidence),
+            MapRef::Output => Some(&self.run.output),
+        }
     }
 }
 
@@ -1024,26 +861,23 @@ mod tests {
         })
         .unwrap();
         let signal = build_signal(&scene, Some(SampleSpec::Uniform(0.05)), 0).unwrap();
-        let ev = Evaluator::new(
-            &scene,
-            &signal,
-            EvalParams::default(),
-            None,
-            GsmParams::default(),
-        )
-        .unwrap();
-        let p = ExpandParams::default();
-        let run = |k| ev.run(k, GuidanceKind::None, &p).unwrap().record.expanded;
+        let config = PipelineConfig {
+            stereo: None,
+            ..Default::default()
+        };
+        let ev = Evaluator::new(scene.into(), signal.into(), &config).unwrap();
+        let p = ExpandConfig::default();
+        let run = |k| ev.run(k, crate::guide::none::ID, &p).unwrap().record.expanded;
         // The raw signal expands nothing: no quarter of the band to rank.
-        assert_eq!(run(ExpansionKind::None).edge_top_quarter_error, None);
+        assert_eq!(run(expand::none::ID).edge_top_quarter_error, None);
         // Nearest and ad-hoc (L = 8) cover a quarter of the band: their most confident quarter
         // has an error.
-        let n = run(ExpansionKind::Nearest);
+        let n = run(expand::nearest::ID);
         let top = n
             .edge_top_quarter_error
             .expect("nearest covers a quarter of the band");
         assert!(top.is_finite() && top >= 0.0);
-        let a = run(ExpansionKind::Adhoc).edge_top_quarter_error;
+        let a = run(expand::adhoc::ID).edge_top_quarter_error;
         assert!(a.is_some_and(|a| a.is_finite()));
     }
 }

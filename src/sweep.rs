@@ -3,15 +3,12 @@
 //! The CLI's `sweep` writes it as CSV / Markdown / PNG, the app plots it.
 
 use crate::control::Control;
-use crate::expand::{ExpandParams, ExpansionKind};
-use crate::guide::gdc::GdcParams;
-use crate::guide::gsm::GsmParams;
-use crate::guide::GuidanceKind;
+use crate::expand::ExpansionId;
+use crate::guide::GuidanceId;
 use crate::metrics::RegionMetrics;
-use crate::pipeline::{EvalParams, Evaluator};
+use crate::pipeline::{Evaluator, PipelineConfig};
 use crate::scene::Scene;
 use crate::signal::{build_signal, SampleSpec};
-use crate::stereo::StereoParams;
 use crate::{Error, Result};
 
 /// What to sweep.
@@ -20,13 +17,10 @@ pub struct SweepSpec {
     /// Uniform densities, fractions of the valid GT pixels, each in (0, 1].
     pub densities: Vec<f64>,
     pub seed: u64,
-    pub expansions: Vec<ExpansionKind>,
-    pub guidance: Vec<GuidanceKind>,
-    pub params: ExpandParams,
-    pub eval: EvalParams,
-    pub stereo: Option<StereoParams>,
-    pub gsm: GsmParams,
-    pub gdc: GdcParams,
+    pub expansions: Vec<ExpansionId>,
+    pub guidance: Vec<GuidanceId>,
+    /// Every expansion, evaluation, matcher and guidance setting.
+    pub config: PipelineConfig,
 }
 
 impl SweepSpec {
@@ -35,15 +29,15 @@ impl SweepSpec {
 
     pub fn validate(&self) -> Result<()> {
         if self.densities.is_empty() || self.densities.iter().any(|d| !(*d > 0.0 && *d <= 1.0)) {
-            return Err(Error::input(
-                "--densities",
+            return Err(Error::param(
+                "densities",
                 "every density must be in (0, 1]",
             ));
         }
         if self.expansions.is_empty() || self.guidance.is_empty() {
             return Err(Error::input("sweep", "needs an expansion and a guidance"));
         }
-        self.params.validate()
+        self.config.validate()
     }
 
     /// Runs in the sweep (the matcher's reference rows not counted).
@@ -59,8 +53,8 @@ pub struct SweepRow {
     pub density: f64,
     pub points: usize,
     /// `None`: the matcher's D alone (no hints), the reference line.
-    pub expansion: Option<ExpansionKind>,
-    pub guidance: GuidanceKind,
+    pub expansion: Option<ExpansionId>,
+    pub guidance: GuidanceId,
     pub metrics: Option<RegionMetrics>,
     pub expanded_density: f64,
     pub expand_ms: f64,
@@ -70,7 +64,7 @@ pub struct SweepRow {
 /// `control` counts runs and can stop the sweep between runs (and inside S³'s network);
 /// `on_row` sees each row as it is done.
 pub fn run(
-    scene: &Scene,
+    scene: &std::sync::Arc<Scene>,
     spec: &SweepSpec,
     control: &Control,
     on_row: &mut dyn FnMut(&SweepRow),
@@ -86,26 +80,19 @@ pub fn run(
     let mut rows = Vec::new();
     for &d in &spec.densities {
         control.check()?;
-        let signal = build_signal(scene, Some(SampleSpec::Uniform(d)), spec.seed)?;
-        let mut ev = Evaluator::new(
-            scene,
-            &signal,
-            spec.eval.clone(),
-            spec.stereo.clone(),
-            spec.gsm.clone(),
-        )?;
-        ev.gdc = spec.gdc.clone();
+        let signal = std::sync::Arc::new(build_signal(scene, Some(SampleSpec::Uniform(d)), spec.seed)?);
+        let ev = Evaluator::new(scene.clone(), signal.clone(), &spec.config)?;
         let density = signal
             .info(scene.gt.as_ref())
             .density_of_valid_gt
             .unwrap_or(d);
         let points = signal.points.len();
-        if let Some(m) = ev.report(&spec.params, vec![]).base.and_then(|b| b.metrics) {
+        if let Some(m) = ev.report(&spec.config.expand, vec![]).base.and_then(|b| b.metrics) {
             let row = SweepRow {
                 density,
                 points,
                 expansion: None,
-                guidance: GuidanceKind::None,
+                guidance: crate::guide::none::ID,
                 metrics: Some(m),
                 expanded_density: 0.0,
                 expand_ms: 0.0,
@@ -120,7 +107,7 @@ pub fn run(
                     cancel: control.cancel.clone(),
                     ..Control::default()
                 };
-                let out = ev.run_with(k, g, &spec.params, &inner)?;
+                let out = ev.run_with(k, g, &spec.config.expand, &inner)?;
                 let r = &out.record;
                 let row = SweepRow {
                     density,
@@ -147,21 +134,19 @@ mod tests {
 
     #[test]
     fn a_sweep_has_a_row_per_run_plus_the_matcher_and_stops_when_cancelled() {
-        let scene = load_scene(&SceneSpec {
-            scale: Some(0.25),
-            ..Default::default()
-        })
-        .unwrap();
+        let scene = std::sync::Arc::new(
+            load_scene(&SceneSpec {
+                scale: Some(0.25),
+                ..Default::default()
+            })
+            .unwrap(),
+        );
         let spec = SweepSpec {
             densities: vec![0.02, 0.15],
             seed: 0,
-            expansions: vec![ExpansionKind::None, ExpansionKind::Nearest],
-            guidance: vec![GuidanceKind::Output],
-            params: ExpandParams::default(),
-            eval: EvalParams::default(),
-            stereo: Some(StereoParams::default()),
-            gsm: GsmParams::default(),
-            gdc: GdcParams::default(),
+            expansions: vec![crate::expand::none::ID, crate::expand::nearest::ID],
+            guidance: vec![crate::guide::output::ID],
+            config: PipelineConfig::default(),
         };
         let c = Control::new();
         let mut seen = 0;
@@ -169,7 +154,7 @@ mod tests {
         assert_eq!(rows.len(), 2 * (2 + 1));
         assert_eq!(seen, rows.len());
         assert_eq!(c.progress(), Some((4, 4)));
-        let avg = |k: Option<ExpansionKind>, d: usize| {
+        let avg = |k: Option<ExpansionId>, d: usize| {
             rows.iter()
                 .filter(|r| r.expansion == k)
                 .nth(d)
@@ -178,7 +163,7 @@ mod tests {
                 .unwrap()
         };
         // More hints help nearest-guided output; the matcher's row does not change with density.
-        assert!(avg(Some(ExpansionKind::Nearest), 1) < avg(Some(ExpansionKind::Nearest), 0));
+        assert!(avg(Some(crate::expand::nearest::ID), 1) < avg(Some(crate::expand::nearest::ID), 0));
         assert_eq!(avg(None, 0), avg(None, 1));
         assert!(rows[3].density > rows[0].density);
 

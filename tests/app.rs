@@ -8,21 +8,20 @@ use std::time::{Duration, Instant};
 use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;
 use superdense::app::worker::LoadSpec;
-use superdense::app::{App, LaunchOptions};
-use superdense::expand::ExpansionKind;
-use superdense::guide::gsm::GsmParams;
-use superdense::pipeline::EvalParams;
+use superdense::app::{App, Command, LaunchOptions};
+use superdense::expand::ExpansionId;
+use superdense::guide::{gsm, output, GuidanceId};
+use superdense::expand::s3::{self, S3Params};
+use superdense::expand::{adhoc, slic};
+use superdense::pipeline::PipelineConfig;
 use superdense::scene::SceneSpec;
-use superdense::stereo::StereoParams;
 
 fn sample_load() -> LoadSpec {
     LoadSpec {
         scene: SceneSpec::default(),
         sample: None,
         seed: 0,
-        eval: EvalParams::default(),
-        stereo: Some(StereoParams::default()),
-        gsm: GsmParams::default(),
+        config: PipelineConfig::default(),
     }
 }
 
@@ -69,13 +68,13 @@ fn wait(h: &mut Harness<'static, App>, what: &str, done: impl Fn(&App) -> bool) 
 #[test]
 fn open_the_sample_hover_switch_click_and_export() {
     let mut h = harness();
-    wait(&mut h, "the first result", App::has_result);
-    assert!(h.state().error().is_none(), "{:?}", h.state().error());
+    wait(&mut h, "the first result", |a: &App| a.state().has_result());
+    assert!(h.state().state().error().is_none(), "{:?}", h.state().state().error());
 
     // Hover the G_exp view: the readout shows every map's value there.
     h.hover_at(egui::pos2(930.0, 230.0));
     h.run_steps(2);
-    let (x, y) = h.state().hovered().expect("a view is under the pointer");
+    let (x, y) = h.state().state().hovered().expect("a view is under the pointer");
     assert!(x < 741 && y < 500);
     h.get_by_label_contains("G_exp ");
     h.get_by_label_contains("D_out ");
@@ -83,9 +82,9 @@ fn open_the_sample_hover_switch_click_and_export() {
     // Switch the method with its shortcut (4 = SLIC), as a user does.
     h.key_press(egui::Key::Num4);
     wait(&mut h, "the SLIC result", |a| {
-        a.settings.expansion == ExpansionKind::Slic && a.has_result()
+        a.state().settings.expansion == slic::ID && a.state().has_result()
     });
-    assert_eq!(h.state().cached_runs(), 2, "both runs cached");
+    assert_eq!(h.state().state().cached_runs(), 2, "both runs cached");
 
     // Click a pixel: the raw / GSM / S³ cost curves arrive and the plot shows.
     h.hover_at(egui::pos2(930.0, 230.0));
@@ -102,8 +101,8 @@ fn open_the_sample_hover_switch_click_and_export() {
         pressed: false,
         modifiers: egui::Modifiers::NONE,
     });
-    wait(&mut h, "the cost curves", |a| a.slices().is_some());
-    let s = h.state().slices().unwrap();
+    wait(&mut h, "the cost curves", |a| a.state().slices().is_some());
+    let s = h.state().state().slices().unwrap();
     assert_eq!(s.volumes.len(), 3);
     assert_eq!(s.volumes[0].curve.len(), 64);
     h.get_by_label_contains("each curve min–max normalised");
@@ -111,30 +110,31 @@ fn open_the_sample_hover_switch_click_and_export() {
     // Export the grid as a titled figure (PNG and SVG) and the metrics table.
     let d = tempfile::tempdir().unwrap();
     let png = d.path().join("grid.png");
-    h.state().export_figure(&png).unwrap();
+    h.state().state().export_figure(&png).unwrap();
     let img = image::open(&png).unwrap();
     assert!(img.width() > 3 * 741 && img.height() > 2 * 500, "{img:?}");
     let svg = d.path().join("grid.svg");
-    h.state().export_figure(&svg).unwrap();
+    h.state().state().export_figure(&svg).unwrap();
     let text = std::fs::read_to_string(&svg).unwrap();
     assert_eq!(text.matches("<image ").count(), 6, "six panels");
     assert!(text.contains(">confidence C<") && text.contains(">G_exp<"));
     // One view at native resolution, as its context menu saves it.
     let one = d.path().join("confidence_slic.png");
     let id = superdense::app::worker::RunKey {
-        expansion: ExpansionKind::Slic,
-        ..h.state().shown_keys()[0].clone()
+        expansion: slic::ID,
+        ..h.state().state().shown_keys()[0].clone()
     }
     .id();
     h.state()
-        .export_view(superdense::app::view::ViewKind::Confidence, &id, &one)
+        .state()
+        .export_view(superdense::views::CONFIDENCE, &id, &one)
         .unwrap();
     let img = image::open(&one).unwrap();
     assert_eq!((img.width(), img.height()), (741, 500));
     let bad = d.path().join("grid.bmp");
-    assert!(h.state().export_figure(&bad).is_err() && !bad.exists());
+    assert!(h.state().state().export_figure(&bad).is_err() && !bad.exists());
     let tex = d.path().join("metrics.tex");
-    h.state().export_table(&tex).unwrap();
+    h.state().state().export_table(&tex).unwrap();
     let t = std::fs::read_to_string(&tex).unwrap();
     assert!(
         t.contains("base D (stereo)") && t.contains("slic") && t.contains("\\begin{tabular}"),
@@ -145,7 +145,7 @@ fn open_the_sample_hover_switch_click_and_export() {
     // recording of the scene and both cached runs is written whole on its own thread.
     #[cfg(feature = "rerun")]
     {
-        assert!(h.state().has_3d());
+        assert!(h.state().state().has_3d());
         use egui_kittest::kittest::NodeT;
         let button = h.get_by_label("3D view");
         assert!(
@@ -154,10 +154,9 @@ fn open_the_sample_hover_switch_click_and_export() {
         );
         h.get_by_label("save .rrd…");
         let rrd = d.path().join("app.rrd");
-        let ctx = h.ctx.clone();
-        h.state_mut().record_3d(&ctx, Some(rrd.clone()));
-        wait(&mut h, "the recording", |a| !a.recording_busy());
-        assert!(h.state().error().is_none(), "{:?}", h.state().error());
+        h.state_mut().apply(Command::Record3d(Some(rrd.clone())));
+        wait(&mut h, "the recording", |a| !a.state().recording_busy());
+        assert!(h.state().state().error().is_none(), "{:?}", h.state().state().error());
         assert!(std::fs::metadata(&rrd).unwrap().len() > 1_000_000);
         h.get_by_label_contains("saved ");
     }
@@ -166,7 +165,7 @@ fn open_the_sample_hover_switch_click_and_export() {
 #[test]
 fn the_signal_picker_redraws_the_sparse_signal() {
     let mut h = harness();
-    wait(&mut h, "the first result", App::has_result);
+    wait(&mut h, "the first result", |a: &App| a.state().has_result());
     h.get_all_by_role(egui::accesskit::Role::TextInput)
         .next()
         .expect("the signal text")
@@ -178,13 +177,13 @@ fn the_signal_picker_redraws_the_sparse_signal() {
         .type_text("lines:8");
     h.run_steps(2);
     assert!(
-        h.state().sample_text() == "lines:8",
+        h.state().state().sample_text() == "lines:8",
         "typed {:?}",
-        h.state().sample_text()
+        h.state().state().sample_text()
     );
     h.get_by_label("apply").click();
     wait(&mut h, "the line signal", |a| {
-        a.signal_source().is_some_and(|s| s.starts_with("lines:8")) && a.has_result()
+        a.state().signal_source().is_some_and(|s| s.starts_with("lines:8")) && a.state().has_result()
     });
     // A wrong spec is an error in the window; the scene stays.
     h.get_all_by_role(egui::accesskit::Role::TextInput)
@@ -200,20 +199,16 @@ fn the_signal_picker_redraws_the_sparse_signal() {
     h.get_by_label("apply").click();
     h.run_steps(2);
     assert!(
-        h.state().error().is_some_and(|e| e.contains("--sample")),
+        h.state().state().error().is_some_and(|e| e.contains("--sample")),
         "{:?}",
-        h.state().error()
+        h.state().state().error()
     );
-    assert!(h.state().signal_source().unwrap().starts_with("lines:8"));
+    assert!(h.state().state().signal_source().unwrap().starts_with("lines:8"));
 }
 
-/// The Avg cell of one row of the metrics table.
-fn table_avg(a: &App, method: &str, guidance: &str, region: &str) -> Option<String> {
-    a.metrics_table()
-        .rows
-        .iter()
-        .find(|r| r[0] == method && r[1] == guidance && r[2] == region)
-        .map(|r| r[4].clone())
+/// A number of one run's row of the metrics table (the comparison table's column `column`).
+fn table_value(a: &App, e: ExpansionId, g: GuidanceId, column: &str) -> Option<f64> {
+    a.state().metrics_table().value(e, g, column)
 }
 
 /// The edge-band width re-evaluates the runs: a wider band holds more pixels, so the edges
@@ -221,56 +216,60 @@ fn table_avg(a: &App, method: &str, guidance: &str, region: &str) -> Option<Stri
 #[test]
 fn the_edge_band_width_reevaluates() {
     let mut h = harness();
-    wait(&mut h, "the first result", App::has_result);
-    let edges_avg = |a: &App| table_avg(a, "adhoc", "output", "edges");
+    wait(&mut h, "the first result", |a: &App| a.state().has_result());
+    let edges_avg = |a: &App| table_value(a, adhoc::ID, output::ID, "Avg edges");
     let before = edges_avg(h.state()).unwrap();
-    assert_eq!(h.state().edge_width(), (2, Some(2)));
-    h.state_mut().set_edge_width(6);
+    assert_eq!(h.state().state().edge_width(), (2, Some(2)));
+    h.state_mut().apply(Command::EdgeWidth(6));
     h.run_steps(1);
     h.get_by_label("apply band").click();
     wait(&mut h, "the wider band", |a| {
-        a.edge_width().1 == Some(6) && a.has_result()
+        a.state().edge_width().1 == Some(6) && a.state().has_result()
     });
     let after = edges_avg(h.state()).unwrap();
-    assert_ne!(before, after, "edges Avg {before} → {after}");
+    // A band three times as wide holds more pixels away from the edge: the error there falls.
+    assert!(after < before, "edges Avg {before} → {after}");
 }
 
 /// GSM's trust threshold re-runs GSM: with `--gsm-trust 1` (only the sparse points skip the
 /// consistency check) ad-hoc's expanded pixels face the check, so its GSM error changes.
 #[test]
 fn the_gsm_trust_threshold_reruns_gsm() {
-    use superdense::guide::GuidanceKind;
+    
     let mut h = harness();
-    wait(&mut h, "the first result", App::has_result);
-    h.state_mut().settings.guidance = GuidanceKind::Gsm;
+    wait(&mut h, "the first result", |a: &App| a.state().has_result());
+    let mut s = h.state().state().settings.clone();
+    s.guidance = superdense::guide::gsm::ID;
+    h.state_mut().apply(Command::Settings(Box::new(s)));
     wait(&mut h, "the GSM result", |a| {
-        a.run_of(ExpansionKind::Adhoc)
-            .is_some_and(|r| r.record.guidance == "gsm")
+        a.state().run_of(adhoc::ID)
+            .is_some_and(|r| r.record.guidance == superdense::guide::gsm::ID)
     });
-    let gsm_avg = |a: &App| table_avg(a, "adhoc", "gsm", "all");
+    let gsm_avg = |a: &App| table_value(a, adhoc::ID, gsm::ID, "Avg (px)");
     let before = gsm_avg(h.state()).unwrap();
-    assert_eq!(h.state().gsm_trust(), (0.0, Some(0.0)));
-    h.state_mut().set_gsm_trust(1.0);
+    assert_eq!(h.state().state().gsm_trust(), (0.0, Some(0.0)));
+    h.state_mut().apply(Command::GsmTrust(1.0));
     h.run_steps(1);
     h.get_by_label("apply trust").click();
     wait(&mut h, "GSM under the other rule", |a| {
-        a.gsm_trust().1 == Some(1.0)
-            && a.run_of(ExpansionKind::Adhoc)
-                .is_some_and(|r| r.record.guidance == "gsm")
+        a.state().gsm_trust().1 == Some(1.0)
+            && a.state().run_of(adhoc::ID)
+                .is_some_and(|r| r.record.guidance == superdense::guide::gsm::ID)
     });
     let after = gsm_avg(h.state()).unwrap();
-    assert_ne!(before, after, "ad-hoc GSM Avg {before} → {after}");
+    // Under trust 1 the expanded pixels face the consistency check and the fill: worse.
+    assert!(after > before, "ad-hoc GSM Avg {before} → {after}");
 }
 
 #[test]
 fn a_scene_that_fails_to_load_leaves_the_previous_one() {
     let mut h = harness();
-    wait(&mut h, "the first result", App::has_result);
+    wait(&mut h, "the first result", |a: &App| a.state().has_result());
     let d = tempfile::tempdir().unwrap();
-    h.state_mut().open_path(d.path().join("no-such-scene"));
-    wait(&mut h, "the load error", |a| a.error().is_some());
-    assert!(h.state().error().unwrap().contains("no-such-scene"));
-    assert!(h.state().has_result(), "the sample is still shown");
+    h.state_mut().apply(Command::OpenPath(d.path().join("no-such-scene")));
+    wait(&mut h, "the load error", |a| a.state().error().is_some());
+    assert!(h.state().state().error().unwrap().contains("no-such-scene"));
+    assert!(h.state().state().has_result(), "the sample is still shown");
     h.get_by_label_contains("no-such-scene");
 }
 
@@ -279,13 +278,13 @@ fn a_scene_that_fails_to_load_leaves_the_previous_one() {
 #[test]
 fn methods_in_columns_on_the_gpu() {
     let mut h = harness_with(sample_load(), true);
-    wait(&mut h, "the first result", App::has_result);
+    wait(&mut h, "the first result", |a: &App| a.state().has_result());
     assert!(
         h.state().gpu_colouring(),
         "the wgpu renderer has a render state"
     );
     h.run_steps(4);
-    wait(&mut h, "an idle worker", |a| a.activity().is_none());
+    wait(&mut h, "an idle worker", |a| a.state().activity().is_none());
     h.snapshot("app_sample_gpu");
 
     // The GPU colours what the CPU export colours. Zoomed 8× onto the pixel with the largest
@@ -293,18 +292,20 @@ fn methods_in_columns_on_the_gpu() {
     // (the GPU's turbo table has 1024 entries, so allow a level or two).
     let out = h
         .state()
-        .run_of(ExpansionKind::Adhoc)
+        .state()
+        .run_of(adhoc::ID)
         .unwrap()
         .output
         .clone();
     let conf = h
         .state()
-        .run_of(ExpansionKind::Adhoc)
+        .state()
+        .run_of(adhoc::ID)
         .unwrap()
         .expansion
         .confidence
         .clone();
-    let gt = h.state().gt().unwrap().clone();
+    let gt = h.state().state().gt().unwrap().clone();
     let worst = (0..gt.len())
         .filter(|&i| !gt.data[i].is_nan() && !out.data[i].is_nan())
         .max_by(|&a, &b| {
@@ -313,13 +314,15 @@ fn methods_in_columns_on_the_gpu() {
         })
         .unwrap();
     let (px, py) = ((worst % gt.width) as u32, (worst / gt.width) as u32);
-    h.state_mut().settings.transform = superdense::app::view::Transform {
+    let mut s = h.state().state().settings.clone();
+    s.transform = superdense::app::Transform {
         zoom: 8.0,
         center: [px as f32 + 0.5, py as f32 + 0.5],
     };
+    h.state_mut().apply(Command::Settings(Box::new(s)));
     h.run_steps(2);
     let frame = h.render().expect("a frame");
-    let (lo, hi) = h.state().range().unwrap();
+    let (lo, hi) = h.state().state().range().unwrap();
     use superdense::export::figure;
     for (label, cpu) in [
         ("guided D_out", figure::render_values(&out, lo, hi)),
@@ -334,21 +337,23 @@ fn methods_in_columns_on_the_gpu() {
             "{label} at ({px}, {py}): GPU {gpu:?}, CPU {want:?}"
         );
     }
-    h.state_mut().settings.transform = Default::default();
+    let mut s = h.state().state().settings.clone();
+    s.transform = Default::default();
+    h.state_mut().apply(Command::Settings(Box::new(s)));
     h.run_steps(2);
 
     // C toggles the columns: ad-hoc | SLIC | S³, rows G_exp / C / error.
     h.key_press(egui::Key::C);
     wait(&mut h, "the three columns", |a| {
-        a.settings.columns && a.has_result()
+        a.state().settings.columns && a.state().has_result()
     });
-    assert_eq!(h.state().shown_keys().len(), 3);
-    assert_eq!(h.state().cached_runs(), 3, "adhoc (first) + slic + s3");
+    assert_eq!(h.state().state().shown_keys().len(), 3);
+    assert_eq!(h.state().state().cached_runs(), 3, "adhoc (first) + slic + s3");
     h.get_by_label_contains("confidence C · slic").hover();
     h.run_steps(3);
-    assert!(h.state().hovered().is_some());
-    let (x, y) = h.state().hovered().unwrap();
-    let readout = h.state().readout(x, y);
+    assert!(h.state().state().hovered().is_some());
+    let (x, y) = h.state().state().hovered().unwrap();
+    let readout = h.state().state().readout(x, y);
     let names: Vec<&str> = readout.iter().map(|(n, _)| n.as_str()).collect();
     assert!(
         names.contains(&"C s3") && names.contains(&"G_exp adhoc"),
@@ -358,14 +363,14 @@ fn methods_in_columns_on_the_gpu() {
         .iter()
         .all(|(n, v)| !n.starts_with("C ") || v.is_some()));
     h.get_by_label("|error|");
-    wait(&mut h, "an idle worker", |a| a.activity().is_none());
+    wait(&mut h, "an idle worker", |a| a.state().activity().is_none());
     h.snapshot("app_columns_gpu");
 
     // Every map is on the GPU now; a new range re-colours without one more upload.
     let before = h.state().gpu_uploaded_texels().expect("GPU path");
     assert!(before > 0);
-    let (lo, hi) = h.state().range().unwrap();
-    h.state_mut().set_range(lo + 10.0, hi - 10.0);
+    let (lo, hi) = h.state().state().range().unwrap();
+    h.state_mut().apply(Command::Range(lo + 10.0, hi - 10.0));
     h.run_steps(3);
     assert_eq!(h.state().gpu_uploaded_texels(), Some(before));
 }
@@ -378,25 +383,25 @@ fn s3_shows_progress_and_cancels() {
     load.sample = Some(superdense::signal::SampleSpec::Uniform(0.15));
     load.seed = 7;
     let mut h = harness_with(load, false);
-    wait(&mut h, "the first result", App::has_result);
+    wait(&mut h, "the first result", |a: &App| a.state().has_result());
     h.key_press(egui::Key::Num5);
     wait(&mut h, "S³ progress", |a| {
-        a.activity()
+        a.state().activity()
             .and_then(|x| x.control.progress())
             .is_some_and(|(_, total)| total > 1000)
     });
     h.get_by_label_contains("patches");
     h.get_by_label("Cancel").click();
     wait(&mut h, "the cancelled run to stop", |a| {
-        a.activity().is_none()
+        a.state().activity().is_none()
     });
-    assert!(h.state().is_stopped(ExpansionKind::S3));
-    assert!(!h.state().has_result());
+    assert!(h.state().state().is_stopped(s3::ID));
+    assert!(!h.state().state().has_result());
     h.run_steps(5);
-    assert!(h.state().activity().is_none(), "not asked for again");
+    assert!(h.state().state().activity().is_none(), "not asked for again");
     h.get_by_label("Recompute").click();
-    wait(&mut h, "the S³ result", App::has_result);
-    assert_eq!(h.state().settings.expansion, ExpansionKind::S3);
+    wait(&mut h, "the S³ result", |a: &App| a.state().has_result());
+    assert_eq!(h.state().state().settings.expansion, s3::ID);
     // Resting on the model's name shows its training record.
     h.get_by_label("model: built-in s3-b4").hover();
     // egui shows a tooltip once the pointer has rested for its delay; three steps were not
@@ -413,18 +418,27 @@ fn launch_options_choose_the_method_and_the_model() {
     let model =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/s3-b4-gsm.onnx");
     let mut opts = LaunchOptions::new(sample_load());
-    opts.expansion = Some(ExpansionKind::S3);
-    opts.guidance = Some(superdense::guide::GuidanceKind::Gsm);
-    opts.s3_model = Some(model);
-    opts.s3_sample_rate = Some(0.1);
+    opts.expansion = Some(s3::ID);
+    opts.guidance = Some(superdense::guide::gsm::ID);
+    let mut expand = superdense::expand::ExpandConfig::default();
+    expand.set(
+        s3::ID,
+        &S3Params {
+            model: Some(model),
+            sample_rate: 0.1,
+            ..S3Params::default()
+        },
+    );
+    opts.expand = Some(expand);
     let mut h = harness_of(opts, false);
-    wait(&mut h, "the S³ result", App::has_result);
-    let st = &h.state().settings;
-    assert_eq!(st.expansion, ExpansionKind::S3);
-    assert_eq!(st.guidance, superdense::guide::GuidanceKind::Gsm);
-    assert_eq!(st.params.s3.sample_rate, 0.1);
-    let run = h.state().run_of(ExpansionKind::S3).expect("the S³ run");
-    assert_eq!(run.record.guidance, "gsm");
+    wait(&mut h, "the S³ result", |a: &App| a.state().has_result());
+    let st = &h.state().state().settings;
+    assert_eq!(st.expansion, s3::ID);
+    assert_eq!(st.guidance, superdense::guide::gsm::ID);
+    let p: S3Params = st.params.get(s3::ID).unwrap();
+    assert_eq!(p.sample_rate, 0.1);
+    let run = h.state().state().run_of(s3::ID).expect("the S³ run");
+    assert_eq!(run.record.guidance, superdense::guide::gsm::ID);
     // Sources keep C = 1; a tenth of them were expanded (a quarter would be the default).
     let sources = run
         .expansion
@@ -457,8 +471,8 @@ fn the_source_picker_loads_a_map_file_and_a_lidar_scan() {
         ..Default::default()
     };
     let mut h = harness_with(load, false);
-    wait(&mut h, "the KITTI frame", |a| a.signal_source().is_some());
-    let own = h.state().signal_source().unwrap().to_string();
+    wait(&mut h, "the KITTI frame", |a| a.state().signal_source().is_some());
+    let own = h.state().state().signal_source().unwrap().to_string();
     let d = tempfile::tempdir().unwrap();
     let (w, hh) = image::image_dimensions(root.join("image_2_000000.png")).unwrap();
     let mut pts = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::new(w, hh);
@@ -467,29 +481,29 @@ fn the_source_picker_loads_a_map_file_and_a_lidar_scan() {
     }
     let file = d.path().join("pts.png");
     pts.save(&file).unwrap();
-    h.state_mut().load_sparse_file(file);
+    h.state_mut().apply(Command::SparseFile(file));
     wait(&mut h, "the map file", |a| {
-        a.signal_source().is_some_and(|s| s.contains("pts.png"))
+        a.state().signal_source().is_some_and(|s| s.contains("pts.png"))
     });
-    assert!(h.state().error().is_none(), "{:?}", h.state().error());
-    h.state_mut().load_lidar(root.join("velodyne_000000.bin"));
+    assert!(h.state().state().error().is_none(), "{:?}", h.state().state().error());
+    h.state_mut().apply(Command::Lidar(root.join("velodyne_000000.bin")));
     wait(&mut h, "the LiDAR scan", |a| {
-        a.signal_source().is_some_and(|s| !s.contains("pts.png"))
+        a.state().signal_source().is_some_and(|s| !s.contains("pts.png"))
     });
     assert_eq!(
-        h.state().signal_source().unwrap(),
+        h.state().state().signal_source().unwrap(),
         own,
         "the scan is the folder's own signal"
     );
     // A file that is not a scan: an error naming it; the map stays.
     let bad = d.path().join("bad.bin");
     std::fs::write(&bad, b"12345").unwrap();
-    h.state_mut().load_lidar(bad);
-    wait(&mut h, "the load error", |a| a.error().is_some());
+    h.state_mut().apply(Command::Lidar(bad));
+    wait(&mut h, "the load error", |a| a.state().error().is_some());
     assert!(
-        h.state().error().unwrap().contains("bad.bin"),
+        h.state().state().error().unwrap().contains("bad.bin"),
         "{:?}",
-        h.state().error()
+        h.state().state().error()
     );
 }
 
@@ -498,26 +512,54 @@ fn the_source_picker_loads_a_map_file_and_a_lidar_scan() {
 #[test]
 fn a_density_sweep_runs_and_plots() {
     let mut h = harness_with(sample_load(), true);
-    wait(&mut h, "the first result", App::has_result);
-    h.state_mut().set_sweep_densities("0.01, 0.15");
+    wait(&mut h, "the first result", |a: &App| a.state().has_result());
+    h.state_mut().apply(Command::SweepText("0.01, 0.15".into()));
     h.get_by_label("run sweep").click();
-    wait(&mut h, "the sweep", |a| a.sweep_rows().is_some());
-    let rows = h.state().sweep_rows().unwrap();
+    wait(&mut h, "the sweep", |a| a.state().sweep_rows().is_some());
+    let rows = h.state().state().sweep_rows().unwrap();
     assert_eq!(rows.len(), 2 * 2, "matcher + adhoc at two densities");
     let adhoc: Vec<f64> = rows
         .iter()
-        .filter(|r| r.expansion == Some(ExpansionKind::Adhoc))
+        .filter(|r| r.expansion == Some(adhoc::ID))
         .map(|r| r.metrics.as_ref().unwrap().all.avg.unwrap())
         .collect();
     assert!(adhoc[1] < adhoc[0], "more hints, lower error: {adhoc:?}");
     h.get_by_label_contains("uniform signals drawn from GT");
     h.run_steps(3);
-    wait(&mut h, "an idle worker", |a| a.activity().is_none());
+    wait(&mut h, "an idle worker", |a| a.state().activity().is_none());
     h.snapshot("app_sweep_gpu");
     // A bad density list is an error in the window; the last sweep stays.
-    h.state_mut().set_sweep_densities("0.5, two");
+    h.state_mut().apply(Command::SweepText("0.5, two".into()));
     h.get_by_label("run sweep").click();
     h.run_steps(2);
-    assert!(h.state().error().is_some_and(|e| e.contains("two")));
-    assert!(h.state().sweep_rows().is_some());
+    assert!(h.state().state().error().is_some_and(|e| e.contains("two")));
+    assert!(h.state().state().sweep_rows().is_some());
+}
+
+/// `superdense gui --gdc-k 20 --guidance gdc`: the launch options the CLI builds carry the GDC
+/// settings into the app, and the run it shows is a GDC correction with k = 20 (every `--gdc-*`
+/// flag was once dropped on the way).
+#[test]
+fn gui_flags_reach_the_runs_gdc_k() {
+    use clap::Parser;
+    let cli = superdense::cli::Cli::try_parse_from([
+        "superdense",
+        "gui",
+        "--scale",
+        "0.5",
+        "--gdc-k",
+        "20",
+        "--guidance",
+        "gdc",
+    ])
+    .unwrap();
+    let Some(superdense::cli::Command::Gui(args)) = cli.command else {
+        panic!("not gui");
+    };
+    let opts = superdense::cli::gui_launch_options(&args);
+    let mut h = harness_of(opts, false);
+    wait(&mut h, "the GDC result", |a| a.state().has_result());
+    let run = h.state().state().run_of(adhoc::ID).expect("the ad-hoc run");
+    assert_eq!(run.record.guidance, superdense::guide::gdc::ID);
+    assert_eq!(run.record.stats["gdc"]["k"], 20, "{:?}", run.record.stats);
 }

@@ -681,7 +681,7 @@ fn s3_expands_with_the_built_in_model_and_refuses_a_bad_one() {
     );
     let density = run["expanded"]["density"].as_f64().unwrap();
     assert!(density > 0.5, "S³ covers {density}");
-    assert_eq!(j["expand_params"]["s3"]["sample_rate"].as_f64(), Some(0.5));
+    assert_eq!(j["expand_params"]["methods"]["s3"]["sample_rate"].as_f64(), Some(0.5));
     // A file that is not a model, and a model for another contract: exit 2, file named.
     let junk = d.path().join("junk.onnx");
     std::fs::write(&junk, b"definitely not protobuf").unwrap();
@@ -756,13 +756,13 @@ fn train_writes_a_model_that_run_loads() {
     train(&model);
     // The held-out scores are part of the training record.
     let bytes = std::fs::read(&model).unwrap();
-    let proto = superdense::learn::onnx::decode(&model, &bytes).unwrap();
+    let proto = superdense::model::onnx::decode(&model, &bytes).unwrap();
     // The same command again gives the same weights, bit for bit (the record names the seed
     // and the command, so that the shipped models can be remade).
     let again = d.path().join("again.onnx");
     train(&again);
     let again_bytes = std::fs::read(&again).unwrap();
-    let again_proto = superdense::learn::onnx::decode(&again, &again_bytes).unwrap();
+    let again_proto = superdense::model::onnx::decode(&again, &again_bytes).unwrap();
     let weights = |p: &tract_onnx::pb::ModelProto| -> Vec<(String, Vec<u8>)> {
         let g = p.graph.as_ref().unwrap();
         g.initializer
@@ -776,8 +776,8 @@ fn train_writes_a_model_that_run_loads() {
         w1 == w2,
         "two runs of the same command trained different weights"
     );
-    let info = superdense::learn::onnx::check_contract(&model, &proto).unwrap();
-    let val = info.prop(superdense::learn::meta::VALIDATION).unwrap();
+    let info = superdense::model::onnx::check_contract(&model, &proto).unwrap();
+    let val = info.prop(superdense::model::meta::VALIDATION).unwrap();
     assert!(
         val.contains("15.0 %: s3 ") && val.contains("2.0 %: s3 "),
         "{val}"

@@ -8,9 +8,10 @@ use std::path::Path;
 use rand::{Rng, SeedableRng};
 use superdense::expand::s3::{Control, S3Model};
 use superdense::learn::arch::Arch;
-use superdense::learn::onnx::{decode, model_bytes};
+use superdense::learn::onnx::model_bytes;
+use superdense::model::onnx::decode;
 use superdense::learn::train::{forward_values, init_net, weights_of};
-use superdense::learn::{extract_patches, meta, InputSpec, SparseLookup};
+use superdense::model::{extract_patches, meta, InputSpec, SparseLookup};
 use superdense::signal::{SparsePoint, SparseSignal};
 
 fn random_model(base: usize, seed: u64) -> (superdense::learn::train::Net, Vec<u8>) {

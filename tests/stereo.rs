@@ -1,6 +1,7 @@
 //! The matcher and cost-volume guidance on the bundled sample (real data).
 
 use superdense::guide::gsm::{self, GsmParams};
+use superdense::registry::Params;
 use superdense::scene::{load_scene, SceneSpec};
 use superdense::stereo::{self, cost, sgm, StereoParams};
 use superdense::Map;
@@ -65,9 +66,8 @@ fn a_correct_hint_moves_the_wta_disparity_to_the_hint() {
 /// same under both rules.
 #[test]
 fn trusting_agreeing_guided_pixels_keeps_them_through_the_consistency_check() {
-    use superdense::expand::{ExpandParams, ExpansionKind};
-    use superdense::guide::GuidanceKind;
-    use superdense::pipeline::{EvalParams, Evaluator};
+    use superdense::expand::{nearest, none, ExpandConfig};
+    use superdense::pipeline::{Evaluator, PipelineConfig};
     use superdense::signal::{build_signal, SampleSpec};
 
     let scene = load_scene(&SceneSpec {
@@ -82,26 +82,21 @@ fn trusting_agreeing_guided_pixels_keeps_them_through_the_consistency_check() {
             ..GsmParams::default()
         };
         assert!(gsm.validate().is_ok());
-        let ev = Evaluator::new(
-            &scene,
-            &signal,
-            EvalParams::default(),
-            Some(StereoParams::default()),
-            gsm,
-        )
-        .unwrap();
+        let mut config = PipelineConfig::default();
+        config.guide.set(superdense::guide::gsm::ID, &gsm);
+        let ev = Evaluator::new(scene.clone().into(), signal.clone().into(), &config).unwrap();
         let r = ev
-            .run(kind, GuidanceKind::Gsm, &ExpandParams::default())
+            .run(kind, superdense::guide::gsm::ID, &ExpandConfig::default())
             .unwrap()
             .record;
         (
-            r.stereo_raw_density.unwrap(),
+            r.stats["stereo_raw_density"].as_f64().unwrap(),
             r.metrics.unwrap().all.avg.unwrap(),
         )
     };
     assert_eq!(GsmParams::default().trust, 0.0);
-    let (kept_all, avg_all) = run(ExpansionKind::Nearest, 0.0);
-    let (kept_points, avg_points) = run(ExpansionKind::Nearest, 1.0);
+    let (kept_all, avg_all) = run(nearest::ID, 0.0);
+    let (kept_points, avg_points) = run(nearest::ID, 1.0);
     assert!(
         kept_all > kept_points + 0.02,
         "kept {kept_all:.3} with trust 0, {kept_points:.3} with trust 1"
@@ -110,14 +105,14 @@ fn trusting_agreeing_guided_pixels_keeps_them_through_the_consistency_check() {
         avg_all < avg_points,
         "Avg {avg_all:.3} px with trust 0, {avg_points:.3} px with trust 1"
     );
-    assert_eq!(run(ExpansionKind::None, 0.0), run(ExpansionKind::None, 1.0));
+    assert_eq!(run(none::ID, 0.0), run(none::ID, 1.0));
     for bad in [-0.1, 1.5, f32::NAN] {
         let p = GsmParams {
             trust: bad,
             ..GsmParams::default()
         };
         let e = p.validate().unwrap_err().to_string();
-        assert!(e.contains("--gsm-trust"), "{e}");
+        assert!(e.contains("gsm_trust"), "{e}");
     }
 }
 

@@ -1,62 +1,12 @@
-//! The grid of map views: shared zoom and pan, a crosshair that follows the pointer in every
-//! view, and per-kind colour mapping with fixed ranges.
+//! One map view: shared zoom and pan, a crosshair that follows the pointer in every view, the
+//! context menu; and the colour bars.
 
 use eframe::egui::{
     self, Color32, ColorImage, Pos2, Rect, Sense, Stroke, TextureHandle, TextureOptions, Vec2,
 };
 use image::RgbImage;
 
-/// What a view shows.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
-pub enum ViewKind {
-    Sparse,
-    Gt,
-    Expanded,
-    Confidence,
-    Base,
-    Output,
-    Error,
-}
-
-impl ViewKind {
-    pub const ALL: [ViewKind; 7] = [
-        ViewKind::Sparse,
-        ViewKind::Gt,
-        ViewKind::Expanded,
-        ViewKind::Confidence,
-        ViewKind::Base,
-        ViewKind::Output,
-        ViewKind::Error,
-    ];
-    pub fn title(self) -> &'static str {
-        match self {
-            ViewKind::Sparse => "left + sparse",
-            ViewKind::Gt => "ground truth",
-            ViewKind::Expanded => "G_exp",
-            ViewKind::Confidence => "confidence C",
-            ViewKind::Base => "base D",
-            ViewKind::Output => "guided D_out",
-            ViewKind::Error => "error (KITTI colours)",
-        }
-    }
-}
-
-/// Shared zoom/pan: `center` in image pixels, `zoom` in screen points per image pixel relative
-/// to fitting the whole image.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Transform {
-    pub zoom: f32,
-    pub center: [f32; 2],
-}
-
-impl Default for Transform {
-    fn default() -> Self {
-        Transform {
-            zoom: 1.0,
-            center: [f32::NAN, f32::NAN],
-        }
-    }
-}
+pub use super::state::Transform;
 
 impl Transform {
     /// Screen rect of the image and points-per-pixel inside a view rect.

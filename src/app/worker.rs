@@ -6,47 +6,45 @@ use std::sync::mpsc::{channel, Receiver, Sender, TryRecvError};
 use std::sync::{Arc, Mutex};
 
 use crate::control::Control;
-use crate::expand::{ExpandParams, ExpansionKind};
-use crate::guide::gsm::GsmParams;
-use crate::guide::GuidanceKind;
+use crate::expand::{ExpandConfig, ExpansionId};
+use crate::guide::GuidanceId;
 use crate::metrics::Regions;
-use crate::pipeline::{BaseRecord, EvalParams, Evaluator, RunOutput, SceneInfo, Slices};
+use crate::pipeline::{BaseRecord, Evaluator, PipelineConfig, RunOutput, SceneInfo, Slices};
 use crate::scene::{load_scene, Scene, SceneSpec};
 use crate::signal::{build_signal, SampleSpec, SignalInfo, SparseSignal};
-use crate::stereo::StereoParams;
 use crate::sweep::{SweepRow, SweepSpec};
 
 /// The activity id of a running density sweep (cancelled like a run).
 pub const SWEEP_ID: &str = "sweep";
 use crate::Map;
 
-/// What to load: the scene, how to draw its signal, and the evaluation/matcher settings.
-#[derive(Clone, Debug)]
+/// What to load: the scene, how to draw its signal, and the whole pipeline configuration
+/// (its evaluation, matcher and guidance settings apply to the loaded scene; each run takes
+/// the expansion settings of its [`RunKey`]).
+#[derive(Clone, Debug, PartialEq)]
 pub struct LoadSpec {
     pub scene: SceneSpec,
     pub sample: Option<SampleSpec>,
     pub seed: u64,
-    pub eval: EvalParams,
-    pub stereo: Option<StereoParams>,
-    pub gsm: GsmParams,
+    pub config: PipelineConfig,
 }
 
 /// One run's identity (for the cache).
 #[derive(Clone, Debug, PartialEq)]
 pub struct RunKey {
-    pub expansion: ExpansionKind,
-    pub guidance: GuidanceKind,
-    pub params: ExpandParams,
+    pub expansion: ExpansionId,
+    pub guidance: GuidanceId,
+    pub params: ExpandConfig,
 }
 
 impl RunKey {
-    /// A string key: parameters hold floats, which do not hash.
+    /// A string key of what the run depends on: its method, guidance and the settings that
+    /// method reads (parameters hold floats, which do not hash).
     pub fn id(&self) -> String {
         format!(
-            "{}|{}|{:?}",
-            self.expansion.as_str(),
+            "{}|{}",
             self.guidance.as_str(),
-            self.params
+            self.params.identity(self.expansion)
         )
     }
 }
@@ -63,7 +61,7 @@ pub struct Loaded {
     pub base: Option<(Map, BaseRecord)>,
     pub regions: Option<Regions>,
     pub display_range: (f32, f32),
-    pub guidances: Vec<GuidanceKind>,
+    pub guidances: Vec<GuidanceId>,
     /// What was loaded (so the app can reload it with another signal).
     pub spec: LoadSpec,
 }
@@ -81,9 +79,9 @@ pub enum Request {
     /// A density sweep of the shown scene (its matcher and evaluation settings).
     Sweep {
         densities: Vec<f64>,
-        expansions: Vec<ExpansionKind>,
-        guidance: GuidanceKind,
-        params: ExpandParams,
+        expansions: Vec<ExpansionId>,
+        guidance: GuidanceId,
+        params: ExpandConfig,
     },
 }
 
@@ -220,13 +218,8 @@ fn serve(rx: Receiver<Request>, tx: Sender<Response>, status: Status, wake: impl
             },
         };
         set(&status, Some("stereo matching"));
-        let ev = Evaluator::new(
-            &scene,
-            &signal,
-            spec.eval.clone(),
-            spec.stereo.clone(),
-            spec.gsm.clone(),
-        );
+        let (scene, signal) = (Arc::new(scene), Arc::new(signal));
+        let ev = Evaluator::new(scene.clone(), signal.clone(), &spec.config);
         set(&status, None);
         let ev = match ev {
             Ok(ev) => ev,
@@ -236,10 +229,9 @@ fn serve(rx: Receiver<Request>, tx: Sender<Response>, status: Status, wake: impl
             }
         };
         generation += 1;
-        let shared_scene = Arc::new(scene.clone());
-        let shared_signal = Arc::new(signal.clone());
+        let (shared_scene, shared_signal) = (scene.clone(), signal.clone());
         let regions = ev.regions().cloned();
-        let report = ev.report(&ExpandParams::default(), Vec::new());
+        let report = ev.report(&spec.config.expand, Vec::new());
         send(Response::Loaded(Box::new(Loaded {
             generation,
             sparse_map: signal.to_map(),
@@ -283,11 +275,10 @@ fn serve(rx: Receiver<Request>, tx: Sender<Response>, status: Status, wake: impl
                         seed: spec.seed,
                         expansions,
                         guidance: vec![guidance],
-                        params,
-                        eval: spec.eval.clone(),
-                        stereo: spec.stereo.clone(),
-                        gsm: spec.gsm.clone(),
-                        gdc: ev.gdc.clone(),
+                        config: PipelineConfig {
+                            expand: params,
+                            ..spec.config.clone()
+                        },
                     })
                 }
             };

@@ -7,14 +7,76 @@
 use image::RgbImage;
 
 use super::aggregate::aggregate;
-use super::{check_sizes, Expander, Expansion, PatchConfidence};
+use serde::{Deserialize, Serialize};
+
+use super::{check_sizes, Common, Expander, Expansion, ExpansionId, Method, MethodInfo, MethodParams, PatchConfidence};
+use crate::control::Control;
 use crate::signal::SparseSignal;
-use crate::Result;
+use crate::{Error, Result};
 
 pub struct Adhoc {
     pub radius: usize,
     pub threshold: f32,
     pub falloff_px: f32,
+}
+
+/// `adhoc`'s id.
+pub const ID: ExpansionId = ExpansionId::declare("adhoc");
+
+/// Ad-hoc's own parameters.
+#[derive(clap::Args, Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct AdhocParams {
+    /// Ad-hoc: largest colour difference to the centre (max over R, G, B; 0–255).
+    #[arg(id = "adhoc_threshold", long = "adhoc-threshold", default_value_t = 20.0)]
+    pub threshold: f32,
+}
+
+impl Default for AdhocParams {
+    fn default() -> Self {
+        AdhocParams { threshold: 20.0 }
+    }
+}
+
+impl MethodParams for AdhocParams {
+    fn validate(&self) -> Result<()> {
+        if !(self.threshold >= 0.0 && self.threshold.is_finite()) {
+            return Err(Error::param(
+                "adhoc_threshold",
+                "must be a non-negative number",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// `adhoc`'s declaration.
+pub struct AdhocMethod;
+pub static METHOD: AdhocMethod = AdhocMethod;
+
+impl Method for AdhocMethod {
+    type Params = AdhocParams;
+    fn info(&self) -> MethodInfo {
+        MethodInfo {
+            id: ID,
+            label: "ad-hoc",
+            help: "Colour-threshold growth, cross-based support windows (paper §3.1)",
+            colour: [80, 150, 255],
+            key: Some('3'),
+            uses_image: true,
+        }
+    }
+    fn expander(&self, c: &Common, p: &AdhocParams, _: &Control) -> Result<Box<dyn Expander>> {
+        Ok(Box::new(Adhoc {
+            radius: c.radius,
+            threshold: p.threshold,
+            falloff_px: c.falloff_px,
+        }))
+    }
+    #[cfg(feature = "gui")]
+    fn controls(&self, ui: &mut eframe::egui::Ui, p: &mut AdhocParams, _: &mut dyn super::method::ControlEnv) {
+        ui.add(eframe::egui::Slider::new(&mut p.threshold, 0.0..=80.0).text("colour threshold"));
+    }
 }
 
 #[inline]
@@ -26,7 +88,7 @@ fn max_diff(a: &[u8], b: &[u8]) -> u8 {
 
 impl Expander for Adhoc {
     fn name(&self) -> &'static str {
-        "adhoc"
+        ID.as_str()
     }
     fn expand(&self, image: &RgbImage, signal: &SparseSignal) -> Result<Expansion> {
         check_sizes(image, signal)?;

@@ -5,16 +5,15 @@
 //! confidence-weighted interpolation (paper Eq. 1) and max confidence (Eq. 2), and at a source
 //! pixel G_exp = G and C = 1.
 
-pub mod adhoc;
 pub mod aggregate;
-pub mod nearest;
-pub mod none;
-pub mod s3;
-pub mod slic;
+pub mod method;
+
+use std::sync::LazyLock;
 
 use image::RgbImage;
-use serde::{Deserialize, Serialize};
+pub use method::{Common, ExpandArgs, ExpandConfig, ExpansionId, Method, MethodInfo, MethodParams};
 
+use crate::control::Control;
 use crate::signal::SparseSignal;
 use crate::{Error, Map, Result};
 
@@ -44,101 +43,40 @@ pub trait Expander: Send + Sync {
     fn expand(&self, image: &RgbImage, signal: &SparseSignal) -> Result<Expansion>;
 }
 
-/// The expansion methods the CLI knows.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "lowercase")]
-pub enum ExpansionKind {
-    /// The raw signal.
-    None,
-    /// Each pixel within L takes the nearest point's value (no image).
-    Nearest,
-    /// Colour-threshold growth, cross-based support windows (paper §3.1).
-    Adhoc,
-    /// SLIC superpixels (Achanta et al. 2012).
-    Slic,
-    /// Learned S³ confidence patches (an ONNX model; paper §3.2).
-    S3,
+/// The registry: one line per method (its module, declared here too). The order is the
+/// order of every menu, table and plot.
+macro_rules! methods {
+    ($( $(#[$attr:meta])* $module:ident ),* $(,)?) => {
+        $( $(#[$attr])* pub mod $module; )*
+        fn declared() -> Vec<&'static dyn method::DynMethod> {
+            let mut v: Vec<&'static dyn method::DynMethod> = Vec::new();
+            $( $(#[$attr])* v.push(&$module::METHOD); )*
+            v
+        }
+    };
 }
 
-impl ExpansionKind {
-    pub const ALL: [ExpansionKind; 5] = [
-        ExpansionKind::None,
-        ExpansionKind::Nearest,
-        ExpansionKind::Adhoc,
-        ExpansionKind::Slic,
-        ExpansionKind::S3,
-    ];
-    pub fn as_str(self) -> &'static str {
-        match self {
-            ExpansionKind::None => "none",
-            ExpansionKind::Nearest => "nearest",
-            ExpansionKind::Adhoc => "adhoc",
-            ExpansionKind::Slic => "slic",
-            ExpansionKind::S3 => "s3",
-        }
-    }
+methods! {
+    none,
+    nearest,
+    adhoc,
+    slic,
+    s3,
+    #[cfg(test)] probe,
 }
 
-/// Parameters of the baseline expansions, with the documented defaults.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct ExpandParams {
-    /// L: patch half-size; patches are (2L+1)².
-    pub radius: usize,
-    /// Inverse-distance confidence `C = 1 / (1 + d / falloff)` (d in px).
-    pub falloff_px: f32,
-    /// Ad-hoc: largest colour difference (max over R, G, B; 0–255) to the centre pixel.
-    pub adhoc_threshold: f32,
-    /// SLIC: number of segments (0 = one per 20×20 px).
-    pub slic_segments: usize,
-    pub slic_compactness: f32,
-    pub slic_iterations: usize,
-    /// The learned expansion.
-    #[serde(default)]
-    pub s3: s3::S3Params,
+static REGISTRY: LazyLock<Vec<&'static dyn method::DynMethod>> = LazyLock::new(declared);
+static IDS: LazyLock<Vec<ExpansionId>> =
+    LazyLock::new(|| REGISTRY.iter().map(|m| m.info().id).collect());
+
+/// Every registered method, in registry order.
+pub fn registry() -> &'static [&'static dyn method::DynMethod] {
+    &REGISTRY
 }
 
-impl Default for ExpandParams {
-    fn default() -> Self {
-        ExpandParams {
-            radius: 8,
-            falloff_px: 2.0,
-            adhoc_threshold: 20.0,
-            slic_segments: 0,
-            slic_compactness: 10.0,
-            slic_iterations: 10,
-            s3: s3::S3Params::default(),
-        }
-    }
-}
-
-impl ExpandParams {
-    pub fn validate(&self) -> Result<()> {
-        if self.radius == 0 || self.radius > 64 {
-            return Err(Error::input(
-                "--radius",
-                format!("must be in 1..=64, got {}", self.radius),
-            ));
-        }
-        if !(self.falloff_px > 0.0 && self.falloff_px.is_finite()) {
-            return Err(Error::input("--falloff", "must be a positive number"));
-        }
-        if !(self.adhoc_threshold >= 0.0 && self.adhoc_threshold.is_finite()) {
-            return Err(Error::input(
-                "--adhoc-threshold",
-                "must be a non-negative number",
-            ));
-        }
-        if !(self.slic_compactness > 0.0 && self.slic_compactness.is_finite()) {
-            return Err(Error::input(
-                "--slic-compactness",
-                "must be a positive number",
-            ));
-        }
-        if self.slic_iterations == 0 {
-            return Err(Error::input("--slic-iterations", "must be at least 1"));
-        }
-        self.s3.validate()
-    }
+/// Every registered method's id, in registry order.
+pub fn all() -> &'static [ExpansionId] {
+    &IDS
 }
 
 /// Inverse-distance confidence of the baselines (paper §5.4): closer to the source, higher.
@@ -179,46 +117,20 @@ impl PatchConfidence {
     }
 }
 
-/// The expander for a kind.
-pub fn make_expander(kind: ExpansionKind, params: &ExpandParams) -> Result<Box<dyn Expander>> {
-    make_expander_with(kind, params, &crate::control::Control::default())
+/// The expander of method `id` with `config`'s settings.
+pub fn make_expander(id: ExpansionId, config: &ExpandConfig) -> Result<Box<dyn Expander>> {
+    make_expander_with(id, config, &Control::default())
 }
 
-/// The expander for a kind, reporting progress to and stopping on `control` where the method
-/// runs long enough to need it (S³'s network).
+/// The expander of method `id`, reporting progress to and stopping on `control` where the
+/// method runs long enough to need it (S³'s network).
 pub fn make_expander_with(
-    kind: ExpansionKind,
-    params: &ExpandParams,
-    control: &crate::control::Control,
+    id: ExpansionId,
+    config: &ExpandConfig,
+    control: &Control,
 ) -> Result<Box<dyn Expander>> {
-    params.validate()?;
-    Ok(match kind {
-        ExpansionKind::None => Box::new(none::NoExpansion),
-        ExpansionKind::Nearest => Box::new(nearest::Nearest {
-            radius: params.radius,
-            falloff_px: params.falloff_px,
-        }),
-        ExpansionKind::Adhoc => Box::new(adhoc::Adhoc {
-            radius: params.radius,
-            threshold: params.adhoc_threshold,
-            falloff_px: params.falloff_px,
-        }),
-        ExpansionKind::Slic => Box::new(slic::SlicExpander {
-            radius: params.radius,
-            falloff_px: params.falloff_px,
-            slic: slic::SlicParams {
-                segments: params.slic_segments,
-                compactness: params.slic_compactness,
-                iterations: params.slic_iterations,
-                enforce_connectivity: true,
-            },
-        }),
-        ExpansionKind::S3 => {
-            let mut e = s3::S3Expander::new(&params.s3)?;
-            e.control = control.clone();
-            Box::new(e)
-        }
-    })
+    id.method()?
+        .expander(&config.common, &config.raw(id), control)
 }
 
 pub(crate) fn check_sizes(image: &RgbImage, signal: &SparseSignal) -> Result<()> {

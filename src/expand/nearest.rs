@@ -6,7 +6,9 @@ use image::RgbImage;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use rayon::prelude::*;
 
-use super::{check_sizes, inverse_distance, Expander, Expansion};
+use super::method::NoParams;
+use super::{check_sizes, inverse_distance, Common, Expander, Expansion, ExpansionId, Method, MethodInfo};
+use crate::control::Control;
 use crate::signal::SparseSignal;
 use crate::{Map, Result};
 
@@ -15,9 +17,36 @@ pub struct Nearest {
     pub falloff_px: f32,
 }
 
+/// `nearest`'s id.
+pub const ID: ExpansionId = ExpansionId::declare("nearest");
+
+/// `nearest`'s declaration.
+pub struct NearestMethod;
+pub static METHOD: NearestMethod = NearestMethod;
+
+impl Method for NearestMethod {
+    type Params = NoParams;
+    fn info(&self) -> MethodInfo {
+        MethodInfo {
+            id: ID,
+            label: "nearest",
+            help: "Each pixel within L takes the nearest point's value (no image)",
+            colour: [255, 160, 40],
+            key: Some('2'),
+            uses_image: false,
+        }
+    }
+    fn expander(&self, c: &Common, _: &NoParams, _: &Control) -> Result<Box<dyn Expander>> {
+        Ok(Box::new(Nearest {
+            radius: c.radius,
+            falloff_px: c.falloff_px,
+        }))
+    }
+}
+
 impl Expander for Nearest {
     fn name(&self) -> &'static str {
-        "nearest"
+        ID.as_str()
     }
     fn expand(&self, image: &RgbImage, signal: &SparseSignal) -> Result<Expansion> {
         check_sizes(image, signal)?;

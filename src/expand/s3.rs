@@ -19,10 +19,12 @@ use serde::{Deserialize, Serialize};
 use tract_onnx::prelude::*;
 
 use super::aggregate::Accumulator;
-use super::{check_sizes, Expander, Expansion};
+use super::{
+    check_sizes, Common, Expander, Expansion, ExpansionId, Method, MethodInfo, MethodParams,
+};
 pub use crate::control::Control;
-use crate::learn::onnx::{check_contract, decode, ModelInfo};
-use crate::learn::{check_patch, extract_patches, patch_pixel, sample_points, SparseLookup};
+use crate::model::onnx::{check_contract, decode, ModelInfo};
+use crate::model::{check_patch, extract_patches, patch_pixel, sample_points, SparseLookup};
 use crate::signal::{SparsePoint, SparseSignal};
 use crate::{Error, Result};
 
@@ -57,19 +59,24 @@ fn builtin_bytes() -> Option<&'static [u8]> {
 }
 
 /// S³ settings.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(clap::Args, Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct S3Params {
-    /// The ONNX model (`None` = the built-in one).
+    /// S³: the ONNX confidence model (default: the built-in one; see the README's model contract).
+    #[arg(id = "model", long = "model")]
     pub model: Option<PathBuf>,
-    /// Fraction of the points expanded (supplementary §1; 25 % by default).
+    /// S³: fraction of the points expanded; the rest stay raw (supplementary §1).
+    #[arg(id = "sample_rate", long = "sample-rate", default_value_t = 0.25)]
     pub sample_rate: f32,
-    /// Patch side P (`None` = the model's own).
+    /// S³: patch side P (default: the model's; a multiple of 4 for the models trained here).
+    #[arg(id = "patch", long = "patch")]
     pub patch: Option<usize>,
-    /// Patches per network call. 16 by default: tract's time per patch grows with the batch
-    /// once its im2col buffers outgrow the cache (`superdense bench --what s3
-    /// --s3-bench-batch B`, docs/BENCHMARKS.md).
+    /// S³: patches per network call (16: fastest per patch here, docs/BENCHMARKS.md). tract's
+    /// time per patch grows with the batch once its im2col buffers outgrow the cache.
+    #[arg(id = "s3_batch", long = "s3-batch", default_value_t = 16)]
     pub batch: usize,
     /// Seed of the sample-rate draw.
+    #[arg(skip)]
     pub seed: u64,
 }
 
@@ -85,17 +92,17 @@ impl Default for S3Params {
     }
 }
 
-impl S3Params {
-    pub fn validate(&self) -> Result<()> {
+impl MethodParams for S3Params {
+    fn validate(&self) -> Result<()> {
         if !(self.sample_rate > 0.0 && self.sample_rate <= 1.0) {
-            return Err(Error::input(
-                "--sample-rate",
+            return Err(Error::param(
+                "sample_rate",
                 format!("must be in (0, 1], got {}", self.sample_rate),
             ));
         }
         if self.batch == 0 || self.batch > MAX_BATCH {
-            return Err(Error::input(
-                "--s3-batch",
+            return Err(Error::param(
+                "s3_batch",
                 format!("must be in 1..={MAX_BATCH}"),
             ));
         }
@@ -153,8 +160,8 @@ impl S3Model {
             }
             None => {
                 let bytes = builtin_bytes().ok_or_else(|| {
-                    Error::input(
-                        "--model",
+                    Error::param(
+                        "model",
                         "this build has no built-in S³ model; pass --model FILE.onnx",
                     )
                 })?;
@@ -233,7 +240,7 @@ impl S3Model {
                     input.fill(0.0);
                     extract_patches(spec, patch, image, &lookup, pts, &mut input[..pts.len() * c * pp]);
                     let t = Tensor::from_shape(&[batch, c, patch, patch], input)
-                        .map_err(|e| Error::format(path, format!("tract: {e:#}")))?;
+                        .map_err(|e| Error::internal("S³ inference (tract)", format!("{e:#}")))?;
                     let res = state
                         .run(tvec!(t.into_tvalue()))
                         .map_err(|e| Error::format(path, format!("inference failed: {e:#}")))?;
@@ -299,6 +306,111 @@ pub fn add_patch(acc: &mut Accumulator, pt: &SparsePoint, conf: &[f32], patch: u
             if let Some(k) = patch_pixel(pt, r, q, patch, w, h) {
                 acc.add(k, pt.value, conf[r * patch + q]);
             }
+        }
+    }
+}
+
+/// `s3`'s id.
+pub const ID: ExpansionId = ExpansionId::declare("s3");
+
+/// `s3`'s declaration.
+pub struct S3Method;
+pub static METHOD: S3Method = S3Method;
+
+impl Method for S3Method {
+    type Params = S3Params;
+    fn info(&self) -> MethodInfo {
+        MethodInfo {
+            id: ID,
+            label: "S³",
+            help: "Learned S³ confidence patches (an ONNX model; paper §3.2)",
+            colour: [240, 70, 90],
+            key: Some('5'),
+            uses_image: true,
+        }
+    }
+    fn expander(&self, _: &Common, p: &S3Params, control: &Control) -> Result<Box<dyn Expander>> {
+        let mut e = S3Expander::new(p)?;
+        e.control = control.clone();
+        Ok(Box::new(e))
+    }
+    fn uses_common(&self) -> bool {
+        false
+    }
+    #[cfg(feature = "gui")]
+    fn controls(
+        &self,
+        ui: &mut eframe::egui::Ui,
+        p: &mut S3Params,
+        env: &mut dyn super::method::ControlEnv,
+    ) {
+        use eframe::egui::{self, Slider};
+        ui.add(Slider::new(&mut p.sample_rate, 0.05..=1.0).text("sample rate"));
+        let mut patch = p.patch.unwrap_or(16);
+        let slider = Slider::new(&mut patch, 8..=32).step_by(4.0).text("patch P");
+        if ui.add(slider).changed() {
+            p.patch = Some(patch);
+        }
+        ui.horizontal(|ui| {
+            let name = p.model.as_ref().map_or(BUILTIN_LABEL.to_string(), |m| {
+                m.file_name()
+                    .map_or(m.display().to_string(), |f| f.to_string_lossy().into())
+            });
+            ui.label(format!("model: {name}"))
+                .on_hover_ui(|ui| model_record_ui(ui, p.model.as_deref()));
+            if ui.small_button("model…").clicked() {
+                if let Some(f) = env.pick_file("ONNX", &["onnx"]) {
+                    p.model = Some(f);
+                }
+            }
+            if p.model.is_some() && ui.small_button("built-in").clicked() {
+                p.model = None;
+            }
+        });
+        fn model_record_ui(ui: &mut egui::Ui, model: Option<&Path>) {
+            ui.set_max_width(560.0);
+            match S3Model::load(model) {
+                Ok(m) => {
+                    ui.strong(&m.name);
+                    let record = S3ModelRecord::of(&m);
+                    egui::Grid::new("s3-model-record")
+                        .num_columns(2)
+                        .show(ui, |ui| {
+                            for (k, v) in &record.metadata {
+                                ui.label(k.trim_start_matches("superdense."));
+                                ui.add(egui::Label::new(v).wrap());
+                                ui.end_row();
+                            }
+                        });
+                }
+                Err(e) => {
+                    ui.colored_label(egui::Color32::from_rgb(230, 80, 80), e.to_string());
+                }
+            }
+        }
+    }
+}
+
+/// Which S³ model a report's `s3` runs used: its name and every `superdense.*` key of its
+/// `metadata_props` (contract, channels, arch, training data, recipe, command, steps, held-out
+/// scores).
+#[derive(Clone, Debug, Serialize)]
+pub struct S3ModelRecord {
+    pub name: String,
+    pub metadata: std::collections::BTreeMap<String, String>,
+}
+
+impl S3ModelRecord {
+    pub fn of(model: &S3Model) -> S3ModelRecord {
+        S3ModelRecord {
+            name: model.name.clone(),
+            metadata: model
+                .info
+                .props
+                .iter()
+                .filter(|(k, _)| k.starts_with("superdense."))
+                .cloned()
+                .collect(),
         }
     }
 }
@@ -375,7 +487,7 @@ impl S3Expander {
 
 impl Expander for S3Expander {
     fn name(&self) -> &'static str {
-        "s3"
+        ID.as_str()
     }
 
     fn expand(&self, image: &RgbImage, signal: &SparseSignal) -> Result<Expansion> {

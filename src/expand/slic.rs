@@ -12,10 +12,16 @@ use image::RgbImage;
 use rayon::prelude::*;
 
 use super::aggregate::aggregate;
-use super::{check_sizes, Expander, Expansion, PatchConfidence};
+use serde::{Deserialize, Serialize};
+
+use super::{
+    check_sizes, Common, Expander, Expansion, ExpansionId, Method, MethodInfo, MethodParams,
+    PatchConfidence,
+};
+use crate::control::Control;
 use crate::map::flood_fill4;
 use crate::signal::SparseSignal;
-use crate::Result;
+use crate::{Error, Result};
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct SlicParams {
@@ -287,6 +293,103 @@ fn enforce_connectivity(labels: &[u32], w: usize, h: usize, min_size: usize) -> 
     }
 }
 
+/// `slic`'s id.
+pub const ID: ExpansionId = ExpansionId::declare("slic");
+
+/// The `slic` expansion's own parameters.
+#[derive(clap::Args, Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct SlicExpandParams {
+    /// SLIC: number of segments (0 = one per 20×20 px).
+    #[arg(id = "slic_segments", long = "slic-segments", default_value_t = 0)]
+    pub segments: usize,
+    /// SLIC: compactness m.
+    #[arg(id = "slic_compactness", long = "slic-compactness", default_value_t = 10.0)]
+    pub compactness: f32,
+    /// SLIC: iterations.
+    #[arg(id = "slic_iterations", long = "slic-iterations", default_value_t = 10)]
+    pub iterations: usize,
+}
+
+impl Default for SlicExpandParams {
+    fn default() -> Self {
+        let d = SlicParams::default();
+        SlicExpandParams {
+            segments: d.segments,
+            compactness: d.compactness,
+            iterations: d.iterations,
+        }
+    }
+}
+
+impl SlicExpandParams {
+    /// The segmentation's settings (connectivity enforced, as in the paper's reference code).
+    pub fn slic(&self) -> SlicParams {
+        SlicParams {
+            segments: self.segments,
+            compactness: self.compactness,
+            iterations: self.iterations,
+            enforce_connectivity: true,
+        }
+    }
+}
+
+impl MethodParams for SlicExpandParams {
+    fn validate(&self) -> Result<()> {
+        if !(self.compactness > 0.0 && self.compactness.is_finite()) {
+            return Err(Error::param(
+                "slic_compactness",
+                "must be a positive number",
+            ));
+        }
+        if self.iterations == 0 {
+            return Err(Error::param("slic_iterations", "must be at least 1"));
+        }
+        Ok(())
+    }
+}
+
+/// `slic`'s declaration.
+pub struct SlicMethod;
+pub static METHOD: SlicMethod = SlicMethod;
+
+impl Method for SlicMethod {
+    type Params = SlicExpandParams;
+    fn info(&self) -> MethodInfo {
+        MethodInfo {
+            id: ID,
+            label: "SLIC",
+            help: "SLIC superpixels (Achanta et al. 2012)",
+            colour: [90, 210, 110],
+            key: Some('4'),
+            uses_image: true,
+        }
+    }
+    fn expander(
+        &self,
+        c: &Common,
+        p: &SlicExpandParams,
+        _: &Control,
+    ) -> Result<Box<dyn Expander>> {
+        Ok(Box::new(SlicExpander {
+            radius: c.radius,
+            falloff_px: c.falloff_px,
+            slic: p.slic(),
+        }))
+    }
+    #[cfg(feature = "gui")]
+    fn controls(
+        &self,
+        ui: &mut eframe::egui::Ui,
+        p: &mut SlicExpandParams,
+        _: &mut dyn super::method::ControlEnv,
+    ) {
+        use eframe::egui::Slider;
+        ui.add(Slider::new(&mut p.segments, 0..=5000).text("segments (0 = auto)"));
+        ui.add(Slider::new(&mut p.compactness, 1.0..=40.0).text("compactness"));
+    }
+}
+
 /// The `slic` expansion.
 pub struct SlicExpander {
     pub radius: usize,
@@ -296,7 +399,7 @@ pub struct SlicExpander {
 
 impl Expander for SlicExpander {
     fn name(&self) -> &'static str {
-        "slic"
+        ID.as_str()
     }
     fn expand(&self, image: &RgbImage, signal: &SparseSignal) -> Result<Expansion> {
         check_sizes(image, signal)?;

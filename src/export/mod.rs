@@ -8,93 +8,10 @@ pub mod plot;
 pub mod recording;
 pub mod table;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
+pub use crate::io::{write_atomic, Staging};
 use crate::{Error, Result};
-
-/// Writes a file whole or not at all: into a temporary sibling, then renamed over `path`.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let name = path
-        .file_name()
-        .ok_or_else(|| Error::write(path, "not a file path"))?;
-    let tmp = path.with_file_name(format!(
-        ".{}.tmp-{}",
-        name.to_string_lossy(),
-        std::process::id()
-    ));
-    std::fs::write(&tmp, bytes).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        Error::write(path, e)
-    })?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        Error::write(path, e)
-    })
-}
-
-/// An output folder filled all at once: files are written into a hidden sibling folder and
-/// moved into place by [`Staging::commit`]; dropped uncommitted, the sibling is removed, so a
-/// failure part-way leaves no partial output.
-pub struct Staging {
-    dir: PathBuf,
-    tmp: PathBuf,
-    committed: bool,
-}
-
-impl Staging {
-    pub fn new(dir: &Path) -> Result<Staging> {
-        let name = dir
-            .file_name()
-            .ok_or_else(|| Error::write(dir, "not a folder name"))?
-            .to_string_lossy()
-            .into_owned();
-        let parent = dir
-            .parent()
-            .filter(|p| !p.as_os_str().is_empty())
-            .unwrap_or(Path::new("."));
-        std::fs::create_dir_all(parent).map_err(|e| Error::write(parent, e))?;
-        let tmp = parent.join(format!(".{name}.partial-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&tmp);
-        std::fs::create_dir(&tmp).map_err(|e| Error::write(&tmp, e))?;
-        Ok(Staging {
-            dir: dir.to_path_buf(),
-            tmp,
-            committed: false,
-        })
-    }
-
-    /// Where to write `name` now.
-    pub fn path(&self, name: &str) -> PathBuf {
-        self.tmp.join(name)
-    }
-
-    /// The folder being staged (for writers that take a folder).
-    pub fn folder(&self) -> &Path {
-        &self.tmp
-    }
-
-    /// Moves every staged file into the output folder (created if missing).
-    pub fn commit(mut self) -> Result<()> {
-        std::fs::create_dir_all(&self.dir).map_err(|e| Error::write(&self.dir, e))?;
-        let entries = std::fs::read_dir(&self.tmp).map_err(|e| Error::write(&self.tmp, e))?;
-        for e in entries {
-            let e = e.map_err(|e| Error::write(&self.tmp, e))?;
-            let to = self.dir.join(e.file_name());
-            std::fs::rename(e.path(), &to).map_err(|err| Error::write(&to, err))?;
-        }
-        self.committed = true;
-        let _ = std::fs::remove_dir_all(&self.tmp);
-        Ok(())
-    }
-}
-
-impl Drop for Staging {
-    fn drop(&mut self) {
-        if !self.committed {
-            let _ = std::fs::remove_dir_all(&self.tmp);
-        }
-    }
-}
 
 /// Encodes an RGB image as PNG and writes it atomically.
 pub fn write_png(path: &Path, img: &image::RgbImage) -> Result<()> {

@@ -102,17 +102,17 @@ impl SceneLog<'_> {
             .with_blueprint(self.blueprint())
             .spawn()
             .map_err(|e| {
-                Error::input(
-                    "--rerun",
+                Error::internal(
+                    "rerun",
                     format!(
                         "{} (the viewer comes with `pip install rerun-sdk==0.36.3`)",
                         rr(e)
                     ),
                 )
             })?;
-        self.log(&rec).map_err(|e| Error::input("--rerun", e))?;
+        self.log(&rec).map_err(|e| Error::internal("rerun", e))?;
         rec.flush_blocking()
-            .map_err(|e| Error::input("--rerun", rr(e)))?;
+            .map_err(|e| Error::internal("rerun", rr(e)))?;
         Ok(())
     }
 
@@ -281,7 +281,7 @@ impl SceneLog<'_> {
 }
 
 fn point(c: &Calib, x: usize, y: usize, z: f32) -> [f32; 3] {
-    let p = crate::guide::gdc::back_project(c, x as f64, y as f64, z as f64);
+    let p = crate::scene::geometry::back_project(c, x as f64, y as f64, z as f64);
     [p[0] as f32, p[1] as f32, p[2] as f32]
 }
 

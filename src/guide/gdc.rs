@@ -34,26 +34,98 @@ use std::time::Instant;
 use faer::sparse::{SparseRowMat, SparseRowMatRef, SymbolicSparseRowMat};
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
-use crate::scene::Calib;
+use crate::scene::geometry::back_project;
+use super::{Guidance, GuidanceId, GuidanceInfo, Guided, Input, Requires};
+use crate::registry::Params;
+use crate::scene::geometry::{calib_3d, depth_of, repr_to_disparity};
+use crate::scene::{Calib, Representation};
 use crate::{Error, Map, Result};
 
+pub const ID: GuidanceId = GuidanceId::declare("gdc");
+
+/// `gdc`'s declaration: graph-based depth correction in 3D (GDC, Eq. 8–9) for the raw signal,
+/// S³-GDC (Eq. 10) for an expansion.
+pub struct GdcGuidance;
+pub static GUIDANCE: GdcGuidance = GdcGuidance;
+
+/// What a GDC run reports.
+#[derive(Serialize)]
+struct GdcRun<'a> {
+    /// What the correction did (graph size, anchors, CG iterations).
+    gdc: &'a GdcStats,
+}
+
+impl Guidance for GdcGuidance {
+    type Params = GdcParams;
+    fn info(&self) -> GuidanceInfo {
+        GuidanceInfo {
+            id: ID,
+            label: "GDC",
+            help: "Graph-based depth correction in 3D (GDC, Eq. 8–9) for the raw signal, S³-GDC \
+                   (Eq. 10) for an expansion; needs a base estimate and a calibration",
+            requires: Requires {
+                base: true,
+                calib_3d: true,
+                ..Requires::default()
+            },
+            corrects_base: true,
+        }
+    }
+    /// GDC on the base D, in depth, back in the scene's representation.
+    fn apply(&self, input: &Input, p: &GdcParams) -> Result<Guided> {
+        let what = "guidance gdc";
+        let scene = input.scene;
+        let calib = calib_3d(scene).ok_or_else(|| Error::input(what, "no calibration"))?;
+        let base = input.base(ID)?;
+        let to_depth = |m: &Map| depth_of(scene, m).unwrap_or_else(|| m.clone());
+        let hints = to_depth(&input.expanded.value);
+        let (depth, stats) = correct(
+            &to_depth(base),
+            &Hints {
+                depth: &hints,
+                confidence: &input.expanded.confidence,
+            },
+            &input.signal.mask(),
+            calib,
+            p,
+        )?;
+        let out = match scene.representation {
+            Representation::Depth => depth,
+            Representation::Disparity => {
+                repr_to_disparity(&depth, Representation::Depth, Some(calib))
+                    .ok_or_else(|| Error::input(what, "no calibration"))?
+            }
+        };
+        Ok(Guided::with_stats(out, &GdcRun { gdc: &stats }))
+    }
+}
+
 /// GDC settings (defaults: the official implementation's, see the module docs).
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(clap::Args, Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct GdcParams {
-    /// Neighbours per point.
+    /// GDC: neighbours per 3D point.
+    #[arg(id = "gdc_k", long = "gdc-k", default_value_t = 10)]
     pub k: usize,
     /// Ridge in the weight solve, m².
+    #[arg(skip = 1e-5)]
     pub ridge: f64,
-    /// CG relative residual tolerance.
+    /// GDC: conjugate-gradient relative tolerance.
+    #[arg(id = "gdc_tol", long = "gdc-tol", default_value_t = 5e-4)]
     pub tolerance: f64,
     /// CG iteration cap.
+    #[arg(skip = 2000usize)]
     pub max_iters: usize,
     /// Depth range of the points that enter the graph, m.
+    #[arg(skip = 1.0)]
     pub min_depth: f32,
+    /// GDC: only points of D nearer than this enter the graph (m).
+    #[arg(id = "gdc_max_depth", long = "gdc-max-depth", default_value_t = 80.0)]
     pub max_depth: f32,
-    /// Hints farther than this from the prediction are dropped, m of depth.
+    /// GDC: hints farther than this from D are dropped (m of depth).
+    #[arg(id = "gdc_gate", long = "gdc-gate", default_value_t = 2.0)]
     pub gate: f32,
 }
 
@@ -71,17 +143,17 @@ impl Default for GdcParams {
     }
 }
 
-impl GdcParams {
-    pub fn validate(&self) -> Result<()> {
+impl Params for GdcParams {
+    fn validate(&self) -> Result<()> {
         if !(1..=64).contains(&self.k) {
-            return Err(Error::input(
-                "--gdc-k",
+            return Err(Error::param(
+                "gdc_k",
                 format!("must be 1..64, got {}", self.k),
             ));
         }
         if !(self.tolerance > 0.0 && self.tolerance < 1.0) {
-            return Err(Error::input(
-                "--gdc-tol",
+            return Err(Error::param(
+                "gdc_tol",
                 format!("must be in (0, 1), got {}", self.tolerance),
             ));
         }
@@ -89,8 +161,8 @@ impl GdcParams {
             return Err(Error::input("gdc ridge", "must be ≥ 0"));
         }
         if !(self.min_depth >= 0.0 && self.max_depth > self.min_depth) {
-            return Err(Error::input(
-                "--gdc-range",
+            return Err(Error::param(
+                "gdc_max_depth",
                 format!(
                     "needs 0 ≤ min < max, got {}..{}",
                     self.min_depth, self.max_depth
@@ -98,7 +170,7 @@ impl GdcParams {
             ));
         }
         if !(self.gate > 0.0) {
-            return Err(Error::input("--gdc-gate", "must be > 0"));
+            return Err(Error::param("gdc_gate", "must be > 0"));
         }
         Ok(())
     }
@@ -107,6 +179,8 @@ impl GdcParams {
 /// What a correction did.
 #[derive(Clone, Debug, Default, Serialize, PartialEq)]
 pub struct GdcStats {
+    /// Neighbours per point in the graph (the `k` it ran with).
+    pub k: usize,
     /// Points in the graph.
     pub points: usize,
     /// Points fixed to their hint (C' = 1).
@@ -131,13 +205,6 @@ pub struct Hints<'a> {
 
 /// The 3D point of pixel (u, v) at depth z.
 #[inline]
-pub fn back_project(calib: &Calib, u: f64, v: f64, z: f64) -> [f64; 3] {
-    [
-        (u - calib.cx) * z / calib.focal_px,
-        (v - calib.cy) * z / calib.focal_px,
-        z,
-    ]
-}
 
 /// Minimum-norm reconstruction weights of `zi` from its neighbours' depths `zn` (Σw = 1,
 /// w·zn = zi up to the ridge), written into `w`.
@@ -317,7 +384,10 @@ pub fn correct(
         return Err(Error::input("calibration", "GDC needs a focal length"));
     }
     let t0 = Instant::now();
-    let mut stats = GdcStats::default();
+    let mut stats = GdcStats {
+        k: p.k,
+        ..GdcStats::default()
+    };
 
     // Nodes: base pixels in the depth range.
     let pixels: Vec<usize> = (0..w * h)

@@ -19,9 +19,16 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::{Guidance, GuidanceId, GuidanceInfo, Guided, Input, Requires};
+use crate::expand::{self, Expansion, ExpansionId};
+use crate::registry::Params;
+use crate::scene::geometry::{disparity_to_repr, repr_to_disparity};
+use crate::scene::Scene;
 use crate::stereo::cost::MAX_COST;
-use crate::stereo::Volume;
+use crate::stereo::{self, StereoParams, StereoResult, Volume};
 use crate::{Error, Map, Result};
+
+pub const ID: GuidanceId = GuidanceId::declare("gsm");
 
 /// The shift s of Eq. 7.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -33,17 +40,33 @@ pub enum Shift {
     Constant(f32),
 }
 
+/// `--gsm-s`: a number in [0, 1], or `1-c`.
+pub fn parse_shift(s: &str) -> std::result::Result<Shift, String> {
+    if s.eq_ignore_ascii_case("1-c") {
+        return Ok(Shift::OneMinusC);
+    }
+    s.parse::<f32>()
+        .map(Shift::Constant)
+        .map_err(|_| format!("'{s}': expected a number or 1-c"))
+}
+
 /// GSM / S³ modulation parameters (defaults from the official GSM code: h = 10, w = 1).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(clap::Args, Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct GsmParams {
+    /// GSM / S³ Gaussian height h.
+    #[arg(id = "gsm_h", long = "gsm-h", default_value_t = 10.0)]
     pub height: f32,
-    /// Width of the Gaussian, px of disparity.
+    /// GSM / S³ Gaussian width w (px of disparity).
+    #[arg(id = "gsm_w", long = "gsm-w", default_value_t = 1.0)]
     pub width: f32,
+    /// S³ shift s: a number in [0, 1], or `1-c` (s = 1 − C; equals GSM for the raw signal).
+    #[arg(id = "gsm_s", long = "gsm-s", default_value = "1-c", value_parser = parse_shift)]
     pub shift: Shift,
-    /// Guided pixels (C > 0) with C ≥ this whose guided disparity agrees with their hint
-    /// (within 1 px) keep it through the consistency check and speckle removal. 0 (the default,
-    /// chosen on held-out synthetic scenes): every guided pixel; 1: only the sparse points.
+    /// GSM / S³: guided pixels with C ≥ this (and > 0) that agree with their hint (within
+    /// 1 px) skip the consistency check and speckle removal. 0 (the default, chosen on
+    /// held-out synthetic scenes): every guided pixel; 1: only the sparse points.
     #[serde(default = "default_trust")]
+    #[arg(id = "gsm_trust", long = "gsm-trust", default_value_t = 0.0)]
     pub trust: f32,
 }
 
@@ -62,31 +85,33 @@ impl Default for GsmParams {
     }
 }
 
-impl GsmParams {
-    pub fn validate(&self) -> Result<()> {
+impl Params for GsmParams {
+    fn validate(&self) -> Result<()> {
         if !(self.height > 0.0 && self.height <= 19.0) {
-            return Err(Error::input(
-                "--gsm-h",
+            return Err(Error::param(
+                "gsm_h",
                 "must be in (0, 19] (the u16 volume bounds it)",
             ));
         }
         if !(self.width > 0.0 && self.width.is_finite()) {
-            return Err(Error::input("--gsm-w", "must be a positive number"));
+            return Err(Error::param("gsm_w", "must be a positive number"));
         }
         if !(0.0..=1.0).contains(&self.trust) {
-            return Err(Error::input("--gsm-trust", "must be in [0, 1]"));
+            return Err(Error::param("gsm_trust", "must be in [0, 1]"));
         }
         if let Shift::Constant(s) = self.shift {
             if !(0.0..=1.0).contains(&s) {
-                return Err(Error::input(
-                    "--gsm-s",
+                return Err(Error::param(
+                    "gsm_s",
                     "a constant shift must be in [0, 1]",
                 ));
             }
         }
         Ok(())
     }
+}
 
+impl GsmParams {
     #[inline]
     fn gauss(&self, d: f32, hint: f32) -> f32 {
         let t = d - hint;
@@ -342,5 +367,153 @@ mod tests {
         };
         let g = gsm(&flat, &hints, &GsmParams::default()).unwrap();
         assert_eq!((0..12).min_by_key(|&d| g.at(3, 2)[d]), Some(6));
+    }
+}
+
+/// `gsm`'s declaration: cost-volume guidance before aggregation, GSM (Eq. 6) for the raw signal,
+/// the S³ form (Eq. 7) for an expansion.
+pub struct GsmGuidance;
+pub static GUIDANCE: GsmGuidance = GsmGuidance;
+
+/// What a GSM run reports.
+#[derive(Serialize)]
+struct GsmStats {
+    /// Fraction of pixels the matcher kept after the consistency check (the evaluated map is
+    /// hole-filled).
+    stereo_raw_density: f64,
+}
+
+impl Guidance for GsmGuidance {
+    type Params = GsmParams;
+    fn info(&self) -> GuidanceInfo {
+        GuidanceInfo {
+            id: ID,
+            label: "GSM",
+            help: "Cost-volume guidance before aggregation: GSM (Eq. 6) for the raw signal, the \
+                   S³ form (Eq. 7) for an expansion; needs a stereo pair",
+            requires: Requires {
+                stereo: true,
+                ..Requires::default()
+            },
+            corrects_base: true,
+        }
+    }
+    fn apply(&self, input: &Input, p: &GsmParams) -> Result<Guided> {
+        let st = input
+            .stereo
+            .ok_or_else(|| Error::input("guidance gsm", "no stereo pair"))?;
+        let res = st.match_guided(input.scene, input.expansion, input.expanded, p)?;
+        let out = disparity_to_repr(
+            &res.disparity,
+            input.scene.representation,
+            input.scene.calib.as_ref(),
+        )
+        .ok_or_else(|| Error::input("guidance gsm", "depth output needs a stereo calibration"))?;
+        Ok(Guided::with_stats(
+            out,
+            &GsmStats {
+                stereo_raw_density: res.raw_density,
+            },
+        ))
+    }
+}
+
+/// The stereo pair's matcher state, kept so that guided runs reuse the raw volume.
+pub struct StereoState {
+    pub raw: Volume<u8>,
+    pub gray: Vec<u8>,
+    pub gray_right: Vec<u8>,
+    pub params: StereoParams,
+}
+
+impl StereoState {
+    /// The guided cost volume of an expansion: GSM (Eq. 6) for the raw signal, the S³ form
+    /// (Eq. 7) for every other expansion. `right`: the right-reference view, guided by the
+    /// expansion warped into the right image.
+    pub fn guided_volume(
+        &self,
+        scene: &Scene,
+        kind: ExpansionId,
+        expansion: &Expansion,
+        right: bool,
+        p: &GsmParams,
+    ) -> Result<Volume<u16>> {
+        let (repr, calib) = (scene.representation, scene.calib.as_ref());
+        let hints = repr_to_disparity(&expansion.value, repr, calib)
+            .ok_or_else(|| Error::input("guidance gsm", "depth hints need a stereo calibration"))?;
+        let guide = |raw: &Volume<u8>, hints: &Map, conf: &Map| {
+            if kind == expand::none::ID {
+                gsm(raw, hints, p)
+            } else {
+                s3(raw, hints, conf, p)
+            }
+        };
+        if !right {
+            return guide(&self.raw, &hints, &expansion.confidence);
+        }
+        let (hints_r, conf_r) = warp_to_right(&hints, &expansion.confidence);
+        let raw_r = right_view(&self.raw);
+        let vol = guide(&raw_r, &hints_r, &conf_r);
+        stereo::volume::pool::give(raw_r.data);
+        vol
+    }
+
+    /// Aggregates a volume and takes its winner-takes-all disparity (the left-style view of
+    /// whatever image the volume is referenced to).
+    fn wta_of(&self, vol: Volume<u16>, gray: &[u8], right_reference: bool) -> Map {
+        let (d, _) = stereo::aggregate_wta(&vol, gray, &self.params, 0, right_reference);
+        stereo::volume::pool::give(vol.data);
+        d
+    }
+
+    /// The matcher under cost-volume guidance: both views guided, then the usual consistency
+    /// check, speckle removal and fill.
+    pub fn match_guided(
+        &self,
+        scene: &Scene,
+        kind: ExpansionId,
+        expansion: &Expansion,
+        p: &GsmParams,
+    ) -> Result<StereoResult> {
+        // The uniqueness ratio compares the costs of one pixel, which guidance rescales by f(p, d):
+        // under guidance it would reject pixels for how strongly they are guided, so it is off.
+        let params = StereoParams {
+            uniqueness: 0,
+            ..self.params.clone()
+        };
+        let left = self.wta_of(
+            self.guided_volume(scene, kind, expansion, false, p)?,
+            &self.gray,
+            false,
+        );
+        let right = if self.params.lr_check {
+            // Integer right-view disparities, as the unguided matcher's.
+            self.wta_of(
+                self.guided_volume(scene, kind, expansion, true, p)?,
+                &self.gray_right,
+                true,
+            )
+            .map_valid(f32::round)
+        } else {
+            Map::invalid(left.width, left.height)
+        };
+        // Guided pixels (C > 0, and C ≥ `trust`) where the guided matcher agrees with the hint
+        // (within 1 px) keep their disparity through the consistency check and speckle removal:
+        // the agreement of two sources stands in for the check. With `trust` = 1 only the sparse
+        // points themselves (C = 1) are kept, which leaves every expanded pixel to the check and
+        // to the fill (docs/BENCHMARKS.md, "GSM: which guided pixels pass the consistency check").
+        let hints = repr_to_disparity(
+            &expansion.value,
+            scene.representation,
+            scene.calib.as_ref(),
+        )
+        .unwrap_or_else(|| Map::invalid(left.width, left.height));
+        let trusted: Vec<bool> = (0..left.len())
+            .map(|i| {
+                let c = expansion.confidence.data[i];
+                c > 0.0 && c >= p.trust && (left.data[i] - hints.data[i]).abs() <= 1.0
+            })
+            .collect();
+        Ok(stereo::finish(left, &right, &params, Some(&trusted)))
     }
 }

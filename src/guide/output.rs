@@ -1,7 +1,33 @@
 //! Output guidance (paper Eq. 3): D_out = G_exp·C + D·(1−C).
 
+use super::{Guidance, GuidanceId, GuidanceInfo, Guided, Input, Requires};
 use crate::expand::Expansion;
+use crate::registry::NoParams;
 use crate::{Error, Map, Result};
+
+pub const ID: GuidanceId = GuidanceId::declare("output");
+
+pub struct OutputGuidance;
+pub static GUIDANCE: OutputGuidance = OutputGuidance;
+
+impl Guidance for OutputGuidance {
+    type Params = NoParams;
+    fn info(&self) -> GuidanceInfo {
+        GuidanceInfo {
+            id: ID,
+            label: "output",
+            help: "Output guidance, paper Eq. 3: D_out = G_exp·C + D·(1−C) on a base estimate D",
+            requires: Requires {
+                base: true,
+                ..Requires::default()
+            },
+            corrects_base: true,
+        }
+    }
+    fn apply(&self, input: &Input, _: &NoParams) -> Result<Guided> {
+        Ok(Guided::plain(fuse(input.expanded, input.base(ID)?)?))
+    }
+}
 
 /// Fuses an expansion into a base estimate D. Where nothing expanded (C = 0) D is kept; where D
 /// is invalid, D_out = G_exp if anything expanded there, else invalid.

@@ -22,7 +22,7 @@ use rand_chacha::ChaCha8Rng;
 use super::arch::Arch;
 use super::onnx::Weights;
 use super::synth::{render, SynthParams, SynthScene};
-use super::{extract_patches, meta, InputSpec, SparseLookup};
+use crate::model::{extract_patches, meta, InputSpec, SparseLookup};
 use crate::guide::gsm::GsmParams;
 use crate::signal::{sample, SparsePoint, SparseSignal};
 use crate::stereo::cost::MAX_COST;
@@ -79,9 +79,9 @@ pub struct TrainConfig {
 
 impl TrainConfig {
     pub fn validate(&self) -> Result<()> {
-        super::check_patch(self.patch, self.patch, 4)?;
+        crate::model::check_patch(self.patch, self.patch, 4)?;
         if self.arch.base == 0 || self.arch.base > 64 {
-            return Err(Error::input("--base", "must be in 1..=64"));
+            return Err(Error::param("base", "must be in 1..=64"));
         }
         if self.steps == 0 || self.scenes == 0 || self.max_patches == 0 {
             return Err(Error::input(
@@ -90,14 +90,14 @@ impl TrainConfig {
             ));
         }
         if self.width < 32 || self.height < 32 || self.width > 4096 || self.height > 4096 {
-            return Err(Error::input(
-                "--size",
+            return Err(Error::param(
+                "size",
                 "scenes must be 32..=4096 px on each side",
             ));
         }
         if !(self.max_disp >= 2.0 && self.max_disp <= self.width as f32 / 2.0) {
-            return Err(Error::input(
-                "--max-disp",
+            return Err(Error::param(
+                "max_disp",
                 format!(
                     "must be in 2..={} for {} px wide scenes",
                     self.width / 2,
@@ -105,18 +105,18 @@ impl TrainConfig {
                 ),
             ));
         }
-        for (flag, v) in [
-            ("--textureless", self.textureless),
-            ("--ground", self.ground),
-            ("--lidar", self.lidar),
+        for (id, v) in [
+            ("textureless", self.textureless),
+            ("ground", self.ground),
+            ("lidar", self.lidar),
         ] {
             if !(0.0..=1.0).contains(&v) {
-                return Err(Error::input(flag, "must be in [0, 1]"));
+                return Err(Error::param(id, "must be in [0, 1]"));
             }
         }
         if !(self.clip >= 0.0 && self.clip.is_finite()) {
-            return Err(Error::input(
-                "--clip",
+            return Err(Error::param(
+                "clip",
                 "must be a finite number ≥ 0 (0: no clipping)",
             ));
         }
@@ -124,8 +124,8 @@ impl TrainConfig {
             return Err(Error::input("train", "need --lr > 0, λ1 ≥ 0, λ2 ≥ 0"));
         }
         if !(self.gsm_loss >= 0.0 && self.gsm_loss.is_finite()) {
-            return Err(Error::input(
-                "--gsm-loss",
+            return Err(Error::param(
+                "gsm_loss",
                 "must be a finite number ≥ 0 (0: recipe 3, no GSM term)",
             ));
         }
@@ -134,7 +134,7 @@ impl TrainConfig {
 }
 
 fn ce(e: candle_core::Error) -> Error {
-    Error::input("training (candle)", e.to_string())
+    Error::internal("training (candle)", e)
 }
 
 /// One convolution's parameters: `w` is the im2col matrix [k·k·C_in, C_out] (row
@@ -481,12 +481,12 @@ pub const VAL_SIGNALS: [ValSignal; 3] = [
 pub fn validate(net: &Net, patch: usize, val: &[Sample]) -> Result<Vec<ValRow>> {
     use crate::expand::aggregate::Accumulator;
     use crate::expand::s3::{add_patch, S3Params};
-    use crate::expand::{make_expander, ExpandParams, ExpansionKind};
+    use crate::expand::{make_expander, nearest, ExpandConfig};
     use crate::guide::output::fuse;
     let spec = InputSpec::default();
     // The CLI's defaults: sample rate 25 %, seed 0.
     let cli = S3Params::default();
-    let nearest = make_expander(ExpansionKind::Nearest, &ExpandParams::default())?;
+    let nearest = make_expander(nearest::ID, &ExpandConfig::default())?;
     let c = spec.channels.len();
     let pp = patch * patch;
     let mut rows = Vec::new();
@@ -504,7 +504,7 @@ pub fn validate(net: &Net, patch: usize, val: &[Sample]) -> Result<Vec<ValRow>> 
                     lidar_rows(gt, every, i % every, fraction, &mut rng)?
                 }
             };
-            let chosen = super::sample_points(signal.points.len(), cli.sample_rate, cli.seed);
+            let chosen = crate::model::sample_points(signal.points.len(), cli.sample_rate, cli.seed);
             let centres: Vec<SparsePoint> = chosen.iter().map(|&k| signal.points[k]).collect();
             let (w, h) = (signal.width, signal.height);
             let mut acc = Accumulator::new(w, h);
@@ -581,7 +581,7 @@ fn build_batch(
     for p in chosen {
         for i in 0..patch {
             for j in 0..patch {
-                let q = super::patch_pixel(p, i, j, patch, w, h).unwrap_or(w * h);
+                let q = crate::model::patch_pixel(p, i, j, patch, w, h).unwrap_or(w * h);
                 pix.push(q as u32);
                 vals.push(p.value);
             }
@@ -1086,7 +1086,7 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
         ),
     ];
     let bytes = super::onnx::model_bytes(&arch, &weights, &spec, cfg.patch, &record)?;
-    crate::export::write_atomic(&cfg.out, &bytes)?;
+    crate::io::write_atomic(&cfg.out, &bytes)?;
     Ok(bytes)
 }
 
@@ -1125,7 +1125,7 @@ mod tests {
             for p in &signal.points {
                 let reaches = (0..patch).any(|i| {
                     (0..patch).any(|j| {
-                        crate::learn::patch_pixel(p, i, j, patch, 60, 40)
+                        crate::model::patch_pixel(p, i, j, patch, 60, 40)
                             .is_some_and(|q| win.contains(q % 60, q / 60))
                     })
                 });
@@ -1252,8 +1252,10 @@ mod tests {
                 },
             ),
         ] {
+            // The core names the setting by its id; the CLI shows it as the flag.
             let e = cfg.validate().unwrap_err().to_string();
-            assert!(e.contains(flag), "{flag}: {e}");
+            let id = flag.trim_start_matches("--").replace('-', "_");
+            assert!(e.starts_with(&format!("{id}:")), "{flag}: {e}");
         }
     }
 

@@ -8,7 +8,7 @@ use super::{Calib, Representation, Scene};
 use crate::{Error, Map, Result};
 
 /// What the user named: a folder or files, plus options. Explicit files override detected ones.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct SceneSpec {
     /// A scene folder (or a left image).
     pub path: Option<PathBuf>,
@@ -88,8 +88,8 @@ pub fn detect(dir: &Path, frame: Option<&str>) -> Result<SceneFiles> {
             Some(f) => {
                 let p = dir.join("image_2").join(f);
                 if !p.is_file() {
-                    return Err(Error::input(
-                        "--frame",
+                    return Err(Error::param(
+                        "frame",
                         format!("{} does not exist", p.display()),
                     ));
                 }
@@ -263,9 +263,9 @@ pub fn load_scene(spec: &SceneSpec) -> Result<Scene> {
         }
         (Some(f), Some(b), None) => calib = Some(Calib::from_focal_baseline(f, b, size.0, size.1)),
         _ => {
-            return Err(Error::input(
-                "--focal/--baseline",
-                "give both (or a --calib file)",
+            return Err(Error::param(
+                "focal",
+                "give both --focal and --baseline (or a --calib file)",
             ))
         }
     }
@@ -347,7 +347,7 @@ pub fn load_scene(spec: &SceneSpec) -> Result<Scene> {
                 .flatten()
         });
     if spec.max_disp == Some(0) {
-        return Err(Error::input("--max-disp", "must be at least 1"));
+        return Err(Error::param("max_disp", "must be at least 1"));
     }
     let mut scene = Scene {
         name,

@@ -2,6 +2,7 @@
 //! a raw LiDAR scan, a sparse map from a file and a base estimate.
 
 pub mod formats;
+pub mod geometry;
 pub mod layout;
 
 use image::RgbImage;
@@ -76,8 +77,8 @@ impl Scene {
     /// point), disparity values, and the calibration.
     pub fn rescale(&mut self, f: f64) -> Result<()> {
         if !(f.is_finite() && f > 0.0) {
-            return Err(Error::input(
-                "--scale",
+            return Err(Error::param(
+                "scale",
                 format!("must be a positive number, got {f}"),
             ));
         }
@@ -87,14 +88,14 @@ impl Scene {
         let w = ((self.width() as f64) * f).round() as usize;
         let h = ((self.height() as f64) * f).round() as usize;
         if w > 20_000 || h > 20_000 {
-            return Err(Error::input(
-                "--scale",
+            return Err(Error::param(
+                "scale",
                 format!("{f} makes a {w}x{h} scene (at most 20000 px a side)"),
             ));
         }
         if w < 8 || h < 8 {
-            return Err(Error::input(
-                "--scale",
+            return Err(Error::param(
+                "scale",
                 format!("{f} leaves only {w}x{h} pixels"),
             ));
         }

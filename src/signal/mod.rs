@@ -129,8 +129,8 @@ pub fn build_signal(scene: &Scene, sample: Option<SampleSpec>, seed: u64) -> Res
                 (Some(gt), _) => (gt.clone(), "GT".to_string()),
                 (None, Some(r)) => (r.to_map(), r.source.clone()),
                 (None, None) => {
-                    return Err(Error::input(
-                        "--sample",
+                    return Err(Error::param(
+                        "sample",
                         "needs a ground truth (or a sparse file / LiDAR scan) to draw from",
                     ))
                 }

@@ -60,8 +60,8 @@ pub fn uniform(
     seed: u64,
 ) -> Result<SparseSignal> {
     if !(fraction > 0.0 && fraction <= 1.0) {
-        return Err(Error::input(
-            "--sample",
+        return Err(Error::param(
+            "sample",
             format!("uniform fraction must be in (0, 1], got {fraction}"),
         ));
     }
@@ -93,9 +93,9 @@ pub fn row_lines(pool: &Map, n: u32, pool_name: &str) -> Result<SparseSignal> {
         .filter(|&y| (0..pool.width).any(|x| !pool.get(x, y).is_nan()))
         .collect();
     let (Some(&first), Some(&last)) = (rows.first(), rows.last()) else {
-        return Err(Error::input(
-            "--sample lines",
-            format!("{pool_name} has no valid pixel"),
+        return Err(Error::param(
+            "sample",
+            format!("lines: {pool_name} has no valid pixel"),
         ));
     };
     let span = (last - first + 1) as f64;
@@ -145,9 +145,9 @@ pub fn radar(
         .filter(|&(x, y)| !pool.get(x, y).is_nan())
         .collect();
     if candidates.is_empty() {
-        return Err(Error::input(
-            "--sample radar",
-            format!("{pool_name} has no valid pixel in rows {y0}..{y1}"),
+        return Err(Error::param(
+            "sample",
+            format!("radar: {pool_name} has no valid pixel in rows {y0}..{y1}"),
         ));
     }
     let jitter_x = Normal::new(0.0, 2.0).map_err(|e| Error::input("radar", e.to_string()))?;

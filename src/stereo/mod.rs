@@ -74,8 +74,8 @@ impl StereoParams {
             || self.census_h.is_multiple_of(2)
             || self.census_w * self.census_h > 65
         {
-            return Err(Error::input(
-                "--census",
+            return Err(Error::param(
+                "census",
                 format!(
                     "window {}x{} must be odd × odd with at most 65 pixels (e.g. 9x7)",
                     self.census_w, self.census_h
@@ -83,22 +83,22 @@ impl StereoParams {
             ));
         }
         if self.paths != 4 && self.paths != 8 {
-            return Err(Error::input(
-                "--paths",
+            return Err(Error::param(
+                "paths",
                 format!("must be 4 or 8, got {}", self.paths),
             ));
         }
         if self.p1 == 0 || self.p2 < self.p1 || self.p2 > 2000 {
-            return Err(Error::input("--p1/--p2", "need 0 < P1 ≤ P2 ≤ 2000"));
+            return Err(Error::param("p1", "need 0 < P1 ≤ P2 ≤ 2000 (--p1, --p2)"));
         }
         if self.uniqueness >= 100 {
-            return Err(Error::input("--uniqueness", "must be below 100 (%)"));
+            return Err(Error::param("uniqueness", "must be below 100 (%)"));
         }
         if !(self.speckle_range >= 0.0 && self.speckle_range.is_finite()) {
-            return Err(Error::input("--speckle-range", "must be ≥ 0"));
+            return Err(Error::param("speckle_range", "must be ≥ 0"));
         }
         if !(self.lr_tolerance >= 0.0) {
-            return Err(Error::input("--lr-tolerance", "must be ≥ 0"));
+            return Err(Error::param("lr_tolerance", "must be ≥ 0"));
         }
         Ok(())
     }
@@ -136,8 +136,8 @@ pub fn check_pair(left: &RgbImage, right: &RgbImage, ndisp: usize) -> Result<()>
         ));
     }
     if !(2..=1024).contains(&ndisp) || ndisp >= left.width() as usize {
-        return Err(Error::input(
-            "--max-disp",
+        return Err(Error::param(
+            "max_disp",
             format!(
                 "{ndisp} disparities for a {}-pixel-wide image (need 2 ≤ n < width, ≤ 1024)",
                 left.width()

@@ -78,5 +78,5 @@ pub fn write_map(path: &Path, map: &Map) -> Result<()> {
         "png" => png16::encode(map, 256.0).map_err(|e| Error::write(path, e))?,
         other => return Err(Error::write(path, format!("unknown map format '.{other}'"))),
     };
-    crate::export::write_atomic(path, &bytes)
+    crate::io::write_atomic(path, &bytes)
 }

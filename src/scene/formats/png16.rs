@@ -28,8 +28,8 @@ pub fn read(path: &Path, scale: Option<f32>) -> Result<Map> {
     let scale = scale.unwrap_or(default_scale);
     if !(scale.is_finite() && scale > 0.0) {
         return Err(Error::input(
-            "--gt-scale/--sparse-scale",
-            "scale must be a positive number",
+            "PNG map scale",
+            "must be a positive number (--gt-scale, --sparse-scale)",
         ));
     }
     let data = raw

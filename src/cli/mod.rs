@@ -1,24 +1,28 @@
-//! Argument parsing and the subcommands. Errors are handled once, in `main`.
+//! The command-line door: argument parsing and the subcommands. Errors are handled once, in
+//! [`main`]: bad input exits 2, a failed write 1, an internal failure 3. Every setting goes
+//! through one [`PipelineConfig`]; the expansion flags and choices come from the registry
+//! ([`crate::expand::registry`]).
 
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 
-use superdense::expand::s3::S3Params;
-use superdense::expand::{ExpandParams, ExpansionKind};
-use superdense::export::table::{cell as f, Table};
-use superdense::export::{self, figure, write_atomic, Staging};
-use superdense::guide::gdc::GdcParams;
-use superdense::guide::gsm::{GsmParams, Shift};
-use superdense::guide::GuidanceKind;
-use superdense::metrics::{MetricSet, RegionParams};
-use superdense::pipeline::{EvalParams, Evaluator, Report, RunOutput, RunRecord, Slices};
-use superdense::scene::{load_scene, Representation, Scene, SceneSpec};
-use superdense::signal::{build_signal, SampleSpec, SparseSignal};
-use superdense::stereo::{self, CostKind, StereoParams};
+use crate::expand::s3::S3Params;
+use crate::expand::{ExpandArgs, ExpansionId};
+use crate::export::table::{cell as f, Table};
+use crate::export::{self, figure, write_atomic, Staging};
+use crate::guide::gdc::GdcParams;
+use crate::guide::GuideArgs;
+use crate::guide::GuidanceId;
+use crate::metrics::RegionParams;
+use crate::pipeline::{EvalParams, Evaluator, PipelineConfig, Report, RunOutput, Slices};
+use crate::scene::{load_scene, Representation, Scene, SceneSpec};
+use crate::signal::{build_signal, SampleSpec, SparseSignal};
+use crate::stereo::{self, CostKind, StereoParams};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -63,10 +67,10 @@ pub struct SweepArgs {
     pub densities: Vec<f64>,
     /// Guidance, comma-separated.
     #[arg(long, value_enum, value_delimiter = ',', default_value = "gsm")]
-    pub guidance: Vec<GuidanceKind>,
+    pub guidance: Vec<GuidanceId>,
     /// Expansions, comma-separated (default: all).
     #[arg(long, value_enum, value_delimiter = ',')]
-    pub expansions: Vec<ExpansionKind>,
+    pub expansions: Vec<ExpansionId>,
     /// Output folder (created if missing).
     #[arg(long)]
     pub out: PathBuf,
@@ -155,6 +159,10 @@ pub struct TrainArgs {
 pub struct GuiArgs {
     #[command(flatten)]
     pub scene: SceneArgs,
+    /// The expansion settings: any expansion flag given replaces the last session's settings
+    /// with these (S³'s model is checked before the window opens).
+    #[command(flatten)]
+    pub expand: ExpandArgs,
     #[command(flatten)]
     pub eval: EvalArgs,
     #[command(flatten)]
@@ -171,8 +179,8 @@ pub struct GuiArgs {
     pub bench_out: Option<PathBuf>,
     /// Where the views are colour-mapped: auto = the GPU on a hardware adapter, the CPU on a
     /// software rasteriser.
-    #[arg(long, value_enum, default_value_t = superdense::app::Colours::Auto)]
-    pub colours: superdense::app::Colours,
+    #[arg(long, value_enum, default_value_t = crate::app::Colours::Auto)]
+    pub colours: crate::app::Colours,
     /// Show the methods in columns (ad-hoc | SLIC | S³) from the start.
     #[arg(long)]
     pub columns: bool,
@@ -181,17 +189,10 @@ pub struct GuiArgs {
     pub figure: Option<PathBuf>,
     /// Start with this expansion (default: the last session's).
     #[arg(long, value_enum)]
-    pub expansion: Option<ExpansionKind>,
+    pub expansion: Option<ExpansionId>,
     /// Start with this guidance (default: the last session's).
     #[arg(long, value_enum)]
-    pub guidance: Option<GuidanceKind>,
-    /// S³: start with this ONNX confidence model (checked before the window opens; default:
-    /// the last session's).
-    #[arg(long)]
-    pub model: Option<PathBuf>,
-    /// S³: start with this fraction of the points expanded (default: the last session's).
-    #[arg(long)]
-    pub sample_rate: Option<f32>,
+    pub guidance: Option<GuidanceId>,
 }
 
 /// Where the scene and the sparse signal come from. With no PATH and no --left: the built-in sample.
@@ -250,61 +251,6 @@ pub struct SceneArgs {
     /// KITTI stereo folder: the frame's file name in image_2/ (default: the first).
     #[arg(long)]
     pub frame: Option<String>,
-}
-
-/// Expansion parameters (defaults documented in the README).
-#[derive(Args, Debug, Clone)]
-pub struct ExpandArgs {
-    /// L: patches are (2L+1)×(2L+1).
-    #[arg(long, default_value_t = ExpandParams::default().radius)]
-    pub radius: usize,
-    /// Inverse-distance confidence C = 1 / (1 + d / falloff), px.
-    #[arg(long, default_value_t = ExpandParams::default().falloff_px)]
-    pub falloff: f32,
-    /// Ad-hoc: largest colour difference to the centre (max over R, G, B; 0–255).
-    #[arg(long, default_value_t = ExpandParams::default().adhoc_threshold)]
-    pub adhoc_threshold: f32,
-    /// SLIC: number of segments (0 = one per 20×20 px).
-    #[arg(long, default_value_t = 0)]
-    pub slic_segments: usize,
-    /// SLIC: compactness m.
-    #[arg(long, default_value_t = ExpandParams::default().slic_compactness)]
-    pub slic_compactness: f32,
-    /// SLIC: iterations.
-    #[arg(long, default_value_t = ExpandParams::default().slic_iterations)]
-    pub slic_iterations: usize,
-    /// S³: the ONNX confidence model (default: the built-in one; see the README's model contract).
-    #[arg(long)]
-    pub model: Option<PathBuf>,
-    /// S³: fraction of the points expanded; the rest stay raw.
-    #[arg(long, default_value_t = S3Params::default().sample_rate)]
-    pub sample_rate: f32,
-    /// S³: patch side P (default: the model's; a multiple of 4 for the models trained here).
-    #[arg(long)]
-    pub patch: Option<usize>,
-    /// S³: patches per network call (16: fastest per patch here, docs/BENCHMARKS.md).
-    #[arg(long, default_value_t = S3Params::default().batch)]
-    pub s3_batch: usize,
-}
-
-impl ExpandArgs {
-    fn params(&self) -> ExpandParams {
-        ExpandParams {
-            radius: self.radius,
-            falloff_px: self.falloff,
-            adhoc_threshold: self.adhoc_threshold,
-            slic_segments: self.slic_segments,
-            slic_compactness: self.slic_compactness,
-            slic_iterations: self.slic_iterations,
-            s3: S3Params {
-                model: self.model.clone(),
-                sample_rate: self.sample_rate,
-                patch: self.patch,
-                batch: self.s3_batch,
-                seed: 0,
-            },
-        }
-    }
 }
 
 /// Evaluation parameters.
@@ -375,31 +321,9 @@ pub struct StereoArgs {
     /// Do not run the matcher (no default base D, no GSM guidance).
     #[arg(long)]
     pub no_stereo: bool,
-    /// GSM / S³ Gaussian height h.
-    #[arg(long, default_value_t = GsmParams::default().height)]
-    pub gsm_h: f32,
-    /// GSM / S³ Gaussian width w (px of disparity).
-    #[arg(long, default_value_t = GsmParams::default().width)]
-    pub gsm_w: f32,
-    /// S³ shift s: a number in [0, 1], or `1-c` (s = 1 − C; equals GSM for the raw signal).
-    #[arg(long, default_value = "1-c", value_parser = parse_shift)]
-    pub gsm_s: Shift,
-    /// GSM / S³: guided pixels with C ≥ this (and > 0) that agree with their hint skip the
-    /// consistency check (1: only the sparse points)
-    #[arg(long, default_value_t = GsmParams::default().trust)]
-    pub gsm_trust: f32,
-    /// GDC: neighbours per 3D point.
-    #[arg(long, default_value_t = GdcParams::default().k)]
-    pub gdc_k: usize,
-    /// GDC: conjugate-gradient relative tolerance.
-    #[arg(long, default_value_t = GdcParams::default().tolerance)]
-    pub gdc_tol: f64,
-    /// GDC: hints farther than this from D are dropped (m of depth).
-    #[arg(long, default_value_t = GdcParams::default().gate)]
-    pub gdc_gate: f32,
-    /// GDC: only points of D nearer than this enter the graph (m).
-    #[arg(long, default_value_t = GdcParams::default().max_depth)]
-    pub gdc_max_depth: f32,
+    /// Every guidance's own flags (GSM's --gsm-*, GDC's --gdc-*), from the registry.
+    #[command(flatten)]
+    pub guide: GuideArgs,
 }
 
 fn parse_window(s: &str) -> Result<(usize, usize), String> {
@@ -411,13 +335,14 @@ fn parse_window(s: &str) -> Result<(usize, usize), String> {
     Ok((w, h))
 }
 
-fn parse_shift(s: &str) -> Result<Shift, String> {
-    if s.eq_ignore_ascii_case("1-c") {
-        return Ok(Shift::OneMinusC);
+/// The one configuration of a command's flags.
+fn pipeline_config(expand: &ExpandArgs, eval: &EvalArgs, st: &StereoArgs) -> PipelineConfig {
+    PipelineConfig {
+        expand: expand.config.clone(),
+        guide: st.guide.config.clone(),
+        eval: eval.params(),
+        stereo: st.params(),
     }
-    s.parse::<f32>()
-        .map(Shift::Constant)
-        .map_err(|_| format!("'{s}': expected a number or 1-c"))
 }
 
 impl StereoArgs {
@@ -437,23 +362,6 @@ impl StereoArgs {
             speckle_range: self.speckle_range,
             fill: !self.no_fill,
         })
-    }
-    fn gdc(&self) -> GdcParams {
-        GdcParams {
-            k: self.gdc_k,
-            tolerance: self.gdc_tol,
-            gate: self.gdc_gate,
-            max_depth: self.gdc_max_depth,
-            ..GdcParams::default()
-        }
-    }
-    fn gsm(&self) -> GsmParams {
-        GsmParams {
-            height: self.gsm_h,
-            width: self.gsm_w,
-            shift: self.gsm_s,
-            trust: self.gsm_trust,
-        }
     }
 }
 
@@ -486,7 +394,7 @@ impl RecordArgs {
             anyhow::bail!("--rrd / --rerun: this superdense was built without the `rerun` feature");
         }
         if !ev.has_3d() {
-            return Err(superdense::Error::input(
+            return Err(crate::Error::input(
                 "--rrd / --rerun",
                 format!(
                     "scene {} has no calibration to back-project with (give a calib file, or --focal and --baseline)",
@@ -524,10 +432,10 @@ impl RecordArgs {
 pub struct RunArgs {
     #[command(flatten)]
     pub scene: SceneArgs,
-    #[arg(long, value_enum, default_value_t = ExpansionKind::Adhoc)]
-    pub expansion: ExpansionKind,
-    #[arg(long, value_enum, default_value_t = GuidanceKind::None)]
-    pub guidance: GuidanceKind,
+    #[arg(long, value_enum, default_value_t = crate::expand::adhoc::ID)]
+    pub expansion: ExpansionId,
+    #[arg(long, value_enum, default_value_t = crate::guide::none::ID)]
+    pub guidance: GuidanceId,
     /// Output folder (created if missing).
     #[arg(long)]
     pub out: PathBuf,
@@ -569,8 +477,8 @@ pub struct SliceArgs {
     #[arg(long)]
     pub x: Option<usize>,
     /// The expansion that drives the S³-guided volume.
-    #[arg(long, value_enum, default_value_t = ExpansionKind::Adhoc)]
-    pub expansion: ExpansionKind,
+    #[arg(long, value_enum, default_value_t = crate::expand::adhoc::ID)]
+    pub expansion: ExpansionId,
     /// Output folder (created if missing).
     #[arg(long)]
     pub out: PathBuf,
@@ -636,10 +544,53 @@ impl SceneArgs {
     }
 
     /// Loads the scene and builds its signal; nothing is written before this succeeds.
-    fn load(&self) -> Result<(Scene, SparseSignal)> {
+    fn load(&self) -> Result<(Arc<Scene>, Arc<SparseSignal>)> {
         let scene = load_scene(&self.spec())?;
         let signal = build_signal(&scene, self.sample, self.seed)?;
-        Ok((scene, signal))
+        Ok((Arc::new(scene), Arc::new(signal)))
+    }
+}
+
+/// The flag of a setting id (`gdc_k` → `--gdc-k`), as some subcommand defines it.
+pub fn flag_of(id: &str) -> String {
+    use clap::CommandFactory;
+    let cmd = Cli::command();
+    let long: Option<String> = cmd
+        .get_subcommands()
+        .flat_map(|c| c.get_arguments())
+        .find(|a| a.get_id().as_str() == id)
+        .and_then(|a| a.get_long())
+        .map(str::to_string);
+    long.map_or_else(|| format!("--{}", id.replace('_', "-")), |l| format!("--{l}"))
+}
+
+/// Exit codes: 0 done, 1 an output could not be written (or another failure), 2 bad input
+/// (a file or a setting), 3 an internal failure (not the input's fault).
+pub fn exit_code(e: &anyhow::Error) -> u8 {
+    match e.downcast_ref::<crate::Error>() {
+        Some(e) if e.is_internal() => 3,
+        Some(e) if e.is_bad_input() => 2,
+        _ => 1,
+    }
+}
+
+/// The message of an error, a setting named by its flag.
+pub fn message(e: &anyhow::Error) -> String {
+    match e.downcast_ref::<crate::Error>() {
+        Some(core) if e.chain().count() == 1 => core.describe(flag_of),
+        _ => format!("{e:#}"),
+    }
+}
+
+/// The `superdense` binary.
+pub fn main() -> std::process::ExitCode {
+    let args = Cli::parse();
+    match dispatch(args) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {}", message(&e));
+            std::process::ExitCode::from(exit_code(&e))
+        }
     }
 }
 
@@ -664,48 +615,42 @@ pub fn dispatch(cli: Cli) -> Result<()> {
     }
 }
 
+/// What `superdense gui` starts with: the whole configuration of its flags (nothing is
+/// checked or loaded here).
 #[cfg(feature = "gui")]
-fn gui(a: GuiArgs) -> Result<()> {
-    let eval = a.eval.params();
-    eval.validate()?;
-    let stereo = a.stereo.params();
-    if let Some(p) = &stereo {
-        p.validate()?;
-    }
-    let gsm = a.stereo.gsm();
-    gsm.validate()?;
-    if let Some(rate) = a.sample_rate {
-        S3Params {
-            sample_rate: rate,
-            ..S3Params::default()
-        }
-        .validate()?;
-    }
-    if let Some(m) = &a.model {
-        // A bad file is refused here, naming it, rather than in the window.
-        superdense::expand::s3::S3Model::load(Some(m))?;
-    }
-    let load = superdense::app::worker::LoadSpec {
+pub fn gui_launch_options(a: &GuiArgs) -> crate::app::LaunchOptions {
+    let config = pipeline_config(&a.expand, &a.eval, &a.stereo);
+    let load = crate::app::worker::LoadSpec {
         scene: a.scene.spec(),
         sample: a.scene.sample,
         seed: a.scene.seed,
-        eval,
-        stereo,
-        gsm,
+        config,
     };
-    superdense::app::launch(superdense::app::LaunchOptions {
+    crate::app::LaunchOptions {
         load,
-        screenshot: a.screenshot,
-        bench: a.bench_frames.map(|n| (n, a.bench_out)),
+        screenshot: a.screenshot.clone(),
+        bench: a.bench_frames.map(|n| (n, a.bench_out.clone())),
         colours: a.colours,
         columns: a.columns,
-        figure: a.figure,
+        figure: a.figure.clone(),
         expansion: a.expansion,
         guidance: a.guidance,
-        s3_model: a.model,
-        s3_sample_rate: a.sample_rate,
-    })
-    .map_err(|e| anyhow::anyhow!("cannot open the window: {e}"))
+        expand: a.expand.explicit.then(|| a.expand.config.clone()),
+    }
+}
+
+#[cfg(feature = "gui")]
+fn gui(a: GuiArgs) -> Result<()> {
+    let opts = gui_launch_options(&a);
+    opts.load.config.validate()?;
+    if opts.expand.is_some() {
+        let p: S3Params = a.expand.config.get(crate::expand::s3::ID)?;
+        if let Some(m) = &p.model {
+            // A bad file is refused here, naming it, rather than in the window.
+            crate::expand::s3::S3Model::load(Some(m))?;
+        }
+    }
+    crate::app::launch(opts).map_err(|e| anyhow::anyhow!("cannot open the window: {e}"))
 }
 
 #[cfg(not(feature = "gui"))]
@@ -717,12 +662,12 @@ fn gui(_: GuiArgs) -> Result<()> {
 
 #[cfg(feature = "train")]
 fn train(a: TrainArgs) -> Result<()> {
-    use superdense::learn::arch::Arch;
-    use superdense::learn::train::{train, TrainConfig};
+    use crate::learn::arch::Arch;
+    use crate::learn::train::{train, TrainConfig};
     // Fail before the training minutes, not after them.
     let parent = a.out.parent().filter(|p| !p.as_os_str().is_empty());
     if parent.is_some_and(|p| !p.is_dir()) {
-        return Err(superdense::Error::input(
+        return Err(crate::Error::input(
             "--out",
             format!("{}: the folder does not exist", a.out.display()),
         )
@@ -803,27 +748,23 @@ fn train(_: TrainArgs) -> Result<()> {
 }
 
 fn sweep(a: SweepArgs) -> Result<()> {
-    use superdense::export::plot::{panels_png, Panel, Series};
+    use crate::export::plot::{panels_png, Panel, Series};
     if a.scene.sample.is_some() || a.scene.sparse.is_some() || a.scene.lidar.is_some() {
         anyhow::bail!("sweep draws its own uniform signals: drop --sample/--sparse/--lidar");
     }
-    let spec = superdense::sweep::SweepSpec {
+    let spec = crate::sweep::SweepSpec {
         densities: a.densities.clone(),
         seed: a.scene.seed,
         expansions: if a.expansions.is_empty() {
-            ExpansionKind::ALL.to_vec()
+            crate::expand::all().to_vec()
         } else {
             a.expansions.clone()
         },
         guidance: a.guidance.clone(),
-        params: a.expand.params(),
-        eval: a.eval.params(),
-        stereo: a.stereo.params(),
-        gsm: a.stereo.gsm(),
-        gdc: a.stereo.gdc(),
+        config: pipeline_config(&a.expand, &a.eval, &a.stereo),
     };
     spec.validate()?;
-    let scene = load_scene(&a.scene.spec())?;
+    let scene = Arc::new(load_scene(&a.scene.spec())?);
     let stage = Staging::new(&a.out)?;
     let mut table = Table {
         header: [
@@ -851,7 +792,7 @@ fn sweep(a: SweepArgs) -> Result<()> {
         ProgressStyle::with_template("{bar:30} {pos}/{len} {msg}")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
-    superdense::sweep::run(&scene, &spec, &Default::default(), &mut |r| {
+    crate::sweep::run(&scene, &spec, &Default::default(), &mut |r| {
         let m = r.metrics.as_ref();
         let key = match r.expansion {
             None => ("matcher D".to_string(), "no hints".to_string()),
@@ -965,28 +906,25 @@ fn spinner(msg: &str) -> ProgressBar {
 }
 
 /// The evaluator with the matcher run once (a spinner on a terminal meanwhile).
-fn evaluator<'a>(
-    scene: &'a Scene,
-    signal: &'a SparseSignal,
-    eval: &EvalArgs,
-    st: &StereoArgs,
-) -> Result<Evaluator<'a>> {
+fn evaluator(
+    scene: &Arc<Scene>,
+    signal: &Arc<SparseSignal>,
+    config: &PipelineConfig,
+) -> Result<Evaluator> {
+    config.validate()?;
     let bar = spinner("stereo matching");
-    let gdc = st.gdc();
-    gdc.validate()?;
-    let ev = Evaluator::new(scene, signal, eval.params(), st.params(), st.gsm());
+    let ev = Evaluator::new(scene.clone(), signal.clone(), config);
     bar.finish_and_clear();
-    let mut ev = ev?;
-    ev.gdc = gdc;
-    Ok(ev)
+    Ok(ev?)
 }
 
 fn run(a: RunArgs) -> Result<()> {
+    let config = pipeline_config(&a.expand, &a.eval, &a.stereo);
+    config.validate()?;
     let (scene, signal) = a.scene.load()?;
-    let params = a.expand.params();
-    params.validate()?;
+    let params = config.expand.clone();
     describe(&scene, &signal);
-    let ev = evaluator(&scene, &signal, &a.eval, &a.stereo)?;
+    let ev = evaluator(&scene, &signal, &config)?;
     a.record.check(&ev)?;
     let out = ev.run(a.expansion, a.guidance, &params)?;
     let report = ev.report(&params, vec![out.record.clone()]);
@@ -1006,21 +944,23 @@ fn run(a: RunArgs) -> Result<()> {
 }
 
 fn compare(a: CompareArgs) -> Result<()> {
+    let config = pipeline_config(&a.expand, &a.eval, &a.stereo);
+    config.validate()?;
     let (scene, signal) = a.scene.load()?;
-    let params = a.expand.params();
-    params.validate()?;
+    let params = config.expand.clone();
     describe(&scene, &signal);
-    let ev = evaluator(&scene, &signal, &a.eval, &a.stereo)?;
+    let ev = evaluator(&scene, &signal, &config)?;
     a.record.check(&ev)?;
     let guidances = ev.available_guidance();
-    let bar = ProgressBar::new((ExpansionKind::ALL.len() * guidances.len()) as u64);
+    let methods = crate::expand::all();
+    let bar = ProgressBar::new((methods.len() * guidances.len()) as u64);
     bar.set_style(
         ProgressStyle::with_template("{bar:30} {pos}/{len} {msg}")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     let mut runs = Vec::new();
     let mut outputs = Vec::new();
-    for kind in ExpansionKind::ALL {
+    for &kind in methods {
         bar.set_message(format!("expanding: {}", kind.as_str()));
         let t0 = Instant::now();
         let expansion = ev.expand(kind, &params)?;
@@ -1039,10 +979,8 @@ fn compare(a: CompareArgs) -> Result<()> {
     // Table 6 layout: grouped by guidance, expansions in order within each group.
     runs.sort_by_key(|r| {
         (
-            guidances.iter().position(|g| g.as_str() == r.guidance),
-            ExpansionKind::ALL
-                .iter()
-                .position(|e| e.as_str() == r.expansion),
+            guidances.iter().position(|g| *g == r.guidance),
+            methods.iter().position(|e| *e == r.expansion),
         )
     });
     let report = ev.report(&params, runs);
@@ -1063,119 +1001,24 @@ fn compare(a: CompareArgs) -> Result<()> {
     Ok(())
 }
 
-fn metric_cells(m: Option<&MetricSet>) -> Vec<String> {
-    let Some(m) = m else {
-        return vec!["–".into(); 9];
-    };
-    vec![
-        format!("{:.1}", 100.0 * m.coverage),
-        f(m.avg, 3),
-        f(m.bad1, 2),
-        f(m.bad2, 2),
-        f(m.bad3, 2),
-        f(m.bad4, 2),
-        f(m.bad5, 2),
-        f(m.d1, 2),
-        f(m.rmse, 3),
-    ]
-}
-
-/// The paper's Table 6 layout: a row per guidance × expansion with error columns over `all`,
-/// the `edges` region, the comparison with `nearest` under the same guidance, the % of pixels
-/// improved against the base, and the expanded signal's own statistics.
+/// The paper's Table 6 layout of a report (one builder for the CLI and the app).
 pub fn comparison_table(report: &Report) -> Table {
-    let unit = report.scene.unit;
-    let header = [
-        "Expansion".to_string(),
-        "Guidance".into(),
-        "Coverage (%)".into(),
-        format!("Avg ({unit})"),
-        ">1 (%)".into(),
-        ">2 (%)".into(),
-        ">3 (%)".into(),
-        ">4 (%)".into(),
-        ">5 (%)".into(),
-        "D1 (%)".into(),
-        "RMSE (m)".into(),
-        "Avg edges".into(),
-        ">3 edges (%)".into(),
-        "ΔAvg vs nearest".into(),
-        format!("Improved >1 {unit} (%)"),
-        "Expanded density (%)".into(),
-        "Conf. density (%)".into(),
-        format!("Conf. err ({unit})"),
-        format!("Edge top-¼ err ({unit})"),
-        "Expand ms".into(),
-        "Guide ms".into(),
-    ];
-    let mut rows = Vec::new();
-    if let Some(base) = &report.base {
-        let m = base.metrics.as_ref();
-        let mut r = vec![
-            format!("base D ({})", base.source),
-            "(no correction)".into(),
-        ];
-        r.extend(metric_cells(m.map(|m| &m.all)));
-        r.push(f(m.and_then(|m| m.edges.avg), 3));
-        r.push(f(m.and_then(|m| m.edges.bad3), 2));
-        r.extend(["–", "–", "–", "–", "–", "–", "–"].map(String::from));
-        r.push(format!("{:.1}", base.time_ms));
-        rows.push(r);
-    }
-    let avg = |r: &RunRecord| r.metrics.as_ref().and_then(|m| m.all.avg);
-    for run in &report.runs {
-        let nearest = report
-            .runs
-            .iter()
-            .find(|r| r.expansion == "nearest" && r.guidance == run.guidance)
-            .and_then(avg);
-        let delta = match (avg(run), nearest) {
-            (Some(a), Some(n)) if run.expansion != "nearest" => format!("{:+.3}", a - n),
-            _ => "–".into(),
-        };
-        rows.push(run_row(run, delta));
-    }
-    Table {
-        header: header.to_vec(),
-        rows,
-    }
-}
-
-fn run_row(run: &RunRecord, delta_vs_nearest: String) -> Vec<String> {
-    let m = run.metrics.as_ref();
-    let mut r = vec![run.expansion.to_string(), run.guidance.to_string()];
-    r.extend(metric_cells(m.map(|m| &m.all)));
-    r.push(f(m.and_then(|m| m.edges.avg), 3));
-    r.push(f(m.and_then(|m| m.edges.bad3), 2));
-    r.push(delta_vs_nearest);
-    r.push(f(
-        run.improved_vs_base
-            .as_ref()
-            .and_then(|i| i.get(">1").copied()),
-        2,
-    ));
-    r.push(format!("{:.2}", 100.0 * run.expanded.density));
-    r.push(format!("{:.2}", 100.0 * run.expanded.confident_density));
-    r.push(f(run.expanded.avg_error_confident, 3));
-    r.push(f(run.expanded.edge_top_quarter_error, 3));
-    r.push(format!("{:.1}", run.timings_ms.expansion));
-    r.push(format!("{:.1}", run.timings_ms.guidance));
-    r
+    crate::report::ReportTable::comparison(report.base.as_ref(), &report.runs, report.scene.unit)
+        .table()
 }
 
 fn slice(a: SliceArgs) -> Result<()> {
+    let config = PipelineConfig {
+        expand: a.expand.config.clone(),
+        eval: EvalParams::default(),
+        stereo: Some(a.stereo.params().unwrap_or_default()),
+        guide: a.stereo.guide.config.clone(),
+    };
+    config.validate()?;
     let (scene, signal) = a.scene.load()?;
-    let params = a.expand.params();
-    params.validate()?;
+    let params = config.expand.clone();
     describe(&scene, &signal);
-    let stereo_params = a.stereo.params().unwrap_or_default();
-    let ev = Evaluator::new(
-        &scene,
-        &signal,
-        EvalParams::default(),
-        Some(stereo_params),
-        a.stereo.gsm(),
-    )?;
+    let ev = Evaluator::new(scene.clone(), signal.clone(), &config)?;
     let x = a.x.unwrap_or(scene.width() / 2);
     let bar = spinner("aggregating raw, GSM and S³ volumes");
     let s = ev.slices(a.expansion, &params, a.row, x);
@@ -1257,8 +1100,9 @@ fn peak_rss_mib() -> Option<f64> {
 /// at least 2 048 patches (so small batches are timed over as much work as large ones), median
 /// of `repeat` runs.
 fn bench_s3(a: &BenchArgs, scene: &Scene, signal: &SparseSignal, repeat: usize) -> Result<Table> {
-    use superdense::expand::s3::{Control, S3Model};
-    use superdense::learn::{arch::Arch, meta};
+    use crate::expand::s3::{Control, S3Model};
+    use crate::learn::arch::Arch;
+    use crate::model::meta;
     if signal.points.is_empty() {
         anyhow::bail!("bench --what s3 needs sparse points");
     }
@@ -1290,7 +1134,7 @@ fn bench_s3(a: &BenchArgs, scene: &Scene, signal: &SparseSignal, repeat: usize) 
         let centres: Vec<_> = (0..n)
             .map(|i| signal.points[i % signal.points.len()])
             .collect();
-        let patch = m.patch(a.expand.patch)?;
+        let patch = m.patch(a.expand.config.get::<S3Params>(crate::expand::s3::ID)?.patch)?;
         let arch = m.info.prop(meta::ARCH).unwrap_or("?").to_string();
         let params = Arch::parse(&arch, m.info.spec.channels.len())
             .map_or("?".to_string(), |x| x.parameters().to_string());
@@ -1310,7 +1154,7 @@ fn bench_s3(a: &BenchArgs, scene: &Scene, signal: &SparseSignal, repeat: usize) 
                 let t = Instant::now();
                 run().map(|_| t.elapsed().as_secs_f64() * 1000.0 / n as f64)
             })
-            .collect::<superdense::Result<_>>()?;
+            .collect::<crate::Result<_>>()?;
         ts.sort_by(f64::total_cmp);
         let med = ts[ts.len() / 2];
         table.rows.push(vec![
@@ -1330,18 +1174,24 @@ fn bench_s3(a: &BenchArgs, scene: &Scene, signal: &SparseSignal, repeat: usize) 
 
 fn bench(a: BenchArgs) -> Result<()> {
     // Checked before any timing, so a bad value does not cost the whole benchmark first.
-    use superdense::expand::s3::MAX_BATCH;
+    use crate::expand::s3::MAX_BATCH;
     if let Some(bad) = a.s3_bench_batch.iter().find(|&&b| b == 0 || b > MAX_BATCH) {
-        return Err(superdense::Error::input(
+        return Err(crate::Error::input(
             "--s3-bench-batch",
             format!("{bad}: must be in 1..={MAX_BATCH}"),
         )
         .into());
     }
+    let config = PipelineConfig {
+        expand: a.expand.config.clone(),
+        eval: EvalParams::default(),
+        stereo: None,
+        guide: a.stereo.guide.config.clone(),
+    };
+    config.validate()?;
     let (scene, signal) = a.scene.load()?;
-    let params = a.expand.params();
-    params.validate()?;
-    let ev = Evaluator::new(&scene, &signal, EvalParams::default(), None, a.stereo.gsm())?;
+    let params = config.expand.clone();
+    let ev = Evaluator::new(scene.clone(), signal.clone(), &config)?;
     describe(&scene, &signal);
     let repeat = a.repeat.max(1);
     let threads = rayon::current_num_threads();
@@ -1382,27 +1232,24 @@ fn bench(a: BenchArgs) -> Result<()> {
     };
     let points = signal.points.len().to_string();
     if matches!(a.what, BenchWhat::All | BenchWhat::Expand) {
-        let slic_params = superdense::expand::slic::SlicParams {
-            segments: params.slic_segments,
-            compactness: params.slic_compactness,
-            iterations: params.slic_iterations,
-            enforce_connectivity: true,
-        };
-        let segments = superdense::expand::slic::slic(&scene.left, &slic_params).count;
+        let slic_params = params
+            .get::<crate::expand::slic::SlicExpandParams>(crate::expand::slic::ID)?
+            .slic();
+        let segments = crate::expand::slic::slic(&scene.left, &slic_params).count;
         time(
             &format!("slic segmentation only ({segments} segments)"),
             points.clone(),
             &|| {
-                std::hint::black_box(superdense::expand::slic::slic(&scene.left, &slic_params));
+                std::hint::black_box(crate::expand::slic::slic(&scene.left, &slic_params));
                 Ok(())
             },
         )?;
-        for kind in ExpansionKind::ALL {
+        for &kind in crate::expand::all() {
             time(
                 &format!("expand {}", kind.as_str()),
                 points.clone(),
                 &|| {
-                    superdense::expand::s3::clear_cache();
+                    crate::expand::s3::clear_cache();
                     std::hint::black_box(ev.expand(kind, &params)?);
                     Ok(())
                 },
@@ -1413,10 +1260,10 @@ fn bench(a: BenchArgs) -> Result<()> {
         let sp = a.stereo.params().unwrap_or_default();
         sp.validate()?;
         let right = scene.right.as_ref().ok_or_else(|| {
-            superdense::Error::input("bench", "the stereo benchmark needs a right image")
+            crate::Error::input("bench", "the stereo benchmark needs a right image")
         })?;
         let ndisp = scene.max_disp.ok_or_else(|| {
-            superdense::Error::input("--max-disp", "needed for the stereo benchmark")
+            crate::Error::input("--max-disp", "needed for the stereo benchmark")
         })? as usize;
         stereo::check_pair(&scene.left, right, ndisp)?;
         let nd = ndisp.to_string();
@@ -1451,24 +1298,23 @@ fn bench(a: BenchArgs) -> Result<()> {
             },
         )?;
     }
-    let calib = superdense::pipeline::calib_3d(&scene);
+    let calib = crate::scene::geometry::calib_3d(&scene);
     if a.what == BenchWhat::Gdc || (a.what == BenchWhat::All && calib.is_some()) {
         let calib = calib.ok_or_else(|| {
-            superdense::Error::input(
+            crate::Error::input(
                 "bench --what gdc",
                 "needs a calibration (calib file, or --focal and --baseline)",
             )
         })?;
         let right = scene.right.as_ref().ok_or_else(|| {
-            superdense::Error::input("bench --what gdc", "needs a right image for the base D")
+            crate::Error::input("bench --what gdc", "needs a right image for the base D")
         })?;
         let ndisp = scene
             .max_disp
-            .ok_or_else(|| superdense::Error::input("--max-disp", "needed for the base D"))?
+            .ok_or_else(|| crate::Error::input("--max-disp", "needed for the base D"))?
             as usize;
         let sp = a.stereo.params().unwrap_or_default();
-        let gp = a.stereo.gdc();
-        gp.validate()?;
+        let gp: GdcParams = config.guide.get(crate::guide::gdc::ID)?;
         // The matcher gives disparity whatever the scene's representation.
         let base = stereo::match_pair(&scene.left, right, ndisp, &sp)?
             .disparity
@@ -1477,18 +1323,18 @@ fn bench(a: BenchArgs) -> Result<()> {
                     .depth_from_disparity(v as f64)
                     .map_or(f32::NAN, |z| z as f32)
             });
-        let to_depth = |m: &superdense::Map| {
-            superdense::pipeline::depth_of(&scene, m).ok_or_else(|| {
-                superdense::Error::input("bench --what gdc", "no stereo calibration")
+        let to_depth = |m: &crate::Map| {
+            crate::scene::geometry::depth_of(&scene, m).ok_or_else(|| {
+                crate::Error::input("bench --what gdc", "no stereo calibration")
             })
         };
         let hints = to_depth(&signal.to_map())?;
-        let conf = superdense::Map::filled(hints.width, hints.height, 0.0);
+        let conf = crate::Map::filled(hints.width, hints.height, 0.0);
         let raw = signal.mask();
         let correct = || {
-            superdense::guide::gdc::correct(
+            crate::guide::gdc::correct(
                 &base,
-                &superdense::guide::gdc::Hints {
+                &crate::guide::gdc::Hints {
                     depth: &hints,
                     confidence: &conf,
                 },
@@ -1518,4 +1364,195 @@ fn bench(a: BenchArgs) -> Result<()> {
         println!("peak resident memory of this process: {mib:.0} MiB");
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    fn parse(args: &[&str]) -> Cli {
+        let mut all = vec!["superdense"];
+        all.extend_from_slice(args);
+        Cli::try_parse_from(all).unwrap()
+    }
+
+    /// The test-only `probe` method (one file, one registry line) is a CLI choice with its
+    /// own flag, without a line of the CLI naming it.
+    #[test]
+    fn a_registered_method_is_a_cli_choice_with_its_flags() {
+        let cmd = Cli::command();
+        let run = cmd.find_subcommand("run").unwrap();
+        let choices: Vec<String> = run
+            .get_arguments()
+            .find(|a| a.get_id() == "expansion")
+            .unwrap()
+            .get_possible_values()
+            .iter()
+            .map(|v| v.get_name().to_string())
+            .collect();
+        assert_eq!(choices, ["none", "nearest", "adhoc", "slic", "s3", "probe"]);
+        let Some(Command::Run(a)) = parse(&[
+            "run",
+            "--expansion",
+            "probe",
+            "--probe-confidence",
+            "0.75",
+            "--out",
+            "x",
+        ])
+        .command
+        else {
+            panic!("not run");
+        };
+        assert_eq!(a.expansion, crate::expand::probe::ID);
+        let p: crate::expand::probe::ProbeParams =
+            a.expand.config.get(crate::expand::probe::ID).unwrap();
+        assert_eq!(p.confidence, 0.75);
+        assert!(a.expand.explicit);
+        // A bad value is refused naming the flag.
+        let e = anyhow::Error::from(crate::Error::param("probe_confidence", "must be in (0, 1]"));
+        assert_eq!(message(&e), "--probe-confidence: must be in (0, 1]");
+        assert_eq!(exit_code(&e), 2);
+        let internal = anyhow::Error::from(crate::Error::internal("rerun", "gone"));
+        assert_eq!(exit_code(&internal), 3);
+    }
+
+    /// `compare` runs every registered method: the probe has its row in the table.
+    #[test]
+    fn compare_has_a_row_for_every_registered_method() {
+        let d = tempfile::tempdir().unwrap();
+        let out = d.path().join("cmp");
+        let Some(Command::Compare(a)) = parse(&[
+            "compare",
+            "--scale",
+            "0.2",
+            "--no-stereo",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .command
+        else {
+            panic!("not compare");
+        };
+        compare(a).unwrap();
+        let table = std::fs::read_to_string(out.join("table.md")).unwrap();
+        for id in crate::expand::all() {
+            assert!(
+                table.lines().any(|l| l.starts_with(&format!("| {id} |"))),
+                "no row for {id}:\n{table}"
+            );
+        }
+        let j: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("metrics.json")).unwrap()).unwrap();
+        let probe = j["runs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["expansion"] == "probe")
+            .unwrap();
+        assert!(probe["metrics"]["all"]["avg"].as_f64().unwrap() > 0.0);
+        assert_eq!(j["expand_params"]["methods"]["probe"]["confidence"], 0.5);
+    }
+
+    /// Every flag of `gui` reaches what the app starts with: for each argument, some value
+    /// makes the launch options differ from the defaults' (a flag dropped on the way never
+    /// does).
+    #[cfg(feature = "gui")]
+    #[test]
+    fn every_gui_flag_is_carried_into_the_app() {
+        let gui_of = |args: &[&str]| -> Option<String> {
+            let mut all = vec!["superdense", "gui"];
+            all.extend_from_slice(args);
+            let Ok(Cli {
+                command: Some(Command::Gui(a)),
+            }) = Cli::try_parse_from(all)
+            else {
+                return None;
+            };
+            let o = gui_launch_options(&a);
+            Some(format!(
+                "{:?}",
+                (
+                    &o.load,
+                    &o.screenshot,
+                    &o.bench,
+                    o.colours,
+                    o.columns,
+                    &o.figure,
+                    o.expansion,
+                    o.guidance,
+                    &o.expand,
+                )
+            ))
+        };
+        let default = gui_of(&[]).unwrap();
+        let cmd = Cli::command();
+        let gui = cmd.find_subcommand("gui").unwrap();
+        let candidates = [
+            "3", "0.37", "7x5", "uniform:0.3", "x.png", "1-c", "0.9", "21", "97",
+        ];
+        let mut checked = 0;
+        for arg in gui.get_arguments() {
+            let id = arg.get_id().as_str();
+            if id == "help" || id == "version" {
+                continue;
+            }
+            let flag = match (arg.get_long(), arg.is_positional()) {
+                (Some(l), _) => Some(format!("--{l}")),
+                (None, true) => None,
+                (None, false) => continue,
+            };
+            let takes_value = arg.get_action().takes_values();
+            let mut values: Vec<String> = arg
+                .get_possible_values()
+                .iter()
+                .map(|v| v.get_name().to_string())
+                .collect();
+            values.extend(candidates.iter().map(|c| c.to_string()));
+            let mut tries: Vec<Vec<String>> = Vec::new();
+            if !takes_value && !arg.is_positional() {
+                tries.push(vec![flag.clone().unwrap()]);
+            } else {
+                for v in &values {
+                    tries.push(match &flag {
+                        Some(f) => vec![f.clone(), v.clone()],
+                        None => vec![v.clone()],
+                    });
+                }
+            }
+            // `--bench-out` needs `--bench-frames`.
+            let extra: Vec<String> = if id == "bench_out" {
+                vec!["--bench-frames".into(), "3".into()]
+            } else {
+                vec![]
+            };
+            let base = gui_of(&extra.iter().map(String::as_str).collect::<Vec<_>>());
+            let carried = tries.iter().any(|t| {
+                let mut args: Vec<&str> = extra.iter().map(String::as_str).collect();
+                args.extend(t.iter().map(String::as_str));
+                gui_of(&args).is_some_and(|o| Some(&o) != base.as_ref() && o != default)
+            });
+            assert!(carried, "gui {id} does not reach the app's launch options");
+            checked += 1;
+        }
+        // The scene, expansion (every method's), evaluation, matcher, GSM and GDC flags.
+        assert!(checked > 40, "only {checked} flags checked");
+    }
+
+    /// `gui --gdc-k 20`: the app's configuration carries the GDC settings (they were dropped
+    /// once).
+    #[cfg(feature = "gui")]
+    #[test]
+    fn gui_carries_the_gdc_settings() {
+        let Some(Command::Gui(a)) = parse(&["gui", "--gdc-k", "20", "--guidance", "gdc"]).command
+        else {
+            panic!("not gui");
+        };
+        let o = gui_launch_options(&a);
+        let gdc: GdcParams = o.load.config.guide.get(crate::guide::gdc::ID).unwrap();
+        assert_eq!(gdc.k, 20);
+        assert_eq!(o.guidance, Some(crate::guide::gdc::ID));
+        assert!(o.expand.is_none(), "no expansion flag was given");
+    }
 }

@@ -1,0 +1,534 @@
+//! The panels around the views: the top bar (open, status, progress, errors), the side panel
+//! (signal, method, guidance, display, sweep, export, 3D) and the bottom panel (readout,
+//! metrics, plots). They read the state and emit [`Command`]s; widgets edit copies.
+
+use std::path::PathBuf;
+
+use eframe::egui::{self, Color32, RichText};
+
+use super::grid::Grid;
+use super::plots;
+use super::state::{gsm_params, AppState, Command};
+use super::view::colorbar_ui;
+use crate::expand;
+use crate::export::colormap;
+use crate::views;
+
+/// A native file dialog to open a file.
+pub fn pick_file(what: &str, extensions: &[&str]) -> Option<PathBuf> {
+    rfd::FileDialog::new()
+        .add_filter(what, extensions)
+        .pick_file()
+}
+
+/// A native file dialog to save a file.
+pub fn save_dialog(what: &str, extensions: &[&str], name: &str) -> Option<PathBuf> {
+    rfd::FileDialog::new()
+        .add_filter(what, extensions)
+        .set_file_name(name)
+        .save_file()
+}
+
+/// Where to save the figure (PNG or SVG).
+pub fn save_figure_dialog() -> Option<PathBuf> {
+    rfd::FileDialog::new()
+        .add_filter("PNG", &["png"])
+        .add_filter("SVG", &["svg"])
+        .set_file_name("superdense_figure.png")
+        .save_file()
+}
+
+/// The app's file dialogs, for the methods' own controls.
+struct Dialogs;
+
+impl expand::method::ControlEnv for Dialogs {
+    fn pick_file(&mut self, what: &str, extensions: &[&str]) -> Option<PathBuf> {
+        pick_file(what, extensions)
+    }
+}
+
+pub fn top_ui(ui: &mut egui::Ui, st: &AppState, out: &mut Vec<Command>) {
+    ui.horizontal(|ui| {
+        if ui.button("Open folder…").clicked() {
+            if let Some(p) = rfd::FileDialog::new().pick_folder() {
+                out.push(Command::OpenPath(p));
+            }
+        }
+        if ui.button("Open image…").clicked() {
+            if let Some(p) = pick_file("image", &["png", "jpg", "jpeg"]) {
+                out.push(Command::OpenPath(p));
+            }
+        }
+        ui.menu_button("Recent", |ui| {
+            for r in &st.settings.recent {
+                if ui.button(r).clicked() {
+                    out.push(Command::OpenPath(PathBuf::from(r)));
+                    ui.close();
+                }
+            }
+        });
+        ui.separator();
+        ui.label(st.status_line());
+        if let Some(a) = st.activity() {
+            ui.separator();
+            match a.control.progress() {
+                Some((done, total)) => {
+                    ui.add(
+                        egui::ProgressBar::new(done as f32 / total as f32)
+                            .desired_width(200.0)
+                            .text(format!("{}: {done}/{total} {}", a.what, a.unit)),
+                    );
+                }
+                None => {
+                    ui.spinner();
+                    ui.label(&a.what);
+                }
+            }
+            if a.run.is_some()
+                && ui
+                    .button("Cancel")
+                    .on_hover_text("Stop this run (and the other shown runs not computed yet)")
+                    .clicked()
+            {
+                out.push(Command::Cancel);
+            }
+        } else if st.any_shown_stopped() {
+            ui.separator();
+            ui.label("cancelled");
+            if ui.button("Recompute").clicked() {
+                out.push(Command::Retry);
+            }
+        }
+    });
+    if let Some(e) = st.error() {
+        ui.horizontal(|ui| {
+            ui.label(RichText::new(format!("Error: {e}")).color(Color32::from_rgb(255, 120, 100)));
+            if ui.small_button("dismiss").clicked() {
+                out.push(Command::DismissError);
+            }
+        });
+    }
+}
+
+fn signal_ui(ui: &mut egui::Ui, st: &AppState, out: &mut Vec<Command>) {
+    ui.heading("Sparse signal");
+    if let Some(src) = st.signal_source() {
+        ui.label(RichText::new(format!("now: {src}")).weak());
+    }
+    ui.horizontal(|ui| {
+        if ui
+            .button("map file…")
+            .on_hover_text("A sparse map (.pfm, .npy, .npz, .png; invalid or 0 = no point)")
+            .clicked()
+        {
+            if let Some(f) = pick_file("sparse map", &["pfm", "npy", "npz", "png"]) {
+                out.push(Command::SparseFile(f));
+            }
+        }
+        if ui
+            .button("LiDAR scan…")
+            .on_hover_text("A raw KITTI Velodyne scan (.bin), projected with the scene's calib")
+            .clicked()
+        {
+            if let Some(f) = pick_file("Velodyne scan", &["bin"]) {
+                out.push(Command::Lidar(f));
+            }
+        }
+        if ui
+            .button("scene's own")
+            .on_hover_text("The signal the scene folder provides (or 15 % drawn from GT)")
+            .clicked()
+        {
+            out.push(Command::SceneSignal);
+        }
+    });
+    ui.horizontal(|ui| {
+        ui.label("draw");
+        let mut text = st.sample_text().to_string();
+        ui.add(
+            egui::TextEdit::singleline(&mut text)
+                .desired_width(110.0)
+                .hint_text("uniform:0.15"),
+        );
+        if text != st.sample_text() {
+            out.push(Command::SampleText(text));
+        }
+        let mut seed = st.seed();
+        ui.add(egui::DragValue::new(&mut seed).prefix("seed "));
+        if seed != st.seed() {
+            out.push(Command::Seed(seed));
+        }
+    });
+    ui.horizontal(|ui| {
+        if ui
+            .button("apply")
+            .on_hover_text("uniform:FRACTION, lines:N or radar:N; empty = the scene's own signal")
+            .clicked()
+        {
+            out.push(Command::ApplySample);
+        }
+        ui.label(RichText::new("uniform:F · lines:N · radar:N").weak());
+    });
+}
+
+/// Method, guidance and their parameters: the menus and controls come from the registries.
+fn method_ui(ui: &mut egui::Ui, st: &AppState, s: &mut super::Settings, out: &mut Vec<Command>) {
+    ui.heading("Expansion");
+    egui::ComboBox::from_label("method")
+        .selected_text(s.expansion.as_str())
+        .show_ui(ui, |ui| {
+            for &k in expand::all() {
+                ui.selectable_value(&mut s.expansion, k, k.as_str())
+                    .on_hover_text(k.info().help);
+            }
+        });
+    egui::ComboBox::from_label("guidance")
+        .selected_text(s.guidance.as_str())
+        .show_ui(ui, |ui| {
+            for g in st.guidances() {
+                ui.selectable_value(&mut s.guidance, g, g.as_str())
+                    .on_hover_text(g.guidance().map_or("", |x| x.info().help));
+            }
+        });
+    if s.guidance == crate::guide::gsm::ID {
+        if let Some(l) = st.loaded() {
+            let now = gsm_params(&l.spec.config).trust;
+            let (mut trust, _) = st.gsm_trust();
+            ui.horizontal(|ui| {
+                ui.add(
+                    egui::DragValue::new(&mut trust)
+                        .range(0.0..=1.0)
+                        .speed(0.01)
+                        .prefix("GSM trust C ≥ "),
+                )
+                .on_hover_text(
+                    "Guided pixels with C > 0 and C ≥ this whose guided disparity is within \
+                     1 px of their hint skip the left–right check (0: every guided pixel; \
+                     1: only the sparse points)",
+                );
+                if trust != st.gsm_trust().0 {
+                    out.push(Command::GsmTrust(trust));
+                }
+                if ui
+                    .add_enabled(trust != now, egui::Button::new("apply trust"))
+                    .on_hover_text("Re-runs GSM with this rule (reloads the scene)")
+                    .clicked()
+                {
+                    out.push(Command::ApplyGsmTrust);
+                }
+            });
+        }
+    }
+    ui.checkbox(&mut s.columns, "compare methods in columns (C)");
+    if s.columns {
+        ui.horizontal_wrapped(|ui| {
+            ui.label("columns:");
+            for &k in expand::all() {
+                let mut on = s.column_methods.contains(&k);
+                if ui.checkbox(&mut on, k.as_str()).changed() {
+                    s.column_methods.retain(|m| *m != k);
+                    if on {
+                        s.column_methods.push(k);
+                        s.column_methods
+                            .sort_by_key(|m| expand::all().iter().position(|a| a == m));
+                    }
+                }
+            }
+        });
+        ui.label(RichText::new("parameters below apply to every column").weak());
+    }
+    let p = &mut s.params;
+    if let Ok(method) = s.expansion.method() {
+        if method.uses_common() || s.columns {
+            ui.add(egui::Slider::new(&mut p.common.radius, 1..=32).text("L (patch 2L+1)"));
+            ui.add(egui::Slider::new(&mut p.common.falloff_px, 0.5..=16.0).text("falloff px"));
+        }
+        let mut own = p.raw(s.expansion);
+        if method.controls(ui, &mut own, &mut Dialogs) {
+            p.methods.set_raw(s.expansion, own);
+        }
+    }
+}
+
+fn display_ui(ui: &mut egui::Ui, st: &AppState, s: &mut super::Settings, out: &mut Vec<Command>) {
+    ui.heading("Display");
+    if let (Some(l), Some((lo, hi))) = (st.loaded(), st.range()) {
+        let unit = l.info.unit;
+        let (mut a, mut b) = (lo, hi);
+        ui.horizontal(|ui| {
+            ui.label(format!("range ({unit})"));
+            ui.add(egui::DragValue::new(&mut a).speed(0.1).prefix("lo "));
+            ui.add(egui::DragValue::new(&mut b).speed(0.1).prefix("hi "));
+        });
+        if (a, b) != (lo, hi) {
+            out.push(Command::Range(a, b));
+        }
+        if ui.small_button("reset range").clicked() {
+            out.push(Command::ResetRange);
+        }
+    }
+    if let Some((lo, hi)) = st.range() {
+        colorbar_ui(ui, "values", lo, hi, |v| colormap::turbo(v, lo, hi));
+        colorbar_ui(ui, "C", 0.0, 1.0, colormap::confidence);
+        colorbar_ui(ui, "error", 0.0, 1.0, |t| {
+            colormap::KITTI_BINS[((t * 10.0) as usize).min(9)].1
+        });
+        ui.label(
+            RichText::new("error bins double from 1/16 of min(3 px, 5 %); the 5th/6th edge is D1")
+                .weak()
+                .small(),
+        );
+    }
+    ui.checkbox(&mut s.show_edges, "overlay GT depth edges (edges region, E)");
+    ui.checkbox(&mut s.show_image_edges, "overlay image edges (|grad I| > 40)");
+    if let Some(l) = st.loaded() {
+        let now = l.spec.config.eval.regions.edge_width;
+        let (mut w, _) = st.edge_width();
+        ui.horizontal(|ui| {
+            ui.add(
+                egui::DragValue::new(&mut w)
+                    .range(1..=32)
+                    .prefix("edge band ±")
+                    .suffix(" px"),
+            );
+            if w != st.edge_width().0 {
+                out.push(Command::EdgeWidth(w));
+            }
+            if ui
+                .add_enabled(w != now, egui::Button::new("apply band"))
+                .on_hover_text("Re-evaluates every run with this band (reloads the scene)")
+                .clicked()
+            {
+                out.push(Command::ApplyEdgeWidth);
+            }
+        });
+    }
+    let columns = s.columns;
+    ui.collapsing(
+        if columns {
+            "views (rows of the columns)"
+        } else {
+            "views"
+        },
+        |ui| {
+            let shown = if columns {
+                &mut s.column_views
+            } else {
+                &mut s.views
+            };
+            for v in views::registry() {
+                let mut on = shown.contains(&v.id);
+                if ui.checkbox(&mut on, v.title).changed() {
+                    if on {
+                        shown.push(v.id);
+                    } else {
+                        shown.retain(|x| *x != v.id);
+                    }
+                }
+            }
+        },
+    );
+    if ui.button("reset zoom (R)").clicked() {
+        s.transform = super::Transform::default();
+    }
+}
+
+fn tools_ui(ui: &mut egui::Ui, st: &AppState, out: &mut Vec<Command>) {
+    ui.heading("Density sweep");
+    ui.horizontal(|ui| {
+        ui.label("densities");
+        let mut text = st.sweep_text().to_string();
+        ui.add(
+            egui::TextEdit::singleline(&mut text)
+                .desired_width(150.0)
+                .hint_text("0.002,0.01,0.15"),
+        );
+        if text != st.sweep_text() {
+            out.push(Command::SweepText(text));
+        }
+    });
+    ui.horizontal(|ui| {
+        if ui
+            .button("run sweep")
+            .on_hover_text(
+                "Uniform signals at these densities; the shown methods under the current \
+                 guidance (paper Fig. 7)",
+            )
+            .clicked()
+        {
+            out.push(Command::StartSweep);
+        }
+        if st.sweep_rows().is_some() && ui.button("show").clicked() {
+            out.push(Command::ShowSweep(true));
+        }
+    });
+    ui.separator();
+    ui.heading("Export");
+    if ui
+        .button("figure… (.png/.svg, Ctrl+S)")
+        .on_hover_text("The grid with titles and colour bars, at native resolution")
+        .clicked()
+    {
+        if let Some(p) = save_figure_dialog() {
+            out.push(Command::ExportFigure(p));
+        }
+    }
+    if ui.button("metrics table… (.md/.csv/.tex)").clicked() {
+        if let Some(p) = save_dialog("table", &["md", "csv", "tex"], "metrics.md") {
+            out.push(Command::ExportTable(p));
+        }
+    }
+    ui.separator();
+    ui.heading("3D (rerun)");
+    let busy = st.recording_busy();
+    let enabled = cfg!(feature = "rerun") && !busy && st.has_3d();
+    let why = if !cfg!(feature = "rerun") {
+        "built without the `rerun` feature"
+    } else if !st.has_3d() {
+        "the scene has no calibration to back-project with"
+    } else {
+        "GT, base and every computed run as depth maps and point clouds"
+    };
+    ui.horizontal(|ui| {
+        if ui
+            .add_enabled(enabled, egui::Button::new("3D view"))
+            .on_hover_text(why)
+            .on_disabled_hover_text(why)
+            .clicked()
+        {
+            out.push(Command::Record3d(None));
+        }
+        if ui
+            .add_enabled(enabled, egui::Button::new("save .rrd…"))
+            .on_hover_text(why)
+            .on_disabled_hover_text(why)
+            .clicked()
+        {
+            if let Some(p) = save_dialog("rerun recording", &["rrd"], "superdense.rrd") {
+                out.push(Command::Record3d(Some(p)));
+            }
+        }
+        if busy {
+            ui.spinner();
+        }
+    });
+}
+
+pub fn side_ui(ui: &mut egui::Ui, st: &AppState, out: &mut Vec<Command>) {
+    let mut s = st.settings.clone();
+    signal_ui(ui, st, out);
+    ui.separator();
+    method_ui(ui, st, &mut s, out);
+    ui.separator();
+    display_ui(ui, st, &mut s, out);
+    ui.separator();
+    tools_ui(ui, st, out);
+    if s != st.settings {
+        out.push(Command::Settings(Box::new(s)));
+    }
+}
+
+fn readout_ui(ui: &mut egui::Ui, st: &AppState) {
+    ui.strong("readout");
+    let Some((x, y)) = st.hovered().or(st.slices().map(|s| (s.x, s.row))) else {
+        ui.label("hover a view");
+        return;
+    };
+    ui.monospace(format!("x {x:>5}  y {y:>5}"));
+    let unit = st.loaded().map(|l| l.info.unit).unwrap_or("");
+    let fmt = |v: Option<f32>| v.map(|v| format!("{v:.3}")).unwrap_or("–".into());
+    let values = st.readout(x, y);
+    let keys = st.shown_keys();
+    if keys.len() == 1 {
+        for (name, v) in values {
+            let u = if name == "C" { "" } else { unit };
+            ui.monospace(format!("{name:<8} {:>9} {u}", fmt(v)));
+        }
+        return;
+    }
+    // Scene maps as lines, then one column per method.
+    for (name, v) in &values[..3] {
+        ui.monospace(format!("{name:<8} {:>9} {unit}", fmt(*v)));
+    }
+    egui::Grid::new("readout_grid").show(ui, |ui| {
+        ui.monospace(unit);
+        for k in &keys {
+            ui.monospace(k.expansion.as_str());
+        }
+        ui.end_row();
+        for (r, name) in ["G_exp", "C", "D_out", "|error|"].iter().enumerate() {
+            ui.monospace(*name);
+            for m in 0..keys.len() {
+                ui.monospace(fmt(values[3 + 4 * m + r].1));
+            }
+            ui.end_row();
+        }
+    });
+}
+
+/// The columns of the comparison table the bottom panel shows (the export has all).
+const SHOWN_COLUMNS: [&str; 10] = [
+    "Expansion",
+    "Guidance",
+    "Coverage",
+    "Avg (",
+    ">1 (",
+    ">3 (",
+    "D1",
+    "RMSE",
+    "Avg edges",
+    ">3 edges",
+];
+
+fn metrics_ui(ui: &mut egui::Ui, st: &AppState) {
+    ui.strong("metrics (computed runs; best of each guidance in green)");
+    let t = st.metrics_table().select(&SHOWN_COLUMNS);
+    let best = t.best();
+    egui::ScrollArea::both()
+        .id_salt("metrics")
+        .max_height(200.0)
+        .show(ui, |ui| {
+            egui::Grid::new("metrics_grid").striped(true).show(ui, |ui| {
+                for c in &t.columns {
+                    ui.strong(&c.name);
+                }
+                ui.end_row();
+                for (i, r) in t.rows.iter().enumerate() {
+                    for (j, c) in r.cells.iter().enumerate() {
+                        let text = c.text();
+                        if best.contains(&(i, j)) {
+                            ui.label(
+                                RichText::new(text)
+                                    .strong()
+                                    .color(Color32::from_rgb(120, 230, 140)),
+                            );
+                        } else {
+                            ui.label(text);
+                        }
+                    }
+                    ui.end_row();
+                }
+            });
+        });
+}
+
+pub fn bottom_ui(ui: &mut egui::Ui, st: &AppState, grid: &mut Grid, out: &mut Vec<Command>) {
+    ui.horizontal_top(|ui| {
+        ui.vertical(|ui| {
+            ui.set_width(220.0);
+            readout_ui(ui, st);
+        });
+        ui.separator();
+        ui.vertical(|ui| {
+            ui.set_width(520.0);
+            metrics_ui(ui, st);
+        });
+        ui.separator();
+        ui.vertical(|ui| {
+            ui.set_width(250.0);
+            plots::scatter_ui(ui, st, grid);
+        });
+        ui.separator();
+        ui.vertical(|ui| plots::slice_ui(ui, st, grid, out));
+    });
+}

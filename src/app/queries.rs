@@ -1,0 +1,223 @@
+//! What the panels, the exports and the tests read off the state: the readout, the metrics
+//! table, the grid's cells, pictures and figures (no egui type here either).
+
+use std::path::Path;
+use std::sync::Arc;
+
+use image::RgbImage;
+
+use super::state::AppState;
+use super::worker::Loaded;
+use crate::export::composite::{Figure, FigurePanel};
+use crate::export::{write_atomic, write_png};
+use crate::{expand, guide};
+use crate::pipeline::RunOutput;
+use crate::report::ReportTable;
+use crate::signal::SparseSignal;
+use crate::views::{self, MapRef, ViewId};
+use crate::Map;
+
+impl AppState {
+    /// Every map's value at a pixel, for the readout: the scene's maps, then each shown run's
+    /// (named by method in compare mode).
+    pub fn readout(&self, x: usize, y: usize) -> Vec<(String, Option<f32>)> {
+        let Some(l) = &self.loaded else {
+            return Vec::new();
+        };
+        let at = |m: Option<&Map>| m.map(|m| m.get(x, y)).filter(|v| !v.is_nan());
+        let gt = at(l.scene.gt.as_ref());
+        let mut out = vec![
+            ("GT".to_string(), gt),
+            ("sparse".to_string(), at(Some(&l.sparse_map))),
+            ("D".to_string(), at(l.base.as_ref().map(|(b, _)| b))),
+        ];
+        let keys = self.shown_keys();
+        let named = keys.len() > 1;
+        for k in keys {
+            let run = self.cache.get(&k.id());
+            let suffix = if named {
+                format!(" {}", k.expansion.as_str())
+            } else {
+                String::new()
+            };
+            let o = at(run.map(|r| &r.output));
+            out.extend([
+                (
+                    format!("G_exp{suffix}"),
+                    at(run.map(|r| &r.expansion.value)),
+                ),
+                (
+                    format!("C{suffix}"),
+                    run.map(|r| r.expansion.confidence.get(x, y)),
+                ),
+                (format!("D_out{suffix}"), o),
+                (
+                    format!("|error|{suffix}"),
+                    gt.zip(o).map(|(g, o)| (o - g).abs()),
+                ),
+            ]);
+        }
+        out
+    }
+
+    /// The comparison table (the CLI's Table 6 layout) of every cached run of the scene, the
+    /// base D first, runs ordered by guidance and method as in the registries.
+    pub fn metrics_table(&self) -> ReportTable {
+        let mut runs: Vec<&Arc<RunOutput>> = self.cache.values().collect();
+        let pos = |r: &RunOutput| {
+            (
+                guide::all().iter().position(|g| *g == r.record.guidance),
+                expand::all().iter().position(|e| *e == r.record.expansion),
+            )
+        };
+        runs.sort_by_key(|r| pos(r));
+        let records: Vec<_> = runs.iter().map(|r| r.record.clone()).collect();
+        let l = self.loaded.as_ref();
+        ReportTable::comparison(
+            l.and_then(|l| l.base.as_ref().map(|(_, b)| b)),
+            &records,
+            l.map_or("px", |l| l.info.unit),
+        )
+    }
+
+    /// The cells of the grid: (view, run id, title), and the number of columns.
+    pub fn cells(&self) -> (Vec<(ViewId, String, String)>, usize) {
+        if self.settings.columns && !self.settings.column_methods.is_empty() {
+            let keys = self.shown_keys();
+            let cells = self
+                .settings
+                .column_views
+                .iter()
+                .flat_map(|v| {
+                    keys.iter().map(move |k| {
+                        (
+                            *v,
+                            k.id(),
+                            format!("{} · {}", v.title(), k.expansion.as_str()),
+                        )
+                    })
+                })
+                .collect();
+            (cells, keys.len())
+        } else {
+            let id = self.key().id();
+            let n = self.settings.views.len().max(1);
+            let cols = if n <= 3 { n } else { n.div_ceil(2) };
+            let cells = self
+                .settings
+                .views
+                .iter()
+                .map(|v| (*v, id.clone(), v.title().to_string()))
+                .collect();
+            (cells, cols)
+        }
+    }
+
+    /// One view at native resolution, coloured as on screen (scene views ignore `id`); `None`
+    /// until its run is computed.
+    pub fn render_cell(&self, v: ViewId, id: &str) -> Option<RgbImage> {
+        let l = self.loaded.as_ref()?;
+        let (lo, hi) = self.range.unwrap_or(l.display_range);
+        let maps = ShownMaps {
+            loaded: l,
+            run: self.cache.get(id).map(|r| r.as_ref()),
+        };
+        views::render(v.info()?, &maps, lo, hi)
+    }
+
+    /// The current grid as a figure at native resolution: the same cells and titles as the
+    /// window (method columns included), a colour bar per colouring shown, the scene as caption.
+    pub fn figure(&self) -> crate::Result<Figure> {
+        let Some(l) = &self.loaded else {
+            return Err(crate::Error::input("export", "no scene loaded"));
+        };
+        let (lo, hi) = self.range.unwrap_or(l.display_range);
+        let (cells, cols) = self.cells();
+        let mut panels = Vec::new();
+        let mut legends = Vec::new();
+        let values = format!("{} ({})", l.info.representation, l.info.unit);
+        for (v, id, title) in cells {
+            if let Some(image) = self.render_cell(v, &id) {
+                panels.push(FigurePanel { title, image });
+                if let Some(info) = v.info() {
+                    let legend = info.colouring.legend(&values, lo, hi);
+                    if !legends.contains(&legend) {
+                        legends.push(legend);
+                    }
+                }
+            }
+        }
+        if panels.is_empty() {
+            return Err(crate::Error::input("export", "no computed view to export"));
+        }
+        let k = self.key();
+        let caption = format!(
+            "{} · sparse {} ({:.2} %) · guidance {}{}",
+            l.info.name,
+            l.signal_info.source,
+            100.0 * l.signal_info.density,
+            k.guidance.as_str(),
+            if self.settings.columns {
+                String::new()
+            } else {
+                format!(" · expansion {}", k.expansion.as_str())
+            }
+        );
+        Ok(Figure {
+            caption,
+            panels,
+            cols,
+            legends,
+        })
+    }
+
+    /// Writes one view at native resolution as PNG.
+    pub fn export_view(&self, v: ViewId, id: &str, path: &Path) -> crate::Result<()> {
+        let img = self.render_cell(v, id).ok_or_else(|| {
+            crate::Error::input("export", format!("{} is not computed", v.title()))
+        })?;
+        write_png(path, &img)
+    }
+
+    /// Writes [`Self::figure`] as PNG or SVG (by extension), atomically.
+    pub fn export_figure(&self, path: &Path) -> crate::Result<()> {
+        self.figure()?.write(path)
+    }
+
+    /// The metrics of the cached runs as a table; the format follows the extension.
+    pub fn export_table(&self, path: &Path) -> crate::Result<()> {
+        let t = self.metrics_table().table();
+        let text = match path.extension().and_then(|e| e.to_str()) {
+            Some("csv") => t.csv(),
+            Some("tex") => t.latex(),
+            _ => t.markdown(),
+        };
+        write_atomic(path, text.as_bytes())
+    }
+}
+
+/// The maps of the shown scene and one of its runs, as the views read them.
+pub struct ShownMaps<'a> {
+    pub loaded: &'a Loaded,
+    pub run: Option<&'a RunOutput>,
+}
+
+impl views::Maps for ShownMaps<'_> {
+    fn left(&self) -> &RgbImage {
+        &self.loaded.scene.left
+    }
+    fn signal(&self) -> &SparseSignal {
+        &self.loaded.signal
+    }
+    fn map(&self, r: MapRef) -> Option<&Map> {
+        let l = self.loaded;
+        match r {
+            MapRef::Gt => l.scene.gt.as_ref(),
+            MapRef::Base => l.base.as_ref().map(|(b, _)| b),
+            MapRef::Sparse => Some(&l.sparse_map),
+            MapRef::Expanded => self.run.map(|r| &r.expansion.value),
+            MapRef::Confidence => self.run.map(|r| &r.expansion.confidence),
+            MapRef::Output => self.run.map(|r| &r.output),
+        }
+    }
+}

@@ -1,0 +1,750 @@
+//! The app's state, apart from its drawing: no egui type lives here. It changes only through
+//! [`AppState::apply`] (a [`Command`] from a panel, a shortcut or a test) and
+//! [`AppState::receive`] (the worker's results); the panels read it and emit commands.
+
+use std::collections::{HashMap, HashSet};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+pub use super::settings::{Command, Settings, Transform};
+use super::worker::{self, LoadSpec, Loaded, Request, Response, RunKey, Worker};
+use crate::expand::ExpansionId;
+use crate::guide::gsm::GsmParams;
+use crate::guide::{self, GuidanceId};
+use crate::pipeline::{PipelineConfig, RunOutput, Slices};
+use crate::Map;
+
+/// The app's state.
+pub struct AppState {
+    pub settings: Settings,
+    pub(super) worker: Worker,
+    pub(super) wake: Arc<dyn Fn() + Send + Sync>,
+    pub(super) load: LoadSpec,
+    pub(super) loaded: Option<Box<Loaded>>,
+    pub(super) error: Option<String>,
+    pub(super) cache: HashMap<String, Arc<RunOutput>>,
+    /// The run ids last sent to the worker (it computes them in this order).
+    pub(super) sent: Vec<String>,
+    /// Runs the user cancelled, or that failed: not asked for again until the selection changes.
+    pub(super) stopped: HashSet<String>,
+    /// The shown runs' ids when `stopped` was last cleared.
+    pub(super) selection: Vec<String>,
+    /// The last density sweep of this scene, and whether its window is open.
+    pub(super) sweep: Option<Vec<crate::sweep::SweepRow>>,
+    pub(super) show_sweep: bool,
+    pub(super) sweep_text: String,
+    /// The edge-band half-width the side panel shows (applied by reloading).
+    pub(super) edge_width: usize,
+    /// GSM's consistency-check trust threshold the side panel shows (applied by reloading).
+    pub(super) gsm_trust: f32,
+    pub(super) range: Option<(f32, f32)>,
+    pub(super) hover: Option<(usize, usize)>,
+    pub(super) slices: Option<Box<Slices>>,
+    pub(super) sample_text: String,
+    pub(super) status_line: String,
+    /// A rerun recording being built or sent: its outcome arrives here.
+    pub(super) recording: Option<std::sync::mpsc::Receiver<Result<String, String>>>,
+    /// Runs received since the app last looked (screenshots wait for results to settle).
+    pub(super) results: u64,
+}
+
+/// GSM's settings in a configuration (its defaults if they do not read).
+pub fn gsm_params(c: &PipelineConfig) -> GsmParams {
+    c.guide.get(guide::gsm::ID).unwrap_or_default()
+}
+
+impl AppState {
+    /// The state of an app launched with `load` and `settings`; the worker starts loading at
+    /// once and calls `wake` whenever a result is ready.
+    pub fn new(settings: Settings, load: LoadSpec, wake: Arc<dyn Fn() + Send + Sync>) -> AppState {
+        let w = wake.clone();
+        let worker = Worker::spawn(move || w());
+        worker.send(Request::Load(Box::new(load.clone())));
+        let sample_text = load.sample.map(sample_text).unwrap_or_default();
+        AppState {
+            settings,
+            worker,
+            wake,
+            edge_width: load.config.eval.regions.edge_width,
+            gsm_trust: gsm_params(&load.config).trust,
+            load,
+            loaded: None,
+            error: None,
+            cache: HashMap::new(),
+            sent: Vec::new(),
+            stopped: HashSet::new(),
+            selection: Vec::new(),
+            sweep: None,
+            show_sweep: false,
+            sweep_text: crate::sweep::SweepSpec::FIG7
+                .iter()
+                .map(|d| d.to_string())
+                .collect::<Vec<_>>()
+                .join(","),
+            range: None,
+            hover: None,
+            slices: None,
+            sample_text,
+            status_line: String::new(),
+            recording: None,
+            results: 0,
+        }
+    }
+
+    // ---- queries ----
+
+    pub(super) fn key(&self) -> RunKey {
+        RunKey {
+            expansion: self.settings.expansion,
+            guidance: self.settings.guidance,
+            params: self.settings.params.clone(),
+        }
+    }
+
+    /// The runs the grid shows: the current method, or one per column in compare mode.
+    pub fn shown_keys(&self) -> Vec<RunKey> {
+        if self.settings.columns && !self.settings.column_methods.is_empty() {
+            self.settings
+                .column_methods
+                .iter()
+                .map(|&m| RunKey {
+                    expansion: m,
+                    ..self.key()
+                })
+                .collect()
+        } else {
+            vec![self.key()]
+        }
+    }
+
+    /// Shown runs that are neither computed nor stopped.
+    pub fn wanted(&self) -> Vec<RunKey> {
+        if self.loaded.is_none() {
+            return Vec::new();
+        }
+        self.shown_keys()
+            .into_iter()
+            .filter(|k| {
+                let id = k.id();
+                !self.cache.contains_key(&id) && !self.stopped.contains(&id)
+            })
+            .collect()
+    }
+
+    /// True once the scene is loaded and every shown run has arrived.
+    pub fn has_result(&self) -> bool {
+        self.loaded.is_some()
+            && self
+                .shown_keys()
+                .iter()
+                .all(|k| self.cache.contains_key(&k.id()))
+    }
+
+    /// The loaded scene (as the worker prepared it).
+    pub fn loaded(&self) -> Option<&Loaded> {
+        self.loaded.as_deref()
+    }
+
+    /// A computed run by its id.
+    pub fn run(&self, id: &str) -> Option<&Arc<RunOutput>> {
+        self.cache.get(id)
+    }
+
+    /// The computed run of `expansion` under the current guidance and parameters.
+    pub fn run_of(&self, expansion: ExpansionId) -> Option<&RunOutput> {
+        let key = RunKey {
+            expansion,
+            ..self.key()
+        };
+        self.cache.get(&key.id()).map(|r| r.as_ref())
+    }
+
+    /// How many runs are cached (switching back to any of them is instant).
+    pub fn cached_runs(&self) -> usize {
+        self.cache.len()
+    }
+
+    /// Runs received so far.
+    pub fn results(&self) -> u64 {
+        self.results
+    }
+
+    /// The edge-band half-width: the one the side panel holds, and the shown scene's.
+    pub fn edge_width(&self) -> (usize, Option<usize>) {
+        (
+            self.edge_width,
+            self.loaded.as_ref().map(|l| l.spec.config.eval.regions.edge_width),
+        )
+    }
+
+    /// GSM's trust threshold: the one the side panel holds, and the shown scene's.
+    pub fn gsm_trust(&self) -> (f32, Option<f32>) {
+        (
+            self.gsm_trust,
+            self.loaded.as_ref().map(|l| gsm_params(&l.spec.config).trust),
+        )
+    }
+
+    /// The shown scene's ground truth.
+    pub fn gt(&self) -> Option<&Map> {
+        self.loaded.as_ref().and_then(|l| l.scene.gt.as_ref())
+    }
+
+    /// The worker's current activity (what, which run, its control).
+    pub fn activity(&self) -> Option<worker::Activity> {
+        self.worker.status.lock().ok().and_then(|g| g.clone())
+    }
+
+    /// True when the shown run `expansion` was cancelled (or failed) and is not asked for again.
+    pub fn is_stopped(&self, expansion: ExpansionId) -> bool {
+        let key = RunKey {
+            expansion,
+            ..self.key()
+        };
+        self.stopped.contains(&key.id())
+    }
+
+    /// True when the run `id` was cancelled or failed.
+    pub fn is_stopped_id(&self, id: &str) -> bool {
+        self.stopped.contains(id)
+    }
+
+    /// True when a shown run is stopped.
+    pub fn any_shown_stopped(&self) -> bool {
+        self.shown_keys()
+            .iter()
+            .any(|k| self.stopped.contains(&k.id()))
+    }
+
+    pub fn hovered(&self) -> Option<(usize, usize)> {
+        self.hover
+    }
+    pub fn slices(&self) -> Option<&Slices> {
+        self.slices.as_deref()
+    }
+    pub fn sample_text(&self) -> &str {
+        &self.sample_text
+    }
+    pub fn seed(&self) -> u64 {
+        self.load.seed
+    }
+    pub fn sweep_text(&self) -> &str {
+        &self.sweep_text
+    }
+    pub fn sweep_rows(&self) -> Option<&[crate::sweep::SweepRow]> {
+        self.sweep.as_deref()
+    }
+    pub fn sweep_shown(&self) -> bool {
+        self.show_sweep
+    }
+    pub fn status_line(&self) -> &str {
+        &self.status_line
+    }
+    pub fn range(&self) -> Option<(f32, f32)> {
+        self.range
+    }
+    /// Where the shown sparse signal came from.
+    pub fn signal_source(&self) -> Option<&str> {
+        self.loaded.as_ref().map(|l| l.signal_info.source.as_str())
+    }
+    /// The last error shown in the window.
+    pub fn error(&self) -> Option<&str> {
+        self.error.as_deref()
+    }
+    /// True while a 3D recording is being built or sent.
+    pub fn recording_busy(&self) -> bool {
+        self.recording.is_some()
+    }
+    /// True when the loaded scene can be shown in 3D (it has a calibration).
+    pub fn has_3d(&self) -> bool {
+        self.loaded
+            .as_ref()
+            .is_some_and(|l| crate::scene::geometry::calib_3d(&l.scene).is_some())
+    }
+
+    /// The guidances the loaded scene supports.
+    pub fn guidances(&self) -> Vec<GuidanceId> {
+        self.loaded
+            .as_ref()
+            .map(|l| l.guidances.clone())
+            .unwrap_or_else(|| vec![guide::none::ID])
+    }
+
+    // ---- changes ----
+
+    /// Applies one command: the only place the state changes on a user's behalf.
+    pub fn apply(&mut self, c: Command) {
+        match c {
+            Command::Settings(s) => self.settings = *s,
+            Command::OpenPath(p) => self.open_path(p),
+            Command::SparseFile(p) => {
+                self.sample_text.clear();
+                self.reload_with(|l| {
+                    l.scene.sparse = Some(p);
+                    l.scene.lidar = None;
+                    l.sample = None;
+                });
+            }
+            Command::Lidar(p) => {
+                self.sample_text.clear();
+                self.reload_with(|l| {
+                    l.scene.lidar = Some(p);
+                    l.scene.sparse = None;
+                    l.sample = None;
+                });
+            }
+            Command::SceneSignal => {
+                self.sample_text.clear();
+                self.reload_with(|l| {
+                    l.scene.sparse = None;
+                    l.scene.lidar = None;
+                    l.sample = None;
+                });
+            }
+            Command::SampleText(t) => self.sample_text = t,
+            Command::Seed(s) => self.load.seed = s,
+            Command::ApplySample => self.apply_sample(),
+            Command::EdgeWidth(w) => self.edge_width = w.clamp(1, 32),
+            Command::ApplyEdgeWidth => {
+                let w = self.edge_width;
+                self.reload_with(|l| l.config.eval.regions.edge_width = w);
+            }
+            Command::GsmTrust(t) => self.gsm_trust = t.clamp(0.0, 1.0),
+            Command::ApplyGsmTrust => {
+                let t = self.gsm_trust;
+                self.reload_with(|l| {
+                    let mut p = gsm_params(&l.config);
+                    p.trust = t;
+                    l.config.guide.set(guide::gsm::ID, &p);
+                });
+            }
+            Command::Cancel => self.cancel(),
+            Command::Retry => self.stopped.clear(),
+            Command::DismissError => self.error = None,
+            Command::SweepText(t) => self.sweep_text = t,
+            Command::StartSweep => self.start_sweep(),
+            Command::ShowSweep(on) => self.show_sweep = on && self.sweep.is_some(),
+            Command::Range(lo, hi) => self.range = Some((lo, hi)),
+            Command::ResetRange => {
+                if let Some(l) = &self.loaded {
+                    self.range = Some(l.display_range);
+                }
+            }
+            Command::Hover(p) => self.hover = p,
+            Command::Click(x, y) => {
+                if self.loaded.as_ref().is_some_and(|l| l.info.has_right) {
+                    self.worker.send(Request::Slice {
+                        key: self.key(),
+                        row: y,
+                        x,
+                    });
+                }
+            }
+            Command::ExportFigure(p) => {
+                let r = self.export_figure(&p);
+                self.report_export(r, &p);
+            }
+            Command::ExportTable(p) => {
+                let r = self.export_table(&p);
+                self.report_export(r, &p);
+            }
+            Command::ExportView(v, id, p) => {
+                let r = self.export_view(v, &id, &p);
+                self.report_export(r, &p);
+            }
+            Command::Record3d(target) => self.record_3d(target),
+        }
+    }
+
+    fn report_export(&mut self, r: crate::Result<()>, p: &Path) {
+        match r {
+            Ok(()) => self.status_line = format!("exported {}", p.display()),
+            Err(e) => self.error = Some(e.to_string()),
+        }
+    }
+
+    /// Takes the worker's results; true when anything arrived.
+    pub fn receive(&mut self) -> bool {
+        let mut any = false;
+        while let Ok(r) = self.worker.rx.try_recv() {
+            any = true;
+            self.take(r);
+        }
+        self.receive_recording();
+        any
+    }
+
+    fn take(&mut self, r: Response) {
+        match r {
+            Response::Loaded(l) => {
+                self.status_line = format!(
+                    "{} — {}×{} {} · sparse: {} ({} points, {:.2} %)",
+                    l.info.name,
+                    l.info.width,
+                    l.info.height,
+                    l.info.representation,
+                    l.signal_info.source,
+                    l.signal_info.points,
+                    100.0 * l.signal_info.density
+                );
+                if !l.guidances.contains(&self.settings.guidance) {
+                    self.settings.guidance = guide::none::ID;
+                }
+                self.range = Some(l.display_range);
+                self.load.seed = l.spec.seed;
+                self.loaded = Some(l);
+                self.cache.clear();
+                self.slices = None;
+                self.sweep = None;
+                self.sent.clear();
+                self.stopped.clear();
+                self.error = None;
+            }
+            Response::Failed(e) => self.error = Some(e),
+            Response::RunFailed {
+                generation,
+                key,
+                error,
+            } => {
+                if self.same_generation(generation) {
+                    self.error = Some(error);
+                    self.stopped.insert(key.id());
+                    self.sent.retain(|s| s != &key.id());
+                }
+            }
+            Response::Cancelled { generation, key } => {
+                if self.same_generation(generation) {
+                    self.sent.retain(|s| s != &key.id());
+                }
+            }
+            Response::Run {
+                generation,
+                key,
+                output,
+            } => {
+                if self.same_generation(generation) {
+                    self.cache.insert(key.id(), Arc::new(*output));
+                    self.results += 1;
+                }
+            }
+            Response::Sweep { generation, rows } => {
+                if self.same_generation(generation) {
+                    self.sweep = Some(rows);
+                    self.show_sweep = true;
+                }
+            }
+            Response::Slice { generation, slices } => {
+                if self.same_generation(generation) {
+                    self.slices = Some(slices);
+                }
+            }
+        }
+    }
+
+    fn same_generation(&self, generation: u64) -> bool {
+        self.loaded
+            .as_ref()
+            .is_some_and(|l| l.generation == generation)
+    }
+
+    /// Tells the worker which runs are wanted now, when that changed; a running computation
+    /// that is no longer wanted is cancelled (a slider drag does not queue every value).
+    pub fn sync_requests(&mut self) {
+        if self.loaded.is_none() {
+            return;
+        }
+        let shown: Vec<String> = self.shown_keys().iter().map(RunKey::id).collect();
+        if shown != self.selection {
+            self.stopped.clear();
+            self.selection = shown;
+        }
+        let wanted = self.wanted();
+        let ids: Vec<String> = wanted.iter().map(RunKey::id).collect();
+        if ids == self.sent {
+            return;
+        }
+        if let Some(a) = self.activity() {
+            if a.run
+                .as_ref()
+                .is_some_and(|r| r != worker::SWEEP_ID && !ids.contains(r))
+            {
+                a.control.cancel();
+            }
+        }
+        self.worker.send(Request::Runs(wanted));
+        self.sent = ids;
+    }
+
+    /// Cancels the running computation and every shown run not computed yet: the network
+    /// stops at its next batch, other stages at their next boundary.
+    fn cancel(&mut self) {
+        if let Some(a) = self.activity() {
+            if let Some(r) = a.run {
+                a.control.cancel();
+                self.stopped.insert(r);
+            }
+        }
+        for k in self.wanted() {
+            self.stopped.insert(k.id());
+        }
+        self.worker.send(Request::Runs(Vec::new()));
+        self.sent.clear();
+    }
+
+    /// Loads a folder or a left image (errors show in the window; the current scene stays).
+    fn open_path(&mut self, p: PathBuf) {
+        let s = p.display().to_string();
+        self.settings.recent.retain(|r| r != &s);
+        self.settings.recent.insert(0, s);
+        self.settings.recent.truncate(8);
+        let mut load = self.load.clone();
+        load.scene = crate::scene::SceneSpec {
+            path: Some(p),
+            ..Default::default()
+        };
+        self.send_load(load);
+    }
+
+    /// Asks for a scene; a run in progress is cancelled first (its result would belong to the
+    /// scene being replaced). If the load fails, the shown scene's runs are asked for again.
+    fn send_load(&mut self, load: LoadSpec) {
+        if let Some(a) = self.activity() {
+            if a.run.is_some() {
+                a.control.cancel();
+            }
+        }
+        self.worker.send(Request::Load(Box::new(load)));
+    }
+
+    /// Reloads the shown scene with its load spec changed by `f` (errors show in the window;
+    /// the current scene stays until the new one has loaded).
+    fn reload_with(&mut self, f: impl FnOnce(&mut LoadSpec)) {
+        let mut load = self
+            .loaded
+            .as_ref()
+            .map(|l| l.spec.clone())
+            .unwrap_or_else(|| self.load.clone());
+        f(&mut load);
+        self.send_load(load);
+    }
+
+    /// Redraws the sparse signal of the current scene (the scene stays if the text is wrong).
+    fn apply_sample(&mut self) {
+        let text = self.sample_text.trim();
+        let sample = if text.is_empty() {
+            None
+        } else {
+            match text.parse::<crate::signal::SampleSpec>() {
+                Ok(s) => Some(s),
+                Err(e) => {
+                    self.error = Some(format!("--sample: {e}"));
+                    return;
+                }
+            }
+        };
+        let seed = self.load.seed;
+        self.reload_with(|l| {
+            l.sample = sample;
+            l.seed = seed;
+        });
+    }
+
+    /// Starts a density sweep of the shown scene: the shown methods under the current guidance
+    /// at the densities typed in the side panel (the plot opens when it is done).
+    fn start_sweep(&mut self) {
+        let parsed: Result<Vec<f64>, _> = self
+            .sweep_text
+            .split(',')
+            .map(|t| t.trim().parse::<f64>())
+            .collect();
+        let densities = match parsed {
+            Ok(d) if !d.is_empty() && d.iter().all(|d| *d > 0.0 && *d <= 1.0) => d,
+            _ => {
+                self.error = Some(format!(
+                    "sweep: densities {:?} are not comma-separated fractions in (0, 1]",
+                    self.sweep_text
+                ));
+                return;
+            }
+        };
+        let mut expansions: Vec<ExpansionId> =
+            self.shown_keys().iter().map(|k| k.expansion).collect();
+        expansions.dedup();
+        self.worker.send(Request::Sweep {
+            densities,
+            expansions,
+            guidance: self.settings.guidance,
+            params: self.settings.params.clone(),
+        });
+    }
+
+    /// Hands the scene, the base and every cached run to rerun on a thread of its own.
+    fn record_3d(&mut self, target: Option<PathBuf>) {
+        #[cfg(feature = "rerun")]
+        {
+            let Some(l) = &self.loaded else {
+                self.error = Some("3D: no scene loaded".into());
+                return;
+            };
+            let (scene, signal) = (l.scene.clone(), l.signal.clone());
+            let base = l.base.as_ref().map(|b| b.0.clone());
+            let mut runs: Vec<Arc<RunOutput>> = self.cache.values().cloned().collect();
+            runs.sort_by_key(|r| (r.record.guidance.as_str(), r.record.expansion.as_str()));
+            let notes = self.metrics_table().table().markdown();
+            let (tx, rx) = std::sync::mpsc::channel();
+            let wake = self.wake.clone();
+            let spawned = std::thread::Builder::new()
+                .name("superdense-rerun".into())
+                .spawn(move || {
+                    let refs: Vec<&RunOutput> = runs.iter().map(|r| r.as_ref()).collect();
+                    let r = crate::pipeline::scene_log(
+                        &scene,
+                        &signal,
+                        base.as_ref(),
+                        &refs,
+                        notes,
+                        false,
+                    )
+                    .and_then(|log| match &target {
+                        Some(p) => log.save(p).map(|_| format!("saved {}", p.display())),
+                        None => log
+                            .spawn()
+                            .map(|_| format!("sent {} runs to the rerun viewer", refs.len())),
+                    });
+                    let _ = tx.send(r.map_err(|e| e.to_string()));
+                    wake();
+                });
+            match spawned {
+                Ok(_) => self.recording = Some(rx),
+                Err(e) => {
+                    self.error = Some(format!(
+                        "3D: could not start the recording thread ({e}; not caused by the input)"
+                    ))
+                }
+            }
+        }
+        #[cfg(not(feature = "rerun"))]
+        {
+            let _ = target;
+            self.error = Some("3D: built without the `rerun` feature".into());
+        }
+    }
+
+    /// Picks up the outcome of a 3D recording.
+    fn receive_recording(&mut self) {
+        let Some(rx) = &self.recording else { return };
+        match rx.try_recv() {
+            Ok(Ok(msg)) => {
+                self.status_line = msg;
+                self.recording = None;
+            }
+            Ok(Err(e)) => {
+                self.error = Some(e);
+                self.recording = None;
+            }
+            Err(std::sync::mpsc::TryRecvError::Empty) => {}
+            Err(std::sync::mpsc::TryRecvError::Disconnected) => {
+                self.error = Some("3D: the recording thread stopped".into());
+                self.recording = None;
+            }
+        }
+    }
+
+    /// For the frame benchmark: a zoom and a range set as if by the user.
+    pub fn bench_input(&mut self, zoom: Option<f32>, range: Option<(f32, f32)>) {
+        if let Some(z) = zoom {
+            if self.settings.transform.zoom < z {
+                self.settings.transform.zoom = z;
+            }
+        }
+        if range.is_some() {
+            self.range = range;
+        }
+    }
+}
+
+/// The signal picker's text of a sample spec.
+pub fn sample_text(s: crate::signal::SampleSpec) -> String {
+    match s {
+        crate::signal::SampleSpec::Uniform(f) => format!("uniform:{f}"),
+        crate::signal::SampleSpec::Lines(n) => format!("lines:{n}"),
+        crate::signal::SampleSpec::Radar(n) => format!("radar:{n}"),
+    }
+}
+
+/// The built-in sample at a quarter of its size (the unit tests' scene).
+#[cfg(test)]
+pub fn small_load() -> LoadSpec {
+    LoadSpec {
+        scene: crate::scene::SceneSpec {
+            scale: Some(0.25),
+            ..Default::default()
+        },
+        sample: None,
+        seed: 0,
+        config: PipelineConfig::default(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::{Duration, Instant};
+
+    fn state() -> AppState {
+        AppState::new(Settings::default(), small_load(), Arc::new(|| {}))
+    }
+
+    fn settle(s: &mut AppState, what: &str, done: impl Fn(&AppState) -> bool) {
+        let start = Instant::now();
+        while !done(s) {
+            assert!(start.elapsed() < Duration::from_secs(120), "timed out: {what}");
+            s.receive();
+            s.sync_requests();
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    /// The logic without a window: commands change the state, the worker's results arrive,
+    /// a bad command leaves the shown scene and reports why.
+    #[test]
+    fn commands_drive_the_state_without_a_window() {
+        let mut s = state();
+        settle(&mut s, "the first result", AppState::has_result);
+        let first = s.cached_runs();
+        assert_eq!(first, 1);
+        // Compare mode: three columns, three runs.
+        let mut set = s.settings.clone();
+        set.columns = true;
+        s.apply(Command::Settings(Box::new(set)));
+        assert_eq!(s.shown_keys().len(), 3);
+        assert_eq!(s.cells().1, 3);
+        settle(&mut s, "the columns", AppState::has_result);
+        // The table ranks by number: one best Avg among the output runs.
+        let t = s.metrics_table();
+        let avg = t.column("Avg (px)").unwrap();
+        assert!(t.best().iter().any(|&(_, j)| j == avg));
+        // A bad signal text keeps the scene and says why.
+        s.apply(Command::SampleText("uniform:nope".into()));
+        s.apply(Command::ApplySample);
+        assert!(s.error().is_some_and(|e| e.contains("--sample")));
+        assert!(s.loaded().is_some());
+        s.apply(Command::DismissError);
+        assert!(s.error().is_none());
+        // A bad sweep text too.
+        s.apply(Command::SweepText("0,2".into()));
+        s.apply(Command::StartSweep);
+        assert!(s.error().is_some_and(|e| e.contains("sweep")));
+        // Every view of a computed run renders; the figure has a legend per colouring.
+        let (cells, _) = s.cells();
+        for (v, id, _) in &cells {
+            assert!(s.render_cell(*v, id).is_some(), "{v} of {id}");
+        }
+        let f = s.figure().unwrap();
+        assert_eq!(f.legends.len(), 3);
+        // The edge band re-evaluates by reloading with the new width.
+        s.apply(Command::EdgeWidth(5));
+        s.apply(Command::ApplyEdgeWidth);
+        settle(&mut s, "the wider band", |s| s.edge_width().1 == Some(5));
+    }
+}

@@ -1,0 +1,357 @@
+//! The S³ model contract, shared by inference ([`crate::expand::s3`]) and training
+//! ([`crate::learn`]): the patch inputs a network reads, their channels, and the check of an
+//! ONNX file against the contract.
+//!
+//! One function, [`extract_patches`], builds the network input for both training and
+//! inference, so the two can never disagree on what a patch is.
+//!
+//! The contract (also in the README):
+//! - input `patches`: f32 `[N, C, P, P]`, the crop centred on a sparse point, the point at
+//!   row/column `P / 2`; output `confidence`: f32 `[N, 1, P, P]` in [0, 1]; N is dynamic.
+//! - `metadata_props` (keys under [`meta`]) give the contract version, P, the channels in
+//!   order and the RGB normalisation; the training record (data, recipe, command, seed,
+//!   steps) is carried along and shown to the user.
+
+pub mod onnx;
+
+use image::RgbImage;
+
+use crate::signal::{SparsePoint, SparseSignal};
+use crate::{Error, Result};
+
+/// `metadata_props` keys.
+pub mod meta {
+    /// Must equal [`super::CONTRACT`].
+    pub const CONTRACT: &str = "superdense.contract";
+    /// The patch side P the model was trained on (the default `--patch`).
+    pub const PATCH: &str = "superdense.patch";
+    /// Any P that is a multiple of this works (a fully convolutional model); 0 = only `PATCH`.
+    pub const PATCH_MULTIPLE: &str = "superdense.patch_multiple";
+    /// Comma-separated channel names, in input order (see [`super::Channel`]).
+    pub const CHANNELS: &str = "superdense.channels";
+    /// RGB normalisation: x' = (x / 255 − mean) / std, one value or three (R, G, B).
+    pub const RGB_MEAN: &str = "superdense.rgb_mean";
+    pub const RGB_STD: &str = "superdense.rgb_std";
+    /// `sparse_logratio` = min(scale · |ln(v / v_centre)|, clip).
+    pub const LOGRATIO_SCALE: &str = "superdense.logratio_scale";
+    pub const LOGRATIO_CLIP: &str = "superdense.logratio_clip";
+    /// The training record.
+    pub const ARCH: &str = "superdense.arch";
+    pub const TRAINING_DATA: &str = "superdense.training_data";
+    pub const RECIPE: &str = "superdense.recipe";
+    pub const COMMAND: &str = "superdense.command";
+    pub const SEED: &str = "superdense.seed";
+    pub const STEPS: &str = "superdense.steps";
+    pub const LOSS: &str = "superdense.loss";
+    /// Scores on held-out synthetic scenes at the end of training.
+    pub const VALIDATION: &str = "superdense.validation";
+}
+
+/// The contract version this build reads.
+pub const CONTRACT: &str = "s3-confidence/1";
+
+/// One input channel of a patch.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Channel {
+    /// Normalised colour (border pixels repeated outside the image).
+    R,
+    G,
+    B,
+    /// Normalised BT.601 luma, for intensity-only models like the paper's.
+    Gray,
+    /// At every sparse point of the patch: min(scale · |ln(v / v_centre)|, clip); 0 elsewhere.
+    /// The same for depth and disparity signals (|ln| of a ratio is unit-free and symmetric).
+    SparseLogratio,
+    /// 1 at sparse points of the patch, 0 elsewhere.
+    SparseMask,
+    /// Distance to the centre over P / 2.
+    Radius,
+}
+
+impl Channel {
+    pub fn name(self) -> &'static str {
+        match self {
+            Channel::R => "r",
+            Channel::G => "g",
+            Channel::B => "b",
+            Channel::Gray => "gray",
+            Channel::SparseLogratio => "sparse_logratio",
+            Channel::SparseMask => "sparse_mask",
+            Channel::Radius => "radius",
+        }
+    }
+    pub fn parse(s: &str) -> Option<Channel> {
+        Some(match s.trim() {
+            "r" => Channel::R,
+            "g" => Channel::G,
+            "b" => Channel::B,
+            "gray" => Channel::Gray,
+            "sparse_logratio" => Channel::SparseLogratio,
+            "sparse_mask" => Channel::SparseMask,
+            "radius" => Channel::Radius,
+            _ => return None,
+        })
+    }
+}
+
+/// How patches are built for a model: everything the metadata says about its input.
+#[derive(Clone, Debug, PartialEq)]
+pub struct InputSpec {
+    pub channels: Vec<Channel>,
+    pub rgb_mean: [f32; 3],
+    pub rgb_std: [f32; 3],
+    pub logratio_scale: f32,
+    pub logratio_clip: f32,
+}
+
+impl Default for InputSpec {
+    /// The input of the models this project trains.
+    fn default() -> Self {
+        InputSpec {
+            channels: vec![
+                Channel::R,
+                Channel::G,
+                Channel::B,
+                Channel::SparseLogratio,
+                Channel::SparseMask,
+                Channel::Radius,
+            ],
+            rgb_mean: [0.5; 3],
+            rgb_std: [0.25; 3],
+            logratio_scale: 10.0,
+            logratio_clip: 3.0,
+        }
+    }
+}
+
+impl InputSpec {
+    pub fn channel_list(&self) -> String {
+        self.channels
+            .iter()
+            .map(|c| c.name())
+            .collect::<Vec<_>>()
+            .join(",")
+    }
+}
+
+/// The sparse values of a signal as a dense lookup (`NaN` = no point).
+pub struct SparseLookup {
+    width: usize,
+    height: usize,
+    values: Vec<f32>,
+}
+
+impl SparseLookup {
+    pub fn new(signal: &SparseSignal) -> Self {
+        SparseLookup {
+            width: signal.width,
+            height: signal.height,
+            values: signal.to_map().data,
+        }
+    }
+}
+
+/// The image pixel under pixel (i, j) of the P×P patch centred on `p`, as a row-major index
+/// into a `w`×`h` image (the contract's placement: (x − P/2 + j, y − P/2 + i)); `None` outside.
+#[inline]
+pub fn patch_pixel(
+    p: &SparsePoint,
+    i: usize,
+    j: usize,
+    patch: usize,
+    w: usize,
+    h: usize,
+) -> Option<usize> {
+    let half = patch / 2;
+    let x = (p.x as usize + j).checked_sub(half)?;
+    let y = (p.y as usize + i).checked_sub(half)?;
+    (x < w && y < h).then_some(y * w + x)
+}
+
+/// Writes the `[N, C, P, P]` input for the patches centred on `centres` into `out`
+/// (`out.len()` = N·C·P·P). Pixel (i, j) of a patch is image pixel
+/// (cx − P/2 + j, cy − P/2 + i); outside the image the colour of the nearest border pixel is
+/// used and there are no sparse points.
+pub fn extract_patches(
+    spec: &InputSpec,
+    patch: usize,
+    image: &RgbImage,
+    sparse: &SparseLookup,
+    centres: &[SparsePoint],
+    out: &mut [f32],
+) {
+    let (w, h) = (image.width() as i64, image.height() as i64);
+    let c = spec.channels.len();
+    let pp = patch * patch;
+    let half = (patch / 2) as i64;
+    let raw = image.as_raw();
+    debug_assert_eq!(out.len(), centres.len() * c * pp);
+    debug_assert_eq!((sparse.width as i64, sparse.height as i64), (w, h));
+    let inv_half = 1.0 / (patch as f32 / 2.0);
+    for (k, p) in centres.iter().enumerate() {
+        let base = &mut out[k * c * pp..(k + 1) * c * pp];
+        let vc = p.value.abs().max(1e-6);
+        for i in 0..patch {
+            let y = p.y as i64 - half + i as i64;
+            let yc = y.clamp(0, h - 1) as usize;
+            for j in 0..patch {
+                let x = p.x as i64 - half + j as i64;
+                let xc = x.clamp(0, w - 1) as usize;
+                let px = (yc * w as usize + xc) * 3;
+                let rgb = [raw[px] as f32, raw[px + 1] as f32, raw[px + 2] as f32];
+                let inside = x >= 0 && y >= 0 && x < w && y < h;
+                let v = if inside {
+                    sparse.values[y as usize * sparse.width + x as usize]
+                } else {
+                    f32::NAN
+                };
+                let o = i * patch + j;
+                for (ch, kind) in spec.channels.iter().enumerate() {
+                    base[ch * pp + o] = match kind {
+                        Channel::R => (rgb[0] / 255.0 - spec.rgb_mean[0]) / spec.rgb_std[0],
+                        Channel::G => (rgb[1] / 255.0 - spec.rgb_mean[1]) / spec.rgb_std[1],
+                        Channel::B => (rgb[2] / 255.0 - spec.rgb_mean[2]) / spec.rgb_std[2],
+                        Channel::Gray => {
+                            let g = (0.299 * rgb[0] + 0.587 * rgb[1] + 0.114 * rgb[2]) / 255.0;
+                            (g - spec.rgb_mean[0]) / spec.rgb_std[0]
+                        }
+                        Channel::SparseLogratio => {
+                            if v.is_nan() {
+                                0.0
+                            } else {
+                                (spec.logratio_scale * (v.abs().max(1e-6) / vc).ln().abs())
+                                    .min(spec.logratio_clip)
+                            }
+                        }
+                        Channel::SparseMask => {
+                            if v.is_nan() {
+                                0.0
+                            } else {
+                                1.0
+                            }
+                        }
+                        Channel::Radius => {
+                            let dx = j as f32 - half as f32;
+                            let dy = i as f32 - half as f32;
+                            (dx * dx + dy * dy).sqrt() * inv_half
+                        }
+                    };
+                }
+            }
+        }
+    }
+}
+
+/// The S³ sample rate (supplementary §1): which points are expanded, the rest stay raw.
+/// A fixed-seed shuffle, so the same signal and rate always pick the same points.
+pub fn sample_points(n: usize, rate: f32, seed: u64) -> Vec<usize> {
+    use rand::seq::SliceRandom;
+    use rand::SeedableRng;
+    let k = ((n as f64) * rate.clamp(0.0, 1.0) as f64).round() as usize;
+    let mut idx: Vec<usize> = (0..n).collect();
+    if k >= n {
+        return idx;
+    }
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    idx.shuffle(&mut rng);
+    idx.truncate(k);
+    idx.sort_unstable();
+    idx
+}
+
+/// Checks a `--patch` value against a model's metadata.
+pub fn check_patch(patch: usize, trained: usize, multiple: usize) -> Result<()> {
+    let ok = if multiple == 0 {
+        patch == trained
+    } else {
+        patch >= multiple && patch.is_multiple_of(multiple) && patch <= 128
+    };
+    if ok {
+        Ok(())
+    } else if multiple == 0 {
+        Err(Error::param(
+            "patch",
+            format!("this model only takes P = {trained}, got {patch}"),
+        ))
+    } else {
+        Err(Error::param(
+            "patch",
+            format!("must be a multiple of {multiple} up to 128 for this model, got {patch}"),
+        ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn patches_are_centred_padded_and_carry_the_sparse_channels() {
+        let mut img = RgbImage::new(6, 5);
+        for (x, y, p) in img.enumerate_pixels_mut() {
+            *p = image::Rgb([(x * 40) as u8, (y * 50) as u8, 7]);
+        }
+        let signal = SparseSignal {
+            width: 6,
+            height: 5,
+            points: vec![
+                SparsePoint {
+                    x: 0,
+                    y: 0,
+                    value: 10.0,
+                },
+                SparsePoint {
+                    x: 2,
+                    y: 1,
+                    value: 20.0,
+                },
+            ],
+            source: "t".into(),
+        };
+        let spec = InputSpec::default();
+        let lookup = SparseLookup::new(&signal);
+        let p = 4;
+        let mut out = vec![0.0; 6 * p * p];
+        extract_patches(&spec, p, &img, &lookup, &signal.points[..1], &mut out);
+        let at = |ch: usize, i: usize, j: usize| out[ch * p * p + i * p + j];
+        // The centre (2, 2) is the point itself: R = 0 → (0 − 0.5)/0.25.
+        assert_eq!(at(0, 2, 2), -2.0);
+        assert_eq!(at(4, 2, 2), 1.0);
+        assert_eq!(at(3, 2, 2), 0.0);
+        // Outside the image: the border colour, no sparse point.
+        assert_eq!(at(0, 0, 0), at(0, 2, 2));
+        assert_eq!(at(4, 0, 0), 0.0);
+        // The other point (2, 1) lies outside a P = 4 patch around (0, 0).
+        assert!((0..p * p).all(|o| out[4 * p * p + o] == 0.0 || o == 2 * p + 2));
+        // With P = 8 it is at row 1 + 4, column 2 + 4: |ln 2| · 10 clipped to 3.
+        let mut out8 = vec![0.0; 6 * 64];
+        extract_patches(&spec, 8, &img, &lookup, &signal.points[..1], &mut out8);
+        assert_eq!(out8[3 * 64 + 5 * 8 + 6], 3.0);
+        assert_eq!(out8[4 * 64 + 5 * 8 + 6], 1.0);
+        // Radius channel: 1 at P/2 from the centre.
+        assert_eq!(out8[5 * 64 + 4 * 8], 1.0);
+    }
+
+    #[test]
+    fn patch_pixels_follow_the_contract_placement() {
+        let p = SparsePoint {
+            x: 5,
+            y: 0,
+            value: 1.0,
+        };
+        // P = 4: the point is at row/column 2; (i, j) = (2, 2) is the point itself.
+        assert_eq!(patch_pixel(&p, 2, 2, 4, 6, 5), Some(5));
+        assert_eq!(patch_pixel(&p, 1, 2, 4, 6, 5), None, "above the image");
+        assert_eq!(patch_pixel(&p, 2, 3, 4, 6, 5), None, "right of the image");
+        assert_eq!(patch_pixel(&p, 3, 0, 4, 6, 5), Some(6 + 3));
+    }
+
+    #[test]
+    fn sample_rate_is_seeded_and_sized() {
+        let a = sample_points(1000, 0.25, 3);
+        assert_eq!(a.len(), 250);
+        assert_eq!(a, sample_points(1000, 0.25, 3));
+        assert_ne!(a, sample_points(1000, 0.25, 4));
+        assert_eq!(sample_points(10, 1.0, 0).len(), 10);
+    }
+}
