@@ -10,10 +10,10 @@
 
 #[cfg(feature = "gui")]
 pub mod app;
+pub mod cli;
 pub mod control;
 pub mod error;
 pub mod expand;
-pub mod cli;
 pub mod export;
 pub mod guide;
 pub mod io;

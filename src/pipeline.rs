@@ -12,7 +12,7 @@ use crate::control::Control;
 use crate::expand::{self, make_expander_with, ExpandConfig, Expansion, ExpansionId};
 use crate::export;
 use crate::guide::gsm::{GsmParams, StereoState};
-use crate::guide::{self, GuideConfig, GuidanceId, Input, Offers};
+use crate::guide::{self, GuidanceId, GuideConfig, Input, Offers};
 use crate::metrics::{evaluate_regions, improved_percent, RegionMetrics, RegionParams, Regions};
 use crate::scene::geometry::{calib_3d, depth_of, disparity_to_repr, repr_to_disparity};
 use crate::scene::{formats, Representation, Scene};
@@ -44,10 +44,7 @@ impl EvalParams {
         }
         if let Some(t) = self.regions.edge_threshold {
             if !(t > 0.0 && t.is_finite()) {
-                return Err(Error::param(
-                    "edge_threshold",
-                    "must be a positive number",
-                ));
+                return Err(Error::param("edge_threshold", "must be a positive number"));
             }
         }
         if self.regions.edge_width > 1000 {
@@ -274,8 +271,7 @@ pub fn scene_log<'s>(
             colors: colors(&r.output),
         });
         let name = r.record.expansion.as_str();
-        if r.record.expansion != expand::none::ID
-            && !expansions.iter().any(|e| e.expansion == name)
+        if r.record.expansion != expand::none::ID && !expansions.iter().any(|e| e.expansion == name)
         {
             expansions.push(ExpandedPoints {
                 expansion: name.to_string(),
@@ -867,7 +863,12 @@ mod tests {
         };
         let ev = Evaluator::new(scene.into(), signal.into(), &config).unwrap();
         let p = ExpandConfig::default();
-        let run = |k| ev.run(k, crate::guide::none::ID, &p).unwrap().record.expanded;
+        let run = |k| {
+            ev.run(k, crate::guide::none::ID, &p)
+                .unwrap()
+                .record
+                .expanded
+        };
         // The raw signal expands nothing: no quarter of the band to rank.
         assert_eq!(run(expand::none::ID).edge_top_quarter_error, None);
         // Nearest and ad-hoc (L = 8) cover a quarter of the band: their most confident quarter

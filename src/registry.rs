@@ -195,7 +195,9 @@ pub fn augment<P: Params>(cmd: clap::Command, heading: &'static str) -> clap::Co
 }
 
 /// `P` from parsed flags, as JSON.
-pub fn from_args<P: Params>(m: &clap::ArgMatches) -> std::result::Result<serde_json::Value, clap::Error> {
+pub fn from_args<P: Params>(
+    m: &clap::ArgMatches,
+) -> std::result::Result<serde_json::Value, clap::Error> {
     let p = <P as clap::FromArgMatches>::from_arg_matches(m)?;
     Ok(to_value(&p))
 }

@@ -23,9 +23,15 @@ pub enum Better {
 #[derive(Clone, Debug, PartialEq)]
 pub enum Cell {
     Text(String),
-    Num { value: Option<f64>, digits: usize },
+    Num {
+        value: Option<f64>,
+        digits: usize,
+    },
     /// A signed difference (`+0.123`).
-    Delta { value: Option<f64>, digits: usize },
+    Delta {
+        value: Option<f64>,
+        digits: usize,
+    },
 }
 
 impl Cell {
@@ -161,7 +167,10 @@ impl ReportTable {
                 value: delta,
                 digits: 3,
             });
-            let improved = run.improved_vs_base.as_ref().and_then(|i| i.get(">1").copied());
+            let improved = run
+                .improved_vs_base
+                .as_ref()
+                .and_then(|i| i.get(">1").copied());
             c.push(Cell::num(improved, 2));
             c.push(Cell::num(Some(100.0 * run.expanded.density), 2));
             c.push(Cell::num(Some(100.0 * run.expanded.confident_density), 2));

@@ -29,10 +29,7 @@ impl SweepSpec {
 
     pub fn validate(&self) -> Result<()> {
         if self.densities.is_empty() || self.densities.iter().any(|d| !(*d > 0.0 && *d <= 1.0)) {
-            return Err(Error::param(
-                "densities",
-                "every density must be in (0, 1]",
-            ));
+            return Err(Error::param("densities", "every density must be in (0, 1]"));
         }
         if self.expansions.is_empty() || self.guidance.is_empty() {
             return Err(Error::input("sweep", "needs an expansion and a guidance"));
@@ -80,14 +77,22 @@ pub fn run(
     let mut rows = Vec::new();
     for &d in &spec.densities {
         control.check()?;
-        let signal = std::sync::Arc::new(build_signal(scene, Some(SampleSpec::Uniform(d)), spec.seed)?);
+        let signal = std::sync::Arc::new(build_signal(
+            scene,
+            Some(SampleSpec::Uniform(d)),
+            spec.seed,
+        )?);
         let ev = Evaluator::new(scene.clone(), signal.clone(), &spec.config)?;
         let density = signal
             .info(scene.gt.as_ref())
             .density_of_valid_gt
             .unwrap_or(d);
         let points = signal.points.len();
-        if let Some(m) = ev.report(&spec.config.expand, vec![]).base.and_then(|b| b.metrics) {
+        if let Some(m) = ev
+            .report(&spec.config.expand, vec![])
+            .base
+            .and_then(|b| b.metrics)
+        {
             let row = SweepRow {
                 density,
                 points,
@@ -163,7 +168,9 @@ mod tests {
                 .unwrap()
         };
         // More hints help nearest-guided output; the matcher's row does not change with density.
-        assert!(avg(Some(crate::expand::nearest::ID), 1) < avg(Some(crate::expand::nearest::ID), 0));
+        assert!(
+            avg(Some(crate::expand::nearest::ID), 1) < avg(Some(crate::expand::nearest::ID), 0)
+        );
         assert_eq!(avg(None, 0), avg(None, 1));
         assert!(rows[3].density > rows[0].density);
 

@@ -143,9 +143,19 @@ fn declared() -> Vec<ViewInfo> {
         colouring,
     };
     vec![
-        v(SPARSE, "left + sparse", "sparse_over_left", Colouring::SparseOver),
+        v(
+            SPARSE,
+            "left + sparse",
+            "sparse_over_left",
+            Colouring::SparseOver,
+        ),
         v(GT, "ground truth", "gt", Colouring::Values(MapRef::Gt)),
-        v(EXPANDED, "G_exp", "expanded", Colouring::Values(MapRef::Expanded)),
+        v(
+            EXPANDED,
+            "G_exp",
+            "expanded",
+            Colouring::Values(MapRef::Expanded),
+        ),
         v(
             CONFIDENCE,
             "confidence C",
@@ -153,7 +163,12 @@ fn declared() -> Vec<ViewInfo> {
             Colouring::Confidence(MapRef::Confidence),
         ),
         v(BASE, "base D", "base", Colouring::Values(MapRef::Base)),
-        v(OUTPUT, "guided D_out", "output", Colouring::Values(MapRef::Output)),
+        v(
+            OUTPUT,
+            "guided D_out",
+            "output",
+            Colouring::Values(MapRef::Output),
+        ),
         v(
             ERROR,
             "error (KITTI colours)",

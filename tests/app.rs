@@ -9,10 +9,10 @@ use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;
 use superdense::app::worker::LoadSpec;
 use superdense::app::{App, Command, LaunchOptions};
-use superdense::expand::ExpansionId;
-use superdense::guide::{gsm, output, GuidanceId};
 use superdense::expand::s3::{self, S3Params};
+use superdense::expand::ExpansionId;
 use superdense::expand::{adhoc, slic};
+use superdense::guide::{gsm, output, GuidanceId};
 use superdense::pipeline::PipelineConfig;
 use superdense::scene::SceneSpec;
 
@@ -69,12 +69,20 @@ fn wait(h: &mut Harness<'static, App>, what: &str, done: impl Fn(&App) -> bool) 
 fn open_the_sample_hover_switch_click_and_export() {
     let mut h = harness();
     wait(&mut h, "the first result", |a: &App| a.state().has_result());
-    assert!(h.state().state().error().is_none(), "{:?}", h.state().state().error());
+    assert!(
+        h.state().state().error().is_none(),
+        "{:?}",
+        h.state().state().error()
+    );
 
     // Hover the G_exp view: the readout shows every map's value there.
     h.hover_at(egui::pos2(930.0, 230.0));
     h.run_steps(2);
-    let (x, y) = h.state().state().hovered().expect("a view is under the pointer");
+    let (x, y) = h
+        .state()
+        .state()
+        .hovered()
+        .expect("a view is under the pointer");
     assert!(x < 741 && y < 500);
     h.get_by_label_contains("G_exp ");
     h.get_by_label_contains("D_out ");
@@ -156,7 +164,11 @@ fn open_the_sample_hover_switch_click_and_export() {
         let rrd = d.path().join("app.rrd");
         h.state_mut().apply(Command::Record3d(Some(rrd.clone())));
         wait(&mut h, "the recording", |a| !a.state().recording_busy());
-        assert!(h.state().state().error().is_none(), "{:?}", h.state().state().error());
+        assert!(
+            h.state().state().error().is_none(),
+            "{:?}",
+            h.state().state().error()
+        );
         assert!(std::fs::metadata(&rrd).unwrap().len() > 1_000_000);
         h.get_by_label_contains("saved ");
     }
@@ -183,7 +195,10 @@ fn the_signal_picker_redraws_the_sparse_signal() {
     );
     h.get_by_label("apply").click();
     wait(&mut h, "the line signal", |a| {
-        a.state().signal_source().is_some_and(|s| s.starts_with("lines:8")) && a.state().has_result()
+        a.state()
+            .signal_source()
+            .is_some_and(|s| s.starts_with("lines:8"))
+            && a.state().has_result()
     });
     // A wrong spec is an error in the window; the scene stays.
     h.get_all_by_role(egui::accesskit::Role::TextInput)
@@ -199,11 +214,19 @@ fn the_signal_picker_redraws_the_sparse_signal() {
     h.get_by_label("apply").click();
     h.run_steps(2);
     assert!(
-        h.state().state().error().is_some_and(|e| e.contains("--sample")),
+        h.state()
+            .state()
+            .error()
+            .is_some_and(|e| e.contains("--sample")),
         "{:?}",
         h.state().state().error()
     );
-    assert!(h.state().state().signal_source().unwrap().starts_with("lines:8"));
+    assert!(h
+        .state()
+        .state()
+        .signal_source()
+        .unwrap()
+        .starts_with("lines:8"));
 }
 
 /// A number of one run's row of the metrics table (the comparison table's column `column`).
@@ -235,14 +258,14 @@ fn the_edge_band_width_reevaluates() {
 /// consistency check) ad-hoc's expanded pixels face the check, so its GSM error changes.
 #[test]
 fn the_gsm_trust_threshold_reruns_gsm() {
-    
     let mut h = harness();
     wait(&mut h, "the first result", |a: &App| a.state().has_result());
     let mut s = h.state().state().settings.clone();
     s.guidance = superdense::guide::gsm::ID;
     h.state_mut().apply(Command::Settings(Box::new(s)));
     wait(&mut h, "the GSM result", |a| {
-        a.state().run_of(adhoc::ID)
+        a.state()
+            .run_of(adhoc::ID)
             .is_some_and(|r| r.record.guidance == superdense::guide::gsm::ID)
     });
     let gsm_avg = |a: &App| table_value(a, adhoc::ID, gsm::ID, "Avg (px)");
@@ -253,7 +276,8 @@ fn the_gsm_trust_threshold_reruns_gsm() {
     h.get_by_label("apply trust").click();
     wait(&mut h, "GSM under the other rule", |a| {
         a.state().gsm_trust().1 == Some(1.0)
-            && a.state().run_of(adhoc::ID)
+            && a.state()
+                .run_of(adhoc::ID)
                 .is_some_and(|r| r.record.guidance == superdense::guide::gsm::ID)
     });
     let after = gsm_avg(h.state()).unwrap();
@@ -266,7 +290,8 @@ fn a_scene_that_fails_to_load_leaves_the_previous_one() {
     let mut h = harness();
     wait(&mut h, "the first result", |a: &App| a.state().has_result());
     let d = tempfile::tempdir().unwrap();
-    h.state_mut().apply(Command::OpenPath(d.path().join("no-such-scene")));
+    h.state_mut()
+        .apply(Command::OpenPath(d.path().join("no-such-scene")));
     wait(&mut h, "the load error", |a| a.state().error().is_some());
     assert!(h.state().state().error().unwrap().contains("no-such-scene"));
     assert!(h.state().state().has_result(), "the sample is still shown");
@@ -290,13 +315,7 @@ fn methods_in_columns_on_the_gpu() {
     // The GPU colours what the CPU export colours. Zoomed 8× onto the pixel with the largest
     // error, the centre of each view shows that pixel, coloured as figure::render_* colours it
     // (the GPU's turbo table has 1024 entries, so allow a level or two).
-    let out = h
-        .state()
-        .state()
-        .run_of(adhoc::ID)
-        .unwrap()
-        .output
-        .clone();
+    let out = h.state().state().run_of(adhoc::ID).unwrap().output.clone();
     let conf = h
         .state()
         .state()
@@ -348,7 +367,11 @@ fn methods_in_columns_on_the_gpu() {
         a.state().settings.columns && a.state().has_result()
     });
     assert_eq!(h.state().state().shown_keys().len(), 3);
-    assert_eq!(h.state().state().cached_runs(), 3, "adhoc (first) + slic + s3");
+    assert_eq!(
+        h.state().state().cached_runs(),
+        3,
+        "adhoc (first) + slic + s3"
+    );
     h.get_by_label_contains("confidence C · slic").hover();
     h.run_steps(3);
     assert!(h.state().state().hovered().is_some());
@@ -386,7 +409,8 @@ fn s3_shows_progress_and_cancels() {
     wait(&mut h, "the first result", |a: &App| a.state().has_result());
     h.key_press(egui::Key::Num5);
     wait(&mut h, "S³ progress", |a| {
-        a.state().activity()
+        a.state()
+            .activity()
             .and_then(|x| x.control.progress())
             .is_some_and(|(_, total)| total > 1000)
     });
@@ -398,7 +422,10 @@ fn s3_shows_progress_and_cancels() {
     assert!(h.state().state().is_stopped(s3::ID));
     assert!(!h.state().state().has_result());
     h.run_steps(5);
-    assert!(h.state().state().activity().is_none(), "not asked for again");
+    assert!(
+        h.state().state().activity().is_none(),
+        "not asked for again"
+    );
     h.get_by_label("Recompute").click();
     wait(&mut h, "the S³ result", |a: &App| a.state().has_result());
     assert_eq!(h.state().state().settings.expansion, s3::ID);
@@ -471,7 +498,9 @@ fn the_source_picker_loads_a_map_file_and_a_lidar_scan() {
         ..Default::default()
     };
     let mut h = harness_with(load, false);
-    wait(&mut h, "the KITTI frame", |a| a.state().signal_source().is_some());
+    wait(&mut h, "the KITTI frame", |a| {
+        a.state().signal_source().is_some()
+    });
     let own = h.state().state().signal_source().unwrap().to_string();
     let d = tempfile::tempdir().unwrap();
     let (w, hh) = image::image_dimensions(root.join("image_2_000000.png")).unwrap();
@@ -483,12 +512,21 @@ fn the_source_picker_loads_a_map_file_and_a_lidar_scan() {
     pts.save(&file).unwrap();
     h.state_mut().apply(Command::SparseFile(file));
     wait(&mut h, "the map file", |a| {
-        a.state().signal_source().is_some_and(|s| s.contains("pts.png"))
+        a.state()
+            .signal_source()
+            .is_some_and(|s| s.contains("pts.png"))
     });
-    assert!(h.state().state().error().is_none(), "{:?}", h.state().state().error());
-    h.state_mut().apply(Command::Lidar(root.join("velodyne_000000.bin")));
+    assert!(
+        h.state().state().error().is_none(),
+        "{:?}",
+        h.state().state().error()
+    );
+    h.state_mut()
+        .apply(Command::Lidar(root.join("velodyne_000000.bin")));
     wait(&mut h, "the LiDAR scan", |a| {
-        a.state().signal_source().is_some_and(|s| !s.contains("pts.png"))
+        a.state()
+            .signal_source()
+            .is_some_and(|s| !s.contains("pts.png"))
     });
     assert_eq!(
         h.state().state().signal_source().unwrap(),

@@ -83,7 +83,12 @@ fn graph() -> BTreeMap<String, BTreeSet<String>> {
     sources(&src, &mut files);
     let module = |p: &Path| -> String {
         let rel = p.strip_prefix(&src).unwrap();
-        let first = rel.components().next().unwrap().as_os_str().to_string_lossy();
+        let first = rel
+            .components()
+            .next()
+            .unwrap()
+            .as_os_str()
+            .to_string_lossy();
         first.trim_end_matches(".rs").to_string()
     };
     let modules: BTreeSet<String> = files.iter().map(|p| module(p)).collect();
@@ -121,7 +126,10 @@ fn reachable(g: &BTreeMap<String, BTreeSet<String>>, from: &str) -> BTreeSet<Str
 #[test]
 fn no_module_imports_one_that_imports_it_back() {
     let g = graph();
-    assert!(g.contains_key("expand") && g.contains_key("pipeline"), "{g:?}");
+    assert!(
+        g.contains_key("expand") && g.contains_key("pipeline"),
+        "{g:?}"
+    );
     let mut cycles = Vec::new();
     for m in g.keys() {
         if reachable(&g, m).contains(m) {
@@ -137,7 +145,9 @@ fn no_module_imports_one_that_imports_it_back() {
 #[test]
 fn the_core_does_not_reach_the_doors() {
     let g = graph();
-    for core in ["scene", "signal", "expand", "guide", "stereo", "metrics", "pipeline"] {
+    for core in [
+        "scene", "signal", "expand", "guide", "stereo", "metrics", "pipeline",
+    ] {
         let r = reachable(&g, core);
         assert!(
             !r.contains("app") && !r.contains("cli"),

@@ -681,7 +681,10 @@ fn s3_expands_with_the_built_in_model_and_refuses_a_bad_one() {
     );
     let density = run["expanded"]["density"].as_f64().unwrap();
     assert!(density > 0.5, "S³ covers {density}");
-    assert_eq!(j["expand_params"]["methods"]["s3"]["sample_rate"].as_f64(), Some(0.5));
+    assert_eq!(
+        j["expand_params"]["methods"]["s3"]["sample_rate"].as_f64(),
+        Some(0.5)
+    );
     // A file that is not a model, and a model for another contract: exit 2, file named.
     let junk = d.path().join("junk.onnx");
     std::fs::write(&junk, b"definitely not protobuf").unwrap();

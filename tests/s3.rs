@@ -9,8 +9,8 @@ use rand::{Rng, SeedableRng};
 use superdense::expand::s3::{Control, S3Model};
 use superdense::learn::arch::Arch;
 use superdense::learn::onnx::model_bytes;
-use superdense::model::onnx::decode;
 use superdense::learn::train::{forward_values, init_net, weights_of};
+use superdense::model::onnx::decode;
 use superdense::model::{extract_patches, meta, InputSpec, SparseLookup};
 use superdense::signal::{SparsePoint, SparseSignal};
 

@@ -97,7 +97,14 @@ impl Grid {
         let (cells, _) = st.cells();
         for (v, id, _) in cells {
             let Some(info) = v.info() else { continue };
-            let key = (v, if info.per_run() { id.clone() } else { String::new() });
+            let key = (
+                v,
+                if info.per_run() {
+                    id.clone()
+                } else {
+                    String::new()
+                },
+            );
             let fresh = self
                 .textures
                 .get(&key)
@@ -121,8 +128,18 @@ impl Grid {
     fn view_image(&self, st: &AppState, v: ViewId, id: &str, gpu: bool) -> Option<ViewImage> {
         let info = v.info()?;
         if !gpu {
-            let key = (v, if info.per_run() { id.to_string() } else { String::new() });
-            return self.textures.get(&key).map(|(_, t)| ViewImage::Texture(t.id()));
+            let key = (
+                v,
+                if info.per_run() {
+                    id.to_string()
+                } else {
+                    String::new()
+                },
+            );
+            return self
+                .textures
+                .get(&key)
+                .map(|(_, t)| ViewImage::Texture(t.id()));
         }
         let sv = self.scene.as_ref()?;
         let rv = self.runs.get(id);

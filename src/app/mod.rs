@@ -436,7 +436,10 @@ mod tests {
             .expect("the method menu")
             .click();
         h.run_steps(2);
-        h.get_all_by_label("probe").next().expect("the menu item").click();
+        h.get_all_by_label("probe")
+            .next()
+            .expect("the menu item")
+            .click();
         h.run_steps(2);
         assert_eq!(h.state().state().settings.expansion, expand::probe::ID);
         h.key_press(egui::Key::Num3);

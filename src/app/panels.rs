@@ -279,8 +279,14 @@ fn display_ui(ui: &mut egui::Ui, st: &AppState, s: &mut super::Settings, out: &m
                 .small(),
         );
     }
-    ui.checkbox(&mut s.show_edges, "overlay GT depth edges (edges region, E)");
-    ui.checkbox(&mut s.show_image_edges, "overlay image edges (|grad I| > 40)");
+    ui.checkbox(
+        &mut s.show_edges,
+        "overlay GT depth edges (edges region, E)",
+    );
+    ui.checkbox(
+        &mut s.show_image_edges,
+        "overlay image edges (|grad I| > 40)",
+    );
     if let Some(l) = st.loaded() {
         let now = l.spec.config.eval.regions.edge_width;
         let (mut w, _) = st.edge_width();
@@ -488,27 +494,29 @@ fn metrics_ui(ui: &mut egui::Ui, st: &AppState) {
         .id_salt("metrics")
         .max_height(200.0)
         .show(ui, |ui| {
-            egui::Grid::new("metrics_grid").striped(true).show(ui, |ui| {
-                for c in &t.columns {
-                    ui.strong(&c.name);
-                }
-                ui.end_row();
-                for (i, r) in t.rows.iter().enumerate() {
-                    for (j, c) in r.cells.iter().enumerate() {
-                        let text = c.text();
-                        if best.contains(&(i, j)) {
-                            ui.label(
-                                RichText::new(text)
-                                    .strong()
-                                    .color(Color32::from_rgb(120, 230, 140)),
-                            );
-                        } else {
-                            ui.label(text);
-                        }
+            egui::Grid::new("metrics_grid")
+                .striped(true)
+                .show(ui, |ui| {
+                    for c in &t.columns {
+                        ui.strong(&c.name);
                     }
                     ui.end_row();
-                }
-            });
+                    for (i, r) in t.rows.iter().enumerate() {
+                        for (j, c) in r.cells.iter().enumerate() {
+                            let text = c.text();
+                            if best.contains(&(i, j)) {
+                                ui.label(
+                                    RichText::new(text)
+                                        .strong()
+                                        .color(Color32::from_rgb(120, 230, 140)),
+                                );
+                            } else {
+                                ui.label(text);
+                            }
+                        }
+                        ui.end_row();
+                    }
+                });
         });
 }
 

@@ -10,12 +10,12 @@ use super::state::AppState;
 use super::worker::Loaded;
 use crate::export::composite::{Figure, FigurePanel};
 use crate::export::{write_atomic, write_png};
-use crate::{expand, guide};
 use crate::pipeline::RunOutput;
 use crate::report::ReportTable;
 use crate::signal::SparseSignal;
 use crate::views::{self, MapRef, ViewId};
 use crate::Map;
+use crate::{expand, guide};
 
 impl AppState {
     /// Every map's value at a pixel, for the readout: the scene's maps, then each shown run's

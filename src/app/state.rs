@@ -173,7 +173,9 @@ impl AppState {
     pub fn edge_width(&self) -> (usize, Option<usize>) {
         (
             self.edge_width,
-            self.loaded.as_ref().map(|l| l.spec.config.eval.regions.edge_width),
+            self.loaded
+                .as_ref()
+                .map(|l| l.spec.config.eval.regions.edge_width),
         )
     }
 
@@ -181,7 +183,9 @@ impl AppState {
     pub fn gsm_trust(&self) -> (f32, Option<f32>) {
         (
             self.gsm_trust,
-            self.loaded.as_ref().map(|l| gsm_params(&l.spec.config).trust),
+            self.loaded
+                .as_ref()
+                .map(|l| gsm_params(&l.spec.config).trust),
         )
     }
 
@@ -698,7 +702,10 @@ mod tests {
     fn settle(s: &mut AppState, what: &str, done: impl Fn(&AppState) -> bool) {
         let start = Instant::now();
         while !done(s) {
-            assert!(start.elapsed() < Duration::from_secs(120), "timed out: {what}");
+            assert!(
+                start.elapsed() < Duration::from_secs(120),
+                "timed out: {what}"
+            );
             s.receive();
             s.sync_requests();
             std::thread::sleep(Duration::from_millis(10));

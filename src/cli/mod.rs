@@ -16,8 +16,8 @@ use crate::expand::{ExpandArgs, ExpansionId};
 use crate::export::table::{cell as f, Table};
 use crate::export::{self, figure, write_atomic, Staging};
 use crate::guide::gdc::GdcParams;
-use crate::guide::GuideArgs;
 use crate::guide::GuidanceId;
+use crate::guide::GuideArgs;
 use crate::metrics::RegionParams;
 use crate::pipeline::{EvalParams, Evaluator, PipelineConfig, Report, RunOutput, Slices};
 use crate::scene::{load_scene, Representation, Scene, SceneSpec};
@@ -561,7 +561,10 @@ pub fn flag_of(id: &str) -> String {
         .find(|a| a.get_id().as_str() == id)
         .and_then(|a| a.get_long())
         .map(str::to_string);
-    long.map_or_else(|| format!("--{}", id.replace('_', "-")), |l| format!("--{l}"))
+    long.map_or_else(
+        || format!("--{}", id.replace('_', "-")),
+        |l| format!("--{l}"),
+    )
 }
 
 /// Exit codes: 0 done, 1 an output could not be written (or another failure), 2 bad input
@@ -1134,7 +1137,12 @@ fn bench_s3(a: &BenchArgs, scene: &Scene, signal: &SparseSignal, repeat: usize) 
         let centres: Vec<_> = (0..n)
             .map(|i| signal.points[i % signal.points.len()])
             .collect();
-        let patch = m.patch(a.expand.config.get::<S3Params>(crate::expand::s3::ID)?.patch)?;
+        let patch = m.patch(
+            a.expand
+                .config
+                .get::<S3Params>(crate::expand::s3::ID)?
+                .patch,
+        )?;
         let arch = m.info.prop(meta::ARCH).unwrap_or("?").to_string();
         let params = Arch::parse(&arch, m.info.spec.channels.len())
             .map_or("?".to_string(), |x| x.parameters().to_string());
@@ -1262,9 +1270,10 @@ fn bench(a: BenchArgs) -> Result<()> {
         let right = scene.right.as_ref().ok_or_else(|| {
             crate::Error::input("bench", "the stereo benchmark needs a right image")
         })?;
-        let ndisp = scene.max_disp.ok_or_else(|| {
-            crate::Error::input("--max-disp", "needed for the stereo benchmark")
-        })? as usize;
+        let ndisp = scene
+            .max_disp
+            .ok_or_else(|| crate::Error::input("--max-disp", "needed for the stereo benchmark"))?
+            as usize;
         stereo::check_pair(&scene.left, right, ndisp)?;
         let nd = ndisp.to_string();
         time(
@@ -1324,9 +1333,8 @@ fn bench(a: BenchArgs) -> Result<()> {
                     .map_or(f32::NAN, |z| z as f32)
             });
         let to_depth = |m: &crate::Map| {
-            crate::scene::geometry::depth_of(&scene, m).ok_or_else(|| {
-                crate::Error::input("bench --what gdc", "no stereo calibration")
-            })
+            crate::scene::geometry::depth_of(&scene, m)
+                .ok_or_else(|| crate::Error::input("bench --what gdc", "no stereo calibration"))
         };
         let hints = to_depth(&signal.to_map())?;
         let conf = crate::Map::filled(hints.width, hints.height, 0.0);
@@ -1490,7 +1498,15 @@ mod tests {
         let cmd = Cli::command();
         let gui = cmd.find_subcommand("gui").unwrap();
         let candidates = [
-            "3", "0.37", "7x5", "uniform:0.3", "x.png", "1-c", "0.9", "21", "97",
+            "3",
+            "0.37",
+            "7x5",
+            "uniform:0.3",
+            "x.png",
+            "1-c",
+            "0.9",
+            "21",
+            "97",
         ];
         let mut checked = 0;
         for arg in gui.get_arguments() {

@@ -162,7 +162,7 @@ pub trait DynMethod: Send + Sync {
     ) -> bool;
 }
 
-use crate::registry::{typed, to_value, ParamSet};
+use crate::registry::{to_value, typed, ParamSet};
 
 impl<M: Method> DynMethod for M {
     fn info(&self) -> MethodInfo {
@@ -368,8 +368,16 @@ mod tests {
         let json = r#"{"radius": 3, "falloff_px": 1.5, "methods": {"gone": {}, "adhoc": {"threshold": 9.0}}}"#;
         let c: ExpandConfig = serde_json::from_str(json).unwrap();
         assert_eq!(c.common.radius, 3);
-        assert_eq!(c.get::<crate::expand::adhoc::AdhocParams>(crate::expand::adhoc::ID).unwrap().threshold, 9.0);
+        assert_eq!(
+            c.get::<crate::expand::adhoc::AdhocParams>(crate::expand::adhoc::ID)
+                .unwrap()
+                .threshold,
+            9.0
+        );
         assert!(c.validate().is_ok());
-        assert_eq!(c.raw(crate::expand::slic::ID), crate::expand::slic::METHOD.default_params());
+        assert_eq!(
+            c.raw(crate::expand::slic::ID),
+            crate::expand::slic::METHOD.default_params()
+        );
     }
 }

@@ -36,9 +36,9 @@ use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::scene::geometry::back_project;
 use super::{Guidance, GuidanceId, GuidanceInfo, Guided, Input, Requires};
 use crate::registry::Params;
+use crate::scene::geometry::back_project;
 use crate::scene::geometry::{calib_3d, depth_of, repr_to_disparity};
 use crate::scene::{Calib, Representation};
 use crate::{Error, Map, Result};

@@ -101,10 +101,7 @@ impl Params for GsmParams {
         }
         if let Shift::Constant(s) = self.shift {
             if !(0.0..=1.0).contains(&s) {
-                return Err(Error::param(
-                    "gsm_s",
-                    "a constant shift must be in [0, 1]",
-                ));
+                return Err(Error::param("gsm_s", "a constant shift must be in [0, 1]"));
             }
         }
         Ok(())
@@ -502,12 +499,8 @@ impl StereoState {
         // the agreement of two sources stands in for the check. With `trust` = 1 only the sparse
         // points themselves (C = 1) are kept, which leaves every expanded pixel to the check and
         // to the fill (docs/BENCHMARKS.md, "GSM: which guided pixels pass the consistency check").
-        let hints = repr_to_disparity(
-            &expansion.value,
-            scene.representation,
-            scene.calib.as_ref(),
-        )
-        .unwrap_or_else(|| Map::invalid(left.width, left.height));
+        let hints = repr_to_disparity(&expansion.value, scene.representation, scene.calib.as_ref())
+            .unwrap_or_else(|| Map::invalid(left.width, left.height));
         let trusted: Vec<bool> = (0..left.len())
             .map(|i| {
                 let c = expansion.confidence.data[i];

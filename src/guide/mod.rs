@@ -46,7 +46,12 @@ impl GuidanceId {
 
 /// The registry, in the order of every menu and table.
 fn declared() -> Vec<&'static dyn DynGuidance> {
-    vec![&none::GUIDANCE, &output::GUIDANCE, &gsm::GUIDANCE, &gdc::GUIDANCE]
+    vec![
+        &none::GUIDANCE,
+        &output::GUIDANCE,
+        &gsm::GUIDANCE,
+        &gdc::GUIDANCE,
+    ]
 }
 
 static REGISTRY: LazyLock<Vec<&'static dyn DynGuidance>> = LazyLock::new(declared);

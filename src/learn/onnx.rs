@@ -246,4 +246,3 @@ fn join(v: &[f32; 3]) -> String {
         .collect::<Vec<_>>()
         .join(",")
 }
-

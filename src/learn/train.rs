@@ -22,8 +22,8 @@ use rand_chacha::ChaCha8Rng;
 use super::arch::Arch;
 use super::onnx::Weights;
 use super::synth::{render, SynthParams, SynthScene};
-use crate::model::{extract_patches, meta, InputSpec, SparseLookup};
 use crate::guide::gsm::GsmParams;
+use crate::model::{extract_patches, meta, InputSpec, SparseLookup};
 use crate::signal::{sample, SparsePoint, SparseSignal};
 use crate::stereo::cost::MAX_COST;
 use crate::stereo::{match_pair, match_pair_keeping_volumes, StereoParams};
@@ -504,7 +504,8 @@ pub fn validate(net: &Net, patch: usize, val: &[Sample]) -> Result<Vec<ValRow>> 
                     lidar_rows(gt, every, i % every, fraction, &mut rng)?
                 }
             };
-            let chosen = crate::model::sample_points(signal.points.len(), cli.sample_rate, cli.seed);
+            let chosen =
+                crate::model::sample_points(signal.points.len(), cli.sample_rate, cli.seed);
             let centres: Vec<SparsePoint> = chosen.iter().map(|&k| signal.points[k]).collect();
             let (w, h) = (signal.width, signal.height);
             let mut acc = Accumulator::new(w, h);
