@@ -5,7 +5,7 @@ need_display_tools() {
   local need=()
   command -v Xvfb >/dev/null || need+=(xvfb)
   command -v xdotool >/dev/null || need+=(xdotool)
-  command -v convert >/dev/null || need+=(imagemagick)
+  command -v import >/dev/null || need+=(imagemagick)
   [ -e /usr/share/vulkan/icd.d/lvp_icd.x86_64.json ] || need+=(mesa-vulkan-drivers libvulkan1)
   if [ ${#need[@]} -gt 0 ]; then
     apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${need[@]}"
