@@ -91,6 +91,27 @@ impl PipelineConfig {
     }
 }
 
+/// What a setting id means, in words: the help of the registered flag that sets it (every
+/// expansion method's and every guidance's), e.g. `adhoc_threshold` → "Ad-hoc: largest colour
+/// difference to the centre …". The app names a bad setting with this instead of a CLI flag.
+pub fn setting_help(id: &str) -> Option<String> {
+    use clap::Args;
+    let cmd = crate::guide::GuideArgs::augment_args(crate::expand::ExpandArgs::augment_args(
+        clap::Command::new("settings"),
+    ));
+    let help = cmd
+        .get_arguments()
+        .find(|a| a.get_id().as_str() == id)?
+        .get_help()?
+        .to_string();
+    Some(help)
+}
+
+/// An error as a window shows it: a bad setting named by what it means.
+pub fn describe_for_people(e: &Error) -> String {
+    e.describe(|id| setting_help(id).map_or_else(|| id.to_string(), |h| format!("{h} ({id})")))
+}
+
 /// Thresholds n of "% of pixels improved by > n" (the supplementary's table), in the scene's unit.
 pub const IMPROVED_THRESHOLDS: [f32; 4] = [2.0, 1.0, 0.5, 0.0];
 

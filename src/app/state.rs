@@ -61,6 +61,7 @@ impl AppState {
         let worker = Worker::spawn(move || w());
         worker.send(Request::Load(Box::new(load.clone())));
         let sample_text = load.sample.map(sample_text).unwrap_or_default();
+        let error = worker.failed.clone();
         AppState {
             settings,
             worker,
@@ -69,7 +70,7 @@ impl AppState {
             gsm_trust: gsm_params(&load.config).trust,
             load,
             loaded: None,
-            error: None,
+            error,
             cache: HashMap::new(),
             sent: Vec::new(),
             stopped: HashSet::new(),
@@ -363,7 +364,7 @@ impl AppState {
     fn report_export(&mut self, r: crate::Result<()>, p: &Path) {
         match r {
             Ok(()) => self.status_line = format!("exported {}", p.display()),
-            Err(e) => self.error = Some(e.to_string()),
+            Err(e) => self.error = Some(crate::pipeline::describe_for_people(&e)),
         }
     }
 
@@ -615,7 +616,7 @@ impl AppState {
                             .spawn()
                             .map(|_| format!("sent {} runs to the rerun viewer", refs.len())),
                     });
-                    let _ = tx.send(r.map_err(|e| e.to_string()));
+                    let _ = tx.send(r.map_err(|e| crate::pipeline::describe_for_people(&e)));
                     wake();
                 });
             match spawned {
@@ -693,6 +694,7 @@ pub fn small_load() -> LoadSpec {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::expand;
     use std::time::{Duration, Instant};
 
     fn state() -> AppState {
@@ -753,5 +755,17 @@ mod tests {
         s.apply(Command::EdgeWidth(5));
         s.apply(Command::ApplyEdgeWidth);
         settle(&mut s, "the wider band", |s| s.edge_width().1 == Some(5));
+        // A bad setting is named by what it means, not by a CLI flag.
+        let mut set = s.settings.clone();
+        set.params.set(
+            expand::adhoc::ID,
+            &expand::adhoc::AdhocParams { threshold: -1.0 },
+        );
+        set.columns = false;
+        s.apply(Command::Settings(Box::new(set)));
+        settle(&mut s, "the refused run", |s| s.error().is_some());
+        let e = s.error().unwrap_or_default();
+        assert!(e.starts_with("Ad-hoc: largest colour difference"), "{e}");
+        assert!(!e.contains("--"), "{e}");
     }
 }

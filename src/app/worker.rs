@@ -9,7 +9,9 @@ use crate::control::Control;
 use crate::expand::{ExpandConfig, ExpansionId};
 use crate::guide::GuidanceId;
 use crate::metrics::Regions;
-use crate::pipeline::{BaseRecord, Evaluator, PipelineConfig, RunOutput, SceneInfo, Slices};
+use crate::pipeline::{
+    describe_for_people, BaseRecord, Evaluator, PipelineConfig, RunOutput, SceneInfo, Slices,
+};
 use crate::scene::{load_scene, Scene, SceneSpec};
 use crate::signal::{build_signal, SampleSpec, SignalInfo, SparseSignal};
 use crate::sweep::{SweepRow, SweepSpec};
@@ -133,6 +135,8 @@ pub struct Worker {
     tx: Sender<Request>,
     pub rx: Receiver<Response>,
     pub status: Status,
+    /// Why the thread could not start (then nothing is ever computed; the app says so).
+    pub failed: Option<String>,
 }
 
 impl Worker {
@@ -142,11 +146,20 @@ impl Worker {
         let (tx_resp, rx) = channel::<Response>();
         let status: Status = Arc::new(Mutex::new(None));
         let st = status.clone();
-        std::thread::Builder::new()
+        let failed = std::thread::Builder::new()
             .name("superdense-worker".into())
             .spawn(move || serve(rx_req, tx_resp, st, wake))
-            .ok();
-        Worker { tx, rx, status }
+            .err()
+            .map(|e| {
+                crate::Error::internal("the app", format!("the worker thread did not start: {e}"))
+                    .to_string()
+            });
+        Worker {
+            tx,
+            rx,
+            status,
+            failed,
+        }
     }
 
     pub fn send(&self, r: Request) {
@@ -188,7 +201,7 @@ fn load(status: &Status, spec: &LoadSpec) -> Result<(Scene, SparseSignal), Strin
         Ok((scene, signal))
     });
     set(status, None);
-    r.map_err(|e| e.to_string())
+    r.map_err(|e| describe_for_people(&e))
 }
 
 fn serve(rx: Receiver<Request>, tx: Sender<Response>, status: Status, wake: impl Fn()) {
@@ -224,7 +237,7 @@ fn serve(rx: Receiver<Request>, tx: Sender<Response>, status: Status, wake: impl
         let ev = match ev {
             Ok(ev) => ev,
             Err(e) => {
-                send(Response::Failed(e.to_string()));
+                send(Response::Failed(describe_for_people(&e)));
                 continue;
             }
         };
@@ -314,7 +327,7 @@ fn serve(rx: Receiver<Request>, tx: Sender<Response>, status: Status, wake: impl
                         generation,
                         slices: Box::new(s),
                     }),
-                    Err(e) => send(Response::Failed(e.to_string())),
+                    Err(e) => send(Response::Failed(describe_for_people(&e))),
                 }
                 continue;
             }
@@ -346,7 +359,7 @@ fn serve(rx: Receiver<Request>, tx: Sender<Response>, status: Status, wake: impl
                 Err(e) => send(Response::RunFailed {
                     generation,
                     key,
-                    error: e.to_string(),
+                    error: describe_for_people(&e),
                 }),
             }
         }

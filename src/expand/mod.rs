@@ -48,6 +48,8 @@ pub trait Expander: Send + Sync {
 macro_rules! methods {
     ($( $(#[$attr:meta])* $module:ident ),* $(,)?) => {
         $( $(#[$attr])* pub mod $module; )*
+        // Statements, not a `vec![]`: an entry may carry `#[cfg(...)]`.
+        #[allow(clippy::vec_init_then_push)]
         fn declared() -> Vec<&'static dyn method::DynMethod> {
             let mut v: Vec<&'static dyn method::DynMethod> = Vec::new();
             $( $(#[$attr])* v.push(&$module::METHOD); )*

@@ -203,9 +203,6 @@ pub struct Hints<'a> {
     pub confidence: &'a Map,
 }
 
-/// The 3D point of pixel (u, v) at depth z.
-#[inline]
-
 /// Minimum-norm reconstruction weights of `zi` from its neighbours' depths `zn` (Σw = 1,
 /// w·zn = zi up to the ridge), written into `w`.
 pub fn reconstruction_weights(zi: f64, zn: &[f64], ridge: f64, w: &mut [f64]) {

@@ -57,6 +57,7 @@ pub fn depth_of(scene: &Scene, m: &Map) -> Option<Map> {
 }
 
 /// The 3D point (camera frame, m) of pixel (u, v) at depth z.
+#[inline]
 pub fn back_project(calib: &Calib, u: f64, v: f64, z: f64) -> [f64; 3] {
     [
         (u - calib.cx) * z / calib.focal_px,
