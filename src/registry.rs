@@ -1,7 +1,7 @@
 //! What the extension registries share: typed ids of registered entries, and parameter sets
 //! that carry each entry's own parameter struct as JSON (typed inside the entry). The
-//! registries themselves are [`crate::expand::registry`] (expansion methods) and
-//! [`crate::guide::registry`] (guidances).
+//! registries themselves are `expand::registry` (expansion methods), `guide::registry`
+//! (guidances) and `views::registry` (views), which import this module.
 
 use std::collections::BTreeMap;
 use std::fmt;

@@ -1,7 +1,8 @@
 //! The shape of the library (docs/ARCHITECTURE.md): no top-level module imports one that
 //! imports it back, directly or through others. Read from the sources: every `crate::name`
-//! path outside `#[cfg(test)] mod tests` blocks is an edge from the file's top-level module to
-//! `name`.
+//! path outside `#[cfg(test)] mod tests` blocks — in code and in doc links alike (a doc that
+//! points up the flow is a dependency too, and `../shared/tools/modcycles.py` counts it) — is
+//! an edge from the file's top-level module to `name`.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -17,19 +18,12 @@ fn sources(dir: &Path, out: &mut Vec<PathBuf>) {
     }
 }
 
-/// The code of a file without its unit-test module and its comments.
+/// A file without its unit-test module.
 fn code(text: &str) -> String {
-    let text = match text.find("#[cfg(test)]\nmod tests") {
-        Some(i) => &text[..i],
-        None => text,
-    };
-    text.lines()
-        .map(|l| match l.find("//") {
-            Some(i) => &l[..i],
-            None => l,
-        })
-        .collect::<Vec<_>>()
-        .join("\n")
+    match text.find("#[cfg(test)]\nmod tests") {
+        Some(i) => text[..i].to_string(),
+        None => text.to_string(),
+    }
 }
 
 /// The first path segment of every item a `crate::` path names, braces expanded one level.
@@ -158,11 +152,11 @@ fn the_core_does_not_reach_the_doors() {
 
 #[test]
 fn the_reader_sees_a_planted_cycle() {
-    // The reader itself: braces, nested paths and comments.
+    // The reader itself: braces, nested paths, doc links; the test module is cut.
     let t = targets(&code(
-        "use crate::{expand::{self, X}, guide};\n// crate::app\nlet x = crate::scene::f();",
+        "use crate::{expand::{self, X}, guide};\n//! [`crate::app`]\nlet x = crate::scene::f();\n#[cfg(test)]\nmod tests { use crate::cli; }",
     ));
-    assert_eq!(t, ["expand", "guide", "scene"]);
+    assert_eq!(t, ["expand", "guide", "app", "scene"]);
     let mut g = BTreeMap::new();
     g.insert("a".to_string(), BTreeSet::from(["b".to_string()]));
     g.insert("b".to_string(), BTreeSet::from(["a".to_string()]));

@@ -1,7 +1,8 @@
 //! `probe` (registered only in the library's unit tests): a square patch of constant
 //! confidence around every point. It exists to prove that one file and one registry line add a
 //! method everywhere: the CLI's `--expansion` choices and its `--probe-confidence` flag, the
-//! app's method menu, the compare table (see the tests of `crate::cli` and `crate::app`).
+//! app's method menu, the compare table (see the unit tests of the
+//! CLI and of the app).
 
 use image::RgbImage;
 use serde::{Deserialize, Serialize};

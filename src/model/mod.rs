@@ -1,5 +1,5 @@
-//! The S³ model contract, shared by inference ([`crate::expand::s3`]) and training
-//! ([`crate::learn`]): the patch inputs a network reads, their channels, and the check of an
+//! The S³ model contract, shared by inference (the `s3` expansion) and training (the `learn`
+//! module), which both import it: the patch inputs a network reads, their channels, and the check of an
 //! ONNX file against the contract.
 //!
 //! One function, [`extract_patches`], builds the network input for both training and

@@ -4,7 +4,7 @@
 //! raw, u16 guided and aggregated) and every stage runs in parallel (rayon).
 //!
 //! Cost-volume guidance (GSM, S³) modulates the raw volume before aggregation, so SGM propagates
-//! it; see [`crate::guide::gsm`].
+//! it; see the `gsm` guidance.
 
 pub mod census;
 pub mod cost;
