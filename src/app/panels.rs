@@ -47,6 +47,17 @@ impl expand::method::ControlEnv for Dialogs {
     }
 }
 
+/// A one-line text field showing `now`; the edited text when the user changed it.
+fn text_field(ui: &mut egui::Ui, now: &str, width: f32, hint: &str) -> Option<String> {
+    let mut text = now.to_string();
+    ui.add(
+        egui::TextEdit::singleline(&mut text)
+            .desired_width(width)
+            .hint_text(hint),
+    );
+    (text != now).then_some(text)
+}
+
 pub fn top_ui(ui: &mut egui::Ui, st: &AppState, out: &mut Vec<Command>) {
     ui.horizontal(|ui| {
         if ui.button("Open folder…").clicked() {
@@ -144,14 +155,8 @@ fn signal_ui(ui: &mut egui::Ui, st: &AppState, out: &mut Vec<Command>) {
     });
     ui.horizontal(|ui| {
         ui.label("draw");
-        let mut text = st.sample_text().to_string();
-        ui.add(
-            egui::TextEdit::singleline(&mut text)
-                .desired_width(110.0)
-                .hint_text("uniform:0.15"),
-        );
-        if text != st.sample_text() {
-            out.push(Command::SampleText(text));
+        if let Some(t) = text_field(ui, st.sample_text(), 110.0, "uniform:0.15") {
+            out.push(Command::SampleText(t));
         }
         let mut seed = st.seed();
         ui.add(egui::DragValue::new(&mut seed).prefix("seed "));
@@ -343,14 +348,8 @@ fn tools_ui(ui: &mut egui::Ui, st: &AppState, out: &mut Vec<Command>) {
     ui.heading("Density sweep");
     ui.horizontal(|ui| {
         ui.label("densities");
-        let mut text = st.sweep_text().to_string();
-        ui.add(
-            egui::TextEdit::singleline(&mut text)
-                .desired_width(150.0)
-                .hint_text("0.002,0.01,0.15"),
-        );
-        if text != st.sweep_text() {
-            out.push(Command::SweepText(text));
+        if let Some(t) = text_field(ui, st.sweep_text(), 150.0, "0.002,0.01,0.15") {
+            out.push(Command::SweepText(t));
         }
     });
     ui.horizontal(|ui| {
