@@ -1,0 +1,291 @@
+//! `superdense bench`: timings of the expansions, the matcher, GDC and the S³ network.
+
+use super::*;
+
+/// Peak resident memory of this process (Linux `VmHWM`), MiB.
+fn peak_rss_mib() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let kb: f64 = s
+        .lines()
+        .find(|l| l.starts_with("VmHWM:"))?
+        .split_whitespace()
+        .nth(1)?
+        .parse()
+        .ok()?;
+    Some(kb / 1024.0)
+}
+
+/// Per-patch S³ inference at each batch size: at least 4 batches (so every core has work) and
+/// at least 2 048 patches (so small batches are timed over as much work as large ones), median
+/// of `repeat` runs.
+fn bench_s3(a: &BenchArgs, scene: &Scene, signal: &SparseSignal, repeat: usize) -> Result<Table> {
+    use crate::expand::s3::{Control, S3Model};
+    use crate::learn::arch::Arch;
+    use crate::model::meta;
+    if signal.points.is_empty() {
+        anyhow::bail!("bench --what s3 needs sparse points");
+    }
+    let mut models = vec![S3Model::load(None)?];
+    for p in &a.s3_models {
+        models.push(S3Model::load(Some(p))?);
+    }
+    let mut table = Table {
+        header: [
+            "S³ model",
+            "network",
+            "parameters",
+            "P",
+            "batch",
+            "threads",
+            "ms per patch (median)",
+            "min",
+            "patches / s",
+        ]
+        .map(String::from)
+        .to_vec(),
+        rows: Vec::new(),
+    };
+    for (m, &batch) in models
+        .iter()
+        .flat_map(|m| a.s3_bench_batch.iter().map(move |b| (m, b)))
+    {
+        let n = batch * 2048usize.div_ceil(batch).max(4);
+        let centres: Vec<_> = (0..n)
+            .map(|i| signal.points[i % signal.points.len()])
+            .collect();
+        let patch = m.patch(
+            a.expand
+                .config
+                .get::<S3Params>(crate::expand::s3::ID)?
+                .patch,
+        )?;
+        let arch = m.info.prop(meta::ARCH).unwrap_or("?").to_string();
+        let params = Arch::parse(&arch, m.info.spec.channels.len())
+            .map_or("?".to_string(), |x| x.parameters().to_string());
+        let run = || {
+            m.predict(
+                &scene.left,
+                signal,
+                &centres,
+                patch,
+                batch,
+                &Control::default(),
+            )
+        };
+        run()?;
+        let mut ts: Vec<f64> = (0..repeat)
+            .map(|_| {
+                let t = Instant::now();
+                run().map(|_| t.elapsed().as_secs_f64() * 1000.0 / n as f64)
+            })
+            .collect::<crate::Result<_>>()?;
+        ts.sort_by(f64::total_cmp);
+        let med = ts[ts.len() / 2];
+        table.rows.push(vec![
+            m.name.clone(),
+            arch,
+            params,
+            patch.to_string(),
+            batch.to_string(),
+            rayon::current_num_threads().to_string(),
+            format!("{med:.4}"),
+            format!("{:.4}", ts[0]),
+            format!("{:.0}", 1000.0 / med),
+        ]);
+    }
+    Ok(table)
+}
+
+pub(super) fn bench(a: BenchArgs) -> Result<()> {
+    // Checked before any timing, so a bad value does not cost the whole benchmark first.
+    use crate::expand::s3::MAX_BATCH;
+    if let Some(bad) = a.s3_bench_batch.iter().find(|&&b| b == 0 || b > MAX_BATCH) {
+        return Err(crate::Error::input(
+            "--s3-bench-batch",
+            format!("{bad}: must be in 1..={MAX_BATCH}"),
+        )
+        .into());
+    }
+    let config = PipelineConfig {
+        expand: a.expand.config.clone(),
+        eval: EvalParams::default(),
+        stereo: None,
+        guide: a.stereo.guide.config.clone(),
+    };
+    config.validate()?;
+    let (scene, signal) = a.scene.load()?;
+    let params = config.expand.clone();
+    let ev = Evaluator::new(scene.clone(), signal.clone(), &config)?;
+    describe(&scene, &signal);
+    let repeat = a.repeat.max(1);
+    let threads = rayon::current_num_threads();
+    let mut table = Table {
+        header: [
+            "method",
+            "image",
+            "points / disparities",
+            "threads",
+            "median ms",
+            "min ms",
+            "max ms",
+        ]
+        .map(String::from)
+        .to_vec(),
+        rows: Vec::new(),
+    };
+    let size = format!("{}x{}", scene.width(), scene.height());
+    let mut time = |name: &str, what: String, f: &dyn Fn() -> Result<()>| -> Result<()> {
+        f()?;
+        let mut ts: Vec<f64> = (0..repeat)
+            .map(|_| {
+                let t = Instant::now();
+                f().map(|_| t.elapsed().as_secs_f64() * 1000.0)
+            })
+            .collect::<Result<_>>()?;
+        ts.sort_by(f64::total_cmp);
+        table.rows.push(vec![
+            name.into(),
+            size.clone(),
+            what,
+            threads.to_string(),
+            format!("{:.2}", ts[ts.len() / 2]),
+            format!("{:.2}", ts[0]),
+            format!("{:.2}", ts[ts.len() - 1]),
+        ]);
+        Ok(())
+    };
+    let points = signal.points.len().to_string();
+    if matches!(a.what, BenchWhat::All | BenchWhat::Expand) {
+        let slic_params = params
+            .get::<crate::expand::slic::SlicExpandParams>(crate::expand::slic::ID)?
+            .slic();
+        let segments = crate::expand::slic::slic(&scene.left, &slic_params).count;
+        time(
+            &format!("slic segmentation only ({segments} segments)"),
+            points.clone(),
+            &|| {
+                std::hint::black_box(crate::expand::slic::slic(&scene.left, &slic_params));
+                Ok(())
+            },
+        )?;
+        for &kind in crate::expand::all() {
+            time(
+                &format!("expand {}", kind.as_str()),
+                points.clone(),
+                &|| {
+                    crate::expand::s3::clear_cache();
+                    std::hint::black_box(ev.expand(kind, &params)?);
+                    Ok(())
+                },
+            )?;
+        }
+    }
+    if matches!(a.what, BenchWhat::All | BenchWhat::Stereo) {
+        let sp = a.stereo.params().unwrap_or_default();
+        sp.validate()?;
+        let right = scene.right.as_ref().ok_or_else(|| {
+            crate::Error::input("bench", "the stereo benchmark needs a right image")
+        })?;
+        let ndisp = scene
+            .max_disp
+            .ok_or_else(|| crate::Error::input("--max-disp", "needed for the stereo benchmark"))?
+            as usize;
+        stereo::check_pair(&scene.left, right, ndisp)?;
+        let nd = ndisp.to_string();
+        time(
+            &format!(
+                "stereo matching cost ({:?} {}x{})",
+                sp.cost, sp.census_w, sp.census_h
+            ),
+            nd.clone(),
+            &|| {
+                std::hint::black_box(stereo::cost::matching_cost(&scene.left, right, ndisp, &sp));
+                Ok(())
+            },
+        )?;
+        let cv = stereo::cost::matching_cost(&scene.left, right, ndisp, &sp);
+        let gray = stereo::gray(&scene.left);
+        time(
+            &format!("stereo SGM aggregation ({} paths)", sp.paths),
+            nd.clone(),
+            &|| {
+                std::hint::black_box(stereo::sgm::aggregate(&cv, &gray, &sp));
+                Ok(())
+            },
+        )?;
+        drop(cv);
+        time(
+            "stereo full matcher (cost + SGM + WTA + LR + fill)",
+            nd,
+            &|| {
+                std::hint::black_box(stereo::match_pair(&scene.left, right, ndisp, &sp)?);
+                Ok(())
+            },
+        )?;
+    }
+    let calib = crate::scene::geometry::calib_3d(&scene);
+    if a.what == BenchWhat::Gdc || (a.what == BenchWhat::All && calib.is_some()) {
+        let calib = calib.ok_or_else(|| {
+            crate::Error::input(
+                "bench --what gdc",
+                "needs a calibration (calib file, or --focal and --baseline)",
+            )
+        })?;
+        let right = scene.right.as_ref().ok_or_else(|| {
+            crate::Error::input("bench --what gdc", "needs a right image for the base D")
+        })?;
+        let ndisp = scene
+            .max_disp
+            .ok_or_else(|| crate::Error::input("--max-disp", "needed for the base D"))?
+            as usize;
+        let sp = a.stereo.params().unwrap_or_default();
+        let gp: GdcParams = config.guide.get(crate::guide::gdc::ID)?;
+        // The matcher gives disparity whatever the scene's representation.
+        let base = stereo::match_pair(&scene.left, right, ndisp, &sp)?
+            .disparity
+            .map_valid(|v| {
+                calib
+                    .depth_from_disparity(v as f64)
+                    .map_or(f32::NAN, |z| z as f32)
+            });
+        let to_depth = |m: &crate::Map| {
+            crate::scene::geometry::depth_of(&scene, m)
+                .ok_or_else(|| crate::Error::input("bench --what gdc", "no stereo calibration"))
+        };
+        let hints = to_depth(&signal.to_map())?;
+        let conf = crate::Map::filled(hints.width, hints.height, 0.0);
+        let raw = signal.mask();
+        let correct = || {
+            crate::guide::gdc::correct(
+                &base,
+                &crate::guide::gdc::Hints {
+                    depth: &hints,
+                    confidence: &conf,
+                },
+                &raw,
+                calib,
+                &gp,
+            )
+        };
+        let (_, st) = correct()?;
+        time(
+            &format!(
+                "gdc (k {}, {} anchors, {} CG iterations)",
+                gp.k, st.anchors, st.cg_iterations
+            ),
+            format!("{} 3D points", st.points),
+            &|| {
+                std::hint::black_box(correct()?);
+                Ok(())
+            },
+        )?;
+    }
+    println!("{}", table.markdown());
+    if matches!(a.what, BenchWhat::All | BenchWhat::S3) {
+        println!("{}", bench_s3(&a, &scene, &signal, repeat)?.markdown());
+    }
+    if let Some(mib) = peak_rss_mib() {
+        println!("peak resident memory of this process: {mib:.0} MiB");
+    }
+    Ok(())
+}
