@@ -177,6 +177,17 @@ pub struct RunRecord {
     pub timings_ms: Timings,
 }
 
+impl RunRecord {
+    /// Where the run sorts in a table: by guidance, then method, in registry order (the paper's
+    /// Table 6 layout).
+    pub fn table_order(&self) -> (Option<usize>, Option<usize>) {
+        (
+            guide::all().iter().position(|g| *g == self.guidance),
+            expand::all().iter().position(|e| *e == self.expansion),
+        )
+    }
+}
+
 /// A run with its maps.
 pub struct RunOutput {
     pub record: RunRecord,

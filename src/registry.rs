@@ -160,6 +160,18 @@ impl<I: Id + Serialize> ParamSet<I> {
     pub fn raw(&self, id: I) -> Option<&serde_json::Value> {
         self.0.get(&id)
     }
+    /// `id`'s parameters as JSON, else `default`'s (the entry's defaults), else null.
+    pub fn raw_or(
+        &self,
+        id: I,
+        default: impl FnOnce() -> Option<serde_json::Value>,
+    ) -> serde_json::Value {
+        self.0
+            .get(&id)
+            .cloned()
+            .or_else(default)
+            .unwrap_or(serde_json::Value::Null)
+    }
     /// Sets `id`'s parameters.
     pub fn set<P: Params>(&mut self, id: I, p: &P) {
         self.0.insert(id, to_value(p));

@@ -2,7 +2,6 @@
 //! table, the grid's cells, pictures and figures (no egui type here either).
 
 use std::path::Path;
-use std::sync::Arc;
 
 use image::RgbImage;
 
@@ -10,12 +9,11 @@ use super::state::AppState;
 use super::worker::Loaded;
 use crate::export::composite::{Figure, FigurePanel};
 use crate::export::{write_atomic, write_png};
-use crate::pipeline::RunOutput;
+use crate::pipeline::{RunOutput, RunRecord};
 use crate::report::ReportTable;
 use crate::signal::SparseSignal;
 use crate::views::{self, MapRef, ViewId};
 use crate::Map;
-use crate::{expand, guide};
 
 impl AppState {
     /// Every map's value at a pixel, for the readout: the scene's maps, then each shown run's
@@ -63,15 +61,8 @@ impl AppState {
     /// The comparison table (the CLI's Table 6 layout) of every cached run of the scene, the
     /// base D first, runs ordered by guidance and method as in the registries.
     pub fn metrics_table(&self) -> ReportTable {
-        let mut runs: Vec<&Arc<RunOutput>> = self.cache.values().collect();
-        let pos = |r: &RunOutput| {
-            (
-                guide::all().iter().position(|g| *g == r.record.guidance),
-                expand::all().iter().position(|e| *e == r.record.expansion),
-            )
-        };
-        runs.sort_by_key(|r| pos(r));
-        let records: Vec<_> = runs.iter().map(|r| r.record.clone()).collect();
+        let mut records: Vec<_> = self.cache.values().map(|r| r.record.clone()).collect();
+        records.sort_by_key(RunRecord::table_order);
         let l = self.loaded.as_ref();
         ReportTable::comparison(
             l.and_then(|l| l.base.as_ref().map(|(_, b)| b)),

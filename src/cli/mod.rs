@@ -19,7 +19,9 @@ use crate::guide::gdc::GdcParams;
 use crate::guide::GuidanceId;
 use crate::guide::GuideArgs;
 use crate::metrics::RegionParams;
-use crate::pipeline::{EvalParams, Evaluator, PipelineConfig, Report, RunOutput, Slices};
+use crate::pipeline::{
+    EvalParams, Evaluator, PipelineConfig, Report, RunOutput, RunRecord, Slices,
+};
 use crate::scene::{load_scene, Representation, Scene, SceneSpec};
 use crate::signal::{build_signal, SampleSpec, SparseSignal};
 use crate::stereo::{self, CostKind, StereoParams};
@@ -772,12 +774,7 @@ fn compare(a: CompareArgs) -> Result<()> {
     }
     bar.finish_and_clear();
     // Table 6 layout: grouped by guidance, expansions in order within each group.
-    runs.sort_by_key(|r| {
-        (
-            guidances.iter().position(|g| *g == r.guidance),
-            methods.iter().position(|e| *e == r.expansion),
-        )
-    });
+    runs.sort_by_key(RunRecord::table_order);
     let report = ev.report(&params, runs);
     let table = comparison_table(&report);
     let stage = Staging::new(&a.out)?;

@@ -245,10 +245,7 @@ impl ExpandConfig {
     /// `id`'s parameters as JSON (its defaults when not set).
     pub fn raw(&self, id: ExpansionId) -> serde_json::Value {
         self.methods
-            .raw(id)
-            .cloned()
-            .or_else(|| id.method().ok().map(|m| m.default_params()))
-            .unwrap_or(serde_json::Value::Null)
+            .raw_or(id, || id.method().ok().map(|m| m.default_params()))
     }
     /// `id`'s parameters, typed (`P` must be the method's parameter struct).
     pub fn get<P: MethodParams>(&self, id: ExpansionId) -> Result<P> {

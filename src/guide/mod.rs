@@ -223,10 +223,7 @@ impl GuideConfig {
     /// `id`'s parameters as JSON (its defaults when not set).
     pub fn raw(&self, id: GuidanceId) -> serde_json::Value {
         self.0
-            .raw(id)
-            .cloned()
-            .or_else(|| id.guidance().ok().map(|g| g.default_params()))
-            .unwrap_or(serde_json::Value::Null)
+            .raw_or(id, || id.guidance().ok().map(|g| g.default_params()))
     }
     /// `id`'s parameters, typed.
     pub fn get<P: Params>(&self, id: GuidanceId) -> Result<P> {
