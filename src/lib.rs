@@ -2,7 +2,8 @@
 //!
 //! Data flows one way:
 //! [`scene`] → [`signal`] → [`expand`] → [`guide`] → [`metrics`] / [`export`],
-//! tied together by [`pipeline`]. Nothing here depends on a GUI.
+//! tied together by [`pipeline`]; [`dataset`] and [`evaluate`] run it over whole datasets.
+//! Nothing here depends on a GUI.
 
 // `!(x > 0.0)` is how NaN is rejected together with the bad values; index loops over several
 // parallel pixel arrays read clearer than zipped iterators.
@@ -12,7 +13,9 @@
 pub mod app;
 pub mod cli;
 pub mod control;
+pub mod dataset;
 pub mod error;
+pub mod evaluate;
 pub mod expand;
 pub mod export;
 pub mod guide;

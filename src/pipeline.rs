@@ -6,7 +6,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use image::RgbImage;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::control::Control;
 use crate::expand::{self, make_expander_with, ExpandConfig, Expansion, ExpansionId};
@@ -130,7 +130,7 @@ pub struct SceneInfo {
 }
 
 /// The expanded signal on its own.
-#[derive(Clone, Debug, Serialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct ExpandedStats {
     /// Fraction of pixels with C > 0 (source points included).
     pub density: f64,
@@ -150,7 +150,7 @@ pub struct ExpandedStats {
     pub edge_top_quarter_error: Option<f64>,
 }
 
-#[derive(Clone, Debug, Serialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct Timings {
     pub expansion: f64,
     pub guidance: f64,
@@ -158,7 +158,7 @@ pub struct Timings {
 }
 
 /// One expansion × guidance, as `metrics.json` records it.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct RunRecord {
     pub expansion: ExpansionId,
     pub guidance: GuidanceId,
@@ -235,7 +235,8 @@ pub struct Evaluator {
     pub guide: GuideConfig,
     regions: Option<Regions>,
     base: Option<(Map, BaseRecord)>,
-    stereo: Option<StereoState>,
+    /// Shared by the evaluators of every signal of one scene ([`Evaluator::for_signal`]).
+    stereo: Option<Arc<StereoState>>,
 }
 
 fn ms(t: Instant) -> f64 {
@@ -414,13 +415,47 @@ impl Evaluator {
                         ev.base = Some((d, rec));
                     }
                 }
-                ev.stereo = Some(StereoState {
+                ev.stereo = Some(Arc::new(StereoState {
                     raw,
                     gray,
                     gray_right: stereo::gray(right),
                     params: p,
-                });
+                }));
             }
+        }
+        Ok(ev)
+    }
+
+    /// The evaluator of another signal on the same scene: the matcher's volume and base
+    /// estimate are reused (not recomputed); the regions and the base's metrics follow the new
+    /// signal (the `noguide` region depends on it).
+    pub fn for_signal(&self, signal: Arc<SparseSignal>) -> Result<Self> {
+        let scene = &self.scene;
+        if (signal.width, signal.height) != (scene.width(), scene.height()) {
+            return Err(Error::input(
+                "sparse signal",
+                "size does not match the scene",
+            ));
+        }
+        let regions = scene
+            .gt
+            .as_ref()
+            .map(|gt| Regions::new(gt, &signal.mask(), scene.representation, &self.eval.regions));
+        let mut ev = Evaluator {
+            scene: scene.clone(),
+            signal,
+            eval: self.eval.clone(),
+            guide: self.guide.clone(),
+            regions,
+            base: None,
+            stereo: self.stereo.clone(),
+        };
+        if let Some((b, rec)) = &self.base {
+            let rec = BaseRecord {
+                metrics: ev.metrics(b),
+                ..rec.clone()
+            };
+            ev.base = Some((b.clone(), rec));
         }
         Ok(ev)
     }
@@ -637,7 +672,7 @@ impl Evaluator {
             scene: &self.scene,
             signal: &self.signal,
             base: self.base(),
-            stereo: self.stereo.as_ref(),
+            stereo: self.stereo.as_deref(),
             expansion: kind,
             expanded: &expansion,
         };

@@ -601,3 +601,84 @@ fn gui_flags_reach_the_runs_gdc_k() {
     assert_eq!(run.record.guidance, superdense::guide::gdc::ID);
     assert_eq!(run.record.stats["gdc"]["k"], 20, "{:?}", run.record.stats);
 }
+
+/// `gui --dataset MANIFEST`: the browser opens with the dataset's frames; *Evaluate* fills the
+/// table in the background; a column header sorts worst first; a frame opens in the inspector.
+#[test]
+fn the_dataset_browser_evaluates_sorts_and_opens_a_frame() {
+    use clap::Parser;
+    let d = tempfile::tempdir().unwrap();
+    let sd = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/sample");
+    let mut text = String::from("id,left,right,gt,calib,scale\n");
+    for (id, sc) in [("small", 0.2), ("mid", 0.3), ("big", 0.4)] {
+        text += &format!(
+            "{id},{},{},{},{},{sc}\n",
+            sd.join("motorcycle_left.png").display(),
+            sd.join("motorcycle_right.png").display(),
+            sd.join("motorcycle_disp.npz").display(),
+            sd.join("calib.txt").display()
+        );
+    }
+    let m = d.path().join("three.csv");
+    std::fs::write(&m, text).unwrap();
+    let cli = superdense::cli::Cli::try_parse_from([
+        "superdense",
+        "gui",
+        "--scale",
+        "0.25",
+        "--guidance",
+        "output",
+        "--dataset",
+        m.to_str().unwrap(),
+    ])
+    .unwrap();
+    let Some(superdense::cli::Command::Gui(args)) = cli.command else {
+        panic!("not gui");
+    };
+    let mut h = harness_of(superdense::cli::gui_launch_options(&args), false);
+    wait(&mut h, "the first result", |a| a.state().has_result());
+    assert!(h.state().state().browser_shown());
+    h.get_by_label("Evaluate").click();
+    h.run_steps(2);
+    wait(&mut h, "the dataset's results", |a| {
+        let b = a.state().browser().unwrap();
+        b.progress().is_none() && b.results.len() == 3
+    });
+    let b = h.state().state().browser().unwrap();
+    assert!(b.results.values().all(|r| r.error.is_none()));
+    assert_eq!(b.guidance, Some(output::ID));
+    // Sort by ad-hoc's Avg: the worst frame first.
+    h.get_by_label("adhoc Avg").click();
+    h.run_steps(2);
+    let b = h.state().state().browser().unwrap();
+    let rows = b.rows();
+    let avg = |f: &str| {
+        b.value(f, adhoc::ID, superdense::app::dataset::Stat::Primary)
+            .unwrap()
+    };
+    assert!(b.descending);
+    assert!(
+        avg(&rows[0].frame) >= avg(&rows[1].frame) && avg(&rows[1].frame) >= avg(&rows[2].frame)
+    );
+    let worst = rows[0].frame.clone();
+    let width = match worst.as_str() {
+        "small" => 148,
+        "mid" => 222,
+        _ => 296,
+    };
+    h.get_by_label(&worst).click();
+    wait(&mut h, "the opened frame", |a| {
+        a.state().loaded().is_some_and(|l| l.info.width == width) && a.state().has_result()
+    });
+    // The figure and the table export.
+    let fig = d.path().join("strips.svg");
+    h.state_mut()
+        .apply(Command::ExportDatasetFigure(fig.clone()));
+    let tab = d.path().join("frames.csv");
+    h.state_mut()
+        .apply(Command::ExportDatasetTable(tab.clone()));
+    assert!(std::fs::read_to_string(&fig).unwrap().contains("<svg"));
+    let csv = std::fs::read_to_string(&tab).unwrap();
+    assert_eq!(csv.lines().count(), 4, "{csv}");
+    assert!(csv.lines().nth(1).unwrap().starts_with(&worst), "{csv}");
+}

@@ -10,6 +10,8 @@
 //!   `--bench-frames` hooks.
 
 pub mod bench;
+pub mod browser;
+pub mod dataset;
 pub mod gpu;
 pub mod grid;
 pub mod panels;
@@ -64,6 +66,8 @@ pub struct LaunchOptions {
     pub expansion: Option<ExpansionId>,
     pub guidance: Option<GuidanceId>,
     pub expand: Option<ExpandConfig>,
+    /// Open this dataset (folder, manifest or `eval` output) in the browser.
+    pub dataset: Option<PathBuf>,
 }
 
 impl LaunchOptions {
@@ -78,6 +82,7 @@ impl LaunchOptions {
             figure: None,
             expansion: None,
             guidance: None,
+            dataset: None,
             expand: None,
         }
     }
@@ -154,11 +159,14 @@ impl App {
             Colours::Auto if !software => gpu::install(rs),
             _ => false,
         };
-        let state = AppState::new(
+        let mut state = AppState::new(
             settings,
             opts.load.clone(),
             Arc::new(move || ctx.request_repaint()),
         );
+        if let Some(d) = &opts.dataset {
+            state.apply(Command::OpenDataset(d.clone()));
+        }
         App {
             state,
             grid: grid::Grid::default(),
@@ -387,6 +395,7 @@ impl eframe::App for App {
         let (st, grid, gpu) = (&self.state, &mut self.grid, self.gpu);
         egui::CentralPanel::default().show(ui, |ui| grid.ui(ui, st, gpu, &mut out));
         plots::sweep_window(&ctx, &self.state, &mut out);
+        browser::window(&ctx, &self.state, &mut out);
         self.commands.append(&mut out);
         self.flush();
         if !self.state.wanted().is_empty() || self.state.activity().is_some() {

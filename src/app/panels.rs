@@ -70,6 +70,29 @@ pub fn top_ui(ui: &mut egui::Ui, st: &AppState, out: &mut Vec<Command>) {
                 out.push(Command::OpenPath(p));
             }
         }
+        ui.menu_button("Open dataset…", |ui| {
+            if ui
+                .button("folder…")
+                .on_hover_text(
+                    "A dataset folder, or an `superdense eval` output folder with its results",
+                )
+                .clicked()
+            {
+                if let Some(p) = rfd::FileDialog::new().pick_folder() {
+                    out.push(Command::OpenDataset(p));
+                }
+                ui.close();
+            }
+            if ui.button("manifest…").clicked() {
+                if let Some(p) = pick_file("manifest", &["csv", "json"]) {
+                    out.push(Command::OpenDataset(p));
+                }
+                ui.close();
+            }
+        });
+        if st.browser().is_some() && !st.browser_shown() && ui.button("Dataset").clicked() {
+            out.push(Command::ShowDataset(true));
+        }
         ui.menu_button("Recent", |ui| {
             for r in &st.settings.recent {
                 if ui.button(r).clicked() {

@@ -8,6 +8,8 @@ use crate::expand::{self, ExpandConfig, ExpansionId};
 use crate::guide::{self, GuidanceId};
 use crate::views::{self, ViewId};
 
+pub use super::dataset::SortKey;
+
 /// Shared zoom/pan of the views: `center` in image pixels, `zoom` in screen points per image
 /// pixel relative to fitting the whole image.
 #[derive(Clone, Copy, Debug, Serialize, Deserialize)]
@@ -130,4 +132,18 @@ pub enum Command {
     ExportView(ViewId, String, PathBuf),
     /// The scene and every cached run to rerun: a viewer (`None`) or an `.rrd` file.
     Record3d(Option<PathBuf>),
+    /// Opens a dataset folder, a manifest or an `eval` output folder in the dataset browser.
+    OpenDataset(PathBuf),
+    /// Evaluates the browser's frames in the background with the current settings.
+    EvaluateDataset,
+    CancelDataset,
+    ShowDataset(bool),
+    /// The guidance the browser's table shows.
+    DatasetGuidance(GuidanceId),
+    SortDataset(SortKey),
+    /// Opens a frame of the browser's dataset in the inspector, with the current settings.
+    OpenFrame(String),
+    /// The browser's strip plot (.png / .svg) or table (.csv / .md).
+    ExportDatasetFigure(PathBuf),
+    ExportDatasetTable(PathBuf),
 }

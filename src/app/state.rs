@@ -6,8 +6,10 @@ use std::collections::{HashMap, HashSet};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use super::dataset::Browser;
 pub use super::settings::{Command, Settings, Transform};
 use super::worker::{self, LoadSpec, Loaded, Request, Response, RunKey, Worker};
+use crate::evaluate::Plan;
 use crate::expand::ExpansionId;
 use crate::guide::gsm::GsmParams;
 use crate::guide::{self, GuidanceId};
@@ -46,6 +48,9 @@ pub struct AppState {
     pub(super) recording: Option<std::sync::mpsc::Receiver<Result<String, String>>>,
     /// Runs received since the app last looked (screenshots wait for results to settle).
     pub(super) results: u64,
+    /// The dataset browser (a dataset and its per-frame results), and whether it shows.
+    pub(super) browser: Option<Box<Browser>>,
+    pub(super) show_browser: bool,
 }
 
 /// GSM's settings in a configuration (its defaults if they do not read).
@@ -89,6 +94,8 @@ impl AppState {
             status_line: String::new(),
             recording: None,
             results: 0,
+            browser: None,
+            show_browser: false,
         }
     }
 
@@ -267,6 +274,35 @@ impl AppState {
             .is_some_and(|l| crate::scene::geometry::calib_3d(&l.scene).is_some())
     }
 
+    /// The dataset browser, when a dataset is open.
+    pub fn browser(&self) -> Option<&Browser> {
+        self.browser.as_deref()
+    }
+    pub fn browser_shown(&self) -> bool {
+        self.show_browser && self.browser.is_some()
+    }
+
+    /// What the browser's evaluation runs: every expansion under the current guidance, with the
+    /// current settings, signal and seed.
+    pub fn dataset_plan(&self) -> Plan {
+        let mut config = self
+            .loaded
+            .as_ref()
+            .map(|l| l.spec.config.clone())
+            .unwrap_or_else(|| self.load.config.clone());
+        config.expand = self.settings.params.clone();
+        Plan {
+            config,
+            expansions: crate::expand::all().to_vec(),
+            guidances: vec![self.settings.guidance],
+            sample: self
+                .loaded
+                .as_ref()
+                .map_or(self.load.sample, |l| l.spec.sample),
+            seeds: vec![self.load.seed],
+        }
+    }
+
     /// The guidances the loaded scene supports.
     pub fn guidances(&self) -> Vec<GuidanceId> {
         self.loaded
@@ -358,7 +394,104 @@ impl AppState {
                 self.report_export(r, &p);
             }
             Command::Record3d(target) => self.record_3d(target),
+            Command::OpenDataset(p) => match Browser::open(&p) {
+                Ok(b) => {
+                    self.status_line = format!(
+                        "dataset {} — {} frames ({}, {})",
+                        b.dataset.name,
+                        b.dataset.frames.len(),
+                        b.dataset.kind.as_str(),
+                        b.source
+                    );
+                    self.browser = Some(Box::new(b));
+                    self.show_browser = true;
+                }
+                Err(e) => self.error = Some(crate::pipeline::describe_for_people(&e)),
+            },
+            Command::EvaluateDataset => {
+                let plan = self.dataset_plan();
+                let wake = self.wake.clone();
+                if let Some(b) = self.browser.as_mut() {
+                    if let Err(e) = b.start(plan, wake) {
+                        self.error = Some(crate::pipeline::describe_for_people(&e));
+                    }
+                }
+            }
+            Command::CancelDataset => {
+                if let Some(b) = self.browser.as_mut() {
+                    b.cancel();
+                }
+            }
+            Command::ShowDataset(on) => self.show_browser = on,
+            Command::DatasetGuidance(g) => {
+                if let Some(b) = self.browser.as_mut() {
+                    b.guidance = Some(g);
+                }
+            }
+            Command::SortDataset(k) => {
+                if let Some(b) = self.browser.as_mut() {
+                    b.sort_by(k);
+                }
+            }
+            Command::OpenFrame(id) => self.open_frame(&id),
+            Command::ExportDatasetFigure(p) => {
+                let r = self.export_dataset_figure(&p);
+                self.report_export(r, &p);
+            }
+            Command::ExportDatasetTable(p) => {
+                let r = self.export_dataset_table(&p);
+                self.report_export(r, &p);
+            }
         }
+    }
+
+    /// Loads a frame of the browser's dataset with the current settings, signal and seed (the
+    /// shown scene stays if it fails).
+    fn open_frame(&mut self, id: &str) {
+        let Some(frame) = self.browser.as_ref().and_then(|b| b.frame(id)).cloned() else {
+            self.error = Some(format!("frame {id}: not in the open dataset's listing"));
+            return;
+        };
+        self.reload_with(|l| l.scene = frame.spec);
+    }
+
+    fn export_dataset_table(&self, p: &Path) -> crate::Result<()> {
+        let b = self
+            .browser
+            .as_ref()
+            .ok_or_else(|| crate::Error::input("export", "no dataset is open"))?;
+        let t = b.table();
+        let text = match p.extension().and_then(|e| e.to_str()) {
+            Some("md") => t.markdown(),
+            Some("tex") => t.latex(),
+            _ => t.csv(),
+        };
+        crate::io::write_atomic(p, text.as_bytes())
+    }
+
+    fn export_dataset_figure(&self, p: &Path) -> crate::Result<()> {
+        let b = self
+            .browser
+            .as_ref()
+            .ok_or_else(|| crate::Error::input("export", "no dataset is open"))?;
+        let metric = b.metrics()[0];
+        let unit = b
+            .results
+            .values()
+            .find_map(|r| r.unit.clone())
+            .unwrap_or_default();
+        let groups: Vec<(String, Vec<f64>)> = b
+            .strips()
+            .into_iter()
+            .map(|(e, v)| (e.to_string(), v.into_iter().map(|x| x.1).collect()))
+            .collect();
+        let title = format!(
+            "{} — {} per frame, guidance {}",
+            b.dataset.name,
+            metric.label,
+            b.guidance.map_or("–", |g| g.as_str())
+        );
+        crate::export::plot::strip_plot(p, &title, &format!("{} ({unit})", metric.label), &groups)
     }
 
     fn report_export(&mut self, r: crate::Result<()>, p: &Path) {
@@ -370,7 +503,7 @@ impl AppState {
 
     /// Takes the worker's results; true when anything arrived.
     pub fn receive(&mut self) -> bool {
-        let mut any = false;
+        let mut any = self.browser.as_mut().is_some_and(|b| b.poll());
         while let Ok(r) = self.worker.rx.try_recv() {
             any = true;
             self.take(r);

@@ -27,6 +27,7 @@ use crate::signal::{build_signal, SampleSpec, SparseSignal};
 use crate::stereo::{self, CostKind, StereoParams};
 
 mod bench;
+pub mod eval;
 mod slice;
 mod sweep;
 #[cfg(test)]
@@ -64,6 +65,10 @@ pub enum Command {
     Gui(GuiArgs),
     /// Error vs sparse density for each expansion (paper Fig. 7): sweep.csv and sweep.png in --out.
     Sweep(SweepArgs),
+    /// Whole datasets: every frame × seed × expansion × guidance, with bootstrap intervals and
+    /// paired comparisons (frames.jsonl/.csv, summary.md/.csv/.tex, paired.md/.csv in --out);
+    /// `eval merge` joins shards.
+    Eval(eval::EvalCmd),
     /// Trains an S³ confidence model on synthetic scenes and writes it as ONNX (feature `train`).
     Train(TrainArgs),
 }
@@ -208,6 +213,10 @@ pub struct GuiArgs {
     /// Start with this guidance (default: the last session's).
     #[arg(long, value_enum)]
     pub guidance: Option<GuidanceId>,
+    /// Open this dataset in the browser (a dataset folder, a manifest, or an `eval` --out
+    /// folder with its results).
+    #[arg(long)]
+    pub dataset: Option<PathBuf>,
 }
 
 /// Where the scene and the sparse signal come from. With no PATH and no --left: the built-in sample.
@@ -583,8 +592,12 @@ pub fn flag_of(id: &str) -> String {
 }
 
 /// Exit codes: 0 done, 1 an output could not be written (or another failure), 2 bad input
-/// (a file or a setting), 3 an internal failure (not the input's fault).
+/// (a file or a setting), 3 an internal failure (not the input's fault); `eval`: 10 + the
+/// number of frames that failed (at most 110) when the others were evaluated.
 pub fn exit_code(e: &anyhow::Error) -> u8 {
+    if let Some(f) = e.downcast_ref::<eval::FramesFailed>() {
+        return f.exit_code();
+    }
     match e.downcast_ref::<crate::Error>() {
         Some(e) if e.is_internal() => 3,
         Some(e) if e.is_bad_input() => 2,
@@ -621,6 +634,7 @@ pub fn dispatch(cli: Cli) -> Result<()> {
         Some(Command::Gui(a)) => gui(a),
         Some(Command::Train(a)) => train(a),
         Some(Command::Sweep(a)) => sweep(a),
+        Some(Command::Eval(a)) => eval::eval(a),
         None => {
             // The defaults of every option, as `superdense gui` with no arguments.
             #[derive(Parser)]
@@ -654,6 +668,7 @@ pub fn gui_launch_options(a: &GuiArgs) -> crate::app::LaunchOptions {
         expansion: a.expansion,
         guidance: a.guidance,
         expand: a.expand.explicit.then(|| a.expand.config.clone()),
+        dataset: a.dataset.clone(),
     }
 }
 

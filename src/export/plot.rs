@@ -134,3 +134,130 @@ pub fn panels_png(path: &Path, panels: &[Panel], panel_w: u32, h: u32) -> Result
         .ok_or_else(|| Error::write(path, "plot buffer has the wrong size"))?;
     super::write_png(path, &img)
 }
+
+/// One group of a strip plot: a name and its values (one per frame).
+pub type Strip = (String, Vec<f64>);
+
+fn draw_strips<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    title: &str,
+    y_label: &str,
+    groups: &[Strip],
+    path: &Path,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let (lo, hi) = range(groups.iter().flat_map(|g| g.1.iter().copied())).unwrap_or((0.0, 1.0));
+    let pad = ((hi - lo) * 0.08).max(1e-6);
+    let n = groups.len().max(1);
+    let names: Vec<String> = groups.iter().map(|g| g.0.clone()).collect();
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, ("sans-serif", 20))
+        .margin(14)
+        .x_label_area_size(40)
+        .y_label_area_size(64)
+        .build_cartesian_2d(-0.5..(n as f64 - 0.5), (lo - pad)..(hi + pad))
+        .map_err(pe(path))?;
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .x_labels(n)
+        .x_label_formatter(&|x| {
+            let i = x.round();
+            if (x - i).abs() < 1e-6 && i >= 0.0 {
+                names.get(i as usize).cloned().unwrap_or_default()
+            } else {
+                String::new()
+            }
+        })
+        .y_desc(y_label)
+        .label_style(("sans-serif", 15))
+        .draw()
+        .map_err(pe(path))?;
+    for (i, (_, values)) in groups.iter().enumerate() {
+        let c = Palette99::pick(i).mix(0.95);
+        let x = i as f64;
+        let mut v: Vec<f64> = values.iter().copied().filter(|v| v.is_finite()).collect();
+        v.sort_by(f64::total_cmp);
+        if v.is_empty() {
+            continue;
+        }
+        let q = |f: f64| v[((v.len() - 1) as f64 * f).round() as usize];
+        let (q1, med, q3) = (q(0.25), q(0.5), q(0.75));
+        let rect = Rectangle::new([(x - 0.25, q1), (x + 0.25, q3)], c.mix(0.2).filled());
+        chart.draw_series([rect]).map_err(pe(path))?;
+        let lines = [
+            vec![(x - 0.25, med), (x + 0.25, med)],
+            vec![(x, v[0]), (x, q1)],
+            vec![(x, q3), (x, v[v.len() - 1])],
+        ];
+        chart
+            .draw_series(
+                lines
+                    .into_iter()
+                    .map(|l| PathElement::new(l, c.stroke_width(2))),
+            )
+            .map_err(pe(path))?;
+        chart
+            .draw_series(values.iter().enumerate().map(|(k, &y)| {
+                // A fixed spread by position (frames stay where they were).
+                let jitter = ((k * 37) % 17) as f64 / 17.0 - 0.5;
+                Circle::new((x + 0.35 * jitter, y), 3, c.filled())
+            }))
+            .map_err(pe(path))?;
+    }
+    Ok(())
+}
+
+/// A strip plot with a box per group (quartiles, median, whiskers to the extremes): `.png` or
+/// `.svg` by the extension, written atomically.
+pub fn strip_plot(path: &Path, title: &str, y_label: &str, groups: &[Strip]) -> Result<()> {
+    font()?;
+    let (w, h) = (160 * groups.len().max(3) as u32 + 120, 480u32);
+    let ext = path
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default();
+    if ext == "svg" {
+        let mut svg = String::new();
+        {
+            let root = SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area();
+            root.fill(&WHITE).map_err(pe(path))?;
+            draw_strips(&root, title, y_label, groups, path)?;
+            root.present().map_err(pe(path))?;
+        }
+        return crate::io::write_atomic(path, svg.as_bytes());
+    }
+    let mut buf = vec![255u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(pe(path))?;
+        draw_strips(&root, title, y_label, groups, path)?;
+        root.present().map_err(pe(path))?;
+    }
+    let img = image::RgbImage::from_raw(w, h, buf)
+        .ok_or_else(|| Error::write(path, "plot buffer has the wrong size"))?;
+    super::write_png(path, &img)
+}
+
+#[cfg(test)]
+mod strip_tests {
+    use super::*;
+
+    #[test]
+    fn strip_plots_write_png_and_svg() {
+        let d = tempfile::tempdir().unwrap();
+        let groups = vec![
+            ("nearest".to_string(), vec![0.5, 0.7, 0.9]),
+            ("adhoc".to_string(), vec![0.4, 0.45]),
+        ];
+        let png = d.path().join("s.png");
+        strip_plot(&png, "t", "Avg (px)", &groups).unwrap();
+        assert!(image::open(&png).unwrap().width() > 400);
+        let svg = d.path().join("s.svg");
+        strip_plot(&svg, "t", "Avg (px)", &groups).unwrap();
+        let text = std::fs::read_to_string(&svg).unwrap();
+        assert!(text.starts_with("<svg") && text.contains("nearest") && text.contains("<circle"));
+    }
+}

@@ -9,7 +9,7 @@
 pub mod improved;
 pub mod regions;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::scene::{Calib, Representation};
 use crate::Map;
@@ -18,7 +18,7 @@ pub use improved::improved_percent;
 pub use regions::{RegionParams, Regions};
 
 /// The metrics of one region.
-#[derive(Clone, Debug, Default, Serialize, PartialEq)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
 pub struct MetricSet {
     /// Pixels evaluated (valid GT and a valid estimate, inside the region).
     pub count: usize,
@@ -42,7 +42,7 @@ pub struct MetricSet {
 }
 
 /// Metrics per region.
-#[derive(Clone, Debug, Serialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct RegionMetrics {
     pub all: MetricSet,
     pub edges: MetricSet,

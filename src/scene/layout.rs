@@ -40,6 +40,11 @@ pub struct SceneFiles {
     pub gt: Option<PathBuf>,
     pub calib: Option<PathBuf>,
     pub lidar: Option<PathBuf>,
+    /// The GT PNG's scale (value = raw / scale) where the layout says it (Middlebury 2001–2006:
+    /// `info.txt`'s first line).
+    pub gt_scale: Option<f32>,
+    /// The layout's GT needs a scale that no side file gave (then `--gt-scale` must).
+    pub gt_scale_missing: bool,
 }
 
 const SAMPLE_LEFT: &[u8] = include_bytes!("../../assets/sample/motorcycle_left.png");
@@ -47,14 +52,15 @@ const SAMPLE_RIGHT: &[u8] = include_bytes!("../../assets/sample/motorcycle_right
 const SAMPLE_DISP: &[u8] = include_bytes!("../../assets/sample/motorcycle_disp.npz");
 const SAMPLE_CALIB: &str = include_str!("../../assets/sample/calib.txt");
 
-fn sorted_entries(dir: &Path) -> Result<Vec<PathBuf>> {
+/// A folder's entries, sorted by name.
+pub fn sorted_entries(dir: &Path) -> Result<Vec<PathBuf>> {
     let rd = std::fs::read_dir(dir).map_err(|e| Error::read(dir, e))?;
     let mut v: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).collect();
     v.sort();
     Ok(v)
 }
 
-fn file_name(p: &Path) -> String {
+pub fn file_name(p: &Path) -> String {
     p.file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default()
@@ -67,11 +73,157 @@ fn find(entries: &[PathBuf], pred: impl Fn(&str) -> bool) -> Option<PathBuf> {
         .cloned()
 }
 
-/// Detects a folder layout: Middlebury, KITTI stereo (`image_2/`…), flat KITTI files
-/// (`image_2_*.png`, `velodyne_*.bin`, `calib_*.txt`) or the sample's (`*_left.png`).
+/// Image files a layout may name.
+pub fn is_image_name(n: &str) -> bool {
+    let n = n.to_ascii_lowercase();
+    n.ends_with(".png") || n.ends_with(".jpg") || n.ends_with(".jpeg")
+}
+
+/// KITTI stereo's (left, right, GT) folder names: 2015's colour pair, 2012's colour pair, then
+/// 2012's gray pair; GT from `disp_occ_0` (2015) or `disp_occ` (2012).
+const KITTI_PAIRS: [(&str, &str); 3] = [
+    ("image_2", "image_3"),
+    ("colored_0", "colored_1"),
+    ("image_0", "image_1"),
+];
+
+/// The left-image folder of a KITTI stereo training folder and its right-image folder.
+pub fn kitti_stereo_dirs(dir: &Path) -> Option<(PathBuf, PathBuf)> {
+    KITTI_PAIRS
+        .iter()
+        .map(|(l, r)| (dir.join(l), dir.join(r)))
+        .find(|(l, _)| l.is_dir())
+}
+
+/// The files of one KITTI stereo frame (`left` in the left-image folder): the right image and
+/// GT of the same name, and `calib_cam_to_cam/<id>.txt` (2015) or `calib/<id>.txt` (2012)
+/// where `<id>` is the name without its `_10` frame suffix.
+pub fn kitti_stereo_files(dir: &Path, right_dir: &Path, left: PathBuf) -> SceneFiles {
+    let name = file_name(&left);
+    let stem = left
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let id = stem
+        .rsplit_once('_')
+        .map_or(stem.as_str(), |(id, _)| id)
+        .to_string();
+    let gt = ["disp_occ_0", "disp_occ"]
+        .iter()
+        .map(|g| dir.join(g).join(&name))
+        .find(|p| p.is_file());
+    let calib = ["calib_cam_to_cam", "calib"]
+        .iter()
+        .map(|c| dir.join(c).join(format!("{id}.txt")))
+        .find(|p| p.is_file());
+    SceneFiles {
+        layout: "kitti-stereo",
+        right: Some(right_dir.join(&name)).filter(|p| p.is_file()),
+        gt,
+        calib,
+        left: Some(left),
+        ..Default::default()
+    }
+}
+
+/// The frames of a KITTI stereo folder: the reference frames (`*_10.png`), else every image.
+pub fn kitti_stereo_frames(left_dir: &Path) -> Result<Vec<PathBuf>> {
+    let lefts = sorted_entries(left_dir)?;
+    let tens: Vec<PathBuf> = lefts
+        .iter()
+        .filter(|p| p.is_file() && file_name(p).ends_with("_10.png"))
+        .cloned()
+        .collect();
+    Ok(if tens.is_empty() {
+        lefts
+            .into_iter()
+            .filter(|p| p.is_file() && is_image_name(&file_name(p)))
+            .collect()
+    } else {
+        tens
+    })
+}
+
+/// The files of the flat KITTI frame `id` (`image_2_<id>.png`, `image_3_<id>.png`,
+/// `disp_occ_0_<id>.png`, `calib_<id>.txt`, `velodyne_<id>.bin`), found among `entries`.
+pub fn kitti_flat_files(entries: &[PathBuf], left: PathBuf) -> SceneFiles {
+    let name = file_name(&left);
+    let rest = name.strip_prefix("image_2_").unwrap_or(&name).to_string();
+    let stem = Path::new(&rest)
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    // The object benchmark names calib and scan by the frame without the `_10` suffix.
+    let short = stem.rsplit_once('_').map_or(stem.as_str(), |(a, _)| a);
+    let named = |prefix: &str, ext: &str| {
+        find(entries, |n| {
+            n.starts_with(prefix)
+                && n.to_ascii_lowercase().ends_with(ext)
+                && (n[prefix.len()..].starts_with(&stem) || n[prefix.len()..].starts_with(short))
+        })
+    };
+    SceneFiles {
+        layout: "kitti-flat",
+        right: find(entries, |n| n == format!("image_3_{rest}")),
+        gt: named("disp_occ_0_", ".png"),
+        calib: named("calib_", ".txt"),
+        lidar: named("velodyne_", ".bin"),
+        left: Some(left),
+        ..Default::default()
+    }
+}
+
+/// Middlebury 2001–2006 scene folders: (left, right, GT) names, then the scale from
+/// `info.txt`'s first line (value = raw / scale).
+const MIDDLEBURY_CLASSIC: [(&str, &str, &[&str]); 3] = [
+    ("imL.png", "imR.png", &["groundtruth.png", "dispL.png"]),
+    ("im2.png", "im6.png", &["disp2.png"]),
+    ("view1.png", "view5.png", &["disp1.png"]),
+];
+
+/// The files of a Middlebury 2001–2006 scene folder (`imL`/`imR`/`groundtruth`, `im2`/`im6`/
+/// `disp2`, or `view1`/`view5`/`disp1`; the GT scale from `info.txt`), if it is one.
+pub fn middlebury_classic(dir: &Path) -> Result<Option<SceneFiles>> {
+    let Some((l, r, gts)) = MIDDLEBURY_CLASSIC
+        .iter()
+        .find(|(l, _, _)| dir.join(l).is_file())
+    else {
+        return Ok(None);
+    };
+    let gt = gts.iter().map(|g| dir.join(g)).find(|p| p.is_file());
+    let info = dir.join("info.txt");
+    let gt_scale = if info.is_file() {
+        let text = std::fs::read_to_string(&info).map_err(|e| Error::read(&info, e))?;
+        let first = text.lines().next().unwrap_or("").trim();
+        match first.parse::<f32>() {
+            Ok(v) if v.is_finite() && v > 0.0 => Some(v),
+            _ => {
+                return Err(Error::format(
+                    &info,
+                    format!("line 1 must be the GT scale (a positive number), found '{first}'"),
+                ))
+            }
+        }
+    } else {
+        None
+    };
+    Ok(Some(SceneFiles {
+        layout: "middlebury-classic",
+        left: Some(dir.join(l)),
+        right: Some(dir.join(r)).filter(|p| p.is_file()),
+        gt_scale_missing: gt.is_some() && gt_scale.is_none(),
+        gt,
+        gt_scale,
+        calib: Some(dir.join("calib.txt")).filter(|p| p.is_file()),
+        lidar: None,
+    }))
+}
+
+/// Detects a folder layout: Middlebury 2014 (`im0.png`…), Middlebury 2001–2006 (`imL.png`…),
+/// KITTI stereo (`image_2/`…), flat KITTI files (`image_2_*.png`, `velodyne_*.bin`,
+/// `calib_*.txt`) or the sample's (`*_left.png`).
 pub fn detect(dir: &Path, frame: Option<&str>) -> Result<SceneFiles> {
     let entries = sorted_entries(dir)?;
-    let is_img = |n: &str| n.ends_with(".png") || n.ends_with(".jpg") || n.ends_with(".jpeg");
     if dir.join("im0.png").is_file() {
         return Ok(SceneFiles {
             layout: "middlebury",
@@ -79,14 +231,16 @@ pub fn detect(dir: &Path, frame: Option<&str>) -> Result<SceneFiles> {
             right: Some(dir.join("im1.png")).filter(|p| p.is_file()),
             gt: find(&entries, |n| n.starts_with("disp0") && n.ends_with(".pfm")),
             calib: Some(dir.join("calib.txt")).filter(|p| p.is_file()),
-            lidar: None,
+            ..Default::default()
         });
     }
-    if dir.join("image_2").is_dir() {
-        let lefts = sorted_entries(&dir.join("image_2"))?;
+    if let Some(files) = middlebury_classic(dir)? {
+        return Ok(files);
+    }
+    if let Some((left_dir, right_dir)) = kitti_stereo_dirs(dir) {
         let left = match frame {
             Some(f) => {
-                let p = dir.join("image_2").join(f);
+                let p = left_dir.join(f);
                 if !p.is_file() {
                     return Err(Error::param(
                         "frame",
@@ -95,33 +249,15 @@ pub fn detect(dir: &Path, frame: Option<&str>) -> Result<SceneFiles> {
                 }
                 p
             }
-            None => find(&lefts, |n| n.ends_with("_10.png"))
-                .or_else(|| find(&lefts, is_img))
-                .ok_or_else(|| Error::format(&dir.join("image_2"), "holds no image"))?,
+            None => kitti_stereo_frames(&left_dir)?
+                .into_iter()
+                .next()
+                .ok_or_else(|| Error::format(&left_dir, "holds no image"))?,
         };
-        let name = file_name(&left);
-        return Ok(SceneFiles {
-            layout: "kitti-stereo",
-            right: Some(dir.join("image_3").join(&name)).filter(|p| p.is_file()),
-            gt: Some(dir.join("disp_occ_0").join(&name)).filter(|p| p.is_file()),
-            calib: None,
-            lidar: None,
-            left: Some(left),
-        });
+        return Ok(kitti_stereo_files(dir, &right_dir, left));
     }
-    if let Some(left) = find(&entries, |n| n.starts_with("image_2_") && is_img(n)) {
-        return Ok(SceneFiles {
-            layout: "kitti-flat",
-            left: Some(left),
-            right: find(&entries, |n| n.starts_with("image_3_") && is_img(n)),
-            gt: find(&entries, |n| {
-                n.starts_with("disp_occ_0_") && n.ends_with(".png")
-            }),
-            calib: find(&entries, |n| n.starts_with("calib") && n.ends_with(".txt")),
-            lidar: find(&entries, |n| {
-                n.starts_with("velodyne") && n.ends_with(".bin")
-            }),
-        });
+    if let Some(left) = find(&entries, |n| n.starts_with("image_2_") && is_image_name(n)) {
+        return Ok(kitti_flat_files(&entries, left));
     }
     if let Some(left) = find(&entries, |n| n.ends_with("_left.png")) {
         let gt = ["_disp.npz", "_disp.npy", "_disp.pfm", "_disp.png"]
@@ -133,14 +269,15 @@ pub fn detect(dir: &Path, frame: Option<&str>) -> Result<SceneFiles> {
             right: find(&entries, |n| n.ends_with("_right.png")),
             gt,
             calib: Some(dir.join("calib.txt")).filter(|p| p.is_file()),
-            lidar: None,
+            ..Default::default()
         });
     }
     Err(Error::format(
         dir,
-        "no known scene layout (Middlebury im0.png/im1.png/disp0*.pfm/calib.txt, KITTI image_2/ \
-         image_3/ disp_occ_0/, image_2_*.png files, or *_left.png/*_right.png/*_disp.npz); \
-         name the files with --left/--right/--gt",
+        "no known scene layout (Middlebury im0.png/im1.png/disp0*.pfm/calib.txt, Middlebury \
+         2001-2006 imL.png/imR.png/groundtruth.png/info.txt, KITTI image_2/ image_3/ disp_occ_0/, \
+         image_2_*.png files, or *_left.png/*_right.png/*_disp.npz); name the files with \
+         --left/--right/--gt",
     ))
 }
 
@@ -195,6 +332,18 @@ pub fn load_scene(spec: &SceneSpec) -> Result<Scene> {
     let gt_path = pick(&spec.gt, &files.gt);
     let calib_path = pick(&spec.calib, &files.calib);
     let lidar_path = pick(&spec.lidar, &files.lidar);
+    if files.gt_scale_missing && spec.gt.is_none() && spec.gt_scale.is_none() {
+        let dir = spec.path.as_deref().unwrap_or(Path::new("."));
+        return Err(Error::format(
+            &dir.join("info.txt"),
+            "missing: its first line gives the GT's scale (value = raw / scale); give --gt-scale",
+        ));
+    }
+    let gt_scale = if spec.gt.is_some() {
+        spec.gt_scale
+    } else {
+        spec.gt_scale.or(files.gt_scale)
+    };
 
     let (left, right, gt, mut calib);
     if embedded {
@@ -238,7 +387,7 @@ pub fn load_scene(spec: &SceneSpec) -> Result<Scene> {
         left = formats::read_image(lp)?;
         right = right_path.as_deref().map(formats::read_image).transpose()?;
         gt = match &gt_path {
-            Some(g) => Some(clean_gt(g, formats::read_map(g, spec.gt_scale)?)?),
+            Some(g) => Some(clean_gt(g, formats::read_map(g, gt_scale)?)?),
             None => None,
         };
         calib = calib_path.as_deref().map(calib::read).transpose()?;

@@ -17,6 +17,17 @@ pub enum SampleSpec {
     Radar(u32),
 }
 
+/// The `--sample` text that parses back to the same spec.
+impl std::fmt::Display for SampleSpec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SampleSpec::Uniform(x) => write!(f, "uniform:{x}"),
+            SampleSpec::Lines(n) => write!(f, "lines:{n}"),
+            SampleSpec::Radar(n) => write!(f, "radar:{n}"),
+        }
+    }
+}
+
 impl std::str::FromStr for SampleSpec {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {

@@ -1,5 +1,7 @@
 //! Calibration: Middlebury `calib.txt`, KITTI object calib (P2, P3, R0_rect, Tr_velo_to_cam),
-//! or focal length and baseline given directly.
+//! KITTI stereo / raw `calib_cam_to_cam` (P_rect_02, P_rect_03), a bare 3×3 intrinsic matrix
+//! (KITTI depth completion's `intrinsics/*.txt`: no baseline), or focal length and baseline
+//! given directly.
 //!
 //! Depth ⇄ disparity: `Z = f·B / (d + doffs)`.
 
@@ -116,14 +118,39 @@ pub fn read(path: &Path) -> Result<Calib> {
 pub fn parse(text: &str) -> Result<Calib, String> {
     if text.lines().any(|l| l.trim_start().starts_with("cam0")) {
         parse_middlebury(text)
-    } else if text.lines().any(|l| l.trim_start().starts_with("P2:")) {
+    } else if text.lines().any(|l| {
+        let l = l.trim_start();
+        l.starts_with("P2:") || l.starts_with("P_rect_02:")
+    }) {
         parse_kitti(text)
+    } else if let Some(k) = bare_intrinsics(text) {
+        k
     } else {
         Err(
-            "not a calibration file: neither Middlebury (cam0=…) nor KITTI (P2: …) keys found"
+            "not a calibration file: neither Middlebury (cam0=…) nor KITTI (P2: … / P_rect_02: …) \
+             keys found, nor a bare 3x3 intrinsic matrix"
                 .into(),
         )
     }
+}
+
+/// A file of exactly nine numbers, a 3×3 intrinsic matrix K (focal, principal point; no
+/// baseline). `None` when the text is not nine numbers.
+fn bare_intrinsics(text: &str) -> Option<Result<Calib, String>> {
+    let k = numbers(text).ok().filter(|k| k.len() == 9)?;
+    Some(if k[0] > 0.0 && k[4] > 0.0 {
+        Ok(Calib {
+            focal_px: k[0],
+            cx: k[2],
+            cy: k[5],
+            baseline_m: 0.0,
+            doffs_px: 0.0,
+            ndisp: None,
+            lidar: None,
+        })
+    } else {
+        Err("the 3x3 intrinsic matrix has a non-positive focal length".into())
+    })
 }
 
 fn numbers(s: &str) -> Result<Vec<f64>, String> {
@@ -177,11 +204,23 @@ fn parse_middlebury(text: &str) -> Result<Calib, String> {
 }
 
 fn parse_kitti(text: &str) -> Result<Calib, String> {
+    // The object benchmark's key, or KITTI stereo/raw cam_to_cam's rectified one.
+    fn alias(key: &str) -> &str {
+        match key {
+            "P2" => "P_rect_02",
+            "P3" => "P_rect_03",
+            "R0_rect" => "R_rect_00",
+            other => other,
+        }
+    }
     let get = |key: &str, n: usize| -> Result<Option<Vec<f64>>, String> {
-        let Some(line) = text.lines().find_map(|l| {
-            let (k, v) = l.split_once(':')?;
-            (k.trim() == key).then_some(v)
-        }) else {
+        let find = |want: &str| {
+            text.lines().find_map(|l| {
+                let (k, v) = l.split_once(':')?;
+                (k.trim() == want).then_some(v)
+            })
+        };
+        let Some(line) = find(key).or_else(|| find(alias(key))) else {
             return Ok(None);
         };
         let v = numbers(line).map_err(|e| format!("'{key}': {e}"))?;
@@ -249,6 +288,21 @@ mod tests {
         let c = parse(t).unwrap();
         assert!((c.baseline_m - 0.5327).abs() < 1e-3, "{}", c.baseline_m);
         assert!(c.lidar.is_none());
+    }
+
+    #[test]
+    fn kitti_cam_to_cam_and_bare_intrinsics() {
+        // KITTI 2015 calib_cam_to_cam keys (the object format's P2 / P3 under other names).
+        let t = "calib_time: 09-Jan-2012 13:57:47\nS_rect_02: 1.242000e+03 3.750000e+02\nP_rect_02: 7.215377e+02 0 6.095593e+02 4.485728e+01 0 7.215377e+02 1.728540e+02 2.163791e-01 0 0 1 2.745884e-03\nP_rect_03: 7.215377e+02 0 6.095593e+02 -3.395242e+02 0 7.215377e+02 1.728540e+02 2.199936e+00 0 0 1 2.729905e-03\n";
+        let c = parse(t).unwrap();
+        assert!((c.focal_px - 721.5377).abs() < 1e-3);
+        assert!((c.baseline_m - 0.5327).abs() < 1e-3, "{}", c.baseline_m);
+        let k = parse("721.5377 0.0 596.5593\n0.0 721.5377 149.854\n0.0 0.0 1.0\n").unwrap();
+        assert!((k.cy - 149.854).abs() < 1e-9 && k.baseline_m == 0.0 && !k.has_stereo());
+        assert!(parse("0 0 1\n0 1 1\n0 0 1\n")
+            .unwrap_err()
+            .contains("focal"));
+        assert!(parse("1 2 3 4").is_err());
     }
 
     #[test]

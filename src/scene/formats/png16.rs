@@ -7,6 +7,7 @@ use image::{DynamicImage, ImageBuffer, Luma};
 
 use crate::{Error, Map, Result};
 
+/// Reads a map: 16-bit or 8-bit gray, or RGB with three equal channels (read as 8-bit gray).
 pub fn read(path: &Path, scale: Option<f32>) -> Result<Map> {
     let bytes = std::fs::read(path).map_err(|e| Error::read(path, e))?;
     let img = image::load_from_memory_with_format(&bytes, image::ImageFormat::Png)
@@ -15,6 +16,23 @@ pub fn read(path: &Path, scale: Option<f32>) -> Result<Map> {
     let (raw, default_scale): (Vec<f32>, f32) = match img {
         DynamicImage::ImageLuma16(b) => (b.into_raw().into_iter().map(f32::from).collect(), 256.0),
         DynamicImage::ImageLuma8(b) => (b.into_raw().into_iter().map(f32::from).collect(), 1.0),
+        // Some datasets store a gray map as RGB with three equal channels (Middlebury 2001's
+        // tsukuba); a map whose channels differ is a picture, not a map.
+        DynamicImage::ImageRgb8(b) => {
+            let px: Vec<[u8; 3]> = b.pixels().map(|p| p.0).collect();
+            if let Some(i) = px.iter().position(|p| p[0] != p[1] || p[1] != p[2]) {
+                return Err(Error::format(
+                    path,
+                    format!(
+                        "a disparity/depth PNG must be gray; this one is RGB and its channels \
+                         differ at pixel ({}, {})",
+                        i % w,
+                        i / w
+                    ),
+                ));
+            }
+            (px.into_iter().map(|p| f32::from(p[0])).collect(), 1.0)
+        }
         other => {
             return Err(Error::format(
                 path,
@@ -83,8 +101,17 @@ mod tests {
     fn colour_png_is_rejected() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("c.png");
-        image::RgbImage::new(2, 2).save(&p).unwrap();
+        let mut img = image::RgbImage::from_pixel(2, 2, image::Rgb([40, 40, 40]));
+        img.save(&p).unwrap();
+        // Three equal channels: a gray map stored as RGB (Middlebury 2001's tsukuba).
+        let gray = read(&p, Some(8.0)).unwrap();
+        assert_eq!(gray.get(1, 1), 5.0);
+        img.put_pixel(1, 1, image::Rgb([40, 41, 40]));
+        img.save(&p).unwrap();
         let e = read(&p, None).unwrap_err().to_string();
-        assert!(e.contains("c.png") && e.contains("gray"), "{e}");
+        assert!(
+            e.contains("c.png") && e.contains("gray") && e.contains("(1, 1)"),
+            "{e}"
+        );
     }
 }

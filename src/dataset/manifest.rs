@@ -1,0 +1,204 @@
+//! A manifest for any dataset no layout covers: CSV (a header row, then one row per frame) or
+//! JSON (an array of rows, or `{"frames": [...]}`). Columns:
+//!
+//! | column | meaning |
+//! |---|---|
+//! | `left` (required) | left image |
+//! | `id` | the frame's id (default: the left image's stem) |
+//! | `right`, `gt`, `sparse`, `lidar`, `calib`, `base` | files, as `--right`, `--gt`, … |
+//! | `gt_scale`, `sparse_scale` | PNG map scales (value = raw / scale) |
+//! | `gt_kind` | `disparity` or `depth` |
+//! | `focal`, `baseline` | px, m (instead of or overriding a calib file) |
+//! | `max_disp` | the matcher's disparity range |
+//! | `scale` | resize the frame by this factor |
+//!
+//! Relative paths are relative to the manifest's folder; empty cells are absent.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use super::{stem, Frame};
+use crate::scene::{Representation, SceneSpec};
+use crate::{Error, Result};
+
+/// One row.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Row {
+    #[serde(default)]
+    pub id: Option<String>,
+    pub left: PathBuf,
+    #[serde(default)]
+    pub right: Option<PathBuf>,
+    #[serde(default)]
+    pub gt: Option<PathBuf>,
+    #[serde(default)]
+    pub gt_scale: Option<f32>,
+    #[serde(default)]
+    pub gt_kind: Option<Representation>,
+    #[serde(default)]
+    pub sparse: Option<PathBuf>,
+    #[serde(default)]
+    pub sparse_scale: Option<f32>,
+    #[serde(default)]
+    pub lidar: Option<PathBuf>,
+    #[serde(default)]
+    pub calib: Option<PathBuf>,
+    #[serde(default)]
+    pub focal: Option<f64>,
+    #[serde(default)]
+    pub baseline: Option<f64>,
+    #[serde(default)]
+    pub base: Option<PathBuf>,
+    #[serde(default)]
+    pub max_disp: Option<u32>,
+    #[serde(default)]
+    pub scale: Option<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum JsonManifest {
+    Rows(Vec<Row>),
+    Wrapped { frames: Vec<Row> },
+}
+
+impl Row {
+    fn frame(self, dir: &Path) -> Frame {
+        let at = |p: Option<PathBuf>| p.map(|p| if p.is_absolute() { p } else { dir.join(p) });
+        let left = at(Some(self.left)).unwrap_or_default();
+        Frame {
+            id: self
+                .id
+                .filter(|i| !i.is_empty())
+                .unwrap_or_else(|| stem(&left)),
+            spec: SceneSpec {
+                right: at(self.right),
+                gt: at(self.gt),
+                gt_scale: self.gt_scale,
+                gt_kind: self.gt_kind.unwrap_or_default(),
+                sparse: at(self.sparse),
+                sparse_scale: self.sparse_scale,
+                lidar: at(self.lidar),
+                calib: at(self.calib),
+                focal: self.focal,
+                baseline: self.baseline,
+                base: at(self.base),
+                max_disp: self.max_disp,
+                scale: self.scale,
+                left: Some(left),
+                ..Default::default()
+            },
+        }
+    }
+}
+
+/// The frames of a manifest file (a bad row is named by its line).
+pub fn read(path: &Path) -> Result<Vec<Frame>> {
+    let bytes = std::fs::read(path).map_err(|e| Error::read(path, e))?;
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let is_json = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("json"));
+    let rows: Vec<Row> = if is_json {
+        match serde_json::from_slice::<JsonManifest>(&bytes) {
+            Ok(JsonManifest::Rows(r)) | Ok(JsonManifest::Wrapped { frames: r }) => r,
+            Err(_) => {
+                // Untagged enums hide the reason: parse as plain rows for the message.
+                let e = serde_json::from_slice::<Vec<Row>>(&bytes)
+                    .err()
+                    .map(|e| e.to_string())
+                    .unwrap_or_else(|| "not a manifest".into());
+                return Err(Error::format(
+                    path,
+                    format!("not a JSON manifest (an array of rows or {{\"frames\": [...]}}): {e}"),
+                ));
+            }
+        }
+    } else {
+        let mut reader = csv::ReaderBuilder::new()
+            .trim(csv::Trim::All)
+            .comment(Some(b'#'))
+            .from_reader(bytes.as_slice());
+        let mut rows = Vec::new();
+        for r in reader.deserialize::<Row>() {
+            rows.push(r.map_err(|e| {
+                let line = e
+                    .position()
+                    .map(|p| format!("line {}: ", p.line()))
+                    .unwrap_or_default();
+                Error::format(path, format!("{line}{e}"))
+            })?);
+        }
+        rows
+    };
+    Ok(rows.into_iter().map(|r| r.frame(dir)).collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dataset::{open, shared, Kind, Overrides};
+
+    #[test]
+    fn csv_and_json_manifests_give_the_same_frames() {
+        let d = tempfile::tempdir().unwrap();
+        let csv = d.path().join("m.csv");
+        std::fs::write(
+            &csv,
+            "id,left,right,gt,gt_scale,gt_kind,focal,baseline\n\
+             # a comment\n\
+             a,a/l.png,a/r.png,a/gt.png,4,,700,0.5\n\
+             ,b.png,,,,depth,,\n",
+        )
+        .unwrap();
+        let json = d.path().join("m.json");
+        std::fs::write(
+            &json,
+            r#"{"frames": [{"id": "a", "left": "a/l.png", "right": "a/r.png", "gt": "a/gt.png",
+                "gt_scale": 4, "focal": 700, "baseline": 0.5},
+               {"left": "b.png", "gt_kind": "depth"}]}"#,
+        )
+        .unwrap();
+        let a = read(&csv).unwrap();
+        let b = read(&json).unwrap();
+        assert_eq!(a, b);
+        assert_eq!(a[0].spec.right, Some(d.path().join("a/r.png")));
+        assert_eq!(a[0].spec.gt_scale, Some(4.0));
+        assert_eq!(a[1].id, "b");
+        assert_eq!(a[1].spec.gt_kind, Representation::Depth);
+        let ds = open(&csv, None, &Overrides::default()).unwrap();
+        assert_eq!((ds.kind, ds.name.as_str()), (Kind::Manifest, "m"));
+    }
+
+    #[test]
+    fn a_bad_row_is_named_by_line_and_column() {
+        let d = tempfile::tempdir().unwrap();
+        let csv = d.path().join("m.csv");
+        std::fs::write(&csv, "left,gt_scale\nl.png,4\nm.png,four\n").unwrap();
+        let e = read(&csv).unwrap_err().to_string();
+        assert!(e.contains("m.csv") && e.contains("line 3"), "{e}");
+        std::fs::write(&csv, "left,colour\nl.png,red\n").unwrap();
+        let e = read(&csv).unwrap_err().to_string();
+        assert!(e.contains("colour"), "{e}");
+        let json = d.path().join("m.json");
+        std::fs::write(&json, r#"[{"right": "r.png"}]"#).unwrap();
+        let e = read(&json).unwrap_err().to_string();
+        assert!(e.contains("m.json") && e.contains("left"), "{e}");
+    }
+
+    /// The manifest committed for the shared real frames loads every frame.
+    #[test]
+    fn the_committed_shared_manifest_loads() {
+        let m = Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/datasets/shared-stereo.csv");
+        if shared("kitti2015_000046").is_none() {
+            return;
+        }
+        let frames = read(&m).unwrap();
+        assert!(frames.len() >= 2);
+        for f in &frames {
+            crate::scene::load_scene(&f.spec).unwrap_or_else(|e| panic!("{}: {e}", f.id));
+        }
+    }
+}

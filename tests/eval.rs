@@ -1,0 +1,298 @@
+//! `superdense eval` as a user runs it: a dataset from a manifest of the committed sample
+//! (real Middlebury 2014 data at several sizes), killed and resumed, sharded and merged, with a
+//! bad frame; and the shared real datasets by their folders when present.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+mod common;
+use common::{bin, ok, run, s};
+
+fn sample_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/sample")
+}
+
+/// A manifest of the sample at `scales` (each row a frame), written into `dir`.
+fn manifest(dir: &Path, scales: &[f64], bad: bool) -> PathBuf {
+    let sd = sample_dir();
+    let mut text = String::from("id,left,right,gt,calib,scale\n");
+    for (i, sc) in scales.iter().enumerate() {
+        text += &format!(
+            "f{i},{l},{r},{g},{c},{sc}\n",
+            l = sd.join("motorcycle_left.png").display(),
+            r = sd.join("motorcycle_right.png").display(),
+            g = sd.join("motorcycle_disp.npz").display(),
+            c = sd.join("calib.txt").display(),
+        );
+    }
+    if bad {
+        // Half a PNG: the frame fails, the others go on.
+        let bytes = std::fs::read(sd.join("motorcycle_left.png")).unwrap();
+        let cut = dir.join("cut.png");
+        std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+        text += &format!(
+            "zbroken,{},,{},,0.3\n",
+            cut.display(),
+            sd.join("motorcycle_disp.npz").display()
+        );
+    }
+    let p = dir.join("frames.csv");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+const FAST: [&str; 6] = [
+    "--expansions",
+    "none,nearest,adhoc",
+    "--guidance",
+    "none,output,gsm",
+    "--seeds",
+    "0,1",
+];
+
+fn eval_args<'a>(m: &'a Path, out: &'a Path, extra: &[&'a str]) -> Vec<&'a str> {
+    let mut v = vec!["eval", s(m), "--out", s(out)];
+    v.extend(FAST);
+    v.extend(extra);
+    v
+}
+
+/// The summary files, which must not depend on how the run was split.
+fn summary(dir: &Path) -> Vec<String> {
+    [
+        "summary.md",
+        "summary.csv",
+        "summary.tex",
+        "paired.md",
+        "paired.csv",
+    ]
+    .iter()
+    .map(|f| std::fs::read_to_string(dir.join(f)).unwrap_or_else(|e| panic!("{f}: {e}")))
+    .collect()
+}
+
+fn frame_files(dir: &Path) -> usize {
+    std::fs::read_dir(dir.join("frames"))
+        .map(|r| {
+            r.flatten()
+                .filter(|e| !e.file_name().to_string_lossy().starts_with('.'))
+                .count()
+        })
+        .unwrap_or(0)
+}
+
+#[test]
+fn killed_and_resumed_gives_the_summary_of_one_run() {
+    let d = tempfile::tempdir().unwrap();
+    let scales = [0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55];
+    let m = manifest(d.path(), &scales, false);
+    let whole = d.path().join("whole");
+    ok(&eval_args(&m, &whole, &[]));
+    let text = std::fs::read_to_string(whole.join("summary.csv")).unwrap();
+    // 8 frames, every method has them all; base + 3 expansions × 3 guidances, 4 metrics each.
+    assert_eq!(text.lines().count(), 1 + (1 + 9) * 4, "{text}");
+    assert!(
+        text.lines()
+            .skip(1)
+            .all(|l| l.split(',').nth(5) == Some("8")),
+        "{text}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(whole.join("frames.jsonl"))
+            .unwrap()
+            .lines()
+            .count(),
+        8 * 2 * (1 + 9)
+    );
+
+    // Killed as soon as the first frame is stored.
+    let killed = d.path().join("killed");
+    let mut child = bin()
+        .args(eval_args(&m, &killed, &[]))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while frame_files(&killed) == 0 && t0.elapsed() < Duration::from_secs(120) {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    child.kill().unwrap();
+    let status = child.wait().unwrap();
+    let stored = frame_files(&killed);
+    eprintln!(
+        "killed: {} with {stored} of {} frames stored",
+        !status.success(),
+        scales.len()
+    );
+    if !status.success() {
+        assert!(
+            stored >= 1 && stored < scales.len(),
+            "{stored} frames stored"
+        );
+        // Nothing half-written: every stored frame parses (the summary is not written yet).
+        assert!(!killed.join("summary.csv").exists());
+    }
+    // Without --resume the folder is refused; with it, the rest is evaluated.
+    let o = run(&eval_args(&m, &killed, &[]));
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--resume"));
+    let o = ok(&eval_args(&m, &killed, &["--resume"]));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("already done") || status.success(), "{err}");
+    assert_eq!(summary(&killed), summary(&whole));
+    // Resuming with other settings is refused by name.
+    let o = run(&eval_args(
+        &m,
+        &killed,
+        &["--resume", "--adhoc-threshold", "40"],
+    ));
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("other settings"));
+}
+
+#[test]
+fn three_shards_merged_give_the_summary_of_one_run_and_a_bad_frame_is_counted() {
+    let d = tempfile::tempdir().unwrap();
+    let m = manifest(d.path(), &[0.2, 0.25, 0.3, 0.35, 0.4], true);
+    let whole = d.path().join("whole");
+    let o = run(&eval_args(&m, &whole, &["--jobs", "2"]));
+    // One frame of six failed: exit code 10 + 1, the others evaluated.
+    assert_eq!(
+        o.status.code(),
+        Some(11),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let md = std::fs::read_to_string(whole.join("summary.md")).unwrap();
+    assert!(
+        md.contains("Failed frames (1)") && md.contains("cut.png"),
+        "{md}"
+    );
+    let mut shards = Vec::new();
+    for k in 1..=3 {
+        let dir = d.path().join(format!("shard{k}"));
+        let shard = format!("{k}/3");
+        let o = run(&eval_args(&m, &dir, &["--shard", &shard]));
+        // Frame i goes to shard i mod 3 + 1: the broken frame (the sixth) is in shard 3.
+        assert_eq!(
+            o.status.code(),
+            Some(if k == 3 { 11 } else { 0 }),
+            "shard {k}"
+        );
+        assert_eq!(frame_files(&dir), 2, "shard {k}");
+        shards.push(dir);
+    }
+    let merged = d.path().join("merged");
+    let mut args = vec!["eval", "merge"];
+    args.extend(shards.iter().map(|p| s(p)));
+    args.extend(["--out", s(&merged)]);
+    ok(&args);
+    assert_eq!(summary(&merged), summary(&whole));
+    // Shards of other settings do not merge.
+    let other = d.path().join("other");
+    ok(&[
+        "eval",
+        s(&m),
+        "--out",
+        s(&other),
+        "--expansions",
+        "none",
+        "--seeds",
+        "0",
+        "--frames",
+        "f0",
+    ]);
+    let o = run(&[
+        "eval",
+        "merge",
+        s(&shards[0]),
+        s(&other),
+        "--out",
+        s(&d.path().join("x")),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("other settings"));
+}
+
+/// The shared real sets by their folders alone: the stereo scenes under GSM, the RGB-D frames
+/// with depth metrics, the KITTI object frame (no GT) recorded as failed.
+#[test]
+fn shared_datasets_evaluate_by_their_folders() {
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
+    let (mb, nyu, obj) = (
+        data.join("middlebury_2001_2003"),
+        data.join("nyu_depth_v2_mini"),
+        data.join("kitti_object_000000"),
+    );
+    if !mb.is_dir() || !nyu.is_dir() || !obj.is_dir() {
+        eprintln!("skipped: ../shared/data not present");
+        return;
+    }
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("e");
+    let o = run(&[
+        "eval",
+        s(&mb),
+        s(&nyu),
+        s(&obj),
+        "--frames",
+        "[ct]*",
+        "--out",
+        s(&out),
+        "--expansions",
+        "nearest,adhoc",
+        "--seeds",
+        "0",
+        "--scale",
+        "0.5",
+    ]);
+    // nyu's ids (image_N) do not match the glob; the object frame (000000) neither: the four
+    // Middlebury scenes but venus.
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let csv = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    assert!(
+        csv.contains("middlebury_2001_2003,all,gsm,adhoc,avg,3,"),
+        "{csv}"
+    );
+    let out2 = d.path().join("e2");
+    let o = run(&[
+        "eval",
+        s(&nyu),
+        s(&obj),
+        "--out",
+        s(&out2),
+        "--expansions",
+        "nearest",
+        "--seeds",
+        "0",
+        "--sample",
+        "uniform:0.02",
+        "--frames",
+        "image_[01]",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let csv = std::fs::read_to_string(out2.join("summary.csv")).unwrap();
+    assert!(
+        csv.contains("nyu_depth_v2_mini,all,none,nearest,mae,2,"),
+        "{csv}"
+    );
+    let o = run(&[
+        "eval",
+        s(&obj),
+        "--out",
+        s(&d.path().join("e3")),
+        "--expansions",
+        "nearest",
+        "--seeds",
+        "0",
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(11),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let md = std::fs::read_to_string(d.path().join("e3/summary.md")).unwrap();
+    assert!(md.contains("no ground truth"), "{md}");
+}
