@@ -89,8 +89,8 @@ fn killed_and_resumed_gives_the_summary_of_one_run() {
     let whole = d.path().join("whole");
     ok(&eval_args(&m, &whole, &[]));
     let text = std::fs::read_to_string(whole.join("summary.csv")).unwrap();
-    // 8 frames, every method has them all; base + 3 expansions × 3 guidances, 4 metrics each.
-    assert_eq!(text.lines().count(), 1 + (1 + 9) * 4, "{text}");
+    // 8 frames, every method has them all; base + 3 expansions × 3 guidances, 5 metrics each.
+    assert_eq!(text.lines().count(), 1 + (1 + 9) * 5, "{text}");
     assert!(
         text.lines()
             .skip(1)

@@ -116,6 +116,7 @@ fn every_gui_flag_is_carried_into_the_app() {
                 o.expansion,
                 o.guidance,
                 &o.expand,
+                &o.dataset,
             )
         ))
     };

@@ -38,10 +38,11 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
     sorted[lo] + (sorted[hi] - sorted[lo]) * (pos - lo as f64)
 }
 
-/// 95 % percentile-bootstrap interval of the mean of `v` (frames resampled). With one value
-/// the interval is that value.
+/// 95 % percentile-bootstrap interval of the mean of `v` (frames resampled); `None` with
+/// fewer than two values (one frame says nothing about the spread between frames). With few
+/// frames the percentile interval is too narrow: read it as a lower bound on the uncertainty.
 pub fn bootstrap_ci(v: &[f64]) -> Option<(f64, f64)> {
-    if v.is_empty() {
+    if v.len() < 2 {
         return None;
     }
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(SEED);
@@ -58,7 +59,8 @@ pub fn bootstrap_ci(v: &[f64]) -> Option<(f64, f64)> {
 pub struct Paired {
     pub frames: usize,
     pub mean_diff: f64,
-    pub ci: (f64, f64),
+    /// `None` with a single frame.
+    pub ci: Option<(f64, f64)>,
     /// Frames where `a` is better (by the metric's direction), where `b` is, and ties.
     pub a_better: usize,
     pub b_better: usize,
@@ -67,9 +69,9 @@ pub struct Paired {
 
 impl Paired {
     /// `Some(true)`: a is better and the interval excludes 0; `Some(false)`: b is; `None`: the
-    /// interval holds 0 (not resolved by these frames).
+    /// interval holds 0, or there is none (not resolved by these frames).
     pub fn verdict(&self, lower_is_better: bool) -> Option<bool> {
-        let (lo, hi) = self.ci;
+        let (lo, hi) = self.ci?;
         if lo > 0.0 {
             Some(!lower_is_better)
         } else if hi < 0.0 {
@@ -83,7 +85,7 @@ impl Paired {
 /// The paired bootstrap of `(a, b)` values of the same frames.
 pub fn paired(pairs: &[(f64, f64)], lower_is_better: bool) -> Option<Paired> {
     let d: Vec<f64> = pairs.iter().map(|(a, b)| a - b).collect();
-    let ci = bootstrap_ci(&d)?;
+    let ci = bootstrap_ci(&d);
     let better = |x: f64| if lower_is_better { x < 0.0 } else { x > 0.0 };
     let a_better = d.iter().filter(|&&x| better(x)).count();
     let ties = d.iter().filter(|&&x| x == 0.0).count();
@@ -125,7 +127,7 @@ mod tests {
         // Uniform on [0, 2): the true mean 1 lies in the 400-frame interval.
         assert!(blo < 1.0 && 1.0 < bhi, "{blo} {bhi}");
         assert_eq!(bootstrap_ci(&small), bootstrap_ci(&small));
-        assert_eq!(bootstrap_ci(&[0.7]), Some((0.7, 0.7)));
+        assert_eq!(bootstrap_ci(&[0.7]), None);
     }
 
     #[test]

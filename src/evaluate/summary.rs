@@ -53,8 +53,18 @@ pub struct Metric {
     pub get: fn(&MetricSet) -> Option<f64>,
 }
 
-/// Disparity scenes: Avg (px), bad-1, bad-3, D1 (%). The first is the primary metric.
-pub const DISPARITY: [Metric; 4] = [
+/// The share of valid-GT pixels a method gives a value (under guidance `none` each expansion
+/// is scored on its own pixels, so its errors only compare together with this).
+const COVERAGE: Metric = Metric {
+    key: "coverage",
+    label: "coverage",
+    lower_is_better: false,
+    digits: 3,
+    get: |m| Some(m.coverage),
+};
+
+/// Disparity scenes: Avg (px), bad-1, bad-3, D1 (%), coverage. The first is the primary metric.
+pub const DISPARITY: [Metric; 5] = [
     Metric {
         key: "avg",
         label: "Avg",
@@ -83,10 +93,11 @@ pub const DISPARITY: [Metric; 4] = [
         digits: 2,
         get: |m| m.d1,
     },
+    COVERAGE,
 ];
 
-/// Depth scenes: MAE, RMSE (m), AbsRel, δ1.
-pub const DEPTH: [Metric; 4] = [
+/// Depth scenes: MAE, RMSE (m), AbsRel, δ1, coverage.
+pub const DEPTH: [Metric; 5] = [
     Metric {
         key: "mae",
         label: "MAE",
@@ -115,6 +126,7 @@ pub const DEPTH: [Metric; 4] = [
         digits: 4,
         get: |m| m.delta1,
     },
+    COVERAGE,
 ];
 
 /// The metrics of a representation.
@@ -344,6 +356,7 @@ impl PairedRow {
         match self.result.verdict(self.metric.lower_is_better) {
             Some(true) => format!("{} better", self.a),
             Some(false) => format!("{} better", self.b),
+            None if self.result.ci.is_none() => "one frame: no interval".into(),
             None => "not resolved".into(),
         }
     }
@@ -391,6 +404,8 @@ pub fn paired_rows(views: &[DatasetView], region: Region) -> Vec<PairedRow> {
 fn interval(mean: Option<f64>, ci: Option<(f64, f64)>, digits: usize) -> String {
     match (mean, ci) {
         (Some(m), Some((lo, hi))) => format!("{m:.digits$} [{lo:.digits$}, {hi:.digits$}]"),
+        // One frame: no interval over frames.
+        (Some(m), None) => format!("{m:.digits$} [–]"),
         _ => "–".into(),
     }
 }
@@ -548,14 +563,17 @@ pub fn summary_markdown(views: &[DatasetView], rows: &[SummaryRow], region: Regi
     let mut s = String::from(
         "# Evaluation summary\n\nPer method: the mean over frames (each frame's value the mean \
          over its seeds) with its 95 % bootstrap interval (frames resampled, 2000 resamples, \
-         fixed seed), the median, and the spread of the dataset mean between single seeds. \
+         fixed seed; none with one frame, and too narrow with few: a lower bound on the \
+         uncertainty), the median, and the spread of the dataset mean between single seeds. \
          `base` is the base estimate D before any guidance.\n",
     );
     for d in views {
         s += &format!("\n## {}\n\n", header(d, region));
-        s += &summary_table(d, rows).markdown();
+        if !d.methods.is_empty() {
+            s += &summary_table(d, rows).markdown();
+        }
         let worst = worst_table(d, region, 3);
-        if !worst.rows.is_empty() {
+        if !worst.rows.is_empty() && d.frames.len() > 1 {
             s += "\n";
             s += &worst.markdown();
         }
@@ -581,7 +599,7 @@ pub fn summary_markdown(views: &[DatasetView], rows: &[SummaryRow], region: Regi
 /// `summary.tex`: one tabular per dataset.
 pub fn summary_latex(views: &[DatasetView], rows: &[SummaryRow], region: Region) -> String {
     let mut s = String::new();
-    for d in views {
+    for d in views.iter().filter(|d| !d.methods.is_empty()) {
         s += &format!("% {}\n", header(d, region));
         s += &summary_table(d, rows).latex();
         s += "\n";
@@ -595,7 +613,9 @@ pub fn paired_markdown(views: &[DatasetView], rows: &[PairedRow], region: Region
         "# Paired comparisons\n\nFor each pair of expansions A, B under the same guidance: the \
          mean per-frame difference A − B (each frame's value the mean over its seeds) with its \
          paired-bootstrap 95 % interval, and on how many frames each is better by the first \
-         metric. \"not resolved\": the interval holds 0 — these frames cannot tell the two apart.\n",
+         metric. \"not resolved\": the interval holds 0 — these frames cannot tell the two apart. \
+         Under guidance `none` each expansion is scored only where it gives a value: compare \
+         errors there together with the coverage difference.\n",
     );
     for d in views {
         let mine: Vec<&PairedRow> = rows.iter().filter(|r| r.dataset == d.name).collect();
@@ -640,7 +660,7 @@ pub fn paired_markdown(views: &[DatasetView], rows: &[PairedRow], region: Region
             ];
             for m in metrics {
                 row.push(of(m).map_or("–".into(), |r| {
-                    interval(Some(r.result.mean_diff), Some(r.result.ci), m.digits)
+                    interval(Some(r.result.mean_diff), r.result.ci, m.digits)
                 }));
             }
             if let Some(r) = metrics.first().and_then(of) {
@@ -692,8 +712,8 @@ pub fn paired_csv(rows: &[PairedRow], region: Region) -> Table {
             r.metric.key.into(),
             p.frames.to_string(),
             format!("{:.6}", p.mean_diff),
-            format!("{:.6}", p.ci.0),
-            format!("{:.6}", p.ci.1),
+            p.ci.map_or(String::new(), |c| format!("{:.6}", c.0)),
+            p.ci.map_or(String::new(), |c| format!("{:.6}", c.1)),
             p.a_better.to_string(),
             p.b_better.to_string(),
             p.ties.to_string(),
