@@ -395,7 +395,11 @@ impl AppState {
             }
             Command::Record3d(target) => self.record_3d(target),
             Command::OpenDataset(p) => match Browser::open(&p) {
-                Ok(b) => {
+                Ok(mut b) => {
+                    // An eval folder's table shows the app's guidance where it has it.
+                    if b.guidances().contains(&self.settings.guidance) {
+                        b.guidance = Some(self.settings.guidance);
+                    }
                     self.status_line = format!(
                         "dataset {} — {} frames ({}, {})",
                         b.dataset.name,

@@ -65,6 +65,10 @@ pub struct Paired {
     pub a_better: usize,
     pub b_better: usize,
     pub ties: usize,
+    /// Two-sided exact sign test over the frames that are not ties: the chance of a split at
+    /// least this uneven if neither method were better. With few frames the bootstrap interval
+    /// is too narrow; this is not (4 of 4 frames gives 0.125).
+    pub sign_p: f64,
 }
 
 impl Paired {
@@ -89,19 +93,50 @@ pub fn paired(pairs: &[(f64, f64)], lower_is_better: bool) -> Option<Paired> {
     let better = |x: f64| if lower_is_better { x < 0.0 } else { x > 0.0 };
     let a_better = d.iter().filter(|&&x| better(x)).count();
     let ties = d.iter().filter(|&&x| x == 0.0).count();
+    let b_better = d.len() - a_better - ties;
     Some(Paired {
         frames: d.len(),
         mean_diff: mean(&d)?,
         ci,
         a_better,
-        b_better: d.len() - a_better - ties,
+        b_better,
         ties,
+        sign_p: sign_test(a_better, b_better),
     })
+}
+
+/// The two-sided exact binomial sign test of `wins` against `losses` (p = ½ each).
+pub fn sign_test(wins: usize, losses: usize) -> f64 {
+    let n = wins + losses;
+    if n == 0 {
+        return 1.0;
+    }
+    let k = wins.min(losses);
+    // P(X ≤ k) for X ~ Binomial(n, ½), summed in logs so large n does not overflow.
+    let ln_choose = |n: usize, r: usize| -> f64 {
+        (1..=r).map(|i| ((n - r + i) as f64).ln() - (i as f64).ln()).sum()
+    };
+    let tail: f64 = (0..=k)
+        .map(|r| (ln_choose(n, r) - n as f64 * std::f64::consts::LN_2).exp())
+        .sum();
+    (2.0 * tail).min(1.0)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_sign_test_is_exact() {
+        assert!((sign_test(4, 0) - 0.125).abs() < 1e-12);
+        assert!((sign_test(0, 4) - 0.125).abs() < 1e-12);
+        assert!((sign_test(10, 0) - 2.0 / 1024.0).abs() < 1e-12);
+        // 9 of 10: 2 · (1 + 10) / 1024.
+        assert!((sign_test(9, 1) - 22.0 / 1024.0).abs() < 1e-12);
+        assert_eq!(sign_test(5, 5), 1.0);
+        assert_eq!(sign_test(0, 0), 1.0);
+        assert!(sign_test(600, 400) < 1e-9);
+    }
 
     #[test]
     fn median_and_mean() {

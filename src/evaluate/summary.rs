@@ -353,9 +353,19 @@ pub struct PairedRow {
 
 impl PairedRow {
     pub fn verdict(&self) -> String {
+        // Resolved needs both: the paired interval away from 0 and a sign test that few
+        // frames cannot pass by chance.
+        let p = self.result.sign_p;
+        let winner = |w: ExpansionId| {
+            if p < 0.05 {
+                format!("{w} better")
+            } else {
+                format!("{w} ahead, too few frames (sign test p = {p:.3})")
+            }
+        };
         match self.result.verdict(self.metric.lower_is_better) {
-            Some(true) => format!("{} better", self.a),
-            Some(false) => format!("{} better", self.b),
+            Some(true) => winner(self.a),
+            Some(false) => winner(self.b),
             None if self.result.ci.is_none() => "one frame: no interval".into(),
             None => "not resolved".into(),
         }
@@ -613,9 +623,13 @@ pub fn paired_markdown(views: &[DatasetView], rows: &[PairedRow], region: Region
         "# Paired comparisons\n\nFor each pair of expansions A, B under the same guidance: the \
          mean per-frame difference A − B (each frame's value the mean over its seeds) with its \
          paired-bootstrap 95 % interval, and on how many frames each is better by the first \
-         metric. \"not resolved\": the interval holds 0 — these frames cannot tell the two apart. \
-         Under guidance `none` each expansion is scored only where it gives a value: compare \
-         errors there together with the coverage difference.\n",
+         metric. \"better\": the interval excludes 0 and the exact sign test gives p < 0.05; \
+         \"ahead, too few frames\": the interval excludes 0 but the frames are too few for the \
+         sign test; \"not resolved\": the interval holds 0 — these frames cannot tell the two apart. \
+         The sign test's p is exact for any number of frames; with few frames the bootstrap \
+         interval is too narrow (4 of 4 frames better is p = 0.125). Under guidance `none` each \
+         expansion is scored only where it gives a value: compare errors there together with \
+         the coverage difference.\n",
     );
     for d in views {
         let mine: Vec<&PairedRow> = rows.iter().filter(|r| r.dataset == d.name).collect();
@@ -634,6 +648,7 @@ pub fn paired_markdown(views: &[DatasetView], rows: &[PairedRow], region: Region
         }
         if let Some(p) = metrics.first() {
             head.push(format!("{}: A better / B better / tie", p.label));
+            head.push(format!("{}: sign test p", p.label));
             head.push(format!("{}: verdict", p.label));
         }
         let mut t = Table {
@@ -668,6 +683,7 @@ pub fn paired_markdown(views: &[DatasetView], rows: &[PairedRow], region: Region
                     "{} / {} / {}",
                     r.result.a_better, r.result.b_better, r.result.ties
                 ));
+                row.push(format!("{:.3}", r.result.sign_p));
                 row.push(r.verdict());
             }
             t.rows.push(row);
@@ -695,6 +711,7 @@ pub fn paired_csv(rows: &[PairedRow], region: Region) -> Table {
             "a_better",
             "b_better",
             "ties",
+            "sign_p",
             "verdict",
         ]
         .map(String::from)
@@ -717,6 +734,7 @@ pub fn paired_csv(rows: &[PairedRow], region: Region) -> Table {
             p.a_better.to_string(),
             p.b_better.to_string(),
             p.ties.to_string(),
+            format!("{:.6}", p.sign_p),
             r.verdict(),
         ]);
     }
