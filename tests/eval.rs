@@ -296,3 +296,82 @@ fn shared_datasets_evaluate_by_their_folders() {
     let md = std::fs::read_to_string(d.path().join("e3/summary.md")).unwrap();
     assert!(md.contains("no ground truth"), "{md}");
 }
+
+/// An RGB-D set has no D of its own: `--base-dir` gives one per frame, and output guidance runs
+/// and is scored against it. Here D is the GT 8 % too far — a stand-in for a monocular network's
+/// estimate — and guiding it with the 15 % signal must bring it closer.
+#[test]
+fn rgbd_frames_take_a_base_estimate_from_base_dir() {
+    let nyu = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/nyu_depth_v2_mini");
+    if !nyu.is_dir() {
+        eprintln!("skipped: ../shared/data not present");
+        return;
+    }
+    let d = tempfile::tempdir().unwrap();
+    let bases = d.path().join("bases");
+    std::fs::create_dir(&bases).unwrap();
+    for id in ["image_0", "image_1"] {
+        let spec = superdense::scene::SceneSpec {
+            left: Some(nyu.join(format!("{id}.png"))),
+            gt: Some(nyu.join(format!("depth_{}.png", &id[6..]))),
+            gt_scale: Some(1000.0),
+            gt_kind: superdense::scene::Representation::Depth,
+            ..Default::default()
+        };
+        let gt = superdense::scene::load_scene(&spec).unwrap().gt.unwrap();
+        let far = gt.map_valid(|v| v * 1.08);
+        superdense::scene::formats::write_map(&bases.join(format!("{id}.npy")), &far).unwrap();
+    }
+    let out = d.path().join("e");
+    let o = run(&[
+        "eval",
+        s(&nyu),
+        "--base-dir",
+        s(&bases),
+        "--frames",
+        "image_[01]",
+        "--out",
+        s(&out),
+        "--expansions",
+        "nearest",
+        "--seeds",
+        "0",
+        "--scale",
+        "0.5",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let csv = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    let mae = |g: &str, e: &str| -> f64 {
+        let key = format!("nyu_depth_v2_mini,all,{g},{e},mae,2,");
+        let line = csv
+            .lines()
+            .find(|l| l.starts_with(&key))
+            .unwrap_or_else(|| panic!("{key}\n{csv}"));
+        line.split(',').nth(7).unwrap().parse().unwrap()
+    };
+    let (base, guided) = (mae("base", "–"), mae("output", "nearest"));
+    assert!(
+        base > 0.1 && guided < 0.5 * base,
+        "base {base} guided {guided}"
+    );
+    // A frame without a base file fails by the name it looked for.
+    let o = run(&[
+        "eval",
+        s(&nyu),
+        "--base-dir",
+        s(&bases),
+        "--frames",
+        "image_2",
+        "--out",
+        s(&d.path().join("e2")),
+        "--expansions",
+        "nearest",
+        "--seeds",
+        "0",
+        "--scale",
+        "0.5",
+    ]);
+    assert_eq!(o.status.code(), Some(11));
+    let md = std::fs::read_to_string(d.path().join("e2/summary.md")).unwrap();
+    assert!(md.contains("image_2.pfm"), "{md}");
+}

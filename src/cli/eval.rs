@@ -110,6 +110,10 @@ pub struct EvalRunArgs {
     /// Largest disparity for every frame (default: each frame's calib ndisp, else its GT's maximum).
     #[arg(long)]
     pub max_disp: Option<u32>,
+    /// A folder of base estimates D for output guidance, one per frame named by its id
+    /// (`<id>.pfm`, `.npy`, `.npz` or `.png`): how RGB-D sets get a D.
+    #[arg(long)]
+    pub base_dir: Option<PathBuf>,
     #[command(flatten)]
     pub expand: ExpandArgs,
     #[command(flatten)]
@@ -199,6 +203,7 @@ fn run(a: EvalRunArgs) -> Result<()> {
         baseline: a.baseline,
         scale: a.scale,
         max_disp: a.max_disp,
+        base_dir: a.base_dir.clone(),
     };
     let mut datasets = Vec::new();
     for root in &a.roots {

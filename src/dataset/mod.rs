@@ -87,9 +87,26 @@ pub struct Overrides {
     pub baseline: Option<f64>,
     pub scale: Option<f64>,
     pub max_disp: Option<u32>,
+    /// A folder of base estimates D, one per frame: `<id>.pfm`, `.npy`, `.npz` or `.png`.
+    pub base_dir: Option<PathBuf>,
 }
 
 impl Overrides {
+    /// The base estimate of frame `id` in `--base-dir` (the `.pfm` name when none exists, so
+    /// that the frame fails naming the file it looked for).
+    fn base_of(&self, id: &str) -> Option<PathBuf> {
+        let dir = self.base_dir.as_ref()?;
+        let candidates: Vec<PathBuf> = ["pfm", "npy", "npz", "png"]
+            .iter()
+            .map(|e| dir.join(format!("{id}.{e}")))
+            .collect();
+        candidates
+            .iter()
+            .find(|p| p.is_file())
+            .or(candidates.first())
+            .cloned()
+    }
+
     pub fn apply(&self, spec: &mut SceneSpec) {
         if self.gt_scale.is_some() {
             spec.gt_scale = self.gt_scale;
@@ -253,6 +270,9 @@ pub fn open(root: &Path, kind: Option<Kind>, overrides: &Overrides) -> Result<Da
     }
     for f in &mut frames {
         overrides.apply(&mut f.spec);
+        if let Some(b) = overrides.base_of(&f.id) {
+            f.spec.base = Some(b);
+        }
     }
     let name = if root.is_file() {
         stem(root)

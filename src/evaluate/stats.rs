@@ -114,7 +114,9 @@ pub fn sign_test(wins: usize, losses: usize) -> f64 {
     let k = wins.min(losses);
     // P(X ≤ k) for X ~ Binomial(n, ½), summed in logs so large n does not overflow.
     let ln_choose = |n: usize, r: usize| -> f64 {
-        (1..=r).map(|i| ((n - r + i) as f64).ln() - (i as f64).ln()).sum()
+        (1..=r)
+            .map(|i| ((n - r + i) as f64).ln() - (i as f64).ln())
+            .sum()
     };
     let tail: f64 = (0..=k)
         .map(|r| (ln_choose(n, r) - n as f64 * std::f64::consts::LN_2).exp())
