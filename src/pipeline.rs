@@ -345,28 +345,10 @@ impl Evaluator {
         signal: Arc<SparseSignal>,
         config: &PipelineConfig,
     ) -> Result<Self> {
-        let (eval, stereo) = (config.eval.clone(), config.stereo.clone());
-        eval.validate()?;
+        let stereo = config.stereo.clone();
+        config.eval.validate()?;
         config.guide.validate()?;
-        if (signal.width, signal.height) != (scene.width(), scene.height()) {
-            return Err(Error::input(
-                "sparse signal",
-                "size does not match the scene",
-            ));
-        }
-        let regions = scene
-            .gt
-            .as_ref()
-            .map(|gt| Regions::new(gt, &signal.mask(), scene.representation, &eval.regions));
-        let mut ev = Evaluator {
-            scene: scene.clone(),
-            signal,
-            eval,
-            guide: config.guide.clone(),
-            regions,
-            base: None,
-            stereo: None,
-        };
+        let mut ev = Evaluator::bare(scene.clone(), signal, &config.eval, &config.guide)?;
         if let Some(b) = &scene.base {
             let rec = BaseRecord {
                 source: "file",
@@ -426,11 +408,14 @@ impl Evaluator {
         Ok(ev)
     }
 
-    /// The evaluator of another signal on the same scene: the matcher's volume and base
-    /// estimate are reused (not recomputed); the regions and the base's metrics follow the new
-    /// signal (the `noguide` region depends on it).
-    pub fn for_signal(&self, signal: Arc<SparseSignal>) -> Result<Self> {
-        let scene = &self.scene;
+    /// What depends on the signal alone: its size checked, the regions (`noguide` is where it
+    /// has no point); no base and no matcher yet.
+    fn bare(
+        scene: Arc<Scene>,
+        signal: Arc<SparseSignal>,
+        eval: &EvalParams,
+        guide: &GuideConfig,
+    ) -> Result<Self> {
         if (signal.width, signal.height) != (scene.width(), scene.height()) {
             return Err(Error::input(
                 "sparse signal",
@@ -440,16 +425,24 @@ impl Evaluator {
         let regions = scene
             .gt
             .as_ref()
-            .map(|gt| Regions::new(gt, &signal.mask(), scene.representation, &self.eval.regions));
-        let mut ev = Evaluator {
-            scene: scene.clone(),
+            .map(|gt| Regions::new(gt, &signal.mask(), scene.representation, &eval.regions));
+        Ok(Evaluator {
+            scene,
             signal,
-            eval: self.eval.clone(),
-            guide: self.guide.clone(),
+            eval: eval.clone(),
+            guide: guide.clone(),
             regions,
             base: None,
-            stereo: self.stereo.clone(),
-        };
+            stereo: None,
+        })
+    }
+
+    /// The evaluator of another signal on the same scene: the matcher's volume and base
+    /// estimate are reused (not recomputed); the regions and the base's metrics follow the new
+    /// signal (the `noguide` region depends on it).
+    pub fn for_signal(&self, signal: Arc<SparseSignal>) -> Result<Self> {
+        let mut ev = Evaluator::bare(self.scene.clone(), signal, &self.eval, &self.guide)?;
+        ev.stereo = self.stereo.clone();
         if let Some((b, rec)) = &self.base {
             let rec = BaseRecord {
                 metrics: ev.metrics(b),
