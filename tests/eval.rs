@@ -148,7 +148,16 @@ fn killed_and_resumed_gives_the_summary_of_one_run() {
         &["--resume", "--adhoc-threshold", "40"],
     ));
     assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("other settings"));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("other settings") && err.contains("adhoc") && err.contains("40"),
+        "{err}"
+    );
+    // So is one with other frame settings.
+    let o = run(&eval_args(&m, &killed, &["--resume", "--max-disp", "40"]));
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("frames.max_disp"), "{err}");
 }
 
 #[test]

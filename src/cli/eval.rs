@@ -184,8 +184,12 @@ fn run(a: EvalRunArgs) -> Result<()> {
     let mut guidances = a.guidance.clone();
     guidances.sort_by_key(|g| crate::guide::all().iter().position(|x| x == g));
     guidances.dedup();
-    let mut seeds = a.seeds.clone();
-    seeds.dedup();
+    let mut seeds: Vec<u64> = Vec::new();
+    for s in &a.seeds {
+        if !seeds.contains(s) {
+            seeds.push(*s);
+        }
+    }
     let plan = Plan {
         config,
         expansions,
@@ -233,12 +237,14 @@ fn run(a: EvalRunArgs) -> Result<()> {
     };
     let manifest = Manifest {
         version: env!("CARGO_PKG_VERSION").into(),
-        plan: plan.record(),
+        // What `--resume` and `merge` compare: every setting of the runs and of the frames.
+        plan: serde_json::json!({"runs": plan.record(), "frames": overrides}),
         datasets: datasets
             .iter()
             .map(|d| DatasetEntry {
                 name: d.name.clone(),
-                root: d.root.clone(),
+                // Absolute, so the app opens the frames from anywhere.
+                root: d.root.canonicalize().unwrap_or_else(|_| d.root.clone()),
                 kind: d.kind.as_str().into(),
                 frames: jobs.iter().filter(|j| j.dataset == d.name).count(),
             })

@@ -608,7 +608,9 @@ pub fn exit_code(e: &anyhow::Error) -> u8 {
 /// The message of an error, a setting named by its flag.
 pub fn message(e: &anyhow::Error) -> String {
     match e.downcast_ref::<crate::Error>() {
-        Some(core) if e.chain().count() == 1 => core.describe(flag_of),
+        // The core error itself, no context around it: its message already names its source
+        // (a read error's I/O reason), which `{:#}` would print a second time.
+        Some(core) if e.to_string() == core.to_string() => core.describe(flag_of),
         _ => format!("{e:#}"),
     }
 }

@@ -197,3 +197,17 @@ fn gui_carries_the_gdc_settings() {
     assert_eq!(o.guidance, Some(crate::guide::gdc::ID));
     assert!(o.expand.is_none(), "no expansion flag was given");
 }
+
+/// A read error's reason shows once (it was printed twice: the message and its source), and
+/// context around a core error is kept.
+#[test]
+fn a_read_error_names_its_reason_once() {
+    let io = std::io::Error::new(std::io::ErrorKind::NotFound, "no such file");
+    let e: anyhow::Error = crate::Error::read(std::path::Path::new("/x/y.png"), io).into();
+    let m = message(&e);
+    assert_eq!(m.matches("no such file").count(), 1, "{m}");
+    assert!(m.contains("/x/y.png"), "{m}");
+    let wrapped = e.context("frame 3");
+    let m = message(&wrapped);
+    assert!(m.contains("frame 3") && m.contains("no such file"), "{m}");
+}

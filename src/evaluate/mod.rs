@@ -342,7 +342,25 @@ pub fn run_jobs(
                     }
                     let j = next.fetch_add(1, Ordering::SeqCst);
                     let Some(job) = jobs.get(j) else { break };
-                    let r = evaluate_frame(&job.dataset, &job.frame, plan, control);
+                    // A panic is a bug of ours, not the frame's: recorded as an internal error
+                    // of that frame, and the others go on.
+                    let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                        evaluate_frame(&job.dataset, &job.frame, plan, control)
+                    }))
+                    .unwrap_or_else(|p| {
+                        let why = p
+                            .downcast_ref::<&str>()
+                            .map(|s| s.to_string())
+                            .or_else(|| p.downcast_ref::<String>().cloned())
+                            .unwrap_or_else(|| "a panic".into());
+                        let e = Error::internal("frame evaluation", why);
+                        FrameResult::failed(
+                            &job.dataset,
+                            &job.frame.id,
+                            e.to_string(),
+                            Instant::now(),
+                        )
+                    });
                     if tx.send(r).is_err() {
                         break;
                     }

@@ -143,28 +143,39 @@ impl Store {
     }
 }
 
-/// What differs between two plans, for the message (the first differing top-level field).
+/// What differs between two plans, for the message: the path of the first differing setting
+/// (`runs.config.expand.methods.adhoc.threshold: 20.0 there, 40.0 now`).
 fn plan_difference(a: &serde_json::Value, b: &serde_json::Value) -> String {
-    let (Some(a), Some(b)) = (a.as_object(), b.as_object()) else {
-        return "a different plan".into();
-    };
-    a.iter()
-        .find(|(k, v)| b.get(*k) != Some(v))
-        .map(|(k, v)| {
-            format!(
-                "{k}: {} there, {} now",
-                v,
-                b.get(k).map_or("nothing".to_string(), |x| x.to_string())
-            )
-        })
-        .map(|s| {
-            if s.chars().count() > 300 {
-                format!("{}…", s.chars().take(300).collect::<String>())
-            } else {
-                s
+    fn walk(a: &serde_json::Value, b: &serde_json::Value, path: String) -> Option<String> {
+        if a == b {
+            return None;
+        }
+        if let (Some(x), Some(y)) = (a.as_object(), b.as_object()) {
+            let keys: BTreeSet<&String> = x.keys().chain(y.keys()).collect();
+            for k in keys {
+                let null = serde_json::Value::Null;
+                let p = if path.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{path}.{k}")
+                };
+                if let Some(d) = walk(x.get(k).unwrap_or(&null), y.get(k).unwrap_or(&null), p) {
+                    return Some(d);
+                }
             }
-        })
-        .unwrap_or_else(|| "a different plan".into())
+            return None;
+        }
+        let short = |v: &serde_json::Value| -> String {
+            let t = v.to_string();
+            if t.chars().count() > 120 {
+                format!("{}…", t.chars().take(120).collect::<String>())
+            } else {
+                t
+            }
+        };
+        Some(format!("{path}: {} there, {} now", short(a), short(b)))
+    }
+    walk(a, b, String::new()).unwrap_or_else(|| "a different plan".into())
 }
 
 pub fn read_manifest(dir: &Path) -> Result<Manifest> {
