@@ -52,4 +52,13 @@ kill $app 2>/dev/null || true
 wait $app 2>/dev/null || true
 # The titled figure of the columns, as the app exports it.
 "$bin" gui --columns --figure screenshots/figure_columns.png >>/tmp/superdense-gui.log 2>&1
-echo "wrote screenshots/app_sample.png, app_slice.png, app_edges_zoom.png, app_columns_progress.png, app_columns.png, figure_columns.png"
+# The dataset browser on an eval folder of the shared Middlebury 2001-2003 scenes (when present).
+mb=../shared/data/middlebury_2001_2003
+if [ -d "$mb" ]; then
+  ev=$(mktemp -d)
+  "$bin" eval "$mb" --out "$ev/mb" >>/tmp/superdense-gui.log 2>&1
+  "$bin" gui --guidance output --dataset "$ev/mb" --screenshot screenshots/app_dataset_browser.png \
+    >>/tmp/superdense-gui.log 2>&1
+  rm -rf "$ev"
+fi
+echo "wrote screenshots/app_sample.png, app_slice.png, app_edges_zoom.png, app_columns_progress.png, app_columns.png, figure_columns.png, app_dataset_browser.png"
