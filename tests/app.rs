@@ -682,3 +682,73 @@ fn the_dataset_browser_evaluates_sorts_and_opens_a_frame() {
     assert_eq!(csv.lines().count(), 4, "{csv}");
     assert!(csv.lines().nth(1).unwrap().starts_with(&worst), "{csv}");
 }
+
+/// An `eval` output folder with two datasets: the browser shows the first with its results,
+/// the dataset menu switches to the second, and a frame opens with the frame settings it was
+/// evaluated with (`--scale`).
+#[test]
+fn the_browser_reads_an_eval_folder_of_two_datasets() {
+    let d = tempfile::tempdir().unwrap();
+    let sd = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/sample");
+    let row = |id: &str| {
+        format!(
+            "{id},{},{},{}\n",
+            sd.join("motorcycle_left.png").display(),
+            sd.join("motorcycle_right.png").display(),
+            sd.join("motorcycle_disp.npz").display()
+        )
+    };
+    let (a, b) = (d.path().join("first.csv"), d.path().join("second.csv"));
+    std::fs::write(&a, format!("id,left,right,gt\n{}", row("a1"))).unwrap();
+    std::fs::write(&b, format!("id,left,right,gt\n{}{}", row("b1"), row("b2"))).unwrap();
+    let out = d.path().join("eval");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_superdense"))
+        .args([
+            "eval",
+            a.to_str().unwrap(),
+            b.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .args([
+            "--expansions",
+            "nearest,adhoc",
+            "--guidance",
+            "output",
+            "--seeds",
+            "0",
+        ])
+        .args(["--scale", "0.2"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut h = harness();
+    wait(&mut h, "the first result", |a| a.state().has_result());
+    h.state_mut().apply(Command::OpenDataset(out.clone()));
+    h.run_steps(2);
+    let br = h.state().state().browser().unwrap();
+    assert_eq!(br.dataset.name, "first");
+    assert_eq!(br.eval_datasets, ["first", "second"]);
+    assert_eq!(br.results.len(), 1);
+    // The dataset menu (the combo box showing "first") switches to the other one.
+    h.get_all_by_role(egui::accesskit::Role::ComboBox)
+        .find(|n| n.value().as_deref() == Some("first"))
+        .expect("the dataset menu")
+        .click();
+    h.run_steps(2);
+    h.get_by_label("second").click();
+    h.run_steps(2);
+    let br = h.state().state().browser().unwrap();
+    assert_eq!(br.dataset.name, "second");
+    assert_eq!(br.rows().len(), 2);
+    assert!(br
+        .value("b2", adhoc::ID, superdense::app::dataset::Stat::Primary)
+        .is_some());
+    // The window of the other dataset is a new one: egui lays it out over a frame first.
+    h.run_steps(4);
+    h.get_by_label("b2").click();
+    // 741 × 0.2 = 148 px: the frame opens as it was evaluated.
+    wait(&mut h, "frame b2", |a| {
+        a.state().loaded().is_some_and(|l| l.info.width == 148) && a.state().has_result()
+    });
+}

@@ -58,6 +58,19 @@ pub fn window(ctx: &egui::Context, st: &AppState, out: &mut Vec<Command>) {
                         }
                     }
                 }
+                if b.eval_datasets.len() > 1 {
+                    ui.separator();
+                    ui.label("dataset");
+                    egui::ComboBox::from_id_salt("eval dataset")
+                        .selected_text(&b.dataset.name)
+                        .show_ui(ui, |ui| {
+                            for n in &b.eval_datasets {
+                                if ui.selectable_label(*n == b.dataset.name, n).clicked() {
+                                    out.push(Command::PickDataset(n.clone()));
+                                }
+                            }
+                        });
+                }
                 let guidances = b.guidances();
                 if !guidances.is_empty() {
                     ui.separator();

@@ -67,6 +67,10 @@ pub struct Browser {
     pub guidance: Option<GuidanceId>,
     pub sort: SortKey,
     pub descending: bool,
+    /// Opened from an `eval` output folder: that folder and the names of its datasets (the
+    /// browser shows one at a time).
+    pub eval_dir: Option<std::path::PathBuf>,
+    pub eval_datasets: Vec<String>,
     running: Option<Running>,
 }
 
@@ -81,37 +85,55 @@ impl Browser {
     /// output folder (its first dataset's frames and results).
     pub fn open(path: &Path) -> Result<Browser> {
         if path.join("eval.json").is_file() {
-            let m = store::read_manifest(path)?;
-            let entry = m
-                .datasets
-                .first()
-                .ok_or_else(|| Error::format(&path.join("eval.json"), "names no dataset"))?;
-            let mut results: BTreeMap<String, FrameResult> = BTreeMap::new();
-            for r in store::read_frames(path)? {
-                if r.dataset == entry.name {
-                    results.insert(r.frame.clone(), r);
-                }
-            }
-            // The frames as the dataset lists them now (a moved dataset: only the results).
-            let frames = dataset::open(&entry.root, None, &Overrides::default())
-                .map(|d| d.frames)
-                .unwrap_or_default();
-            let mut dataset = Dataset {
-                name: entry.name.clone(),
-                root: entry.root.clone(),
-                kind: dataset::Kind::Scenes,
-                frames,
-            };
-            if let Ok(k) = dataset::detect_kind(&entry.root) {
-                dataset.kind = k;
-            }
-            let mut b = Browser::new(dataset, format!("from {}", path.display()));
-            b.results = results;
-            b.guidance = b.guidances().first().copied();
-            return Ok(b);
+            return Browser::open_eval(path, None);
         }
         let d = dataset::open(path, None, &Overrides::default())?;
         Ok(Browser::new(d, "not evaluated yet".into()))
+    }
+
+    /// One dataset of an `eval` output folder (`None`: the first), with its results.
+    pub fn open_eval(path: &Path, name: Option<&str>) -> Result<Browser> {
+        let m = store::read_manifest(path)?;
+        let entry = match name {
+            Some(n) => m.datasets.iter().find(|d| d.name == n).ok_or_else(|| {
+                Error::format(&path.join("eval.json"), format!("has no dataset '{n}'"))
+            })?,
+            None => m
+                .datasets
+                .first()
+                .ok_or_else(|| Error::format(&path.join("eval.json"), "names no dataset"))?,
+        };
+        let mut results: BTreeMap<String, FrameResult> = BTreeMap::new();
+        for r in store::read_frames(path)? {
+            if r.dataset == entry.name {
+                results.insert(r.frame.clone(), r);
+            }
+        }
+        // The frames as the dataset lists them now (a moved dataset: only the results), with
+        // the frame settings they were evaluated with (`--scale`, `--gt-scale`, …).
+        let overrides: Overrides = m
+            .plan
+            .get("frames")
+            .and_then(|f| serde_json::from_value(f.clone()).ok())
+            .unwrap_or_default();
+        let frames = dataset::open(&entry.root, None, &overrides)
+            .map(|d| d.frames)
+            .unwrap_or_default();
+        let mut dataset = Dataset {
+            name: entry.name.clone(),
+            root: entry.root.clone(),
+            kind: dataset::Kind::Scenes,
+            frames,
+        };
+        if let Ok(k) = dataset::detect_kind(&entry.root) {
+            dataset.kind = k;
+        }
+        let mut b = Browser::new(dataset, format!("from {}", path.display()));
+        b.results = results;
+        b.guidance = b.guidances().first().copied();
+        b.eval_dir = Some(path.to_path_buf());
+        b.eval_datasets = m.datasets.iter().map(|d| d.name.clone()).collect();
+        Ok(b)
     }
 
     fn new(dataset: Dataset, source: String) -> Browser {
@@ -122,6 +144,8 @@ impl Browser {
             guidance: None,
             sort: SortKey::Frame,
             descending: false,
+            eval_dir: None,
+            eval_datasets: Vec::new(),
             running: None,
         }
     }

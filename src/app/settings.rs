@@ -134,6 +134,8 @@ pub enum Command {
     Record3d(Option<PathBuf>),
     /// Opens a dataset folder, a manifest or an `eval` output folder in the dataset browser.
     OpenDataset(PathBuf),
+    /// Shows another dataset of the `eval` folder the browser has open.
+    PickDataset(String),
     /// Evaluates the browser's frames in the background with the current settings.
     EvaluateDataset,
     CancelDataset,

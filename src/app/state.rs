@@ -394,24 +394,12 @@ impl AppState {
                 self.report_export(r, &p);
             }
             Command::Record3d(target) => self.record_3d(target),
-            Command::OpenDataset(p) => match Browser::open(&p) {
-                Ok(mut b) => {
-                    // An eval folder's table shows the app's guidance where it has it.
-                    if b.guidances().contains(&self.settings.guidance) {
-                        b.guidance = Some(self.settings.guidance);
-                    }
-                    self.status_line = format!(
-                        "dataset {} — {} frames ({}, {})",
-                        b.dataset.name,
-                        b.dataset.frames.len(),
-                        b.dataset.kind.as_str(),
-                        b.source
-                    );
-                    self.browser = Some(Box::new(b));
-                    self.show_browser = true;
+            Command::OpenDataset(p) => self.show_dataset(Browser::open(&p)),
+            Command::PickDataset(name) => {
+                if let Some(dir) = self.browser.as_ref().and_then(|b| b.eval_dir.clone()) {
+                    self.show_dataset(Browser::open_eval(&dir, Some(&name)));
                 }
-                Err(e) => self.error = Some(crate::pipeline::describe_for_people(&e)),
-            },
+            }
             Command::EvaluateDataset => {
                 let plan = self.dataset_plan();
                 let wake = self.wake.clone();
@@ -446,6 +434,28 @@ impl AppState {
                 let r = self.export_dataset_table(&p);
                 self.report_export(r, &p);
             }
+        }
+    }
+
+    /// Shows a dataset in the browser (an error keeps the one shown).
+    fn show_dataset(&mut self, b: crate::Result<Browser>) {
+        match b {
+            Ok(mut b) => {
+                // An eval folder's table shows the app's guidance where it has it.
+                if b.guidances().contains(&self.settings.guidance) {
+                    b.guidance = Some(self.settings.guidance);
+                }
+                self.status_line = format!(
+                    "dataset {} — {} frames ({}, {})",
+                    b.dataset.name,
+                    b.dataset.frames.len(),
+                    b.dataset.kind.as_str(),
+                    b.source
+                );
+                self.browser = Some(Box::new(b));
+                self.show_browser = true;
+            }
+            Err(e) => self.error = Some(crate::pipeline::describe_for_people(&e)),
         }
     }
 

@@ -78,7 +78,8 @@ pub struct Dataset {
 }
 
 /// Settings given once for every frame of a dataset (explicit flags beat what a layout says).
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct Overrides {
     pub gt_scale: Option<f32>,
     pub gt_kind: Option<Representation>,
