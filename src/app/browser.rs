@@ -8,6 +8,7 @@ use super::dataset::{SortKey, Stat};
 use super::method_colour;
 use super::panels::save_dialog;
 use super::state::{AppState, Command};
+use crate::export::plot::{box_spread, strip_offset};
 
 pub fn window(ctx: &egui::Context, st: &AppState, out: &mut Vec<Command>) {
     let Some(b) = st.browser() else { return };
@@ -137,11 +138,10 @@ fn strip_plot(ui: &mut egui::Ui, b: &super::dataset::Browser) {
                 let c = method_colour(Some(*e));
                 let mut v: Vec<f64> = values.iter().map(|x| x.1).collect();
                 v.sort_by(f64::total_cmp);
-                if let (Some(&lo), Some(&hi)) = (v.first(), v.last()) {
-                    let q = |f: f64| v[((v.len() - 1) as f64 * f).round() as usize];
+                if let Some([lo, q1, med, q3, hi]) = box_spread(&v) {
                     let elem = egui_plot::BoxElem::new(
                         i as f64,
-                        egui_plot::BoxSpread::new(lo, q(0.25), q(0.5), q(0.75), hi),
+                        egui_plot::BoxSpread::new(lo, q1, med, q3, hi),
                     )
                     .box_width(0.5)
                     .fill(c.gamma_multiply(0.15))
@@ -151,11 +151,7 @@ fn strip_plot(ui: &mut egui::Ui, b: &super::dataset::Browser) {
                 let pts: Vec<[f64; 2]> = values
                     .iter()
                     .enumerate()
-                    .map(|(k, (_, y))| {
-                        // A fixed spread by position, so the plot does not move between frames.
-                        let jitter = ((k * 37) % 17) as f64 / 17.0 - 0.5;
-                        [i as f64 + 0.35 * jitter, *y]
-                    })
+                    .map(|(k, (_, y))| [i as f64 + 0.35 * strip_offset(k), *y])
                     .collect();
                 p.points(egui_plot::Points::new(e.as_str(), pts).radius(2.5).color(c));
             }
@@ -195,14 +191,6 @@ fn table(ui: &mut egui::Ui, b: &super::dataset::Browser, out: &mut Vec<Command>)
                     }
                 }
                 ui.end_row();
-                let digits = |stat: Stat| {
-                    let m = b.metrics();
-                    if stat == Stat::Second {
-                        m[2].digits
-                    } else {
-                        m[0].digits
-                    }
-                };
                 for r in &rows {
                     if ui
                         .link(&r.frame)
@@ -216,7 +204,7 @@ fn table(ui: &mut egui::Ui, b: &super::dataset::Browser, out: &mut Vec<Command>)
                     } else {
                         for (v, c) in r.cells.iter().zip(&cols) {
                             let text = v.map_or("–".to_string(), |v| {
-                                let d = digits(c.stat);
+                                let d = b.metric(c.stat).digits;
                                 if c.stat == Stat::VsNearest {
                                     format!("{v:+.d$}")
                                 } else {

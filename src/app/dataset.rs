@@ -9,7 +9,7 @@ use std::sync::Arc;
 
 use crate::control::Control;
 use crate::dataset::{self, Dataset, Frame, Overrides};
-use crate::evaluate::summary::{metrics_of, Metric};
+use crate::evaluate::summary::{metrics_of, Method, Metric, Region};
 use crate::evaluate::{self, store, FrameResult, Plan};
 use crate::expand::{self, ExpansionId};
 use crate::export::table::{cell, Table};
@@ -198,7 +198,8 @@ impl Browser {
         metrics_of(&rep)
     }
 
-    fn metric(&self, stat: Stat) -> Metric {
+    /// The metric a column of `stat` shows.
+    pub fn metric(&self, stat: Stat) -> Metric {
         let m = self.metrics();
         match stat {
             Stat::Second => m[2],
@@ -231,15 +232,11 @@ impl Browser {
 
     /// An expansion's metric on a frame under the table's guidance (the mean over seeds).
     fn metric_value(&self, frame: &str, e: ExpansionId, metric: &Metric) -> Option<f64> {
-        let r = self.results.get(frame)?;
-        let g = self.guidance?;
-        let xs: Vec<f64> = r
-            .runs
-            .iter()
-            .filter(|s| s.run.guidance == g && s.run.expansion == e)
-            .filter_map(|s| (metric.get)(&s.run.metrics.as_ref()?.all))
-            .collect();
-        evaluate::stats::mean(&xs)
+        let method = Method {
+            guidance: Some(self.guidance?),
+            expansion: Some(e),
+        };
+        method.frame_value(self.results.get(frame)?, metric, Region::All)
     }
 
     pub fn value(&self, frame: &str, e: ExpansionId, stat: Stat) -> Option<f64> {

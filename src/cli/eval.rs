@@ -11,7 +11,7 @@ use super::{pipeline_config, EvalArgs, StereoArgs};
 use crate::control::Control;
 use crate::dataset::{self, FrameFilter, Kind, Overrides};
 use crate::evaluate::store::{self, DatasetEntry, Manifest, Store};
-use crate::evaluate::summary::{metrics_of, Region};
+use crate::evaluate::summary::{metrics_of, Method, Region};
 use crate::evaluate::{self, FrameResult, Plan, Shard};
 use crate::expand::{ExpandArgs, ExpansionId};
 use crate::guide::GuidanceId;
@@ -369,13 +369,11 @@ impl RunningMean {
                 .first()
                 .map_or(crate::guide::none::ID, |s| s.run.guidance)
         });
-        let xs: Vec<f64> = r
-            .runs
-            .iter()
-            .filter(|s| s.run.guidance == g && s.run.expansion == self.expansion)
-            .filter_map(|s| (metric.get)(&s.run.metrics.as_ref()?.all))
-            .collect();
-        if let Some(m) = crate::evaluate::stats::mean(&xs) {
+        let method = Method {
+            guidance: Some(g),
+            expansion: Some(self.expansion),
+        };
+        if let Some(m) = method.frame_value(r, metric, Region::All) {
             self.sum += m;
             self.n += 1;
             self.label = metric.label;

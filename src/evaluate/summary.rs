@@ -153,6 +153,33 @@ impl Method {
     pub fn expansion_name(&self) -> &'static str {
         self.expansion.map_or("–", |e| e.as_str())
     }
+    /// This method's `metric` on one frame, per seed (the base estimate's for `base`).
+    pub fn per_seed(&self, f: &FrameResult, metric: &Metric, region: Region) -> Vec<(u64, f64)> {
+        match self.guidance {
+            None => f
+                .base
+                .iter()
+                .filter_map(|b| Some((b.seed, (metric.get)(region.of(b.metrics.as_ref()?))?)))
+                .collect(),
+            Some(g) => f
+                .runs
+                .iter()
+                .filter(|s| s.run.guidance == g && Some(s.run.expansion) == self.expansion)
+                .filter_map(|s| Some((s.seed, (metric.get)(region.of(s.run.metrics.as_ref()?))?)))
+                .collect(),
+        }
+    }
+
+    /// This method's `metric` on one frame: the mean over its seeds.
+    pub fn frame_value(&self, f: &FrameResult, metric: &Metric, region: Region) -> Option<f64> {
+        let xs: Vec<f64> = self
+            .per_seed(f, metric, region)
+            .iter()
+            .map(|p| p.1)
+            .collect();
+        stats::mean(&xs)
+    }
+
     /// Registry order: the base first, then by guidance, then expansion.
     fn order(&self) -> (usize, usize) {
         let g = self.guidance.map_or(0, |g| {
@@ -249,21 +276,7 @@ impl<'a> DatasetView<'a> {
         let mut v = Values::default();
         let mut seeds: BTreeMap<u64, Vec<f64>> = BTreeMap::new();
         for f in &self.frames {
-            let per_seed: Vec<(u64, f64)> = match m.guidance {
-                None => f
-                    .base
-                    .iter()
-                    .filter_map(|b| Some((b.seed, (metric.get)(region.of(b.metrics.as_ref()?))?)))
-                    .collect(),
-                Some(g) => f
-                    .runs
-                    .iter()
-                    .filter(|s| s.run.guidance == g && Some(s.run.expansion) == m.expansion)
-                    .filter_map(|s| {
-                        Some((s.seed, (metric.get)(region.of(s.run.metrics.as_ref()?))?))
-                    })
-                    .collect(),
-            };
+            let per_seed = m.per_seed(f, metric, region);
             if per_seed.is_empty() {
                 continue;
             }

@@ -135,6 +135,20 @@ pub fn panels_png(path: &Path, panels: &[Panel], panel_w: u32, h: u32) -> Result
     super::write_png(path, &img)
 }
 
+/// A box's five numbers of values sorted ascending: min, quartiles (nearest rank) and max;
+/// `None` without values. Shared by the exported strip plot and the app's.
+pub fn box_spread(sorted: &[f64]) -> Option<[f64; 5]> {
+    let (&lo, &hi) = (sorted.first()?, sorted.last()?);
+    let q = |f: f64| sorted[((sorted.len() - 1) as f64 * f).round() as usize];
+    Some([lo, q(0.25), q(0.5), q(0.75), hi])
+}
+
+/// Where the `k`-th point of a strip sits across its group, in [−0.5, 0.5): fixed by its
+/// position, so the points do not move as frames arrive.
+pub fn strip_offset(k: usize) -> f64 {
+    ((k * 37) % 17) as f64 / 17.0 - 0.5
+}
+
 /// One group of a strip plot: a name and its values (one per frame).
 pub type Strip = (String, Vec<f64>);
 
@@ -180,17 +194,15 @@ where
         let x = i as f64;
         let mut v: Vec<f64> = values.iter().copied().filter(|v| v.is_finite()).collect();
         v.sort_by(f64::total_cmp);
-        if v.is_empty() {
+        let Some([lo, q1, med, q3, hi]) = box_spread(&v) else {
             continue;
-        }
-        let q = |f: f64| v[((v.len() - 1) as f64 * f).round() as usize];
-        let (q1, med, q3) = (q(0.25), q(0.5), q(0.75));
+        };
         let rect = Rectangle::new([(x - 0.25, q1), (x + 0.25, q3)], c.mix(0.2).filled());
         chart.draw_series([rect]).map_err(pe(path))?;
         let lines = [
             vec![(x - 0.25, med), (x + 0.25, med)],
-            vec![(x, v[0]), (x, q1)],
-            vec![(x, q3), (x, v[v.len() - 1])],
+            vec![(x, lo), (x, q1)],
+            vec![(x, q3), (x, hi)],
         ];
         chart
             .draw_series(
@@ -200,11 +212,12 @@ where
             )
             .map_err(pe(path))?;
         chart
-            .draw_series(values.iter().enumerate().map(|(k, &y)| {
-                // A fixed spread by position (frames stay where they were).
-                let jitter = ((k * 37) % 17) as f64 / 17.0 - 0.5;
-                Circle::new((x + 0.35 * jitter, y), 3, c.filled())
-            }))
+            .draw_series(
+                values
+                    .iter()
+                    .enumerate()
+                    .map(|(k, &y)| Circle::new((x + 0.35 * strip_offset(k), y), 3, c.filled())),
+            )
             .map_err(pe(path))?;
     }
     Ok(())
