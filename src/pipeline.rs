@@ -9,11 +9,17 @@ use image::RgbImage;
 use serde::{Deserialize, Serialize};
 
 use crate::control::Control;
-use crate::expand::{self, make_expander_with, ExpandConfig, Expansion, ExpansionId};
+use crate::expand::explain::Explanation;
+use crate::expand::{
+    self, make_expander, make_expander_with, ExpandConfig, Expansion, ExpansionId,
+};
 use crate::export;
 use crate::guide::gsm::{GsmParams, StereoState};
 use crate::guide::{self, GuidanceId, GuideConfig, Input, Offers};
-use crate::metrics::{evaluate_regions, improved_percent, RegionMetrics, RegionParams, Regions};
+use crate::metrics::confidence::{analyse, Truth};
+use crate::metrics::{
+    evaluate_regions, improved_percent, ConfidenceAnalysis, RegionMetrics, RegionParams, Regions,
+};
 use crate::scene::geometry::{calib_3d, depth_of, disparity_to_repr, repr_to_disparity};
 use crate::scene::{formats, Representation, Scene};
 use crate::signal::{SignalInfo, SparseSignal};
@@ -165,6 +171,10 @@ pub struct RunRecord {
     /// `null` without ground truth.
     pub metrics: Option<RegionMetrics>,
     pub expanded: ExpandedStats,
+    /// How good the expansion's C is: sparsification curves and AUSE, calibration, error by
+    /// distance to the GT edge (`metrics::confidence`); `null` without GT.
+    #[serde(default)]
+    pub confidence_analysis: Option<ConfidenceAnalysis>,
     /// % of pixels whose error against the GT dropped by more than n versus the base D
     /// (keys ">2", ">1", ">0.5", ">0", in the scene's unit); `null` without base or GT, or for
     /// guidance `none`.
@@ -510,6 +520,42 @@ impl Evaluator {
             .collect()
     }
 
+    /// The confidence analysis of an expansion (with GT).
+    pub fn confidence_analysis(&self, e: &Expansion) -> Option<ConfidenceAnalysis> {
+        let (gt, regions) = (self.scene.gt.as_ref()?, self.regions.as_ref()?);
+        let source = self.signal.mask();
+        let truth = Truth {
+            gt,
+            source: &source,
+            edges: &regions.edges,
+            distance: &regions.edge_distance,
+            repr: self.scene.representation,
+            unit: self.scene.representation.unit(),
+        };
+        Some(analyse(&e.value, &e.confidence, &truth))
+    }
+
+    /// What made G_exp and C at pixel (x, y) for method `kind` (the contribution inspector),
+    /// with the GT at the pixel when the scene has one.
+    pub fn explain(
+        &self,
+        kind: ExpansionId,
+        params: &ExpandConfig,
+        x: usize,
+        y: usize,
+    ) -> Result<Explanation> {
+        let (w, h) = (self.scene.width(), self.scene.height());
+        if x >= w || y >= h {
+            return Err(Error::param(
+                "pixel",
+                format!("({x}, {y}) is outside the {w}x{h} image"),
+            ));
+        }
+        let e = make_expander(kind, params)?.explain(&self.scene.left, &self.signal, x, y)?;
+        let gt = self.scene.gt.as_ref().map(|g| g.get(x, y));
+        Ok(e.with_gt(gt, self.scene.representation))
+    }
+
     fn expanded_stats(&self, e: &Expansion) -> ExpandedStats {
         let tau = self.eval.conf_threshold;
         let n = e.confidence.len().max(1) as f64;
@@ -692,6 +738,7 @@ impl Evaluator {
             guidance,
             metrics: self.metrics(&output),
             expanded: self.expanded_stats(&expansion),
+            confidence_analysis: self.confidence_analysis(&expansion),
             improved_vs_base,
             stats,
             timings_ms: Timings {

@@ -752,3 +752,75 @@ fn the_browser_reads_an_eval_folder_of_two_datasets() {
         a.state().loaded().is_some_and(|l| l.info.width == 148) && a.state().has_result()
     });
 }
+
+fn click_at(h: &mut Harness<'static, App>, pos: egui::Pos2) {
+    h.hover_at(pos);
+    h.run_steps(1);
+    for pressed in [true, false] {
+        h.event(egui::Event::PointerButton {
+            pos,
+            button: egui::PointerButton::Primary,
+            pressed,
+            modifiers: egui::Modifiers::NONE,
+        });
+    }
+}
+
+/// A click opens the contribution inspector: its table lists the pixel's sources, the views
+/// of the run draw them, and the shares rebuild the run's G_exp there. The confidence panel
+/// shows the run's AUSE and exports its figure and CSV.
+#[test]
+fn a_click_opens_the_inspector_and_the_confidence_panel_plots() {
+    let mut h = harness();
+    wait(&mut h, "the first result", |a: &App| a.state().has_result());
+    let pos = egui::pos2(930.0, 230.0);
+    h.hover_at(pos);
+    h.run_steps(2);
+    let (x, y) = h
+        .state()
+        .state()
+        .hovered()
+        .expect("a view under the pointer");
+    click_at(&mut h, pos);
+    wait(&mut h, "the explanation", |a| {
+        a.state().inspection().is_some_and(|i| !i.items.is_empty())
+    });
+    let st = h.state().state();
+    let id = st.shown_keys()[0].id();
+    let i = st.inspection().unwrap();
+    assert_eq!((i.x, i.y), (x, y));
+    let e = i.of(&id).expect("the shown run is explained").clone();
+    assert!(
+        !e.sources.is_empty(),
+        "a pixel of the sample at 15 % is covered: {e:?}"
+    );
+    let run = st.shown_run().expect("the shown run");
+    let v = run.expansion.value.get(x, y);
+    assert!((e.value.unwrap() - v).abs() < 1e-3, "{:?} vs {v}", e.value);
+    h.run_steps(3);
+    h.get_by_label(&format!("pixel ({x}, {y})"));
+    h.get_by_label("source (x, y)");
+    let first = &e.sources[0];
+    h.get_by_label(&format!("#{} ({}, {})", first.index, first.x, first.y));
+    let drawn = h
+        .get_all_by_label_contains(&format!(
+            "inspecting ({x}, {y}): {} sources",
+            e.sources.len()
+        ))
+        .count();
+    assert!(drawn >= 1, "the views draw the sources");
+    h.get_by_label("its C_k patch");
+
+    h.get_by_label("Confidence").click();
+    h.run_steps(3);
+    h.get_by_label_contains("AUSE");
+    let d = tempfile::tempdir().unwrap();
+    let svg = d.path().join("c.svg");
+    h.state().state().export_confidence_figure(&svg).unwrap();
+    let text = std::fs::read_to_string(&svg).unwrap();
+    assert!(text.contains("sparsification") && text.contains("reliability"));
+    let csv = d.path().join("c.csv");
+    h.state().state().export_confidence_table(&csv).unwrap();
+    let rows = std::fs::read_to_string(&csv).unwrap();
+    assert!(rows.lines().any(|l| l.contains(",ece,")), "{rows}");
+}

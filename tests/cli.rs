@@ -166,6 +166,78 @@ fn compare_without_base_lists_every_expansion() {
     assert_eq!(names, ["none", "nearest", "adhoc", "slic", "s3"]);
     let csv = std::fs::read_to_string(out.join("table.csv")).unwrap();
     assert_eq!(csv.lines().count(), 6);
+    // Each run carries its confidence analysis; the curves are drawn once per method.
+    for r in j["runs"].as_array().unwrap() {
+        let a = &r["confidence_analysis"];
+        assert_eq!(
+            a["all"]["fractions"].as_array().map(Vec::len),
+            Some(50),
+            "{r}"
+        );
+        assert_eq!(
+            a["edge_profile"]["distance"].as_array().map(Vec::len),
+            Some(21)
+        );
+    }
+    let curves = std::fs::read_to_string(out.join("confidence.csv")).unwrap();
+    let aadhoc: Vec<&str> = curves
+        .lines()
+        .filter(|l| l.starts_with("adhoc,ause_avg_all,"))
+        .collect();
+    assert_eq!(aadhoc.len(), 1, "{curves}");
+    assert!(image::open(out.join("confidence.png")).unwrap().width() >= 4 * 600);
+}
+
+/// `explain` at a pixel of the sample: every source's share sums to 1 and the Eq. 1 sums
+/// give the written G_exp; the pixel's GT marks sources on another surface. A pixel outside
+/// the image is bad input.
+#[test]
+fn explain_writes_the_sources_of_a_pixel() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("explain");
+    let o = ok(&[
+        "explain",
+        "--x",
+        "350",
+        "--y",
+        "200",
+        "--expansions",
+        "adhoc,slic,nearest",
+        "--out",
+        s(&out),
+    ]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("| adhoc"));
+    let text = std::fs::read_to_string(out.join("explain.json")).unwrap();
+    let j: Value = serde_json::from_str(&text).unwrap();
+    let all = j["explanations"].as_array().unwrap();
+    assert_eq!(all.len(), 3);
+    for e in all {
+        let name = e["expansion"].as_str().unwrap();
+        assert!(out.join(format!("explain_{name}.png")).is_file());
+        let sources = e["sources"].as_array().unwrap();
+        if sources.is_empty() || e["rule"] == "source" {
+            continue;
+        }
+        let share: f64 = sources.iter().map(|s| s["share"].as_f64().unwrap()).sum();
+        assert!((share - 1.0).abs() < 1e-9, "{name}: {share}");
+        let (num, den) = (
+            e["weighted_sum"].as_f64().unwrap(),
+            e["weight_sum"].as_f64().unwrap(),
+        );
+        let g = e["value"].as_f64().unwrap();
+        assert!((num / den - g).abs() < 1e-3, "{name}: {num}/{den} vs {g}");
+        assert!(
+            e["gt"].as_f64().is_some(),
+            "the sample has GT at (350, 200)"
+        );
+        assert!(sources.iter().all(|s| s["same_surface"].is_boolean()));
+    }
+    let bad = d.path().join("bad");
+    expect_bad_input(
+        &["explain", "--x", "5000", "--y", "1", "--out", s(&bad)],
+        &bad,
+        "outside",
+    );
 }
 
 #[test]

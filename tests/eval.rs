@@ -65,6 +65,9 @@ fn summary(dir: &Path) -> Vec<String> {
         "summary.tex",
         "paired.md",
         "paired.csv",
+        "confidence.md",
+        "confidence.csv",
+        "confidence_curves.csv",
     ]
     .iter()
     .map(|f| std::fs::read_to_string(dir.join(f)).unwrap_or_else(|e| panic!("{f}: {e}")))
@@ -177,6 +180,27 @@ fn three_shards_merged_give_the_summary_of_one_run_and_a_bad_frame_is_counted() 
     assert!(
         md.contains("Failed frames (1)") && md.contains("cut.png"),
         "{md}"
+    );
+    // AUSE and ECE over the five good frames, per expansion, with intervals.
+    let conf = std::fs::read_to_string(whole.join("confidence.csv")).unwrap();
+    let row = conf
+        .lines()
+        .find(|l| l.starts_with("f,adhoc,ause_avg,") || l.contains(",adhoc,ause_avg,"))
+        .unwrap_or_else(|| panic!("{conf}"));
+    let cells: Vec<&str> = row.split(',').collect();
+    assert_eq!(cells[3], "5", "{row}");
+    let (lo, mean, hi): (f64, f64, f64) = (
+        cells[5].parse().unwrap(),
+        cells[4].parse().unwrap(),
+        cells[6].parse().unwrap(),
+    );
+    assert!(lo <= mean && mean <= hi && mean > 0.0, "{row}");
+    let curves = std::fs::read_to_string(whole.join("confidence_curves.csv")).unwrap();
+    assert!(
+        curves
+            .lines()
+            .any(|l| l.contains(",nearest,edge_error,-3,")),
+        "{curves}"
     );
     let mut shards = Vec::new();
     for k in 1..=3 {

@@ -206,6 +206,7 @@ impl Grid {
                     } else {
                         title.clone()
                     };
+                    let marks = super::inspector::marks(st, id);
                     let ev = map_view_ui(
                         ui,
                         self.view_image(st, *v, id, gpu),
@@ -216,6 +217,7 @@ impl Grid {
                         &mut tf,
                         cross,
                         i as u64,
+                        marks.as_ref(),
                     );
                     hovered = hovered.or(ev.hovered);
                     clicked = clicked.or(ev.clicked);

@@ -14,6 +14,7 @@ pub mod browser;
 pub mod dataset;
 pub mod gpu;
 pub mod grid;
+pub mod inspector;
 pub mod panels;
 pub mod plots;
 pub mod queries;
@@ -68,6 +69,10 @@ pub struct LaunchOptions {
     pub expand: Option<ExpandConfig>,
     /// Open this dataset (folder, manifest or `eval` output) in the browser.
     pub dataset: Option<PathBuf>,
+    /// Open the contribution inspector at this pixel once the scene loads.
+    pub inspect: Option<(usize, usize)>,
+    /// Open the confidence-analysis panel.
+    pub confidence: bool,
 }
 
 impl LaunchOptions {
@@ -83,6 +88,8 @@ impl LaunchOptions {
             expansion: None,
             guidance: None,
             dataset: None,
+            inspect: None,
+            confidence: false,
             expand: None,
         }
     }
@@ -131,6 +138,7 @@ pub fn launch(opts: LaunchOptions) -> eframe::Result<()> {
 pub struct App {
     state: AppState,
     grid: grid::Grid,
+    thumbs: inspector::Thumbs,
     /// Maps are coloured on the GPU (a wgpu render state exists).
     gpu: bool,
     render_state: Option<eframe::egui_wgpu::RenderState>,
@@ -142,6 +150,8 @@ pub struct App {
     frames_since_result: u32,
     /// Commands emitted while drawing this frame, applied at its end.
     commands: Vec<Command>,
+    /// `--inspect X,Y`: clicked once the scene loads.
+    pending_inspect: Option<(usize, usize)>,
 }
 
 impl App {
@@ -167,9 +177,13 @@ impl App {
         if let Some(d) = &opts.dataset {
             state.apply(Command::OpenDataset(d.clone()));
         }
+        if opts.confidence {
+            state.apply(Command::ShowConfidence(true));
+        }
         App {
             state,
             grid: grid::Grid::default(),
+            thumbs: inspector::Thumbs::default(),
             gpu,
             render_state: cc.wgpu_render_state.clone(),
             bench: opts.bench.map(|(n, out)| bench::FrameBench::new(n, out)),
@@ -178,6 +192,7 @@ impl App {
             figure_out: opts.figure,
             frames_since_result: 0,
             commands: Vec::new(),
+            pending_inspect: opts.inspect,
         }
     }
 
@@ -323,7 +338,9 @@ impl App {
         let Some(path) = self.screenshot.clone() else {
             return;
         };
-        if !self.state.has_result() {
+        let inspecting = self.pending_inspect.is_some()
+            || self.state.inspection().is_some_and(|i| i.items.is_empty());
+        if !self.state.has_result() || inspecting {
             ctx.request_repaint();
             return;
         }
@@ -367,6 +384,11 @@ impl eframe::App for App {
         }
         self.frames_since_result = self.frames_since_result.saturating_add(1);
         self.state.sync_requests();
+        if self.state.has_result() {
+            if let Some((x, y)) = self.pending_inspect.take() {
+                self.state.apply(Command::Click(x, y));
+            }
+        }
         self.grid.prepare(&ctx, &self.state, self.gpu);
         self.shortcuts(&ctx);
         self.flush();
@@ -395,6 +417,8 @@ impl eframe::App for App {
         let (st, grid, gpu) = (&self.state, &mut self.grid, self.gpu);
         egui::CentralPanel::default().show(ui, |ui| grid.ui(ui, st, gpu, &mut out));
         plots::sweep_window(&ctx, &self.state, &mut out);
+        plots::confidence_window(&ctx, &self.state, &mut out);
+        inspector::window(&ctx, &self.state, &mut self.thumbs, &mut out);
         browser::window(&ctx, &self.state, &mut out);
         self.commands.append(&mut out);
         self.flush();

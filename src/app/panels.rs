@@ -93,6 +93,20 @@ pub fn top_ui(ui: &mut egui::Ui, st: &AppState, out: &mut Vec<Command>) {
         if st.browser().is_some() && !st.browser_shown() && ui.button("Dataset").clicked() {
             out.push(Command::ShowDataset(true));
         }
+        let shown = st.confidence_shown();
+        if ui
+            .selectable_label(shown, "Confidence")
+            .on_hover_text(
+                "Sparsification curves and AUSE, reliability and ECE, error and C by distance \
+                 to the GT edge, for the shown runs",
+            )
+            .clicked()
+        {
+            out.push(Command::ShowConfidence(!shown));
+        }
+        if st.inspection().is_some() && !st.inspector_shown() && ui.button("Inspector").clicked() {
+            out.push(Command::ShowInspector(true));
+        }
         ui.menu_button("Recent", |ui| {
             for r in &st.settings.recent {
                 if ui.button(r).clicked() {

@@ -183,3 +183,90 @@ pub fn slice_ui(ui: &mut egui::Ui, st: &AppState, grid: &mut Grid, out: &mut Vec
         out.push(Command::Settings(Box::new(s)));
     }
 }
+
+/// The confidence panel: for every shown run, the sparsification curve beside its oracle, the
+/// reliability diagram, and error and C against the signed distance to the GT edge. The curves
+/// come with the run from the worker; drawing them costs no computation.
+pub fn confidence_window(ctx: &egui::Context, st: &AppState, out: &mut Vec<Command>) {
+    if !st.confidence_shown() {
+        return;
+    }
+    let mut open = true;
+    let curves = st.confidence_curves();
+    egui::Window::new("confidence analysis")
+        .open(&mut open)
+        .default_pos([300.0, 380.0])
+        .default_size([900.0, 420.0])
+        .show(ctx, |ui| {
+            if curves.is_empty() {
+                ui.label("needs a computed run of a scene with GT");
+                return;
+            }
+            ui.horizontal(|ui| {
+                for c in &curves {
+                    let a = c.analysis;
+                    let [r, g, b] = c.colour;
+                    ui.colored_label(
+                        Color32::from_rgb(r, g, b),
+                        format!(
+                            "{}: AUSE {} / edges {}, ECE {}",
+                            c.name,
+                            fmt3(a.all.ause_avg),
+                            fmt3(a.edges.ause_avg),
+                            fmt3(a.calibration.ece)
+                        ),
+                    );
+                }
+            });
+            ui.horizontal(|ui| {
+                if ui.button("export figure…").clicked() {
+                    let p = super::panels::save_dialog("figure", &["png", "svg"], "confidence.png");
+                    if let Some(p) = p {
+                        out.push(Command::ExportConfidenceFigure(p));
+                    }
+                }
+                if ui.button("export CSV…").clicked() {
+                    if let Some(p) = super::panels::save_dialog("CSV", &["csv"], "confidence.csv") {
+                        out.push(Command::ExportConfidenceTable(p));
+                    }
+                }
+            });
+            let panels = crate::export::confidence::panels(&curves);
+            ui.columns(panels.len(), |cols| {
+                for (k, (c, p)) in cols.iter_mut().zip(&panels).enumerate() {
+                    c.strong(&p.title);
+                    egui_plot::Plot::new(format!("confidence_{k}"))
+                        .height(300.0)
+                        .legend(egui_plot::Legend::default())
+                        .x_axis_label(p.x_label.clone())
+                        .y_axis_label(p.y_label.clone())
+                        .include_y(0.0)
+                        .show(c, |plot| {
+                            for s in &p.series {
+                                let pts: Vec<[f64; 2]> =
+                                    s.points.iter().map(|&(x, y)| [x, y]).collect();
+                                let [r, g, b] = s.colour.unwrap_or([200, 200, 200]);
+                                let colour = if s.faint {
+                                    Color32::from_rgba_unmultiplied(r, g, b, 110)
+                                } else {
+                                    Color32::from_rgb(r, g, b)
+                                };
+                                let width = if s.faint { 1.0 } else { 2.0 };
+                                plot.line(
+                                    egui_plot::Line::new(s.name.clone(), pts)
+                                        .color(colour)
+                                        .width(width),
+                                );
+                            }
+                        });
+                }
+            });
+        });
+    if !open {
+        out.push(Command::ShowConfidence(false));
+    }
+}
+
+fn fmt3(v: Option<f64>) -> String {
+    v.map_or("–".into(), |v| format!("{v:.3}"))
+}

@@ -176,6 +176,60 @@ impl AppState {
     }
 
     /// The metrics of the cached runs as a table; the format follows the extension.
+    /// The shown runs that carry a confidence analysis (computed in the worker with the run),
+    /// each with its name and method colour: what the confidence panel draws and exports.
+    pub fn confidence_curves(&self) -> Vec<crate::export::confidence::Curves<'_>> {
+        self.shown_keys()
+            .iter()
+            .filter_map(|k| {
+                let run = self.cache.get(&k.id())?;
+                Some(crate::export::confidence::Curves {
+                    name: k.expansion.info().label.to_string(),
+                    colour: k.expansion.info().colour,
+                    analysis: run.record.confidence_analysis.as_ref()?,
+                })
+            })
+            .collect()
+    }
+
+    /// The confidence panel as a figure (`.svg` or PNG).
+    pub fn export_confidence_figure(&self, path: &Path) -> crate::Result<()> {
+        let curves = self.confidence_curves();
+        if curves.is_empty() {
+            return Err(crate::Error::input(
+                "export",
+                "no shown run has a confidence analysis (it needs GT)",
+            ));
+        }
+        crate::export::confidence::write_figure(path, &curves)
+    }
+
+    /// The confidence panel's curves and scores as CSV.
+    pub fn export_confidence_table(&self, path: &Path) -> crate::Result<()> {
+        let curves = self.confidence_curves();
+        if curves.is_empty() {
+            return Err(crate::Error::input(
+                "export",
+                "no shown run has a confidence analysis (it needs GT)",
+            ));
+        }
+        write_atomic(
+            path,
+            crate::export::confidence::table(&curves).csv().as_bytes(),
+        )
+    }
+
+    /// The inspector's state (its pixel and explanations), if a pixel was clicked.
+    pub fn inspection(&self) -> Option<&super::state::Inspection> {
+        self.inspection.as_deref()
+    }
+    pub fn inspector_shown(&self) -> bool {
+        self.show_inspector && self.inspection.is_some()
+    }
+    pub fn confidence_shown(&self) -> bool {
+        self.show_confidence
+    }
+
     pub fn export_table(&self, path: &Path) -> crate::Result<()> {
         let t = self.metrics_table().table();
         let text = match path.extension().and_then(|e| e.to_str()) {

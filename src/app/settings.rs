@@ -124,8 +124,17 @@ pub enum Command {
     ResetRange,
     /// The pixel under the pointer.
     Hover(Option<(usize, usize)>),
-    /// A clicked pixel: its cost-volume slices (with a stereo pair).
+    /// A clicked pixel: the contribution inspector there, and its cost-volume slices (with a
+    /// stereo pair).
     Click(usize, usize),
+    /// The inspector's source shown in detail for a run (its id; the source's index).
+    InspectSource(String, usize),
+    ShowInspector(bool),
+    /// The confidence-analysis panel.
+    ShowConfidence(bool),
+    /// The panel's curves as a figure (.png / .svg) or a table (.csv).
+    ExportConfidenceFigure(PathBuf),
+    ExportConfidenceTable(PathBuf),
     ExportFigure(PathBuf),
     ExportTable(PathBuf),
     /// One view of one run (its id) as PNG.

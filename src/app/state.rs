@@ -10,6 +10,7 @@ use super::dataset::Browser;
 pub use super::settings::{Command, Settings, Transform};
 use super::worker::{self, LoadSpec, Loaded, Request, Response, RunKey, Worker};
 use crate::evaluate::Plan;
+use crate::expand::explain::Explanation;
 use crate::expand::ExpansionId;
 use crate::guide::gsm::GsmParams;
 use crate::guide::{self, GuidanceId};
@@ -51,6 +52,50 @@ pub struct AppState {
     /// The dataset browser (a dataset and its per-frame results), and whether it shows.
     pub(super) browser: Option<Box<Browser>>,
     pub(super) show_browser: bool,
+    /// The contribution inspector's pixel and its explanations, and whether it shows.
+    pub(super) inspection: Option<Box<Inspection>>,
+    pub(super) show_inspector: bool,
+    /// The confidence-analysis panel (sparsification, calibration, edge profile).
+    pub(super) show_confidence: bool,
+}
+
+/// The inspector at one pixel: one explanation per shown run (its id), or why there is none.
+#[derive(Clone, Debug)]
+pub struct Inspection {
+    pub x: usize,
+    pub y: usize,
+    /// Run ids asked for (the shown runs when the pixel was clicked or the selection changed).
+    pub asked: Vec<String>,
+    pub items: Vec<InspectionItem>,
+    /// The source (its index in the signal) whose crop and patch the inspector shows, per
+    /// run id; the largest share by default.
+    pub selected: HashMap<String, usize>,
+}
+
+#[derive(Clone, Debug)]
+pub struct InspectionItem {
+    pub id: String,
+    pub expansion: ExpansionId,
+    pub result: Result<Explanation, String>,
+}
+
+impl Inspection {
+    /// The explanation of a run, if it has one.
+    pub fn of(&self, id: &str) -> Option<&Explanation> {
+        self.items
+            .iter()
+            .find(|i| i.id == id)
+            .and_then(|i| i.result.as_ref().ok())
+    }
+    /// The source shown in detail for a run.
+    pub fn selected_source(&self, id: &str) -> Option<usize> {
+        let e = self.of(id)?;
+        self.selected
+            .get(id)
+            .copied()
+            .filter(|k| e.sources.iter().any(|s| s.index == *k))
+            .or(e.sources.first().map(|s| s.index))
+    }
 }
 
 /// GSM's settings in a configuration (its defaults if they do not read).
@@ -96,6 +141,9 @@ impl AppState {
             results: 0,
             browser: None,
             show_browser: false,
+            inspection: None,
+            show_inspector: false,
+            show_confidence: false,
         }
     }
 
@@ -146,6 +194,12 @@ impl AppState {
                 .shown_keys()
                 .iter()
                 .all(|k| self.cache.contains_key(&k.id()))
+    }
+
+    /// The computed run of the current settings (compare mode: the first column's).
+    pub fn shown_run(&self) -> Option<&RunOutput> {
+        let k = self.shown_keys().into_iter().next()?;
+        self.cache.get(&k.id()).map(|r| r.as_ref())
     }
 
     /// The loaded scene (as the worker prepared it).
@@ -373,6 +427,7 @@ impl AppState {
             }
             Command::Hover(p) => self.hover = p,
             Command::Click(x, y) => {
+                self.inspect(x, y);
                 if self.loaded.as_ref().is_some_and(|l| l.info.has_right) {
                     self.worker.send(Request::Slice {
                         key: self.key(),
@@ -380,6 +435,21 @@ impl AppState {
                         x,
                     });
                 }
+            }
+            Command::InspectSource(id, k) => {
+                if let Some(i) = self.inspection.as_mut() {
+                    i.selected.insert(id, k);
+                }
+            }
+            Command::ShowInspector(on) => self.show_inspector = on && self.inspection.is_some(),
+            Command::ShowConfidence(on) => self.show_confidence = on,
+            Command::ExportConfidenceFigure(p) => {
+                let r = self.export_confidence_figure(&p);
+                self.report_export(r, &p);
+            }
+            Command::ExportConfidenceTable(p) => {
+                let r = self.export_confidence_table(&p);
+                self.report_export(r, &p);
             }
             Command::ExportFigure(p) => {
                 let r = self.export_figure(&p);
@@ -547,6 +617,7 @@ impl AppState {
                 self.loaded = Some(l);
                 self.cache.clear();
                 self.slices = None;
+                self.inspection = None;
                 self.sweep = None;
                 self.sent.clear();
                 self.stopped.clear();
@@ -590,7 +661,53 @@ impl AppState {
                     self.slices = Some(slices);
                 }
             }
+            Response::Explain {
+                generation,
+                x,
+                y,
+                items,
+            } => {
+                let current = self.inspection.as_ref().map(|i| (i.x, i.y));
+                if self.same_generation(generation) && current == Some((x, y)) {
+                    if let Some(i) = self.inspection.as_mut() {
+                        i.items = items
+                            .into_iter()
+                            .map(|(k, result)| InspectionItem {
+                                id: k.id(),
+                                expansion: k.expansion,
+                                result,
+                            })
+                            .collect();
+                    }
+                }
+            }
         }
+    }
+
+    /// Opens the inspector at pixel (x, y) for the shown runs.
+    fn inspect(&mut self, x: usize, y: usize) {
+        if self.loaded.is_none() {
+            return;
+        }
+        let keys = self.shown_keys();
+        // The chosen sources stay while the pixel does (a method switch re-asks).
+        let selected = match self.inspection.take() {
+            Some(i) if (i.x, i.y) == (x, y) => i.selected,
+            _ => HashMap::new(),
+        };
+        self.inspection = Some(Box::new(Inspection {
+            x,
+            y,
+            asked: keys.iter().map(RunKey::id).collect(),
+            items: Vec::new(),
+            selected,
+        }));
+        self.show_inspector = true;
+        self.worker.send(Request::Explain { keys, x, y });
+    }
+
+    fn inspection_pixel(&self) -> Option<(usize, usize)> {
+        self.inspection.as_ref().map(|i| (i.x, i.y))
     }
 
     fn same_generation(&self, generation: u64) -> bool {
@@ -608,7 +725,13 @@ impl AppState {
         let shown: Vec<String> = self.shown_keys().iter().map(RunKey::id).collect();
         if shown != self.selection {
             self.stopped.clear();
-            self.selection = shown;
+            self.selection = shown.clone();
+        }
+        // The inspector follows the shown runs (another method, other settings).
+        if let Some((x, y)) = self.inspection_pixel() {
+            if self.inspection.as_ref().is_some_and(|i| i.asked != shown) {
+                self.inspect(x, y);
+            }
         }
         let wanted = self.wanted();
         let ids: Vec<String> = wanted.iter().map(RunKey::id).collect();

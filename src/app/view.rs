@@ -67,10 +67,21 @@ pub fn map_view_ui(
     tf: &mut Transform,
     cross: Option<(usize, usize)>,
     slot: u64,
+    marks: Option<&super::inspector::Marks>,
 ) -> ViewEvents {
     let (rect, resp) = ui.allocate_exact_size(size, Sense::click_and_drag());
-    // The view's title is its accessible name (screen readers, and the tests' queries).
-    resp.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Image, true, title));
+    // The view's title is its accessible name (screen readers, and the tests' queries), with
+    // what the inspector draws over it.
+    let name = match marks {
+        Some(m) => format!(
+            "{title} · inspecting ({}, {}): {} sources",
+            m.pixel.0,
+            m.pixel.1,
+            m.sources.len()
+        ),
+        None => title.to_string(),
+    };
+    resp.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Image, true, &name));
     let painter = ui.painter_at(rect);
     painter.rect_filled(rect, 0.0, Color32::from_gray(24));
     let (wf, hf) = (w as f32, h as f32);
@@ -152,6 +163,9 @@ pub fn map_view_ui(
             [Pos2::new(sx, rect.min.y), Pos2::new(sx, rect.max.y)],
             stroke,
         );
+    }
+    if let Some(m) = marks {
+        super::inspector::paint(&painter, img_rect, scale, m);
     }
     let bg = Color32::from_rgba_unmultiplied(0, 0, 0, 170);
     let galley = painter.layout_no_wrap(

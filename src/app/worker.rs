@@ -6,6 +6,7 @@ use std::sync::mpsc::{channel, Receiver, Sender, TryRecvError};
 use std::sync::{Arc, Mutex};
 
 use crate::control::Control;
+use crate::expand::explain::Explanation;
 use crate::expand::{ExpandConfig, ExpansionId};
 use crate::guide::GuidanceId;
 use crate::metrics::Regions;
@@ -78,6 +79,13 @@ pub enum Request {
         row: usize,
         x: usize,
     },
+    /// The contribution inspector at pixel (x, y) for each of these expansions (their
+    /// settings in `keys`; the guidance is not read).
+    Explain {
+        keys: Vec<RunKey>,
+        x: usize,
+        y: usize,
+    },
     /// A density sweep of the shown scene (its matcher and evaluation settings).
     Sweep {
         densities: Vec<f64>,
@@ -114,6 +122,13 @@ pub enum Response {
     Sweep {
         generation: u64,
         rows: Vec<SweepRow>,
+    },
+    /// The inspector's explanations at (x, y), one per key (or why it has none).
+    Explain {
+        generation: u64,
+        x: usize,
+        y: usize,
+        items: Vec<(RunKey, Result<Explanation, String>)>,
     },
 }
 
@@ -262,9 +277,11 @@ fn serve(rx: Receiver<Request>, tx: Sender<Response>, status: Status, wake: impl
         // wanted runs in order; requests that arrive meanwhile update both.
         let mut runs: VecDeque<RunKey> = VecDeque::new();
         let mut slice: Option<(RunKey, usize, usize)> = None;
+        let mut explain: Option<(Vec<RunKey>, usize, usize)> = None;
         let mut sweep: Option<SweepSpec> = None;
         loop {
-            let first = if runs.is_empty() && slice.is_none() && sweep.is_none() {
+            let idle = runs.is_empty() && slice.is_none() && sweep.is_none() && explain.is_none();
+            let first = if idle {
                 match rx.recv() {
                     Ok(r) => Some(r),
                     Err(_) => return,
@@ -277,6 +294,7 @@ fn serve(rx: Receiver<Request>, tx: Sender<Response>, status: Status, wake: impl
                 Request::Load(spec) => load_next = Some(spec),
                 Request::Runs(keys) => runs = keys.into(),
                 Request::Slice { key, row, x } => slice = Some((key, row, x)),
+                Request::Explain { keys, x, y } => explain = Some((keys, x, y)),
                 Request::Sweep {
                     densities,
                     expansions,
@@ -317,6 +335,24 @@ fn serve(rx: Receiver<Request>, tx: Sender<Response>, status: Status, wake: impl
                         continue;
                     }
                 }
+            }
+            if let Some((keys, x, y)) = explain.take() {
+                set(&status, Some("inspecting the pixel"));
+                let items = keys
+                    .into_iter()
+                    .map(|k| {
+                        let r = ev.explain(k.expansion, &k.params, x, y);
+                        (k, r.map_err(|e| describe_for_people(&e)))
+                    })
+                    .collect();
+                set(&status, None);
+                send(Response::Explain {
+                    generation,
+                    x,
+                    y,
+                    items,
+                });
+                continue;
             }
             if let Some((key, row, x)) = slice.take() {
                 set(&status, Some("cost-volume slices"));

@@ -28,6 +28,7 @@ use crate::stereo::{self, CostKind, StereoParams};
 
 mod bench;
 pub mod eval;
+mod explain;
 mod slice;
 mod sweep;
 #[cfg(test)]
@@ -35,6 +36,7 @@ mod tests;
 mod train;
 
 use bench::bench;
+use explain::explain;
 use slice::slice;
 use sweep::sweep;
 use train::train;
@@ -59,6 +61,10 @@ pub enum Command {
     Compare(CompareArgs),
     /// Cost-volume slices along a row and cost curves at a pixel (raw, GSM, S³; before and after aggregation).
     Slice(SliceArgs),
+    /// The contribution inspector at one pixel: every patch that covers it, its C_k and weight
+    /// share in Eq. 1, and whether the GT puts it on the pixel's surface (explain.json and a
+    /// zoomed explain_<expansion>.png per expansion in --out).
+    Explain(ExplainArgs),
     /// Times each expansion and the stereo matcher on a scene (median of --repeat runs).
     Bench(BenchArgs),
     /// The inspection app (the same scene options as the other commands).
@@ -217,6 +223,24 @@ pub struct GuiArgs {
     /// folder with its results).
     #[arg(long)]
     pub dataset: Option<PathBuf>,
+    /// Open the contribution inspector at this pixel, X,Y, once the scene loads.
+    #[arg(long, value_parser = parse_pixel)]
+    pub inspect: Option<(usize, usize)>,
+    /// Open the confidence-analysis panel.
+    #[arg(long)]
+    pub confidence: bool,
+}
+
+fn parse_pixel(s: &str) -> Result<(usize, usize), String> {
+    let (x, y) = s
+        .split_once(',')
+        .ok_or_else(|| format!("'{s}' is not X,Y (e.g. 412,160)"))?;
+    let n = |v: &str| {
+        v.trim()
+            .parse::<usize>()
+            .map_err(|_| format!("'{s}' is not X,Y of pixel indices"))
+    };
+    Ok((n(x)?, n(y)?))
 }
 
 /// Where the scene and the sparse signal come from. With no PATH and no --left: the built-in sample.
@@ -513,6 +537,34 @@ pub struct SliceArgs {
 }
 
 #[derive(Args, Debug)]
+pub struct ExplainArgs {
+    #[command(flatten)]
+    pub scene: SceneArgs,
+    /// The pixel's column.
+    #[arg(long)]
+    pub x: usize,
+    /// The pixel's row.
+    #[arg(long)]
+    pub y: usize,
+    /// Expansions, comma-separated (default: all).
+    #[arg(long, value_enum, value_delimiter = ',')]
+    pub expansions: Vec<ExpansionId>,
+    /// Output folder (created if missing).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Half-size (px) of the neighbourhood the PNG shows.
+    #[arg(long, default_value_t = 12)]
+    pub window: usize,
+    /// Screen pixels per image pixel in the PNG.
+    #[arg(long, default_value_t = 16)]
+    pub zoom: u32,
+    #[command(flatten)]
+    pub expand: ExpandArgs,
+    #[command(flatten)]
+    pub eval: EvalArgs,
+}
+
+#[derive(Args, Debug)]
 pub struct BenchArgs {
     #[command(flatten)]
     pub scene: SceneArgs,
@@ -632,6 +684,7 @@ pub fn dispatch(cli: Cli) -> Result<()> {
         Some(Command::Run(a)) => run(a),
         Some(Command::Compare(a)) => compare(a),
         Some(Command::Slice(a)) => slice(a),
+        Some(Command::Explain(a)) => explain(a),
         Some(Command::Bench(a)) => bench(a),
         Some(Command::Gui(a)) => gui(a),
         Some(Command::Train(a)) => train(a),
@@ -671,6 +724,8 @@ pub fn gui_launch_options(a: &GuiArgs) -> crate::app::LaunchOptions {
         guidance: a.guidance,
         expand: a.expand.explicit.then(|| a.expand.config.clone()),
         dataset: a.dataset.clone(),
+        inspect: a.inspect,
+        confidence: a.confidence,
     }
 }
 
@@ -799,12 +854,29 @@ fn compare(a: CompareArgs) -> Result<()> {
     write_atomic(&stage.path("table.md"), table.markdown().as_bytes())?;
     write_atomic(&stage.path("table.csv"), table.csv().as_bytes())?;
     write_atomic(&stage.path("table.tex"), table.latex().as_bytes())?;
+    // The confidence analysis belongs to the expansion: one curve set per method.
+    let mut curves: Vec<crate::export::confidence::Curves> = Vec::new();
+    for r in &report.runs {
+        if let Some(an) = &r.confidence_analysis {
+            if !curves.iter().any(|c| c.name == r.expansion.info().label) {
+                curves.push(crate::export::confidence::Curves {
+                    name: r.expansion.info().label.to_string(),
+                    colour: r.expansion.info().colour,
+                    analysis: an,
+                });
+            }
+        }
+    }
+    let mut written = "metrics.json, table.md, table.csv, table.tex".to_string();
+    if !curves.is_empty() {
+        crate::export::confidence::write_figure(&stage.path("confidence.png"), &curves)?;
+        let csv = crate::export::confidence::table(&curves).csv();
+        write_atomic(&stage.path("confidence.csv"), csv.as_bytes())?;
+        written.push_str(", confidence.png, confidence.csv");
+    }
     stage.commit()?;
     println!("{}", table.markdown());
-    eprintln!(
-        "wrote metrics.json, table.md, table.csv, table.tex into {}",
-        a.out.display()
-    );
+    eprintln!("wrote {written} into {}", a.out.display());
     let refs: Vec<&RunOutput> = outputs.iter().collect();
     a.record.record(&ev, &refs, table.markdown())?;
     Ok(())

@@ -95,6 +95,7 @@ pub(super) fn sweep(a: SweepArgs) -> Result<()> {
                     k.clone()
                 },
                 points: v.iter().map(|p| (p.0, pick(p))).collect(),
+                ..Default::default()
             })
             .collect()
     };

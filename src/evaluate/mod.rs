@@ -5,6 +5,7 @@
 //! The CLI (`superdense eval`) and the app's dataset browser both run frames through
 //! [`evaluate_frame`] / [`run_jobs`].
 
+pub mod confidence;
 pub mod stats;
 pub mod store;
 pub mod summary;

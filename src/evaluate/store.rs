@@ -214,7 +214,8 @@ pub fn write_outputs(dir: &Path, results: &[FrameResult], region: Region) -> Res
     let views = DatasetView::split(results);
     let rows = summary::summary_rows(&views, region);
     let paired = summary::paired_rows(&views, region);
-    let files: [(&str, String); 7] = [
+    let scores = super::confidence::score_rows(&views);
+    let files: [(&str, String); 10] = [
         ("frames.jsonl", summary::frames_jsonl(results)),
         ("frames.csv", summary::frames_csv(results).csv()),
         (
@@ -228,6 +229,18 @@ pub fn write_outputs(dir: &Path, results: &[FrameResult], region: Region) -> Res
             summary::paired_markdown(&views, &paired, region),
         ),
         ("paired.csv", summary::paired_csv(&paired, region).csv()),
+        (
+            "confidence.md",
+            super::confidence::confidence_markdown(&views, &scores),
+        ),
+        (
+            "confidence.csv",
+            super::confidence::confidence_csv(&scores).csv(),
+        ),
+        (
+            "confidence_curves.csv",
+            super::confidence::curves_csv(&views).csv(),
+        ),
     ];
     for (name, text) in files {
         write_atomic(&dir.join(name), text.as_bytes())?;

@@ -6,12 +6,13 @@
 
 use image::RgbImage;
 
-use super::aggregate::aggregate;
+use super::aggregate::{aggregate, PatchSink};
+use super::explain::{explain_patches, Explanation};
 use serde::{Deserialize, Serialize};
 
 use super::{check_sizes, Common, Expander, Expansion, ExpansionId, Method, MethodInfo, MethodParams, PatchConfidence};
 use crate::control::Control;
-use crate::signal::SparseSignal;
+use crate::signal::{SparsePoint, SparseSignal};
 use crate::{Error, Result};
 
 pub struct Adhoc {
@@ -86,44 +87,56 @@ fn max_diff(a: &[u8], b: &[u8]) -> u8 {
         .max(a[2].abs_diff(b[2]))
 }
 
+impl Adhoc {
+    /// Point `p`'s patch: its cross-based support window, C by the distance.
+    fn patch<S: PatchSink>(&self, px: &[u8], conf: &PatchConfidence, p: &SparsePoint, acc: &mut S) {
+        let (w, h) = (acc.width(), acc.height());
+        let rgb = |x: usize, y: usize| &px[(y * w + x) * 3..(y * w + x) * 3 + 3];
+        let l = self.radius;
+        // Differences are integers: "≤ threshold" on the floor of the threshold.
+        let tau = self.threshold.floor().clamp(0.0, 255.0) as u8;
+        let (cx, cy) = (p.x as usize, p.y as usize);
+        let c0 = rgb(cx, cy);
+        let ok = |x: usize, y: usize| max_diff(rgb(x, y), c0) <= tau;
+        let mut top = cy;
+        while top > 0 && cy - (top - 1) <= l && ok(cx, top - 1) {
+            top -= 1;
+        }
+        let mut bottom = cy;
+        while bottom + 1 < h && bottom + 1 - cy <= l && ok(cx, bottom + 1) {
+            bottom += 1;
+        }
+        for y in top..=bottom {
+            let mut left = cx;
+            while left > 0 && cx - (left - 1) <= l && ok(left - 1, y) {
+                left -= 1;
+            }
+            let mut right = cx;
+            while right + 1 < w && right + 1 - cx <= l && ok(right + 1, y) {
+                right += 1;
+            }
+            for x in left..=right {
+                acc.add(y * w + x, p.value, conf.at(x, y, cx, cy));
+            }
+        }
+    }
+}
+
 impl Expander for Adhoc {
     fn name(&self) -> &'static str {
         ID.as_str()
     }
     fn expand(&self, image: &RgbImage, signal: &SparseSignal) -> Result<Expansion> {
         check_sizes(image, signal)?;
-        let (w, h) = (signal.width, signal.height);
-        let px = image.as_raw();
-        let rgb = |x: usize, y: usize| &px[(y * w + x) * 3..(y * w + x) * 3 + 3];
-        let l = self.radius;
-        // Differences are integers: "≤ threshold" on the floor of the threshold.
-        let tau = self.threshold.floor().clamp(0.0, 255.0) as u8;
-        let conf = PatchConfidence::new(l, self.falloff_px);
-        Ok(aggregate(signal, |p, acc| {
-            let (cx, cy) = (p.x as usize, p.y as usize);
-            let c0 = rgb(cx, cy);
-            let ok = |x: usize, y: usize| max_diff(rgb(x, y), c0) <= tau;
-            let mut top = cy;
-            while top > 0 && cy - (top - 1) <= l && ok(cx, top - 1) {
-                top -= 1;
-            }
-            let mut bottom = cy;
-            while bottom + 1 < h && bottom + 1 - cy <= l && ok(cx, bottom + 1) {
-                bottom += 1;
-            }
-            for y in top..=bottom {
-                let mut left = cx;
-                while left > 0 && cx - (left - 1) <= l && ok(left - 1, y) {
-                    left -= 1;
-                }
-                let mut right = cx;
-                while right + 1 < w && right + 1 - cx <= l && ok(right + 1, y) {
-                    right += 1;
-                }
-                for x in left..=right {
-                    acc.add(y * w + x, p.value, conf.at(x, y, cx, cy));
-                }
-            }
+        let conf = PatchConfidence::new(self.radius, self.falloff_px);
+        Ok(aggregate(signal, |p, acc| self.patch(image.as_raw(), &conf, p, acc)))
+    }
+    fn explain(&self, image: &RgbImage, signal: &SparseSignal, x: usize, y: usize) -> Result<Explanation> {
+        check_sizes(image, signal)?;
+        let conf = PatchConfidence::new(self.radius, self.falloff_px);
+        let all = 0..signal.points.len();
+        Ok(explain_patches(self.name(), signal, all, (x, y), self.radius, |_, p, s| {
+            self.patch(image.as_raw(), &conf, p, s)
         }))
     }
 }

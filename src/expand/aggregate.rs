@@ -7,6 +7,17 @@ use super::Expansion;
 use crate::signal::{SparsePoint, SparseSignal};
 use crate::Map;
 
+/// Where a patch method puts its C_k values: the Eq. 1 / Eq. 2 [`Accumulator`] of a run, or the
+/// [`super::explain::Recorder`] that keeps one point's patch for the contribution inspector.
+/// A method writes its per-point patch once, generic over the sink, so the inspector replays
+/// exactly the run's arithmetic.
+pub trait PatchSink {
+    fn width(&self) -> usize;
+    fn height(&self) -> usize;
+    /// Adds C_k(p) = `conf` for a point of value `value` at pixel index `i`.
+    fn add(&mut self, i: usize, value: f32, conf: f32);
+}
+
 /// Running sums of Eq. 1 and the running max of Eq. 2.
 pub struct Accumulator {
     width: usize,
@@ -25,26 +36,6 @@ impl Accumulator {
             num: vec![0.0; n],
             den: vec![0.0; n],
             cmax: vec![0.0; n],
-        }
-    }
-
-    pub fn width(&self) -> usize {
-        self.width
-    }
-
-    pub fn height(&self) -> usize {
-        self.height
-    }
-
-    /// Adds C_k(p) = `conf` for a point of value `value` at pixel index `i`.
-    #[inline]
-    pub fn add(&mut self, i: usize, value: f32, conf: f32) {
-        if conf > 0.0 {
-            self.num[i] += conf * value;
-            self.den[i] += conf;
-            if conf > self.cmax[i] {
-                self.cmax[i] = conf;
-            }
         }
     }
 
@@ -81,9 +72,30 @@ impl Accumulator {
     }
 }
 
+impl PatchSink for Accumulator {
+    fn width(&self) -> usize {
+        self.width
+    }
+
+    fn height(&self) -> usize {
+        self.height
+    }
+
+    #[inline]
+    fn add(&mut self, i: usize, value: f32, conf: f32) {
+        if conf > 0.0 {
+            self.num[i] += conf * value;
+            self.den[i] += conf;
+            if conf > self.cmax[i] {
+                self.cmax[i] = conf;
+            }
+        }
+    }
+}
+
 /// Calls `patch(point, acc)` for every point, in parallel (one accumulator per worker),
 /// and merges the patches by Eq. 1 / Eq. 2. `patch` adds its C_k values with
-/// [`Accumulator::add`].
+/// [`PatchSink::add`].
 pub fn aggregate<F>(signal: &SparseSignal, patch: F) -> Expansion
 where
     F: Fn(&SparsePoint, &mut Accumulator) + Sync,

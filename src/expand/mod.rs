@@ -6,6 +6,7 @@
 //! pixel G_exp = G and C = 1.
 
 pub mod aggregate;
+pub mod explain;
 pub mod method;
 
 use std::sync::LazyLock;
@@ -41,6 +42,22 @@ pub trait Expander: Send + Sync {
     /// The method's CLI name.
     fn name(&self) -> &'static str;
     fn expand(&self, image: &RgbImage, signal: &SparseSignal) -> Result<Expansion>;
+    /// What made G_exp and C at pixel (x, y) (inside the image): the points whose patches
+    /// cover it and their weights (the contribution inspector). A method that merges patches
+    /// replays its own patches through [`explain::explain_patches`].
+    fn explain(
+        &self,
+        image: &RgbImage,
+        signal: &SparseSignal,
+        x: usize,
+        y: usize,
+    ) -> Result<explain::Explanation> {
+        let _ = (image, signal, x, y);
+        Err(Error::param(
+            "expansion",
+            format!("{} has no contribution inspector", self.name()),
+        ))
+    }
 }
 
 /// The registry: one line per method (its module, declared here too). The order is the

@@ -6,6 +6,7 @@ use image::RgbImage;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use rayon::prelude::*;
 
+use super::explain::{explain_single, Explanation};
 use super::method::NoParams;
 use super::{check_sizes, inverse_distance, Common, Expander, Expansion, ExpansionId, Method, MethodInfo};
 use crate::control::Control;
@@ -44,6 +45,28 @@ impl Method for NearestMethod {
     }
 }
 
+impl Nearest {
+    fn tree(signal: &SparseSignal) -> ImmutableKdTree<f32, 2> {
+        let coords: Vec<[f32; 2]> = signal
+            .points
+            .iter()
+            .map(|p| [p.x as f32, p.y as f32])
+            .collect();
+        ImmutableKdTree::new_from_slice(&coords)
+    }
+
+    /// Pixel (x, y)'s point (its index) and C, when the nearest point lies within L.
+    fn pick(&self, tree: &ImmutableKdTree<f32, 2>, signal: &SparseSignal, x: usize, y: usize) -> Option<(usize, f32)> {
+        let l = self.radius as f32;
+        let nn = tree.nearest_one::<SquaredEuclidean>(&[x as f32, y as f32]);
+        let k = nn.item as usize;
+        let p = signal.points.get(k)?;
+        let dx = (p.x as f32 - x as f32).abs();
+        let dy = (p.y as f32 - y as f32).abs();
+        (dx <= l && dy <= l).then(|| (k, inverse_distance(nn.distance.sqrt(), self.falloff_px)))
+    }
+}
+
 impl Expander for Nearest {
     fn name(&self) -> &'static str {
         ID.as_str()
@@ -51,37 +74,38 @@ impl Expander for Nearest {
     fn expand(&self, image: &RgbImage, signal: &SparseSignal) -> Result<Expansion> {
         check_sizes(image, signal)?;
         let (w, h) = (signal.width, signal.height);
-        let coords: Vec<[f32; 2]> = signal
-            .points
-            .iter()
-            .map(|p| [p.x as f32, p.y as f32])
-            .collect();
-        let tree: ImmutableKdTree<f32, 2> = ImmutableKdTree::new_from_slice(&coords);
+        let tree = Self::tree(signal);
         let mut value = Map::invalid(w, h);
         let mut confidence = Map::filled(w, h, 0.0);
-        let l = self.radius as f32;
-        value
-            .data
-            .par_chunks_mut(w)
-            .zip(confidence.data.par_chunks_mut(w))
-            .enumerate()
-            .for_each(|(y, (vrow, crow))| {
-                for x in 0..w {
-                    let nn = tree.nearest_one::<SquaredEuclidean>(&[x as f32, y as f32]);
-                    let p = &signal.points[nn.item as usize];
-                    let dx = (p.x as f32 - x as f32).abs();
-                    let dy = (p.y as f32 - y as f32).abs();
-                    if dx <= l && dy <= l {
-                        vrow[x] = p.value;
-                        crow[x] = inverse_distance(nn.distance.sqrt(), self.falloff_px);
+        if !signal.points.is_empty() {
+            value
+                .data
+                .par_chunks_mut(w)
+                .zip(confidence.data.par_chunks_mut(w))
+                .enumerate()
+                .for_each(|(y, (vrow, crow))| {
+                    for x in 0..w {
+                        if let Some((k, c)) = self.pick(&tree, signal, x, y) {
+                            vrow[x] = signal.points[k].value;
+                            crow[x] = c;
+                        }
                     }
-                }
-            });
+                });
+        }
         Ok(Expansion {
             value,
             confidence,
             patches: signal.points.len(),
         })
+    }
+    fn explain(&self, image: &RgbImage, signal: &SparseSignal, x: usize, y: usize) -> Result<Explanation> {
+        check_sizes(image, signal)?;
+        let chosen = if signal.points.is_empty() {
+            None
+        } else {
+            self.pick(&Self::tree(signal), signal, x, y)
+        };
+        Ok(explain_single(self.name(), signal, (x, y), chosen))
     }
 }
 

@@ -47,4 +47,14 @@ impl Expander for NoExpansion {
         e.patches = 0;
         Ok(e)
     }
+    fn explain(
+        &self,
+        image: &RgbImage,
+        signal: &SparseSignal,
+        x: usize,
+        y: usize,
+    ) -> Result<super::explain::Explanation> {
+        check_sizes(image, signal)?;
+        Ok(super::explain::explain_single(self.name(), signal, (x, y), None))
+    }
 }

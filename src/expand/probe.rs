@@ -7,12 +7,13 @@
 use image::RgbImage;
 use serde::{Deserialize, Serialize};
 
-use super::aggregate::aggregate;
+use super::aggregate::{aggregate, PatchSink};
+use super::explain::{explain_patches, Explanation};
 use super::{
     check_sizes, Common, Expander, Expansion, ExpansionId, Method, MethodInfo, MethodParams,
 };
 use crate::control::Control;
-use crate::signal::SparseSignal;
+use crate::signal::{SparsePoint, SparseSignal};
 use crate::{Error, Result};
 
 pub const ID: ExpansionId = ExpansionId::declare("probe");
@@ -68,20 +69,31 @@ struct Probe {
     confidence: f32,
 }
 
+impl Probe {
+    fn patch<S: PatchSink>(&self, p: &SparsePoint, acc: &mut S) {
+        let (w, h, l) = (acc.width(), acc.height(), self.radius);
+        let (cx, cy) = (p.x as usize, p.y as usize);
+        for y in cy.saturating_sub(l)..(cy + l + 1).min(h) {
+            for x in cx.saturating_sub(l)..(cx + l + 1).min(w) {
+                acc.add(y * w + x, p.value, self.confidence);
+            }
+        }
+    }
+}
+
 impl Expander for Probe {
     fn name(&self) -> &'static str {
         ID.as_str()
     }
     fn expand(&self, image: &RgbImage, signal: &SparseSignal) -> Result<Expansion> {
         check_sizes(image, signal)?;
-        let (w, h, l) = (signal.width, signal.height, self.radius);
-        Ok(aggregate(signal, |p, acc| {
-            let (cx, cy) = (p.x as usize, p.y as usize);
-            for y in cy.saturating_sub(l)..(cy + l + 1).min(h) {
-                for x in cx.saturating_sub(l)..(cx + l + 1).min(w) {
-                    acc.add(y * w + x, p.value, self.confidence);
-                }
-            }
+        Ok(aggregate(signal, |p, acc| self.patch(p, acc)))
+    }
+    fn explain(&self, image: &RgbImage, signal: &SparseSignal, x: usize, y: usize) -> Result<Explanation> {
+        check_sizes(image, signal)?;
+        let all = 0..signal.points.len();
+        Ok(explain_patches(self.name(), signal, all, (x, y), self.radius, |_, p, s| {
+            self.patch(p, s)
         }))
     }
 }

@@ -18,7 +18,8 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use tract_onnx::prelude::*;
 
-use super::aggregate::Accumulator;
+use super::aggregate::{Accumulator, PatchSink};
+use super::explain::{explain_patches, Explanation};
 use super::{
     check_sizes, Common, Expander, Expansion, ExpansionId, Method, MethodInfo, MethodParams,
 };
@@ -299,7 +300,7 @@ fn signal_digest(image: &RgbImage, signal: &SparseSignal) -> (u64, u64) {
 
 /// Adds the P×P confidence patch `conf` of point `pt` (row-major, the contract's placement) to
 /// the Eq. 1 / Eq. 2 accumulator; pixels outside the image are dropped.
-pub fn add_patch(acc: &mut Accumulator, pt: &SparsePoint, conf: &[f32], patch: usize) {
+pub fn add_patch<S: PatchSink>(acc: &mut S, pt: &SparsePoint, conf: &[f32], patch: usize) {
     let (w, h) = (acc.width(), acc.height());
     for r in 0..patch {
         for q in 0..patch {
@@ -515,5 +516,32 @@ impl Expander for S3Expander {
             .reduce_with(Accumulator::merge)
             .unwrap_or_else(|| Accumulator::new(w, h));
         Ok(acc.finish(signal, chosen.len()))
+    }
+
+    fn explain(&self, image: &RgbImage, signal: &SparseSignal, x: usize, y: usize) -> Result<Explanation> {
+        check_sizes(image, signal)?;
+        let chosen = sample_points(
+            signal.points.len(),
+            self.params.sample_rate,
+            self.params.seed,
+        );
+        // A patch reaches P/2 px from its point (the contract's placement); only the sampled
+        // points that near are run (or read from the cache the run left).
+        let reach = self.patch / 2;
+        let near: Vec<usize> = chosen
+            .into_iter()
+            .filter(|&i| {
+                let p = &signal.points[i];
+                (p.x as usize).abs_diff(x) <= reach && (p.y as usize).abs_diff(y) <= reach
+            })
+            .collect();
+        let patches = self.patches(image, signal, &near)?;
+        let by_point: HashMap<usize, &Arc<[f32]>> = near.iter().copied().zip(&patches).collect();
+        let p = self.patch;
+        Ok(explain_patches(self.name(), signal, near.iter().copied(), (x, y), reach, |k, pt, s| {
+            if let Some(c) = by_point.get(&k) {
+                add_patch(s, pt, c, p);
+            }
+        }))
     }
 }

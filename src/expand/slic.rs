@@ -11,7 +11,8 @@
 use image::RgbImage;
 use rayon::prelude::*;
 
-use super::aggregate::aggregate;
+use super::aggregate::{aggregate, PatchSink};
+use super::explain::{explain_patches, Explanation};
 use serde::{Deserialize, Serialize};
 
 use super::{
@@ -20,7 +21,7 @@ use super::{
 };
 use crate::control::Control;
 use crate::map::flood_fill4;
-use crate::signal::SparseSignal;
+use crate::signal::{SparsePoint, SparseSignal};
 use crate::{Error, Result};
 
 #[derive(Clone, Debug, PartialEq)]
@@ -411,6 +412,36 @@ impl Expander for SlicExpander {
             self.falloff_px,
         ))
     }
+    fn explain(&self, image: &RgbImage, signal: &SparseSignal, x: usize, y: usize) -> Result<Explanation> {
+        check_sizes(image, signal)?;
+        let sp = slic(image, &self.slic);
+        let conf = PatchConfidence::new(self.radius, self.falloff_px);
+        let all = 0..signal.points.len();
+        Ok(explain_patches(self.name(), signal, all, (x, y), self.radius, |_, p, s| {
+            superpixel_patch(&sp, &conf, self.radius, p, s)
+        }))
+    }
+}
+
+/// Point `p`'s patch: the pixels of its superpixel inside its (2L+1)² window.
+fn superpixel_patch<S: PatchSink>(
+    sp: &Superpixels,
+    conf: &PatchConfidence,
+    radius: usize,
+    p: &SparsePoint,
+    acc: &mut S,
+) {
+    let (w, h) = (sp.width, sp.height);
+    let (cx, cy) = (p.x as usize, p.y as usize);
+    let own = sp.labels[cy * w + cx];
+    for y in cy.saturating_sub(radius)..=(cy + radius).min(h - 1) {
+        for x in cx.saturating_sub(radius)..=(cx + radius).min(w - 1) {
+            let i = y * w + x;
+            if sp.labels[i] == own {
+                acc.add(i, p.value, conf.at(x, y, cx, cy));
+            }
+        }
+    }
 }
 
 /// A point expands over the pixels that share its superpixel inside its (2L+1)² window.
@@ -420,20 +451,8 @@ pub fn expand_with_superpixels(
     radius: usize,
     falloff_px: f32,
 ) -> Expansion {
-    let (w, h) = (sp.width, sp.height);
     let conf = PatchConfidence::new(radius, falloff_px);
-    aggregate(signal, |p, acc| {
-        let (cx, cy) = (p.x as usize, p.y as usize);
-        let own = sp.labels[cy * w + cx];
-        for y in cy.saturating_sub(radius)..=(cy + radius).min(h - 1) {
-            for x in cx.saturating_sub(radius)..=(cx + radius).min(w - 1) {
-                let i = y * w + x;
-                if sp.labels[i] == own {
-                    acc.add(i, p.value, conf.at(x, y, cx, cy));
-                }
-            }
-        }
-    })
+    aggregate(signal, |p, acc| superpixel_patch(sp, &conf, radius, p, acc))
 }
 
 #[cfg(test)]

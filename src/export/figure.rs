@@ -98,3 +98,76 @@ pub fn render_slice(
     }
     img
 }
+
+/// The contribution inspector's picture: the image around pixel (x, y) (±`window` px) zoomed
+/// `zoom`×, dimmed, with a line from the pixel to every source of its G_exp (width by the weight
+/// share) and the source as a disc in turbo over `range` (size by share). The disc's ring is
+/// red when the GT puts the source on another surface than the pixel, white when on the same,
+/// grey without GT; the pixel itself is outlined in yellow.
+pub fn render_explanation(
+    image: &RgbImage,
+    e: &crate::expand::explain::Explanation,
+    window: usize,
+    zoom: u32,
+    range: (f32, f32),
+) -> RgbImage {
+    use plotters::prelude::*;
+    let zoom = zoom.clamp(1, 64);
+    let (w, h) = (image.width() as usize, image.height() as usize);
+    let x0 = e.x.saturating_sub(window);
+    let y0 = e.y.saturating_sub(window);
+    let x1 = (e.x + window).min(w.saturating_sub(1));
+    let y1 = (e.y + window).min(h.saturating_sub(1));
+    let (cw, ch) = ((x1 + 1 - x0) as u32 * zoom, (y1 + 1 - y0) as u32 * zoom);
+    let mut buf = Vec::with_capacity((cw * ch * 3) as usize);
+    for py in 0..ch {
+        for px in 0..cw {
+            let p = image
+                .get_pixel(x0 as u32 + px / zoom, y0 as u32 + py / zoom)
+                .0;
+            buf.extend(p.iter().map(|&c| (c as u32 * 3 / 5) as u8));
+        }
+    }
+    let centre = |x: usize, y: usize| {
+        (
+            ((x as i64 - x0 as i64) * zoom as i64 + zoom as i64 / 2) as i32,
+            ((y as i64 - y0 as i64) * zoom as i64 + zoom as i64 / 2) as i32,
+        )
+    };
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (cw, ch)).into_drawing_area();
+        let pixel = centre(e.x, e.y);
+        // Drawing into memory cannot fail but for a coordinate overflow: ignore such a shape.
+        for s in e.sources.iter().rev() {
+            let at = centre(s.x as usize, s.y as usize);
+            let width = (1.0 + s.share * 8.0).round() as u32;
+            let line = RGBColor(255, 255, 255).mix(0.35 + 0.6 * s.share);
+            root.draw(&PathElement::new(vec![pixel, at], line.stroke_width(width)))
+                .ok();
+        }
+        for s in e.sources.iter().rev() {
+            let at = centre(s.x as usize, s.y as usize);
+            let [r, g, b] = super::colormap::turbo(s.value, range.0, range.1);
+            let radius = (zoom as f64 * (0.25 + 0.9 * s.share.sqrt())).round() as i32;
+            root.draw(&Circle::new(at, radius, RGBColor(r, g, b).filled()))
+                .ok();
+            let ring = match s.same_surface {
+                Some(false) => RGBColor(255, 40, 40),
+                Some(true) => RGBColor(255, 255, 255),
+                None => RGBColor(160, 160, 160),
+            };
+            root.draw(&Circle::new(at, radius, ring.stroke_width(2)))
+                .ok();
+        }
+        let half = zoom as i32 / 2;
+        let (px, py) = pixel;
+        let outline = RGBColor(255, 230, 0).stroke_width(2);
+        root.draw(&Rectangle::new(
+            [(px - half, py - half), (px + half, py + half)],
+            outline,
+        ))
+        .ok();
+        root.present().ok();
+    }
+    RgbImage::from_raw(cw, ch, buf).unwrap_or_else(|| RgbImage::new(1, 1))
+}

@@ -2,6 +2,7 @@
 
 pub mod colormap;
 pub mod composite;
+pub mod confidence;
 pub mod figure;
 pub mod plot;
 #[cfg(feature = "rerun")]

@@ -23,9 +23,14 @@ pub(crate) fn font() -> Result<()> {
 }
 
 /// One line: a name and its (x, y) points.
+#[derive(Default)]
 pub struct Series {
     pub name: String,
     pub points: Vec<(f64, f64)>,
+    /// Its colour (sRGB); `None`: the palette's next.
+    pub colour: Option<[u8; 3]>,
+    /// A reference line (an oracle, the diagonal): thin, pale, no markers.
+    pub faint: bool,
 }
 
 /// One panel of a figure.
@@ -60,6 +65,11 @@ where
 {
     let pts = || p.series.iter().flat_map(|s| s.points.iter());
     let (x0, x1) = range(pts().map(|q| q.0)).unwrap_or((0.001, 1.0));
+    let (x0, x1) = if x0 < x1 {
+        (x0, x1)
+    } else {
+        (x0 - 1.0, x1 + 1.0)
+    };
     let (_, y1) = range(pts().map(|q| q.1)).unwrap_or((0.0, 1.0));
     let y1 = if y1 > 0.0 { y1 * 1.08 } else { 1.0 };
     let mut builder = ChartBuilder::on(area);
@@ -82,17 +92,23 @@ where
                 .draw()
                 .map_err(pe(path))?;
             for (i, s) in p.series.iter().enumerate() {
-                let c = colours(i);
+                let c = match s.colour {
+                    Some([r, g, b]) => RGBColor(r, g, b).mix(if s.faint { 0.45 } else { 0.95 }),
+                    None => colours(i),
+                };
+                let width = if s.faint { 1 } else { 2 };
                 chart
-                    .draw_series(LineSeries::new(s.points.clone(), c.stroke_width(2)))
+                    .draw_series(LineSeries::new(s.points.clone(), c.stroke_width(width)))
                     .map_err(pe(path))?
                     .label(&s.name)
                     .legend(move |(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(3))
+                        PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(width + 1))
                     });
-                chart
-                    .draw_series(s.points.iter().map(|&q| Circle::new(q, 3, c.filled())))
-                    .map_err(pe(path))?;
+                if !s.faint {
+                    chart
+                        .draw_series(s.points.iter().map(|&q| Circle::new(q, 3, c.filled())))
+                        .map_err(pe(path))?;
+                }
             }
             chart
                 .configure_series_labels()
@@ -118,8 +134,29 @@ where
 
 /// Draws the panels side by side into a PNG at `path` (written atomically).
 pub fn panels_png(path: &Path, panels: &[Panel], panel_w: u32, h: u32) -> Result<()> {
+    panels_figure(path, panels, panel_w, h)
+}
+
+/// Draws the panels side by side: `.svg` by the extension, else PNG (written atomically).
+pub fn panels_figure(path: &Path, panels: &[Panel], panel_w: u32, h: u32) -> Result<()> {
     font()?;
     let w = panel_w * panels.len().max(1) as u32;
+    let svg_ext = path
+        .extension()
+        .is_some_and(|e| e.to_string_lossy().eq_ignore_ascii_case("svg"));
+    if svg_ext {
+        let mut svg = String::new();
+        {
+            let root = SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area();
+            root.fill(&WHITE).map_err(pe(path))?;
+            let areas = root.split_evenly((1, panels.len().max(1)));
+            for (area, p) in areas.iter().zip(panels) {
+                draw_panel(area, p, path)?;
+            }
+            root.present().map_err(pe(path))?;
+        }
+        return crate::io::write_atomic(path, svg.as_bytes());
+    }
     let mut buf = vec![255u8; (w * h * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();

@@ -6,6 +6,7 @@
 //! (or depth plus a stereo calibration), depth metrics need depth (or disparity plus a calib);
 //! what cannot be computed is `null`.
 
+pub mod confidence;
 pub mod improved;
 pub mod regions;
 
@@ -14,6 +15,7 @@ use serde::{Deserialize, Serialize};
 use crate::scene::{Calib, Representation};
 use crate::Map;
 
+pub use confidence::ConfidenceAnalysis;
 pub use improved::improved_percent;
 pub use regions::{RegionParams, Regions};
 

@@ -29,6 +29,9 @@ pub struct Regions {
     pub all: Vec<bool>,
     pub edges: Vec<bool>,
     pub noguide: Vec<bool>,
+    /// Signed distance to the nearest GT discontinuity within ±10 px (negative on the
+    /// foreground side; [`super::confidence::signed_edge_distance`]).
+    pub edge_distance: Vec<Option<i8>>,
 }
 
 /// Pixels where the GT jumps to a 4-neighbour.
@@ -120,12 +123,9 @@ impl Regions {
         params: &RegionParams,
     ) -> Regions {
         let all: Vec<bool> = gt.data.iter().map(|v| !v.is_nan()).collect();
-        let band = dilate(
-            &discontinuities(gt, repr, params.edge_threshold),
-            gt.width,
-            gt.height,
-            params.edge_width,
-        );
+        let disc = discontinuities(gt, repr, params.edge_threshold);
+        let edge_distance = super::confidence::signed_edge_distance(gt, &disc, repr);
+        let band = dilate(&disc, gt.width, gt.height, params.edge_width);
         let edges = band.iter().zip(&all).map(|(&b, &a)| a && b).collect();
         let noguide = all
             .iter()
@@ -136,6 +136,7 @@ impl Regions {
             all,
             edges,
             noguide,
+            edge_distance,
         }
     }
 }
