@@ -61,4 +61,18 @@ if [ -d "$mb" ]; then
     >>/tmp/superdense-gui.log 2>&1
   rm -rf "$ev"
 fi
-echo "wrote screenshots/app_sample.png, app_slice.png, app_edges_zoom.png, app_columns_progress.png, app_columns.png, figure_columns.png, app_dataset_browser.png"
+# The confidence panel on the sample's columns.
+"$bin" gui --columns --confidence --screenshot screenshots/app_confidence.png >>/tmp/superdense-gui.log 2>&1
+# The inspector on the KITTI edge pixel that docs/RESULTS.md traces (when present).
+k=../shared/data/kitti2015_000046
+if [ -d "$k" ]; then
+  "$bin" gui "$k" --expansion s3 --guidance none --sample-rate 1 --inspect 1204,203 \
+    --screenshot screenshots/app_inspector_kitti.png >>/tmp/superdense-gui.log 2>&1
+  px=$(mktemp -d)
+  "$bin" explain "$k" --x 1204 --y 203 --expansions nearest,s3 --sample-rate 1 --out "$px/px" \
+    >>/tmp/superdense-gui.log 2>&1
+  cp "$px/px/explain_s3.png" screenshots/explain_kitti_s3.png
+  cp "$px/px/explain_nearest.png" screenshots/explain_kitti_nearest.png
+  rm -rf "$px"
+fi
+echo "wrote screenshots/app_sample.png, app_slice.png, app_edges_zoom.png, app_columns_progress.png, app_columns.png, figure_columns.png, app_dataset_browser.png, app_confidence.png, app_inspector_kitti.png, explain_kitti_*.png"

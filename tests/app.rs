@@ -813,7 +813,10 @@ fn a_click_opens_the_inspector_and_the_confidence_panel_plots() {
 
     h.get_by_label("Confidence").click();
     h.run_steps(3);
-    h.get_by_label_contains("AUSE");
+    assert!(
+        h.get_all_by_label_contains("AUSE").count() >= 1,
+        "the panel shows AUSE"
+    );
     let d = tempfile::tempdir().unwrap();
     let svg = d.path().join("c.svg");
     h.state().state().export_confidence_figure(&svg).unwrap();

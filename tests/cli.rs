@@ -169,9 +169,11 @@ fn compare_without_base_lists_every_expansion() {
     // Each run carries its confidence analysis; the curves are drawn once per method.
     for r in j["runs"].as_array().unwrap() {
         let a = &r["confidence_analysis"];
+        // `none` expands nothing beyond its source points, which the analysis leaves out.
+        let steps = if r["expansion"] == "none" { 0 } else { 50 };
         assert_eq!(
             a["all"]["fractions"].as_array().map(Vec::len),
-            Some(50),
+            Some(steps),
             "{r}"
         );
         assert_eq!(
@@ -182,7 +184,7 @@ fn compare_without_base_lists_every_expansion() {
     let curves = std::fs::read_to_string(out.join("confidence.csv")).unwrap();
     let aadhoc: Vec<&str> = curves
         .lines()
-        .filter(|l| l.starts_with("adhoc,ause_avg_all,"))
+        .filter(|l| l.starts_with("ad-hoc,ause_avg_all,"))
         .collect();
     assert_eq!(aadhoc.len(), 1, "{curves}");
     assert!(image::open(out.join("confidence.png")).unwrap().width() >= 4 * 600);

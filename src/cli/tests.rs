@@ -117,6 +117,8 @@ fn every_gui_flag_is_carried_into_the_app() {
                 o.guidance,
                 &o.expand,
                 &o.dataset,
+                o.inspect,
+                o.confidence,
             )
         ))
     };
@@ -133,6 +135,7 @@ fn every_gui_flag_is_carried_into_the_app() {
         "0.9",
         "21",
         "97",
+        "12,34",
     ];
     let mut checked = 0;
     for arg in gui.get_arguments() {

@@ -380,14 +380,17 @@ mod tests {
             ])
         });
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-        let points = (0..w * h)
-            .filter(|_| rng.random_bool(0.08))
-            .map(|i| SparsePoint {
-                x: (i % w) as u32,
-                y: (i / w) as u32,
-                value: 5.0 + ((i % w) / 24 * 10) as f32 + rng.random_range(0.0..2.0),
-            })
-            .collect();
+        let mut points = Vec::new();
+        for i in 0..w * h {
+            if rng.random_bool(0.08) {
+                let jitter: f32 = rng.random_range(0.0..2.0);
+                points.push(SparsePoint {
+                    x: (i % w) as u32,
+                    y: (i / w) as u32,
+                    value: 5.0 + ((i % w) / 24 * 10) as f32 + jitter,
+                });
+            }
+        }
         let signal = SparseSignal {
             width: w,
             height: h,

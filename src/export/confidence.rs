@@ -34,7 +34,8 @@ pub fn panels(runs: &[Curves]) -> Vec<Panel> {
     }];
     let mut edge_error = Vec::new();
     let mut edge_conf = Vec::new();
-    for r in runs {
+    // A method with no expanded pixel (`none`: only source points) has nothing to draw.
+    for r in runs.iter().filter(|r| r.analysis.all.pixels > 0) {
         let a = r.analysis;
         let s = &a.all;
         let ause = s.ause_avg.map_or("–".into(), |v| format!("{v:.3}"));
