@@ -17,7 +17,7 @@ use crate::guide;
 use crate::metrics::confidence::{ConfidenceAnalysis, BINS, EDGE_RANGE};
 
 /// The analyses of one expansion on one frame, one per seed.
-fn analyses<'a>(f: &'a super::FrameResult, e: ExpansionId) -> Vec<&'a ConfidenceAnalysis> {
+fn analyses(f: &super::FrameResult, e: ExpansionId) -> Vec<&ConfidenceAnalysis> {
     let first = guide::all().iter().copied().find(|g| {
         f.runs
             .iter()
