@@ -51,15 +51,24 @@ def main():
     ap.add_argument("--gt", required=True, help=".npz (inf invalid) or KITTI uint16 .png")
     ap.add_argument("--ndisp", type=int, required=True)
     ap.add_argument("--repeat", type=int, default=10)
+    ap.add_argument("--scale", type=float, default=1.0,
+                    help="resize both images (bilinear) and the GT (nearest, values scaled), as "
+                         "superdense --scale does")
     a = ap.parse_args()
     left = cv2.imread(a.left, cv2.IMREAD_COLOR)
     right = cv2.imread(a.right, cv2.IMREAD_COLOR)
+    size = (round(left.shape[1] * a.scale), round(left.shape[0] * a.scale))
+    if a.scale != 1.0:
+        left = cv2.resize(left, size, interpolation=cv2.INTER_LINEAR)
+        right = cv2.resize(right, size, interpolation=cv2.INTER_LINEAR)
     if a.gt.endswith(".npz"):
         gt = np.load(a.gt)["arr_0"].astype(np.float64)
         gt[~np.isfinite(gt)] = np.nan
     else:
         raw = np.array(Image.open(a.gt)).astype(np.float64)
         gt = np.where(raw > 0, raw / 256.0, np.nan)
+    if a.scale != 1.0:
+        gt = cv2.resize(gt, size, interpolation=cv2.INTER_NEAREST) * a.scale
     sgbm = cv2.StereoSGBM_create(
         minDisparity=0, numDisparities=a.ndisp, blockSize=5, P1=8 * 3 * 25, P2=32 * 3 * 25,
         disp12MaxDiff=1, uniquenessRatio=10, speckleWindowSize=100, speckleRange=2,

@@ -23,7 +23,7 @@ use crate::metrics::{
 use crate::scene::geometry::{calib_3d, depth_of, disparity_to_repr, repr_to_disparity};
 use crate::scene::{formats, Representation, Scene};
 use crate::signal::{SignalInfo, SparseSignal};
-use crate::stereo::{self, cost, sgm, StereoParams, Volume};
+use crate::stereo::{self, CostRows, StereoParams, Volume};
 use crate::{Error, Map, Result};
 
 /// How results are evaluated.
@@ -235,6 +235,19 @@ pub struct Report {
 
 pub use crate::expand::s3::S3ModelRecord;
 
+/// The matcher's memory plan for a scene under a configuration (`None`: the matcher does not
+/// run); an error when the pair would exceed the memory budget even streamed.
+pub fn stereo_plan(scene: &Scene, config: &PipelineConfig) -> Result<Option<stereo::Plan>> {
+    match (&config.stereo, &scene.right, scene.max_disp) {
+        (Some(p), Some(_), Some(ndisp)) => Ok(Some(p.plan(
+            scene.width(),
+            scene.height(),
+            ndisp as usize,
+        )?)),
+        _ => Ok(None),
+    }
+}
+
 /// Runs expansions and guidance on one scene and signal; regions, the base estimate and the raw
 /// cost volume are computed once.
 pub struct Evaluator {
@@ -387,10 +400,17 @@ impl Evaluator {
         };
         if let (Some(p), Some(right)) = (stereo, &scene.right) {
             if let Some(ndisp) = usable(&p)? {
+                // Refused here, before any volume is allocated, when even the streamed matcher
+                // would exceed the memory budget.
+                let plan = p.plan(scene.width(), scene.height(), ndisp)?;
+                if plan != stereo::Plan::Full {
+                    // Buffers kept from earlier (smaller) scenes would only add to the peak.
+                    stereo::volume::pool::clear();
+                }
                 let t = Instant::now();
-                let raw = cost::matching_cost(&scene.left, right, ndisp, &p);
+                let raw = stereo::RawCost::new(&scene.left, right, ndisp, &p, plan);
                 let gray = stereo::gray(&scene.left);
-                let res = stereo::match_volume(&raw, &gray, &p);
+                let res = stereo::match_raw(&raw, &gray, &p);
                 let time_ms = ms(t);
                 if ev.base.is_none() {
                     if let Some(d) = disparity_to_repr(
@@ -836,25 +856,27 @@ impl Evaluator {
                 format!("({x}, {row}) is outside the {w}x{h} image"),
             ));
         }
-        let raw16 = Volume {
-            width: st.raw.width,
-            height: st.raw.height,
-            ndisp: st.raw.ndisp,
-            offset: 0,
-            data: st.raw.data.iter().map(|&c| c as u16).collect(),
-        };
         let none = self.expand(expand::none::ID, params)?;
         let exp = self.expand(kind, params)?;
-        let gsm_v = self.guided_volume(expand::none::ID, &none, false)?;
-        let s3_v = if kind == expand::none::ID {
-            gsm_v.clone()
-        } else {
-            self.guided_volume(kind, &exp, false)?
-        };
+        let p: GsmParams = self.guide.get(guide::gsm::ID)?;
+        let plan = st.raw.plan();
         let mut out = Vec::new();
-        for (name, vol) in [("raw", raw16), ("gsm", gsm_v), ("s3", s3_v)] {
-            let agg = sgm::aggregate(&vol, &st.gray, &st.params);
-            out.push(SliceVolumes::new(name, &vol, &agg, row, x));
+        // The raw volume, widened to the guided volumes' u16 (aggregation is the same for both).
+        {
+            let (w, _, n) = st.raw.dims();
+            let mut cost_row = vec![0u8; w * n];
+            st.raw.fill_row(row, &mut cost_row);
+            let agg_row = stereo::aggregated_row(&st.raw, &st.gray, &st.params, row, plan);
+            let cost_row = cost_row.into_iter().map(u16::from).collect();
+            out.push(SliceVolumes::new("raw", cost_row, agg_row, n, x));
+        }
+        for (name, k, e) in [("gsm", expand::none::ID, &none), ("s3", kind, &exp)] {
+            let rows = st.guided_rows(&self.scene, k, e, false, &p)?;
+            let (w, _, n) = rows.dims();
+            let mut cost_row = vec![0u16; w * n];
+            rows.fill_row(row, &mut cost_row);
+            let agg_row = stereo::aggregated_row(&*rows, &st.gray, &st.params, row, plan);
+            out.push(SliceVolumes::new(name, cost_row, agg_row, n, x));
         }
         let (repr, calib) = (self.scene.representation, self.scene.calib.as_ref());
         let row_of = |m: Option<Map>| -> Vec<f32> {
@@ -874,7 +896,7 @@ impl Evaluator {
         Ok(Slices {
             row,
             x,
-            ndisp: st.raw.ndisp,
+            ndisp: st.raw.dims().2,
             expansion: kind.as_str(),
             volumes: out,
             gt_row,
@@ -923,13 +945,14 @@ pub struct SliceVolumes {
 }
 
 impl SliceVolumes {
-    fn new(name: &'static str, vol: &Volume<u16>, agg: &Volume<u16>, row: usize, x: usize) -> Self {
+    /// A row's costs and aggregated costs (`w × n` each), and their curves at pixel `x`.
+    fn new(name: &'static str, cost_row: Vec<u16>, agg_row: Vec<u16>, n: usize, x: usize) -> Self {
         SliceVolumes {
             name,
-            cost_row: vol.row(row).to_vec(),
-            agg_row: agg.row(row).to_vec(),
-            curve: vol.at(x, row).to_vec(),
-            agg_curve: agg.at(x, row).to_vec(),
+            curve: cost_row[x * n..(x + 1) * n].to_vec(),
+            agg_curve: agg_row[x * n..(x + 1) * n].to_vec(),
+            cost_row,
+            agg_row,
         }
     }
 }

@@ -827,3 +827,23 @@ fn a_click_opens_the_inspector_and_the_confidence_panel_plots() {
     let rows = std::fs::read_to_string(&csv).unwrap();
     assert!(rows.lines().any(|l| l.contains(",ece,")), "{rows}");
 }
+
+/// A reload the matcher cannot take within its memory budget shows the refusal (naming the
+/// size) and keeps the scene: its runs still answer afterwards.
+#[test]
+fn a_pair_over_the_memory_budget_is_refused_and_the_scene_stays() {
+    let mut h = harness();
+    wait(&mut h, "the first result", |a: &App| a.state().has_result());
+    h.state_mut().apply(Command::MemBudget(10));
+    wait(&mut h, "the refusal", |a| a.state().error().is_some());
+    let e = h.state().state().error().unwrap().to_string();
+    assert!(e.contains("741x500") && e.contains("10 MiB"), "{e}");
+    assert!(h.state().state().has_result(), "the sample is still shown");
+    // The worker still serves the sample: another method runs.
+    let mut s = h.state().state().settings.clone();
+    s.expansion = superdense::expand::nearest::ID;
+    h.state_mut().apply(Command::Settings(Box::new(s)));
+    wait(&mut h, "the nearest run", |a| {
+        a.state().run_of(superdense::expand::nearest::ID).is_some()
+    });
+}

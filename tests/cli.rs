@@ -926,3 +926,45 @@ fn bench_times_s3_at_every_requested_batch_and_refuses_batch_0() {
         "--s3-bench-batch",
     );
 }
+
+/// A pair that does not fit the memory budget even streamed is refused before anything is
+/// written (exit 2, naming the flag and the size); a budget below the whole volume but above the
+/// streamed matcher's runs and reports the same base D.
+#[test]
+fn a_pair_over_the_memory_budget_is_refused_and_a_tight_one_streams() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("refused");
+    expect_bad_input(
+        &[
+            "run",
+            "--expansion",
+            "none",
+            "--mem-budget",
+            "10M",
+            "--out",
+            s(&out),
+        ],
+        &out,
+        "--mem-budget",
+    );
+    expect_bad_input(
+        &["run", "--mem-budget", "lots", "--out", s(&out)],
+        &out,
+        "lots",
+    );
+    let full = d.path().join("full");
+    let streamed = d.path().join("streamed");
+    ok(&["run", "--expansion", "none", "--out", s(&full)]);
+    ok(&[
+        "run",
+        "--expansion",
+        "none",
+        "--mem-budget",
+        "100M",
+        "--out",
+        s(&streamed),
+    ]);
+    let base = |p: &Path| json(p)["base"]["metrics"]["all"].clone();
+    assert_eq!(base(&full), base(&streamed));
+    assert!(base(&full)["avg"].as_f64().is_some());
+}

@@ -134,3 +134,74 @@ fn keeping_the_volumes_matches_like_match_pair() {
     assert!(raw.data == cost::matching_cost(left, right, 64, &p).data);
     assert!(total.data == sgm::aggregate(&raw, &stereo::gray(left), &p).data);
 }
+
+/// The streamed matcher (`--mem-budget` below the whole volume) gives bit for bit the maps of
+/// the full-volume one on the real sample: the unguided base D, GSM with the raw signal and S³
+/// GSM with an expansion (both views guided), and the cost-volume slices. A budget that cannot
+/// hold even the streamed matcher is refused before anything runs, naming the size and the flag.
+#[test]
+fn the_streamed_matcher_equals_the_full_volume_on_the_sample() {
+    use superdense::expand::{adhoc, none, ExpandConfig};
+    use superdense::guide;
+    use superdense::pipeline::{stereo_plan, Evaluator, PipelineConfig};
+    use superdense::signal::{build_signal, SampleSpec};
+    use superdense::stereo::Plan;
+
+    let scene = std::sync::Arc::new(load_scene(&SceneSpec::default()).unwrap());
+    let signal =
+        std::sync::Arc::new(build_signal(&scene, Some(SampleSpec::Uniform(0.15)), 0).unwrap());
+    let config = |mib: u64| PipelineConfig {
+        stereo: Some(StereoParams {
+            mem_budget_mib: mib,
+            ..Default::default()
+        }),
+        ..Default::default()
+    };
+    let (full, streamed) = (config(2048), config(100));
+    assert_eq!(stereo_plan(&scene, &full).unwrap(), Some(Plan::Full));
+    assert!(matches!(
+        stereo_plan(&scene, &streamed).unwrap(),
+        Some(Plan::Streamed { .. })
+    ));
+    let bits = |m: &Map| m.data.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+    let a = Evaluator::new(scene.clone(), signal.clone(), &full).unwrap();
+    let b = Evaluator::new(scene.clone(), signal.clone(), &streamed).unwrap();
+    let base = bits(a.base().unwrap());
+    assert_eq!(base, bits(b.base().unwrap()), "base D");
+    // Not a constant map: the comparison can fail.
+    assert!(a
+        .base()
+        .unwrap()
+        .valid_range()
+        .is_some_and(|(lo, hi)| hi - lo > 10.0));
+    let e = ExpandConfig::default();
+    for kind in [none::ID, adhoc::ID] {
+        let ra = a.run(kind, guide::gsm::ID, &e).unwrap();
+        let rb = b.run(kind, guide::gsm::ID, &e).unwrap();
+        assert_eq!(bits(&ra.output), bits(&rb.output), "{kind:?} under GSM");
+        assert_ne!(bits(&ra.output), base, "GSM changed something");
+    }
+    let (sa, sb) = (
+        a.slices(adhoc::ID, &e, 250, 400).unwrap(),
+        b.slices(adhoc::ID, &e, 250, 400).unwrap(),
+    );
+    for (va, vb) in sa.volumes.iter().zip(&sb.volumes) {
+        assert_eq!(va.name, vb.name);
+        assert!(
+            va.agg_row == vb.agg_row && va.cost_row == vb.cost_row,
+            "{} slice",
+            va.name
+        );
+        assert!(va.agg_curve == vb.agg_curve && va.curve == vb.curve);
+    }
+
+    let e = Evaluator::new(scene.clone(), signal, &config(10))
+        .err()
+        .expect("refused");
+    assert!(e.is_bad_input());
+    let msg = e.to_string();
+    assert!(
+        msg.contains("mem_budget") && msg.contains("741x500") && msg.contains("10 MiB"),
+        "{msg}"
+    );
+}

@@ -95,6 +95,9 @@ pub enum Command {
     Settings(Box<Settings>),
     /// Opens a folder or a left image (the current scene stays if it fails).
     OpenPath(PathBuf),
+    /// Reloads the scene with another memory budget for the matcher, MiB (the current scene
+    /// stays if the pair does not fit).
+    MemBudget(u64),
     /// Uses a sparse map file as the shown scene's signal.
     SparseFile(PathBuf),
     /// Uses a raw Velodyne scan as the shown scene's signal.

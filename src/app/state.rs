@@ -443,6 +443,11 @@ impl AppState {
             }
             Command::ShowInspector(on) => self.show_inspector = on && self.inspection.is_some(),
             Command::ShowConfidence(on) => self.show_confidence = on,
+            Command::MemBudget(mib) => self.reload_with(|l| {
+                if let Some(st) = l.config.stereo.as_mut() {
+                    st.mem_budget_mib = mib;
+                }
+            }),
             Command::ExportConfidenceFigure(p) => {
                 let r = self.export_confidence_figure(&p);
                 self.report_export(r, &p);

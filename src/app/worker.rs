@@ -212,6 +212,9 @@ fn start(status: &Status, what: String, id: String, unit: &'static str) -> Contr
 fn load(status: &Status, spec: &LoadSpec) -> Result<(Scene, SparseSignal), String> {
     set(status, Some("loading scene"));
     let r = load_scene(&spec.scene).and_then(|scene| {
+        // A pair the matcher cannot take within its memory budget is refused here, before the
+        // current scene's evaluator is given up.
+        crate::pipeline::stereo_plan(&scene, &spec.config)?;
         let signal = build_signal(&scene, spec.sample, spec.seed)?;
         Ok((scene, signal))
     });

@@ -216,9 +216,21 @@ pub(super) fn bench(a: BenchArgs) -> Result<()> {
         drop(cv);
         time(
             "stereo full matcher (cost + SGM + WTA + LR + fill)",
-            nd,
+            nd.clone(),
             &|| {
                 std::hint::black_box(stereo::match_pair(&scene.left, right, ndisp, &sp)?);
+                Ok(())
+            },
+        )?;
+        // The same matcher streamed (what a pair over --mem-budget gets): same disparities.
+        let block_rows = stereo::stream::block_rows(scene.height());
+        time(
+            &format!("stereo streamed matcher (census rows, blocks of {block_rows} rows)"),
+            nd,
+            &|| {
+                let plan = stereo::Plan::Streamed { block_rows };
+                let raw = stereo::RawCost::new(&scene.left, right, ndisp, &sp, plan);
+                std::hint::black_box(stereo::match_raw(&raw, &gray, &sp));
                 Ok(())
             },
         )?;

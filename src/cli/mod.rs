@@ -369,9 +369,41 @@ pub struct StereoArgs {
     /// Do not run the matcher (no default base D, no GSM guidance).
     #[arg(long)]
     pub no_stereo: bool,
+    /// Memory the matcher's volumes may take (MiB, or with a unit: 512M, 2G). Above it the
+    /// matcher streams its rows (same disparities, slower); a pair that needs more even then is
+    /// refused with exit code 2.
+    #[arg(id = "mem_budget", long = "mem-budget", value_name = "SIZE", default_value = "2G", value_parser = parse_mib)]
+    pub mem_budget: u64,
     /// Every guidance's own flags (GSM's --gsm-*, GDC's --gdc-*), from the registry.
     #[command(flatten)]
     pub guide: GuideArgs,
+}
+
+/// A size in MiB: a plain number, or with a K / M / G / T suffix (binary units).
+fn parse_mib(s: &str) -> Result<u64, String> {
+    let t = s.trim();
+    let (num, scale) = match t.char_indices().last() {
+        Some((i, c)) if c.is_ascii_alphabetic() => {
+            let scale = match c.to_ascii_uppercase() {
+                'K' => 1.0 / 1024.0,
+                'M' => 1.0,
+                'G' => 1024.0,
+                'T' => 1024.0 * 1024.0,
+                _ => return Err(format!("'{s}': unknown unit '{c}' (use K, M, G or T)")),
+            };
+            (&t[..i], scale)
+        }
+        _ => (t, 1.0),
+    };
+    let v: f64 = num
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{s}': expected a size such as 2048, 512M or 2G"))?;
+    let mib = (v * scale).ceil();
+    if !(1.0..1e12).contains(&mib) {
+        return Err(format!("'{s}': must be at least 1M"));
+    }
+    Ok(mib as u64)
 }
 
 fn parse_window(s: &str) -> Result<(usize, usize), String> {
@@ -409,6 +441,7 @@ impl StereoArgs {
             speckle_size: self.speckle_size,
             speckle_range: self.speckle_range,
             fill: !self.no_fill,
+            mem_budget_mib: self.mem_budget,
         })
     }
 }

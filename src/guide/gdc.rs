@@ -3,23 +3,32 @@
 //!
 //! 1. Every pixel of the base depth D inside the depth range is back-projected with the
 //!    calibration (integer pixel coordinates, as the official `gdc/gdc.py` does).
-//! 2. A kNN graph over the 3D points (k = 10, self excluded; `kiddo`).
+//! 2. A kNN graph over the 3D points (k = 10, self excluded): the k nearest in 3D among the nodes
+//!    of an 11 × 7 image window around each pixel (a dense map samples each surface on the pixel
+//!    grid), the global k-d tree (`kiddo`) only where a window holds fewer than k nodes.
 //! 3. Reconstruction weights per point (Eq. 8): the minimum-norm w with Σw = 1 and w·z_N = z_i
 //!    on the neighbours' depths — the KKT system `gdc.py` solves per point with `np.linalg.solve`.
 //!    Its solution is w = 1/k + α(z_N − z̄), α = (z_i − z̄)/Σ(z_j − z̄)², so we compute it in closed
 //!    form. The ridge `ridge` is added to that denominator: it keeps the weights finite where all k
 //!    neighbours share one depth (quantised estimates), a case that makes the reference's system
-//!    singular and stops it.
-//! 4. The correction (Eq. 9): Z' = argmin ‖(I − W)Z'‖² with the hint points fixed, by conjugate
-//!    gradient (`faer`) on the normal equations, starting from D.
+//!    singular and stops it. Where z_i lies outside its neighbours' range (a noisy D has many
+//!    such points) those weights extrapolate, some negative and large, and the correction
+//!    overshoots; α is shrunk until no weight is negative ([`clamp_weights`]), so each point is a
+//!    convex combination of its neighbours. Measured on the sample (`docs/BENCHMARKS.md`): raw
+//!    15 % Avg 0.542 → 0.518 px, 32 exact scan lines 1.298 → 1.211 px, half the CG iterations.
+//!    Stored as f32 (CG reads them in f64).
+//! 4. The correction (Eq. 9): Z' = argmin ‖(I − W)Z'‖² with the hint points fixed, by
+//!    Jacobi-preconditioned conjugate gradient on the normal equations, starting from D.
 //!
 //! S³-GDC (Eq. 10) writes every node as y = C'·G_exp + (1 − C')·Z' with C' = 1 at raw points,
-//! C at expanded points and 0 elsewhere, and minimises ‖(I − W)y‖² over Z'. We solve exactly
-//! that: unknown Z' with the operator S·Aᵀ·A·S, S = diag(1 − C'), and report y. Note that y is
-//! unconstrained wherever C' < 1, so the exact minimiser only keeps the C' = 1 points; what the
-//! expansion changes is the start (y₀ = C·G_exp + (1 − C)·D, the Eq. 3 blend) and how far CG
-//! moves each point before the tolerance is met (by a factor (1 − C)², confident points
-//! barely move). `docs/BENCHMARKS.md` reports what that does on real scenes.
+//! C at expanded points and 0 elsewhere, and minimises ‖(I − W)y‖² over Z'. Taken literally y is
+//! unconstrained wherever C' < 1, so its exact minimiser keeps only the C' = 1 points, and what
+//! the expansion changed was only where CG stopped (1 452 iterations on the sample, 15 s). We
+//! solve the reading the paper gives in words — "Z' is interpolated to the suggested value
+//! G_exp with confidence C": expanded points are soft anchors,
+//! y = argmin ‖(I − W)y‖² + Σ λ_i (y_i − G_i)², λ_i = C_i / (1 − C_i), raw points fixed.
+//! C → 1 is a fixed point, C → 0 plain GDC, and the system is as well conditioned as GDC's
+//! (65 iterations on the sample); CG starts from the Eq. 3 blend.
 //!
 //! Defaults from the official implementation (`mileyan/Pseudo_Lidar_V2`, `gdc/gdc.py` and
 //! `gdc/main_batch.py`): k = 10; W_tol = 1e-5 (used here as the ridge, in m²); CG relative
@@ -220,15 +229,42 @@ pub fn reconstruction_weights(zi: f64, zn: &[f64], ridge: f64, w: &mut [f64]) {
     }
 }
 
-/// The normal operator x ↦ S·Aᵀ·A·S·x of the correction, A = I − W (CSR, and its transpose).
+/// The weights w = 1/k + α(z_N − z̄) with α shrunk towards 0 until none is negative: a convex
+/// combination of the neighbours (the correction then obeys a maximum principle).
+pub fn clamp_weights(zn: &[f64], w: &mut [f64]) {
+    let k = zn.len() as f64;
+    let mean = zn.iter().sum::<f64>() / k;
+    let alpha = w
+        .iter()
+        .zip(zn)
+        .find(|(_, z)| (**z - mean).abs() > 0.0)
+        .map(|(w, z)| (w - 1.0 / k) / (z - mean))
+        .unwrap_or(0.0);
+    let mut limit = f64::INFINITY;
+    for z in zn {
+        let d = alpha * (z - mean);
+        if d < 0.0 {
+            limit = limit.min((1.0 / k) / -d);
+        }
+    }
+    let t = limit.min(1.0);
+    for (wj, zj) in w.iter_mut().zip(zn) {
+        *wj = 1.0 / k + t * alpha * (zj - mean);
+    }
+}
+
+/// The normal operator x ↦ S·Aᵀ·A·S·x + Λ·x of the correction, A = I − W (CSR, and its
+/// transpose), S the mask of the free nodes, Λ the soft anchors' weights.
 struct Normal<'a> {
-    a: SparseRowMatRef<'a, u32, f64>,
-    at: SparseRowMatRef<'a, u32, f64>,
+    a: SparseRowMatRef<'a, u32, f32>,
+    at: SparseRowMatRef<'a, u32, f32>,
     s: &'a [f64],
+    /// The soft anchors' weights λ (added as λ·x), if any.
+    lambda: Option<&'a [f64]>,
 }
 
 impl Normal<'_> {
-    /// out = S·Aᵀ·A·S·x; `tmp` holds two n-vectors of scratch.
+    /// out = S·Aᵀ·A·S·x + Λ·x; `tmp` holds two n-vectors of scratch.
     fn apply(&self, x: &[f64], out: &mut [f64], tmp: &mut [f64]) {
         let n = self.s.len();
         let (scaled, t) = tmp.split_at_mut(n);
@@ -241,13 +277,16 @@ impl Normal<'_> {
         out.par_iter_mut()
             .zip(self.s.par_iter())
             .for_each(|(o, s)| *o *= s);
+        if let Some(l) = self.lambda {
+            out.par_iter_mut()
+                .zip(l.par_iter().zip(x.par_iter()))
+                .for_each(|(o, (l, x))| *o += l * x);
+        }
     }
 }
 
-/// A Jacobi preconditioner for [`Normal`]: 1 / diag(Aᵀ·A), the unscaled operator's. Taking
-/// diag(S·Aᵀ·A·S) instead would divide out S and with it the (1 − C)² damping of the confident
-/// expanded points that S³-GDC relies on (a test checks that they stay near their blend).
-fn jacobi(at: SparseRowMatRef<'_, u32, f64>, s: &[f64]) -> Vec<f64> {
+/// A Jacobi preconditioner for [`Normal`]: 1 / diag(Aᵀ·A) at the free nodes (`s` > 0).
+fn jacobi(at: SparseRowMatRef<'_, u32, f32>, s: &[f64]) -> Vec<f64> {
     let (ptr, val) = (at.symbolic().row_ptr(), at.val());
     // diag(AᵀA)_i = Σ_r A_ri² = the squared norm of row i of Aᵀ.
     (0..s.len())
@@ -255,7 +294,7 @@ fn jacobi(at: SparseRowMatRef<'_, u32, f64>, s: &[f64]) -> Vec<f64> {
         .map(|i| {
             let d: f64 = val[ptr[i] as usize..ptr[i + 1] as usize]
                 .iter()
-                .map(|v| v * v)
+                .map(|&v| v as f64 * v as f64)
                 .sum();
             if d > 0.0 && s[i] > 0.0 {
                 1.0 / d
@@ -344,7 +383,7 @@ fn pcg(
 /// faer's sparse × dense product (`LinOp::apply`, through its transposed-CSC kernel) the solve
 /// on the sample took 8.6 s against 3.7 s with this loop (dev build, same 104 iterations); the
 /// loop reads faer's own arrays.
-fn csr_mul(m: SparseRowMatRef<'_, u32, f64>, x: &[f64], y: &mut [f64]) {
+fn csr_mul(m: SparseRowMatRef<'_, u32, f32>, x: &[f64], y: &mut [f64]) {
     let (ptr, col, val) = (m.symbolic().row_ptr(), m.symbolic().col_idx(), m.val());
     y.par_chunks_mut(4096).enumerate().for_each(|(c, ys)| {
         for (k, yi) in ys.iter_mut().enumerate() {
@@ -353,7 +392,7 @@ fn csr_mul(m: SparseRowMatRef<'_, u32, f64>, x: &[f64], y: &mut [f64]) {
             *yi = col[lo..hi]
                 .iter()
                 .zip(&val[lo..hi])
-                .map(|(&j, v)| v * x[j as usize])
+                .map(|(&j, &v)| v as f64 * x[j as usize])
                 .sum();
         }
     });
@@ -402,78 +441,6 @@ pub fn correct(
         write_hints(&mut out, hints, raw);
         return Ok((out, stats));
     }
-    let z: Vec<f64> = pixels.iter().map(|&i| base.data[i] as f64).collect();
-    let pts: Vec<[f32; 3]> = pixels
-        .iter()
-        .zip(&z)
-        .map(|(&i, &zi)| {
-            let q = back_project(calib, (i % w) as f64, (i / w) as f64, zi);
-            [q[0] as f32, q[1] as f32, q[2] as f32]
-        })
-        .collect();
-    let tree: ImmutableKdTree<f32, 3> = ImmutableKdTree::new_from_slice(&pts);
-    let qty = NonZero::new(k + 1).unwrap_or(NonZero::<usize>::MIN);
-
-    if n * (k + 1) >= u32::MAX as usize {
-        return Err(Error::input(
-            "gdc",
-            format!("{n} points are too many for one graph"),
-        ));
-    }
-    // Rows of A = I − W: k neighbours and the point itself, columns sorted; every row has
-    // k + 1 entries, so the rows are written in place, in parallel.
-    let stride = k + 1;
-    let mut col_idx = vec![0u32; n * stride];
-    let mut vals = vec![0.0f64; n * stride];
-    let short = std::sync::atomic::AtomicBool::new(false);
-    col_idx
-        .par_chunks_mut(stride)
-        .zip(vals.par_chunks_mut(stride))
-        .enumerate()
-        .for_each(|(i, (cols, vs))| {
-            let nn = tree.nearest_n::<SquaredEuclidean>(&pts[i], qty);
-            let mut idx: Vec<usize> = nn.iter().map(|m| m.item as usize).collect();
-            // Self is excluded; where duplicates hide it, the farthest neighbour goes instead.
-            match idx.iter().position(|&j| j == i) {
-                Some(pos) => {
-                    idx.remove(pos);
-                }
-                None => {
-                    idx.pop();
-                }
-            }
-            idx.truncate(k);
-            let zn: Vec<f64> = idx.iter().map(|&j| z[j]).collect();
-            let mut wts = vec![0.0; idx.len()];
-            reconstruction_weights(z[i], &zn, p.ridge, &mut wts);
-            let mut row: Vec<(usize, f64)> =
-                idx.into_iter().zip(wts).map(|(j, wj)| (j, -wj)).collect();
-            row.push((i, 1.0));
-            row.sort_unstable_by_key(|e| e.0);
-            if row.len() != stride {
-                short.store(true, std::sync::atomic::Ordering::Relaxed);
-                return;
-            }
-            for (slot, (j, v)) in row.into_iter().enumerate() {
-                cols[slot] = j as u32;
-                vs[slot] = v;
-            }
-        });
-    if short.load(std::sync::atomic::Ordering::Relaxed) {
-        return Err(Error::input(
-            "gdc",
-            "the kNN search returned too few neighbours",
-        ));
-    }
-    let row_ptr: Vec<u32> = (0..=n).map(|i| (i * stride) as u32).collect();
-    let sym = SymbolicSparseRowMat::new_checked(n, n, row_ptr, None, col_idx);
-    let a = SparseRowMat::new(sym, vals);
-    let a_csc = a
-        .to_col_major()
-        .map_err(|e| Error::input("gdc", format!("out of memory building Aᵀ: {e:?}")))?;
-    // The CSC form of A is the CSR form of Aᵀ.
-    let at = a_csc.as_ref().transpose();
-
     // C' per node, the fixed part f = C'·G and the scale s = 1 − C'.
     let mut f = vec![0.0f64; n];
     let mut s = vec![1.0f64; n];
@@ -502,25 +469,158 @@ pub fn correct(
             s[node] = 1.0 - c;
         }
     }
+    let z: Vec<f64> = pixels.iter().map(|&i| base.data[i] as f64).collect();
+    let pts: Vec<[f32; 3]> = pixels
+        .iter()
+        .zip(&z)
+        .map(|(&i, &zi)| {
+            let q = back_project(calib, (i % w) as f64, (i / w) as f64, zi);
+            [q[0] as f32, q[1] as f32, q[2] as f32]
+        })
+        .collect();
+    // Node of every pixel (u32::MAX: none), for the image-window neighbour search.
+    let mut node_of = vec![u32::MAX; w * h];
+    for (node, &i) in pixels.iter().enumerate() {
+        node_of[i] = node as u32;
+    }
+    // The global k-d tree, built only if some node's window holds fewer than k nodes.
+    let tree: std::sync::OnceLock<ImmutableKdTree<f32, 3>> = std::sync::OnceLock::new();
+    let qty = NonZero::new(k + 1).unwrap_or(NonZero::<usize>::MIN);
+    let grid = Grid {
+        w,
+        h,
+        node_of: &node_of,
+        pixels: &pixels,
+        pts: &pts,
+    };
+
+    if n * (k + 1) >= u32::MAX as usize {
+        return Err(Error::input(
+            "gdc",
+            format!("{n} points are too many for one graph"),
+        ));
+    }
+    // Rows of A = I − W: k neighbours and the point itself, columns sorted; every row has
+    // k + 1 entries, so the rows are written in place, in parallel.
+    let stride = k + 1;
+    let mut col_idx = vec![0u32; n * stride];
+    // The weights are stored as f32 (CG's products read them in f64): half the memory and the
+    // memory traffic of each product, far below the CG tolerance in precision.
+    let mut vals = vec![0.0f32; n * stride];
+    let short = std::sync::atomic::AtomicBool::new(false);
+    col_idx
+        .par_chunks_mut(stride)
+        .zip(vals.par_chunks_mut(stride))
+        .enumerate()
+        .for_each(|(i, (cols, vs))| {
+            let idx = grid.nearest(i, k).unwrap_or_else(|| {
+                let tree = tree.get_or_init(|| ImmutableKdTree::new_from_slice(&pts));
+                let nn = tree.nearest_n::<SquaredEuclidean>(&pts[i], qty);
+                let mut idx: Vec<usize> = nn.iter().map(|m| m.item as usize).collect();
+                // Self is excluded; where duplicates hide it, the farthest neighbour goes.
+                match idx.iter().position(|&j| j == i) {
+                    Some(pos) => {
+                        idx.remove(pos);
+                    }
+                    None => {
+                        idx.pop();
+                    }
+                }
+                idx.truncate(k);
+                idx
+            });
+            let zn: Vec<f64> = idx.iter().map(|&j| z[j]).collect();
+            let mut wts = vec![0.0; idx.len()];
+            reconstruction_weights(z[i], &zn, p.ridge, &mut wts);
+            clamp_weights(&zn, &mut wts);
+            let mut row: Vec<(usize, f64)> =
+                idx.into_iter().zip(wts).map(|(j, wj)| (j, -wj)).collect();
+            row.push((i, 1.0));
+            row.sort_unstable_by_key(|e| e.0);
+            if row.len() != stride {
+                short.store(true, std::sync::atomic::Ordering::Relaxed);
+                return;
+            }
+            for (slot, (j, v)) in row.into_iter().enumerate() {
+                cols[slot] = j as u32;
+                vs[slot] = v as f32;
+            }
+        });
+    if short.load(std::sync::atomic::Ordering::Relaxed) {
+        return Err(Error::input(
+            "gdc",
+            "the kNN search returned too few neighbours",
+        ));
+    }
+    let row_ptr: Vec<u32> = (0..=n).map(|i| (i * stride) as u32).collect();
+    let sym = SymbolicSparseRowMat::new_checked(n, n, row_ptr, None, col_idx);
+    let a = SparseRowMat::new(sym, vals);
+    let a_csc = a
+        .to_col_major()
+        .map_err(|e| Error::input("gdc", format!("out of memory building Aᵀ: {e:?}")))?;
+    // The CSC form of A is the CSR form of Aᵀ.
+    let at = a_csc.as_ref().transpose();
+
     stats.graph_ms = t0.elapsed().as_secs_f64() * 1e3;
 
     let t1 = Instant::now();
+    // Eq. 9 with anchors and Eq. 10's expanded points as soft anchors (module docs): minimise
+    // ‖A·y‖² + Σ λ_i (y_i − G_i)², λ = C / (1 − C), over every node but the fixed ones; with
+    // no expanded point it is plain GDC.
+    // The depth the unknowns are measured from (0: Eq. 9 as written; measuring from D instead,
+    // a residual form, was tried and was worse: the weights reproduce D only up to the ridge).
+    let origin: Vec<f64> = vec![0.0; n];
+    let mask: Vec<f64> = s.iter().map(|&v| if v > 0.0 { 1.0 } else { 0.0 }).collect();
+    let fixed: Vec<f64> = (0..n)
+        .map(|i| if s[i] > 0.0 { 0.0 } else { f[i] - origin[i] })
+        .collect();
+    let lambda: Vec<f64> = s
+        .iter()
+        .map(|&v| {
+            if v > 0.0 && v < 1.0 {
+                (1.0 - v) / v
+            } else {
+                0.0
+            }
+        })
+        .collect();
     let op = Normal {
         a: a.as_ref(),
         at,
-        s: &s,
+        s: &mask,
+        lambda: Some(&lambda),
     };
-    // b = −S·Aᵀ·A·f
     let mut af = vec![0.0; n];
-    csr_mul(op.a, &f, &mut af);
+    csr_mul(op.a, &fixed, &mut af);
     let mut ataf = vec![0.0; n];
     csr_mul(op.at, &af, &mut ataf);
-    let rhs: Vec<f64> = ataf.iter().zip(&s).map(|(v, s)| -s * v).collect();
-    // Start from D wherever the node is not fixed.
-    let mut x: Vec<f64> = (0..n)
-        .map(|i| if s[i] > 0.0 { z[i] } else { 0.0 })
+    // The soft anchors' targets G_i = f_i / C_i.
+    let rhs: Vec<f64> = (0..n)
+        .map(|i| {
+            let g = if lambda[i] > 0.0 {
+                lambda[i] * (f[i] / (1.0 - s[i]) - origin[i])
+            } else {
+                0.0
+            };
+            -mask[i] * ataf[i] + g
+        })
         .collect();
-    let precond = jacobi(at, &s);
+    // Start from D, and at expanded points from the Eq. 3 blend C·G + (1 − C)·D.
+    let mut x: Vec<f64> = (0..n)
+        .map(|i| {
+            if s[i] > 0.0 {
+                f[i] + s[i] * z[i] - origin[i]
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let mut precond = jacobi(at, &mask);
+    for i in 0..n {
+        if lambda[i] > 0.0 {
+            precond[i] = 1.0 / (1.0 / precond[i] + lambda[i]);
+        }
+    }
     let (iters, rel, converged) = pcg(&op, &precond, &rhs, &mut x, p.tolerance, p.max_iters);
     stats.cg_iterations = iters;
     stats.cg_rel_residual = rel;
@@ -528,7 +628,7 @@ pub fn correct(
     stats.solve_ms = t1.elapsed().as_secs_f64() * 1e3;
 
     for (node, &i) in pixels.iter().enumerate() {
-        let y = f[node] + s[node] * x[node];
+        let y = origin[node] + fixed[node] + mask[node] * x[node];
         out.data[i] = if y.is_finite() && y > 0.0 {
             y as f32
         } else {
@@ -537,6 +637,57 @@ pub fn correct(
     }
     write_hints(&mut out, hints, raw);
     Ok((out, stats))
+}
+
+/// Half-width and half-height of the image window searched for a node's neighbours.
+const WINDOW: (usize, usize) = (5, 3);
+
+/// The nodes on the image grid, for the neighbour search.
+struct Grid<'a> {
+    w: usize,
+    h: usize,
+    node_of: &'a [u32],
+    pixels: &'a [usize],
+    pts: &'a [[f32; 3]],
+}
+
+impl Grid<'_> {
+    /// The k nodes nearest in 3D to node `i` among the nodes in an 11 × 7 image window around
+    /// its pixel (self excluded; ties by node index), or `None` when the window holds fewer
+    /// than k. A dense depth map samples each surface on the pixel grid, so a point's nearest 3D
+    /// neighbours are its image neighbours: measured on the sample and KITTI 000046, this gives
+    /// the global k-d tree's accuracy (docs/BENCHMARKS.md) at a fraction of its time.
+    fn nearest(&self, i: usize, k: usize) -> Option<Vec<usize>> {
+        let (rx, ry) = WINDOW;
+        let p = self.pixels[i];
+        let (x, y) = (p % self.w, p / self.w);
+        let q = self.pts[i];
+        // The k best so far, sorted by distance: candidates come in node order, so inserting
+        // only on a strictly smaller distance breaks ties by node index.
+        let mut best = [(f32::INFINITY, u32::MAX); 64];
+        let mut found = 0usize;
+        for yy in y.saturating_sub(ry)..(y + ry + 1).min(self.h) {
+            let row = &self.node_of[yy * self.w..(yy + 1) * self.w];
+            for &j in &row[x.saturating_sub(rx)..(x + rx + 1).min(self.w)] {
+                if j == u32::MAX || j as usize == i {
+                    continue;
+                }
+                let o = self.pts[j as usize];
+                let d = (o[0] - q[0]).powi(2) + (o[1] - q[1]).powi(2) + (o[2] - q[2]).powi(2);
+                found += 1;
+                if d >= best[k - 1].0 {
+                    continue;
+                }
+                let mut at = k - 1;
+                while at > 0 && best[at - 1].0 > d {
+                    best[at] = best[at - 1];
+                    at -= 1;
+                }
+                best[at] = (d, j);
+            }
+        }
+        (found >= k).then(|| best[..k].iter().map(|&(_, j)| j as usize).collect())
+    }
 }
 
 /// Every raw hint pixel takes its hint value (as the reference writes its LiDAR back).
@@ -568,6 +719,30 @@ mod tests {
         assert!((rec - 3.2).abs() < 1e-12);
         // Degenerate neighbourhood: uniform weights, no NaN.
         reconstruction_weights(3.0, &[2.0; 5], 1e-5, &mut w);
+        assert!(w.iter().all(|&v| (v - 0.2).abs() < 1e-12));
+    }
+
+    /// Inside its neighbours' range a point keeps the exact reconstruction; outside it the
+    /// weights become the convex combination nearest to it (none negative, Σw = 1).
+    #[test]
+    fn clamped_weights_are_convex_and_exact_inside_the_range() {
+        let zn = [2.0, 2.5, 3.0, 3.5, 4.0];
+        let mut w = [0.0; 5];
+        reconstruction_weights(3.2, &zn, 0.0, &mut w);
+        let exact = w;
+        clamp_weights(&zn, &mut w);
+        assert_eq!(w, exact, "3.2 lies inside [2, 4]: nothing to clamp");
+        // 4.5 is outside: the unclamped weights extrapolate with a negative weight.
+        reconstruction_weights(4.5, &zn, 0.0, &mut w);
+        assert!(w.iter().any(|&v| v < -1e-9), "{w:?}");
+        clamp_weights(&zn, &mut w);
+        assert!(w.iter().all(|&v| v >= -1e-12), "{w:?}");
+        assert!((w.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+        let rec: f64 = w.iter().zip(&zn).map(|(a, b)| a * b).sum();
+        assert!(rec > 3.5 && rec <= 4.0 + 1e-12, "{rec}");
+        // One shared depth: uniform weights stay uniform.
+        reconstruction_weights(3.0, &[2.0; 5], 1e-5, &mut w);
+        clamp_weights(&[2.0; 5], &mut w);
         assert!(w.iter().all(|&v| (v - 0.2).abs() < 1e-12));
     }
 

@@ -25,7 +25,8 @@ use crate::registry::Params;
 use crate::scene::geometry::{disparity_to_repr, repr_to_disparity};
 use crate::scene::Scene;
 use crate::stereo::cost::MAX_COST;
-use crate::stereo::{self, StereoParams, StereoResult, Volume};
+use crate::stereo::rows::{materialise, RightView};
+use crate::stereo::{self, CostRows, RawCost, StereoParams, StereoResult, Volume};
 use crate::{Error, Map, Result};
 
 pub const ID: GuidanceId = GuidanceId::declare("gsm");
@@ -116,74 +117,92 @@ impl GsmParams {
     }
 }
 
-/// Applies a per-pixel factor curve `f(p, ·)` to the raw volume (`factor` returns false where
-/// f ≡ 1). Two passes: the largest factor of the volume fixes the offset O, then every cell is
-/// mapped.
-fn apply<F>(raw: &Volume<u8>, factor: F) -> Volume<u16>
-where
-    F: Fn(usize, &mut [f32]) -> bool + Sync,
-{
-    let (w, h, n) = (raw.width, raw.height, raw.ndisp);
-    let fmax = (0..w * h)
-        .into_par_iter()
-        .fold(
-            || (vec![1.0f32; n], 1.0f32),
-            |(mut f, m), i| {
-                let m = if factor(i, &mut f) {
-                    f.iter().copied().fold(m, f32::max)
-                } else {
-                    m
-                };
-                (f, m)
-            },
-        )
-        .map(|(_, m)| m)
-        .reduce(|| 1.0, f32::max);
-    let offset = (MAX_COST as f32 * (fmax - 1.0)).round();
-    // Every cell is written below.
-    let mut out = Volume {
-        width: w,
-        height: h,
-        ndisp: n,
-        offset: offset.round() as u32,
-        data: crate::stereo::volume::pool::take(w * h * n),
-    };
-    out.data
-        .par_chunks_mut(w * n)
-        .zip(raw.data.par_chunks(w * n))
-        .enumerate()
-        .for_each(|(y, (orow, rrow))| {
-            let mut f = vec![1.0f32; n];
-            for x in 0..w {
-                let (o, r) = (&mut orow[x * n..(x + 1) * n], &rrow[x * n..(x + 1) * n]);
-                if !factor(y * w + x, &mut f) {
-                    for (o, &r) in o.iter_mut().zip(r) {
-                        *o = (r as f32 + offset).round() as u16;
-                    }
-                    continue;
-                }
-                for d in 0..n {
-                    let c = r[d] as f32;
-                    let sim = MAX_COST as f32 - c;
-                    o[d] = (c - (f[d] - 1.0) * sim + offset).round().max(0.0) as u16;
-                }
-            }
-        });
-    out
+/// A raw cost volume under a per-pixel factor curve `f(p, ·)` (`factor` fills it and returns
+/// false where f ≡ 1), row by row. Making it takes one pass over the factors: the largest
+/// factor of the volume fixes the offset O; each row is then mapped as it is asked for.
+pub struct GuidedCost<R, F> {
+    raw: R,
+    factor: F,
+    offset: f32,
 }
 
-fn check(raw: &Volume<u8>, m: &Map, what: &str) -> Result<()> {
-    if (m.width, m.height) != (raw.width, raw.height) {
+impl<R, F> GuidedCost<R, F>
+where
+    R: CostRows<T = u8>,
+    F: Fn(usize, &mut [f32]) -> bool + Sync,
+{
+    pub fn new(raw: R, factor: F) -> Self {
+        let (w, h, n) = raw.dims();
+        let fmax = (0..w * h)
+            .into_par_iter()
+            .fold(
+                || (vec![1.0f32; n], 1.0f32),
+                |(mut f, m), i| {
+                    let m = if factor(i, &mut f) {
+                        f.iter().copied().fold(m, f32::max)
+                    } else {
+                        m
+                    };
+                    (f, m)
+                },
+            )
+            .map(|(_, m)| m)
+            .reduce(|| 1.0, f32::max);
+        let offset = (MAX_COST as f32 * (fmax - 1.0)).round();
+        GuidedCost {
+            raw,
+            factor,
+            offset,
+        }
+    }
+}
+
+impl<R, F> CostRows for GuidedCost<R, F>
+where
+    R: CostRows<T = u8>,
+    F: Fn(usize, &mut [f32]) -> bool + Sync,
+{
+    type T = u16;
+    fn dims(&self) -> (usize, usize, usize) {
+        self.raw.dims()
+    }
+    fn offset(&self) -> u32 {
+        self.offset.round() as u32
+    }
+    fn fill_row(&self, y: usize, orow: &mut [u16]) {
+        let (w, _, n) = self.raw.dims();
+        let offset = self.offset;
+        let mut rrow = vec![0u8; w * n];
+        self.raw.fill_row(y, &mut rrow);
+        let mut f = vec![1.0f32; n];
+        for x in 0..w {
+            let (o, r) = (&mut orow[x * n..(x + 1) * n], &rrow[x * n..(x + 1) * n]);
+            if !(self.factor)(y * w + x, &mut f) {
+                for (o, &r) in o.iter_mut().zip(r) {
+                    *o = (r as f32 + offset).round() as u16;
+                }
+                continue;
+            }
+            for d in 0..n {
+                let c = r[d] as f32;
+                let sim = MAX_COST as f32 - c;
+                o[d] = (c - (f[d] - 1.0) * sim + offset).round().max(0.0) as u16;
+            }
+        }
+    }
+}
+
+fn check(raw: &impl CostRows, m: &Map, what: &str) -> Result<()> {
+    let (w, h, _) = raw.dims();
+    if (m.width, m.height) != (w, h) {
         return Err(Error::input(what, "size does not match the cost volume"));
     }
     Ok(())
 }
 
-/// GSM (Eq. 6) with a sparse disparity signal: `f = (1 − V) + V·h·G(d − hint)`.
-pub fn gsm(raw: &Volume<u8>, hints: &Map, params: &GsmParams) -> Result<Volume<u16>> {
-    params.validate()?;
-    check(raw, hints, "GSM hints")?;
-    Ok(apply(raw, |i, f| {
+/// GSM's factor (Eq. 6) for a sparse disparity signal: `f = (1 − V) + V·h·G(d − hint)`.
+fn gsm_factor(hints: Map, params: GsmParams) -> impl Fn(usize, &mut [f32]) -> bool + Sync {
+    move |i, f| {
         let g = hints.data[i];
         if g.is_nan() {
             return false;
@@ -192,20 +211,16 @@ pub fn gsm(raw: &Volume<u8>, hints: &Map, params: &GsmParams) -> Result<Volume<u
             *v = params.gauss(d as f32, g);
         }
         true
-    }))
+    }
 }
 
-/// The S³ form (Eq. 7): `f = C·h·G(d − G_exp) + s`.
-pub fn s3(
-    raw: &Volume<u8>,
-    g_exp: &Map,
-    confidence: &Map,
-    params: &GsmParams,
-) -> Result<Volume<u16>> {
-    params.validate()?;
-    check(raw, g_exp, "S³ guidance")?;
-    check(raw, confidence, "S³ confidence")?;
-    Ok(apply(raw, |i, f| {
+/// The S³ factor (Eq. 7): `f = C·h·G(d − G_exp) + s`.
+fn s3_factor(
+    g_exp: Map,
+    confidence: Map,
+    params: GsmParams,
+) -> impl Fn(usize, &mut [f32]) -> bool + Sync {
+    move |i, f| {
         let (g, c) = (g_exp.data[i], confidence.data[i].clamp(0.0, 1.0));
         let s = match params.shift {
             Shift::OneMinusC => 1.0 - c,
@@ -222,7 +237,33 @@ pub fn s3(
             };
         }
         true
-    }))
+    }
+}
+
+/// GSM (Eq. 6) with a sparse disparity signal, as a volume.
+pub fn gsm(raw: &Volume<u8>, hints: &Map, params: &GsmParams) -> Result<Volume<u16>> {
+    params.validate()?;
+    check(raw, hints, "GSM hints")?;
+    Ok(materialise(&GuidedCost::new(
+        raw,
+        gsm_factor(hints.clone(), params.clone()),
+    )))
+}
+
+/// The S³ form (Eq. 7), as a volume.
+pub fn s3(
+    raw: &Volume<u8>,
+    g_exp: &Map,
+    confidence: &Map,
+    params: &GsmParams,
+) -> Result<Volume<u16>> {
+    params.validate()?;
+    check(raw, g_exp, "S³ guidance")?;
+    check(raw, confidence, "S³ confidence")?;
+    Ok(materialise(&GuidedCost::new(
+        raw,
+        s3_factor(g_exp.clone(), confidence.clone(), params.clone()),
+    )))
 }
 
 /// The right-reference view of a left-reference raw volume: `R(x_r, d) = L(x_r + d, d)`
@@ -231,28 +272,7 @@ pub fn s3(
 /// view taken from the guided *left* volume (which compares different left pixels) would be
 /// drawn to the guided pixels and reject their unguided neighbours.
 pub fn right_view(raw: &Volume<u8>) -> Volume<u8> {
-    let (w, h, n) = (raw.width, raw.height, raw.ndisp);
-    // Every element is written below.
-    let mut data: Vec<u8> = crate::stereo::volume::pool::take(w * h * n);
-    data.par_chunks_mut(w * n).enumerate().for_each(|(y, row)| {
-        let src = raw.row(y);
-        for xr in 0..w {
-            for d in 0..n {
-                row[xr * n + d] = if xr + d < w {
-                    src[(xr + d) * n + d]
-                } else {
-                    MAX_COST
-                };
-            }
-        }
-    });
-    Volume {
-        width: w,
-        height: h,
-        ndisp: n,
-        offset: raw.offset,
-        data,
-    }
+    materialise(&RightView(raw))
 }
 
 /// Guidance moved into the right image: a left pixel x with value g (disparity) and confidence
@@ -415,18 +435,55 @@ impl Guidance for GsmGuidance {
     }
 }
 
-/// The stereo pair's matcher state, kept so that guided runs reuse the raw volume.
+/// The stereo pair's matcher state, kept so that guided runs reuse the raw cost (the whole
+/// volume, or under a streamed [`stereo::Plan`] the census descriptors).
 pub struct StereoState {
-    pub raw: Volume<u8>,
+    pub raw: RawCost,
     pub gray: Vec<u8>,
     pub gray_right: Vec<u8>,
     pub params: StereoParams,
 }
 
+/// A guided cost volume, row by row.
+pub type GuidedRows<'a> = Box<dyn CostRows<T = u16> + Send + 'a>;
+
 impl StereoState {
-    /// The guided cost volume of an expansion: GSM (Eq. 6) for the raw signal, the S³ form
-    /// (Eq. 7) for every other expansion. `right`: the right-reference view, guided by the
-    /// expansion warped into the right image.
+    /// The guided cost volume of an expansion, row by row: GSM (Eq. 6) for the raw signal, the
+    /// S³ form (Eq. 7) for every other expansion. `right`: the right-reference view, guided by
+    /// the expansion warped into the right image.
+    pub fn guided_rows(
+        &self,
+        scene: &Scene,
+        kind: ExpansionId,
+        expansion: &Expansion,
+        right: bool,
+        p: &GsmParams,
+    ) -> Result<GuidedRows<'_>> {
+        p.validate()?;
+        let (repr, calib) = (scene.representation, scene.calib.as_ref());
+        let hints = repr_to_disparity(&expansion.value, repr, calib)
+            .ok_or_else(|| Error::input("guidance gsm", "depth hints need a stereo calibration"))?;
+        check(&self.raw, &hints, "S³ guidance")?;
+        check(&self.raw, &expansion.confidence, "S³ confidence")?;
+        let (hints, conf) = if right {
+            warp_to_right(&hints, &expansion.confidence)
+        } else {
+            (hints, expansion.confidence.clone())
+        };
+        let p = p.clone();
+        let gsm = kind == expand::none::ID;
+        Ok(match (right, gsm) {
+            (false, true) => Box::new(GuidedCost::new(&self.raw, gsm_factor(hints, p))),
+            (false, false) => Box::new(GuidedCost::new(&self.raw, s3_factor(hints, conf, p))),
+            (true, true) => Box::new(GuidedCost::new(RightView(&self.raw), gsm_factor(hints, p))),
+            (true, false) => Box::new(GuidedCost::new(
+                RightView(&self.raw),
+                s3_factor(hints, conf, p),
+            )),
+        })
+    }
+
+    /// The guided cost volume, whole (see [`StereoState::guided_rows`]).
     pub fn guided_volume(
         &self,
         scene: &Scene,
@@ -435,32 +492,16 @@ impl StereoState {
         right: bool,
         p: &GsmParams,
     ) -> Result<Volume<u16>> {
-        let (repr, calib) = (scene.representation, scene.calib.as_ref());
-        let hints = repr_to_disparity(&expansion.value, repr, calib)
-            .ok_or_else(|| Error::input("guidance gsm", "depth hints need a stereo calibration"))?;
-        let guide = |raw: &Volume<u8>, hints: &Map, conf: &Map| {
-            if kind == expand::none::ID {
-                gsm(raw, hints, p)
-            } else {
-                s3(raw, hints, conf, p)
-            }
-        };
-        if !right {
-            return guide(&self.raw, &hints, &expansion.confidence);
-        }
-        let (hints_r, conf_r) = warp_to_right(&hints, &expansion.confidence);
-        let raw_r = right_view(&self.raw);
-        let vol = guide(&raw_r, &hints_r, &conf_r);
-        stereo::volume::pool::give(raw_r.data);
-        vol
+        Ok(materialise(
+            &*self.guided_rows(scene, kind, expansion, right, p)?,
+        ))
     }
 
     /// Aggregates a volume and takes its winner-takes-all disparity (the left-style view of
-    /// whatever image the volume is referenced to).
-    fn wta_of(&self, vol: Volume<u16>, gray: &[u8], right_reference: bool) -> Map {
-        let (d, _) = stereo::aggregate_wta(&vol, gray, &self.params, 0, right_reference);
-        stereo::volume::pool::give(vol.data);
-        d
+    /// whatever image the volume is referenced to), under the raw cost's plan.
+    fn wta_of(&self, vol: GuidedRows<'_>, gray: &[u8], right_reference: bool) -> Map {
+        let plan = self.raw.plan();
+        stereo::aggregate_wta_planned(&*vol, gray, &self.params, 0, right_reference, plan).0
     }
 
     /// The matcher under cost-volume guidance: both views guided, then the usual consistency
@@ -479,14 +520,14 @@ impl StereoState {
             ..self.params.clone()
         };
         let left = self.wta_of(
-            self.guided_volume(scene, kind, expansion, false, p)?,
+            self.guided_rows(scene, kind, expansion, false, p)?,
             &self.gray,
             false,
         );
         let right = if self.params.lr_check {
             // Integer right-view disparities, as the unguided matcher's.
             self.wta_of(
-                self.guided_volume(scene, kind, expansion, true, p)?,
+                self.guided_rows(scene, kind, expansion, true, p)?,
                 &self.gray_right,
                 true,
             )

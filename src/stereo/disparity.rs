@@ -29,44 +29,58 @@ pub fn wta(
         return (Map::invalid(0, 0), Map::invalid(0, 0));
     };
     let (w, h, n) = (agg.width, agg.height, agg.ndisp);
-    let avx2 = has_avx2();
     let offset: u32 = parts.iter().map(|p| p.offset).sum();
     let mut left = Map::invalid(w, h);
     let mut right = Map::invalid(w, h);
-    left.data
-        .par_chunks_mut(w)
-        .zip(right.data.par_chunks_mut(w))
-        .enumerate()
-        .for_each(|(y, (lrow, rrow))| {
-            let rows: Vec<&[u16]> = parts.iter().map(|p| p.row(y)).collect();
-            let args = WtaRow {
-                w,
-                n,
-                subpixel,
-                uniqueness,
-                offset,
-                right_reference,
-            };
-            #[cfg(target_arch = "x86_64")]
-            if avx2 {
-                // SAFETY: `avx2` is only true when `has_avx2()` confirmed the CPU supports it.
-                unsafe { wta_row_avx2(&args, &rows, lrow, rrow) };
-                return;
-            }
-            let _ = avx2;
-            wta_row(&args, &rows, lrow, rrow);
-        });
+    let rows: Vec<&[u16]> = parts.iter().map(|p| p.data.as_slice()).collect();
+    let args = WtaRow {
+        w,
+        n,
+        subpixel,
+        uniqueness,
+        offset,
+        right_reference,
+    };
+    wta_block(&args, &rows, &mut left.data, &mut right.data);
     (left, right)
 }
 
-struct WtaRow {
-    w: usize,
-    n: usize,
-    subpixel: bool,
-    uniqueness: u8,
+/// [`wta`] of a block of consecutive rows: `parts` are the partial sums of those rows
+/// (`rows × w × n` each), `left` and `right` the rows' output (`rows × w`), filled in parallel.
+pub fn wta_block(a: &WtaRow, parts: &[&[u16]], left: &mut [f32], right: &mut [f32]) {
+    let (w, n) = (a.w, a.n);
+    if w == 0 {
+        return;
+    }
+    let avx2 = has_avx2();
+    left.par_chunks_mut(w)
+        .zip(right.par_chunks_mut(w))
+        .enumerate()
+        .for_each(|(y, (lrow, rrow))| {
+            let rows: Vec<&[u16]> = parts
+                .iter()
+                .map(|p| &p[y * w * n..(y + 1) * w * n])
+                .collect();
+            #[cfg(target_arch = "x86_64")]
+            if avx2 {
+                // SAFETY: `avx2` is only true when `has_avx2()` confirmed the CPU supports it.
+                unsafe { wta_row_avx2(a, &rows, lrow, rrow) };
+                return;
+            }
+            let _ = avx2;
+            wta_row(a, &rows, lrow, rrow);
+        });
+}
+
+/// What [`wta`] does to each row (see there).
+pub struct WtaRow {
+    pub w: usize,
+    pub n: usize,
+    pub subpixel: bool,
+    pub uniqueness: u8,
     /// The constant every aggregated cost carries, removed before the uniqueness ratio.
-    offset: u32,
-    right_reference: bool,
+    pub offset: u32,
+    pub right_reference: bool,
 }
 
 #[cfg(target_arch = "x86_64")]

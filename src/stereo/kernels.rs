@@ -14,7 +14,7 @@ pub fn has_avx2() -> bool {
 }
 
 /// A cost element: raw costs are `u8`, guided costs `u16`.
-pub trait Cost: Copy + Send + Sync + Into<u16> + 'static {}
+pub trait Cost: Copy + Default + Send + Sync + Into<u16> + 'static {}
 impl Cost for u8 {}
 impl Cost for u16 {}
 

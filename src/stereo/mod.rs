@@ -10,13 +10,16 @@ pub mod census;
 pub mod cost;
 pub mod disparity;
 pub mod kernels;
+pub mod rows;
 pub mod sgm;
+pub mod stream;
 pub mod volume;
 
 use image::RgbImage;
 use serde::{Deserialize, Serialize};
 
 pub use cost::CostKind;
+pub use rows::CostRows;
 pub use volume::Volume;
 
 use crate::{Error, Map, Result};
@@ -46,6 +49,72 @@ pub struct StereoParams {
     pub speckle_range: f32,
     /// Fill invalid pixels (KITTI devkit background interpolation).
     pub fill: bool,
+    /// The most memory the matcher's volumes may take, MiB: above it the matcher streams its
+    /// rows ([`stream`]), and a pair that needs more even then is refused before anything is
+    /// allocated. Changes no disparity.
+    #[serde(default = "default_mem_budget")]
+    pub mem_budget_mib: u64,
+}
+
+/// The default memory budget, MiB: well under the memory of a laptop, and enough to keep the
+/// whole volume (the fastest way) for KITTI and half-size Middlebury pairs.
+pub const DEFAULT_MEM_BUDGET_MIB: u64 = 2048;
+
+fn default_mem_budget() -> u64 {
+    DEFAULT_MEM_BUDGET_MIB
+}
+
+/// How the matcher holds its cost volumes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Plan {
+    /// The raw volume is kept and every aggregation holds its whole volume.
+    Full,
+    /// Nothing `W × H × D` is held: costs are computed row by row from the census descriptors
+    /// and aggregated in blocks of this many rows ([`stream`]).
+    Streamed { block_rows: usize },
+}
+
+/// Bytes of the largest moment of the full-volume matcher, per disparity cell: under GSM the
+/// kept raw volume (1), the guided volume (2), the two partial sums (2 × 2) and the right view's
+/// raw volume (1).
+const FULL_BYTES_PER_CELL: u64 = 8;
+
+/// Bytes per pixel the rest of a run holds beside the matcher (images, the census descriptors,
+/// the maps of the base, the signal, an expansion and a guided run, the views' textures),
+/// measured with `/usr/bin/time` on the full-size sample (docs/BENCHMARKS.md).
+const PIXEL_BYTES: u64 = 160;
+
+const MIB: u64 = 1 << 20;
+
+impl StereoParams {
+    /// The memory plan for a `w × h` pair with `ndisp` disparities: the whole volume when it
+    /// fits the budget, else streamed; a pair that does not fit even streamed is refused.
+    pub fn plan(&self, w: usize, h: usize, ndisp: usize) -> Result<Plan> {
+        let budget = self.mem_budget_mib.saturating_mul(MIB);
+        let pixels = (w * h) as u64;
+        let full = pixels * ndisp as u64 * FULL_BYTES_PER_CELL + pixels * PIXEL_BYTES;
+        if full <= budget {
+            return Ok(Plan::Full);
+        }
+        let block_rows = stream::block_rows(h);
+        let streamed = stream::bytes(w, h, ndisp, self.paths, 2, block_rows)
+            + cost::CensusCost::bytes(w, h, self.cost) as u64
+            + pixels * PIXEL_BYTES;
+        if streamed <= budget {
+            return Ok(Plan::Streamed { block_rows });
+        }
+        Err(Error::param(
+            "mem_budget",
+            format!(
+                "a {w}x{h} pair with {ndisp} disparities needs about {} MiB even with the \
+                 streamed matcher (the whole volume: {} MiB), over the budget of {} MiB: raise \
+                 the budget, lower the disparity range or scale the images down",
+                streamed.div_ceil(MIB),
+                full.div_ceil(MIB),
+                self.mem_budget_mib
+            ),
+        ))
+    }
 }
 
 impl Default for StereoParams {
@@ -64,6 +133,7 @@ impl Default for StereoParams {
             speckle_size: 100,
             speckle_range: 2.0,
             fill: true,
+            mem_budget_mib: DEFAULT_MEM_BUDGET_MIB,
         }
     }
 }
@@ -99,6 +169,9 @@ impl StereoParams {
         }
         if !(self.lr_tolerance >= 0.0) {
             return Err(Error::param("lr_tolerance", "must be ≥ 0"));
+        }
+        if self.mem_budget_mib == 0 {
+            return Err(Error::param("mem_budget", "must be at least 1 MiB"));
         }
         Ok(())
     }
@@ -251,4 +324,129 @@ pub fn match_pair(
     let res = match_volume(&cv, &gray(left), params);
     volume::pool::give(cv.data);
     Ok(res)
+}
+
+/// A pair's raw matching cost as its [`Plan`] holds it: the whole volume, or the census
+/// descriptors that compute any row of it.
+pub enum RawCost {
+    Volume(Volume<u8>),
+    Census {
+        cost: Box<cost::CensusCost>,
+        block_rows: usize,
+    },
+}
+
+impl RawCost {
+    pub fn new(
+        left: &RgbImage,
+        right: &RgbImage,
+        ndisp: usize,
+        params: &StereoParams,
+        plan: Plan,
+    ) -> Self {
+        let census = cost::CensusCost::new(left, right, ndisp, params);
+        match plan {
+            Plan::Full => RawCost::Volume(census.volume()),
+            Plan::Streamed { block_rows } => RawCost::Census {
+                cost: Box::new(census),
+                block_rows,
+            },
+        }
+    }
+
+    /// The plan this cost was made for.
+    pub fn plan(&self) -> Plan {
+        match self {
+            RawCost::Volume(_) => Plan::Full,
+            RawCost::Census { block_rows, .. } => Plan::Streamed {
+                block_rows: *block_rows,
+            },
+        }
+    }
+}
+
+impl rows::CostRows for RawCost {
+    type T = u8;
+    fn dims(&self) -> (usize, usize, usize) {
+        match self {
+            RawCost::Volume(v) => v.dims(),
+            RawCost::Census { cost, .. } => cost.dims(),
+        }
+    }
+    fn offset(&self) -> u32 {
+        match self {
+            RawCost::Volume(v) => v.offset,
+            RawCost::Census { cost, .. } => cost.offset(),
+        }
+    }
+    fn fill_row(&self, y: usize, row: &mut [u8]) {
+        match self {
+            RawCost::Volume(v) => v.fill_row(y, row),
+            RawCost::Census { cost, .. } => cost.fill_row(y, row),
+        }
+    }
+}
+
+/// [`aggregate_wta`] under a plan: the whole volume built from `src` (or taken as it is when
+/// `src` is already one), or the streamed aggregation. Both give the same maps.
+pub fn aggregate_wta_planned<R>(
+    src: &R,
+    gray: &[u8],
+    params: &StereoParams,
+    uniqueness: u8,
+    right_reference: bool,
+    plan: Plan,
+) -> (Map, Map)
+where
+    R: rows::CostRows + ?Sized,
+    R::T: volume::pool::Pooled,
+{
+    match plan {
+        Plan::Full => {
+            let v = rows::materialise(src);
+            let out = aggregate_wta(&v, gray, params, uniqueness, right_reference);
+            volume::pool::give(v.data);
+            out
+        }
+        Plan::Streamed { block_rows } => {
+            stream::aggregate_wta(src, gray, params, uniqueness, right_reference, block_rows)
+        }
+    }
+}
+
+/// One row of the aggregated volume (the sum over all paths) under a plan.
+pub fn aggregated_row<R>(
+    src: &R,
+    gray: &[u8],
+    params: &StereoParams,
+    y: usize,
+    plan: Plan,
+) -> Vec<u16>
+where
+    R: rows::CostRows + ?Sized,
+    R::T: volume::pool::Pooled,
+{
+    match plan {
+        Plan::Full => {
+            let v = rows::materialise(src);
+            let agg = sgm::aggregate(&v, gray, params);
+            volume::pool::give(v.data);
+            let row = agg.row(y).to_vec();
+            volume::pool::give(agg.data);
+            row
+        }
+        Plan::Streamed { block_rows } => stream::aggregated_row(src, gray, params, y, block_rows),
+    }
+}
+
+/// The unguided matcher on a raw cost as its plan holds it.
+pub fn match_raw(raw: &RawCost, gray: &[u8], params: &StereoParams) -> StereoResult {
+    match raw {
+        RawCost::Volume(v) => match_volume(v, gray, params),
+        RawCost::Census { cost, block_rows } => {
+            let (left, right) =
+                stream::aggregate_wta(&**cost, gray, params, params.uniqueness, false, *block_rows);
+            finish(left, &right, params, None)
+        }
+    }
 }

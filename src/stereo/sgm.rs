@@ -54,10 +54,9 @@ pub fn aggregate_halves<T: Cost>(
     params: &StereoParams,
 ) -> [Volume<u16>; 2] {
     let (w, h, n) = (cv.width, cv.height, cv.ndisp);
-    let avx2 = has_avx2();
     // Predecessor offsets dx of the vertical (and, with 8 paths, diagonal) paths: the
     // predecessor of (x, y) is (x − dx, y ∓ 1).
-    let dxs: &[isize] = if params.paths == 8 { &[0, 1, -1] } else { &[0] };
+    let dxs = path_offsets(params.paths);
     // Both sums are overwritten by the first path of each sweep, so recycled buffers need no
     // clearing.
     // Each half sums dxs.len() + 1 paths, each carrying the cost volume's offset once.
@@ -77,8 +76,8 @@ pub fn aggregate_halves<T: Cost>(
         data: pool::take(w * h * n),
     };
     rayon::join(
-        || sweep(cv, gray, &mut sum, dxs, true, params.p1, params.p2, avx2),
-        || sweep(cv, gray, &mut other, dxs, false, params.p1, params.p2, avx2),
+        || sweep(cv, gray, &mut sum, params, true),
+        || sweep(cv, gray, &mut other, params, false),
     );
     [sum, other]
 }
@@ -86,64 +85,138 @@ pub fn aggregate_halves<T: Cost>(
 /// One sweep over the rows (top-down when `down`, else bottom-up) accumulating the vertical and
 /// diagonal paths with line buffers, plus the horizontal path along each row (left-to-right when
 /// `down`, else right-to-left).
-#[allow(clippy::too_many_arguments)]
 fn sweep<T: Cost>(
     cv: &Volume<T>,
     gray: &[u8],
     sum: &mut Volume<u16>,
-    dxs: &[isize],
+    params: &StereoParams,
     down: bool,
-    p1: u16,
-    p2: u16,
-    avx2: bool,
 ) {
     let (w, h, n) = (cv.width, cv.height, cv.ndisp);
-    let k = dxs.len();
-    let pad = n + 2;
-    // Line buffers laid out [x][direction][pad]; minima [x][direction].
-    let mut prev = vec![SENTINEL; w * k * pad];
-    let mut cur = vec![SENTINEL; w * k * pad];
-    let mut prev_min = vec![0u16; w * k];
-    let mut cur_min = vec![0u16; w * k];
-    let p2t = p2_table(p1, p2);
-    let mut hprev = vec![SENTINEL; pad];
-    let mut hcur = vec![SENTINEL; pad];
+    let mut s = Sweep::new(gray, w, n, params, down);
     for i in 0..h {
         let y = if down { i } else { h - 1 - i };
-        let py = if down { y.wrapping_sub(1) } else { y + 1 };
-        let crow = cv.row(y);
-        let g = &gray[y * w..(y + 1) * w];
-        let srow = &mut sum.data[y * w * n..(y + 1) * w * n];
+        s.row(
+            y,
+            cv.row(y),
+            &mut sum.data[y * w * n..(y + 1) * w * n],
+            true,
+            true,
+        );
+    }
+}
+
+/// The state a sweep carries from one row to the next: `L'` of every pixel and vertical /
+/// diagonal direction after the last row swept, laid out `[x][direction][ndisp + 2]` with a
+/// sentinel on each side, their minima `[x][direction]`, and which row that was.
+#[derive(Clone, Debug)]
+pub struct Lines {
+    l: Vec<u16>,
+    min: Vec<u16>,
+    last: Option<usize>,
+}
+
+impl Lines {
+    fn fresh(w: usize, k: usize, n: usize) -> Self {
+        Lines {
+            l: vec![SENTINEL; w * k * (n + 2)],
+            min: vec![0u16; w * k],
+            last: None,
+        }
+    }
+
+    /// Bytes one state holds.
+    pub fn bytes(w: usize, k: usize, n: usize) -> usize {
+        2 * w * k * (n + 3)
+    }
+}
+
+/// One sweep direction over rows given one at a time, in order (top-down when `down`), from
+/// any [`Lines`] state: the full-volume aggregation and the streamed one run the same steps.
+pub struct Sweep<'a> {
+    gray: &'a [u8],
+    w: usize,
+    n: usize,
+    dxs: &'static [isize],
+    down: bool,
+    p1: u16,
+    p2t: [u16; 256],
+    avx2: bool,
+    pub state: Lines,
+    cur: Lines,
+    hprev: Vec<u16>,
+    hcur: Vec<u16>,
+}
+
+impl<'a> Sweep<'a> {
+    /// A sweep over a `w`-pixel-wide, `n`-disparity volume with `params`' paths and penalties,
+    /// from no predecessor.
+    pub fn new(gray: &'a [u8], w: usize, n: usize, params: &StereoParams, down: bool) -> Self {
+        let dxs = path_offsets(params.paths);
+        let k = dxs.len();
+        Sweep {
+            gray,
+            w,
+            n,
+            dxs,
+            down,
+            p1: params.p1,
+            p2t: p2_table(params.p1, params.p2),
+            avx2: has_avx2(),
+            state: Lines::fresh(w, k, n),
+            cur: Lines::fresh(w, k, n),
+            hprev: vec![SENTINEL; n + 2],
+            hcur: vec![SENTINEL; n + 2],
+        }
+    }
+
+    /// Sweeps row `y` (the next one in this sweep's order) with its costs `crow`, adding the
+    /// paths' costs into `srow` (with `assign`, the first path overwrites it instead); with
+    /// `horizontal`, the row's horizontal path too.
+    pub fn row<T: Cost>(
+        &mut self,
+        y: usize,
+        crow: &[T],
+        srow: &mut [u16],
+        assign: bool,
+        horizontal: bool,
+    ) {
+        let (w, n, k) = (self.w, self.n, self.dxs.len());
+        let (p1, avx2, pad) = (self.p1, self.avx2, n + 2);
+        let g = &self.gray[y * w..(y + 1) * w];
+        let py = self.state.last;
+        let (prev, prev_min) = (&self.state.l, &self.state.min);
+        let (cur, cur_min) = (&mut self.cur.l, &mut self.cur.min);
         for x in 0..w {
             let c = &crow[x * n..(x + 1) * n];
             let s = &mut srow[x * n..(x + 1) * n];
-            for (j, &dx) in dxs.iter().enumerate() {
+            for (j, &dx) in self.dxs.iter().enumerate() {
                 let o = (x * k + j) * pad;
                 let line = &mut cur[o..o + pad];
                 let px = x as isize - dx;
-                let first_path = j == 0;
-                cur_min[x * k + j] = if i == 0 || px < 0 || px >= w as isize {
-                    if first_path {
-                        start::<T, true>(c, line, s)
-                    } else {
-                        start::<T, false>(c, line, s)
+                let first_path = assign && j == 0;
+                cur_min[x * k + j] = match py {
+                    Some(py) if px >= 0 && px < w as isize => {
+                        let px = px as usize;
+                        let p2x = self.p2t[g[x].abs_diff(self.gray[py * w + px]) as usize];
+                        let (po, pm) = ((px * k + j) * pad, prev_min[px * k + j]);
+                        if first_path {
+                            step::<T, true>(avx2, c, &prev[po..po + pad], line, s, p1, p2x, pm)
+                        } else {
+                            step::<T, false>(avx2, c, &prev[po..po + pad], line, s, p1, p2x, pm)
+                        }
                     }
-                } else {
-                    let px = px as usize;
-                    let p2x = p2t[g[x].abs_diff(gray[py * w + px]) as usize];
-                    let (po, pm) = ((px * k + j) * pad, prev_min[px * k + j]);
-                    if first_path {
-                        step::<T, true>(avx2, c, &prev[po..po + pad], line, s, p1, p2x, pm)
-                    } else {
-                        step::<T, false>(avx2, c, &prev[po..po + pad], line, s, p1, p2x, pm)
-                    }
+                    _ if first_path => start::<T, true>(c, line, s),
+                    _ => start::<T, false>(c, line, s),
                 };
             }
         }
-        std::mem::swap(&mut prev, &mut cur);
-        std::mem::swap(&mut prev_min, &mut cur_min);
-        // The horizontal path of this row.
-        let xs: Box<dyn Iterator<Item = usize>> = if down {
+        self.cur.last = Some(y);
+        std::mem::swap(&mut self.state, &mut self.cur);
+        if !horizontal {
+            return;
+        }
+        let xs: Box<dyn Iterator<Item = usize>> = if self.down {
             Box::new(0..w)
         } else {
             Box::new((0..w).rev())
@@ -154,21 +227,31 @@ fn sweep<T: Cost>(
             let c = &crow[x * n..(x + 1) * n];
             let s = &mut srow[x * n..(x + 1) * n];
             m = match last {
-                None => start::<T, false>(c, &mut hcur, s),
+                None => start::<T, false>(c, &mut self.hcur, s),
                 Some(px) => step::<T, false>(
                     avx2,
                     c,
-                    &hprev,
-                    &mut hcur,
+                    &self.hprev,
+                    &mut self.hcur,
                     s,
                     p1,
-                    p2t[g[x].abs_diff(g[px]) as usize],
+                    self.p2t[g[x].abs_diff(g[px]) as usize],
                     m,
                 ),
             };
-            std::mem::swap(&mut hprev, &mut hcur);
+            std::mem::swap(&mut self.hprev, &mut self.hcur);
             last = Some(x);
         }
+    }
+}
+
+/// The predecessor offsets dx of the vertical (and, with 8 paths, diagonal) paths: the
+/// predecessor of (x, y) is (x − dx, y ∓ 1).
+pub fn path_offsets(paths: u8) -> &'static [isize] {
+    if paths == 8 {
+        &[0, 1, -1]
+    } else {
+        &[0]
     }
 }
 

@@ -93,6 +93,16 @@ pub mod pool {
         }
     }
 
+    /// Frees every kept buffer.
+    pub fn clear() {
+        if let Ok(mut p) = U16.lock() {
+            p.clear();
+        }
+        if let Ok(mut p) = U8.lock() {
+            p.clear();
+        }
+    }
+
     /// Returns a buffer for reuse (the largest few are kept).
     pub fn give<T: Pooled>(v: Vec<T>) {
         if v.capacity() < 1 << 20 {

@@ -1,0 +1,260 @@
+//! The streamed matcher: the same SGM, the same sums, in memory that grows with `W·D·√H`
+//! instead of the `W·H·D` volume.
+//!
+//! SGM's vertical and diagonal paths cross the whole image, so a strip cannot be aggregated on
+//! its own without changing the result. Instead the rows are cut into blocks of about √H rows
+//! and two passes are made:
+//!
+//! 1. the bottom-up sweep runs once over the image (its vertical and diagonal paths only) and
+//!    keeps its line buffers at every block boundary — a checkpoint is `W × 3 × (D + 3)` values;
+//! 2. block by block from the top, the bottom-up sweep is re-run over the block from its
+//!    checkpoint (now with the right-to-left path) while the top-down sweep carries on from the
+//!    previous block (with the left-to-right path), each into its own block of partial sums;
+//!    the block's rows are then handed on (winner-takes-all, or a slice).
+//!
+//! Every path sees exactly the costs and predecessors it sees in the full-volume sweeps, so the
+//! partial sums — and the disparities — are bit for bit those of [`super::sgm::aggregate_halves`]
+//! (tested below). Costs come row by row from a [`CostRows`] source (the census descriptors, or
+//! a guided view of them), so the raw volume is never held either.
+
+use std::ops::Range;
+
+use rayon::prelude::*;
+
+use super::disparity::{wta_block, WtaRow};
+use super::rows::CostRows;
+use super::sgm::{path_offsets, Lines, Sweep};
+use super::StereoParams;
+use crate::Map;
+
+/// The block height: about √H rows balances the checkpoints (H / B of them) against the
+/// block buffers (B rows each).
+pub fn block_rows(h: usize) -> usize {
+    ((h as f64).sqrt().ceil() as usize).clamp(1, h.max(1))
+}
+
+/// Bytes the streamed aggregation of a `w × h × n` volume of `cost_bytes`-byte costs holds at
+/// once, with `block` rows a block: the checkpoints, the block's costs and two partial sums,
+/// the two sweeps' line buffers.
+pub fn bytes(w: usize, h: usize, n: usize, paths: u8, cost_bytes: usize, block: usize) -> u64 {
+    let k = path_offsets(paths).len();
+    let blocks = h.div_ceil(block.max(1));
+    let lines = Lines::bytes(w, k, n) as u64;
+    let block_bytes = (block * w * n * (cost_bytes + 4)) as u64;
+    blocks as u64 * lines + 4 * lines + block_bytes
+}
+
+/// Aggregates `src` over all of `params.paths` paths, handing each block of rows to `consumer`
+/// with its two partial sums (bottom-up with right-to-left, top-down with left-to-right;
+/// `rows × w × n` each, wrapping `u16` like the full-volume halves). Blocks come in order from
+/// the top. `gray` is the reference image's intensity.
+pub fn aggregate_blocks<R>(
+    src: &R,
+    gray: &[u8],
+    params: &StereoParams,
+    block: usize,
+    mut consumer: impl FnMut(Range<usize>, &[u16], &[u16]),
+) where
+    R: CostRows + ?Sized,
+{
+    let (w, h, n) = src.dims();
+    if w == 0 || h == 0 || n == 0 {
+        return;
+    }
+    let block = block.clamp(1, h);
+    let row_len = w * n;
+    let blocks = h.div_ceil(block);
+    let span = |b: usize| b * block..((b + 1) * block).min(h);
+    let mut costs: Vec<R::T> = vec![R::T::default(); block * row_len];
+    let fill = |costs: &mut [R::T], rows: Range<usize>| {
+        costs
+            .par_chunks_mut(row_len)
+            .zip(rows)
+            .for_each(|(c, y)| src.fill_row(y, c));
+    };
+
+    // Pass 1: the bottom-up sweep's state entering each block from below.
+    let mut checkpoints: Vec<Option<Lines>> = vec![None; blocks];
+    {
+        let mut up = Sweep::new(gray, w, n, params, false);
+        let mut scratch = vec![0u16; row_len];
+        for b in (0..blocks).rev() {
+            checkpoints[b] = Some(up.state.clone());
+            if b == 0 {
+                break;
+            }
+            let rows = span(b);
+            fill(&mut costs, rows.clone());
+            for (i, y) in rows.enumerate().rev() {
+                up.row(
+                    y,
+                    &costs[i * row_len..(i + 1) * row_len],
+                    &mut scratch,
+                    true,
+                    false,
+                );
+            }
+        }
+    }
+
+    // Pass 2: block by block from the top, both sweeps over the block.
+    let mut down = Sweep::new(gray, w, n, params, true);
+    let mut up = Sweep::new(gray, w, n, params, false);
+    let mut sum_up = vec![0u16; block * row_len];
+    let mut sum_down = vec![0u16; block * row_len];
+    for (b, checkpoint) in checkpoints.iter_mut().enumerate() {
+        let rows = span(b);
+        let m = rows.len();
+        fill(&mut costs, rows.clone());
+        if let Some(state) = checkpoint.take() {
+            up.state = state;
+        }
+        let cs = &costs[..m * row_len];
+        let (su, sd) = (&mut sum_up[..m * row_len], &mut sum_down[..m * row_len]);
+        let y0 = rows.start;
+        rayon::join(
+            || {
+                for i in (0..m).rev() {
+                    let r = i * row_len..(i + 1) * row_len;
+                    up.row(y0 + i, &cs[r.clone()], &mut su[r], true, true);
+                }
+            },
+            || {
+                for i in 0..m {
+                    let r = i * row_len..(i + 1) * row_len;
+                    down.row(y0 + i, &cs[r.clone()], &mut sd[r], true, true);
+                }
+            },
+        );
+        consumer(rows, su, sd);
+    }
+}
+
+/// [`super::aggregate_wta`] on a streamed source: the left (or reference) view's disparity and
+/// the right view's, bit for bit those of the full-volume matcher.
+pub fn aggregate_wta<R>(
+    src: &R,
+    gray: &[u8],
+    params: &StereoParams,
+    uniqueness: u8,
+    right_reference: bool,
+    block: usize,
+) -> (Map, Map)
+where
+    R: CostRows + ?Sized,
+{
+    let (w, h, n) = src.dims();
+    let mut left = Map::invalid(w, h);
+    let mut right = Map::invalid(w, h);
+    // Each half sums dxs.len() + 1 paths, each carrying the source's offset once.
+    let offset = 2 * src.offset() * (path_offsets(params.paths).len() as u32 + 1);
+    let args = WtaRow {
+        w,
+        n,
+        subpixel: params.subpixel,
+        uniqueness,
+        offset,
+        right_reference,
+    };
+    aggregate_blocks(src, gray, params, block, |rows, up, down| {
+        let px = rows.start * w..rows.end * w;
+        wta_block(
+            &args,
+            &[down, up],
+            &mut left.data[px.clone()],
+            &mut right.data[px],
+        );
+    });
+    (left, right)
+}
+
+/// One aggregated row (`w × n`, the sum over all paths) of a streamed source.
+pub fn aggregated_row<R>(
+    src: &R,
+    gray: &[u8],
+    params: &StereoParams,
+    y: usize,
+    block: usize,
+) -> Vec<u16>
+where
+    R: CostRows + ?Sized,
+{
+    let (w, _, n) = src.dims();
+    let mut out = vec![0u16; w * n];
+    aggregate_blocks(src, gray, params, block, |rows, up, down| {
+        if rows.contains(&y) {
+            let r = (y - rows.start) * w * n..(y - rows.start + 1) * w * n;
+            for ((o, &a), &b) in out.iter_mut().zip(&up[r.clone()]).zip(&down[r]) {
+                *o = a.wrapping_add(b);
+            }
+        }
+    });
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::stereo::{sgm, Volume};
+
+    fn volume(w: usize, h: usize, n: usize, offset: u32) -> Volume<u16> {
+        Volume {
+            width: w,
+            height: h,
+            ndisp: n,
+            offset,
+            data: (0..w * h * n)
+                .map(|i| ((i * 7919 + i / 5 * 31) % 97) as u16 + offset as u16)
+                .collect(),
+        }
+    }
+
+    /// Every block height gives the full-volume sums and disparities exactly.
+    #[test]
+    fn streamed_sums_equal_the_full_volume_for_any_block_height() {
+        let (w, h, n) = (17usize, 23usize, 9usize);
+        let cv = volume(w, h, n, 3);
+        let gray: Vec<u8> = (0..w * h).map(|i| ((i * 37) % 200) as u8).collect();
+        for paths in [4u8, 8] {
+            let p = StereoParams {
+                paths,
+                p1: 5,
+                p2: 40,
+                ..Default::default()
+            };
+            let full = sgm::aggregate(&cv, &gray, &p);
+            let (fl, fr) = crate::stereo::aggregate_wta(&cv, &gray, &p, 10, false);
+            for block in [1, 2, 5, 7, 23, 40] {
+                let mut total = vec![0u16; w * h * n];
+                let mut seen = Vec::new();
+                aggregate_blocks(&cv, &gray, &p, block, |rows, up, down| {
+                    seen.push(rows.clone());
+                    let o = rows.start * w * n;
+                    for (i, (&a, &b)) in up.iter().zip(down).enumerate() {
+                        total[o + i] = a.wrapping_add(b);
+                    }
+                });
+                assert_eq!(seen.first().map(|r| r.start), Some(0));
+                assert_eq!(seen.last().map(|r| r.end), Some(h));
+                assert_eq!(total, full.data, "{paths} paths, block {block}");
+                let (l, r) = aggregate_wta(&cv, &gray, &p, 10, false, block);
+                let bits = |m: &Map| m.data.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&l), bits(&fl), "left, block {block}");
+                assert_eq!(bits(&r), bits(&fr), "right, block {block}");
+                let y = h / 2;
+                assert_eq!(
+                    aggregated_row(&cv, &gray, &p, y, block),
+                    full.row(y).to_vec()
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn memory_grows_with_the_square_root_of_the_height() {
+        let at = |h: usize| bytes(1000, h, 128, 8, 2, block_rows(h)) as f64;
+        // 16× the rows: about 4× the memory, far from 16×.
+        let ratio = at(4000) / at(250);
+        assert!((3.0..6.0).contains(&ratio), "{ratio}");
+    }
+}
