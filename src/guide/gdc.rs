@@ -13,7 +13,7 @@
 //!    neighbours share one depth (quantised estimates), a case that makes the reference's system
 //!    singular and stops it. Where z_i lies outside its neighbours' range (a noisy D has many
 //!    such points) those weights extrapolate, some negative and large, and the correction
-//!    overshoots; α is shrunk until no weight is negative ([`clamp_weights`]), so each point is a
+//!    overshoots; α is shrunk until no weight is negative ([`reconstruction_weights`]), so each point is a
 //!    convex combination of its neighbours. Measured on the sample (`docs/BENCHMARKS.md`): raw
 //!    15 % Avg 0.542 → 0.518 px, 32 exact scan lines 1.298 → 1.211 px, half the CG iterations.
 //!    Stored as f32 (CG reads them in f64).
@@ -28,7 +28,7 @@
 //! G_exp with confidence C": expanded points are soft anchors,
 //! y = argmin ‖(I − W)y‖² + Σ λ_i (y_i − G_i)², λ_i = C_i / (1 − C_i), raw points fixed.
 //! C → 1 is a fixed point, C → 0 plain GDC, and the system is as well conditioned as GDC's
-//! (65 iterations on the sample); CG starts from the Eq. 3 blend.
+//! (8 iterations for ad-hoc's expansion on the sample); CG starts from the Eq. 3 blend.
 //!
 //! Defaults from the official implementation (`mileyan/Pseudo_Lidar_V2`, `gdc/gdc.py` and
 //! `gdc/main_batch.py`): k = 10; W_tol = 1e-5 (used here as the ridge, in m²); CG relative
@@ -212,45 +212,40 @@ pub struct Hints<'a> {
     pub confidence: &'a Map,
 }
 
-/// Minimum-norm reconstruction weights of `zi` from its neighbours' depths `zn` (Σw = 1,
-/// w·zn = zi up to the ridge), written into `w`.
+/// Reconstruction weights of `zi` from its neighbours' depths `zn`, written into `w`: the
+/// minimum-norm w = 1/k + α(zn − z̄) with Σw = 1 and w·zn = zi (up to the ridge), with α shrunk
+/// towards 0 until no weight is negative — a convex combination of the neighbours, exact while
+/// `zi` lies within their range (module docs).
 pub fn reconstruction_weights(zi: f64, zn: &[f64], ridge: f64, w: &mut [f64]) {
+    let (mean, alpha) = min_norm_alpha(zi, zn, ridge);
+    let k = zn.len() as f64;
+    // The largest t ≤ 1 with 1/k + t·α(z_j − z̄) ≥ 0 for every j.
+    let t = zn
+        .iter()
+        .map(|z| alpha * (z - mean))
+        .filter(|&d| d < 0.0)
+        .map(|d| (1.0 / k) / -d)
+        .fold(1.0f64, f64::min);
+    for (wj, zj) in w.iter_mut().zip(zn) {
+        *wj = 1.0 / k + t * alpha * (zj - mean);
+    }
+}
+
+/// The mean of `zn` and the α of the minimum-norm weights (the KKT solution; the ridge keeps α
+/// finite where every neighbour shares one depth).
+fn min_norm_alpha(zi: f64, zn: &[f64], ridge: f64) -> (f64, f64) {
     let k = zn.len() as f64;
     let mean = zn.iter().sum::<f64>() / k;
     let spread: f64 = zn.iter().map(|z| (z - mean) * (z - mean)).sum();
     let denom = spread + ridge;
-    let alpha = if denom > 0.0 {
-        (zi - mean) / denom
-    } else {
-        0.0
-    };
-    for (wj, zj) in w.iter_mut().zip(zn) {
-        *wj = 1.0 / k + alpha * (zj - mean);
-    }
-}
-
-/// The weights w = 1/k + α(z_N − z̄) with α shrunk towards 0 until none is negative: a convex
-/// combination of the neighbours (the correction then obeys a maximum principle).
-pub fn clamp_weights(zn: &[f64], w: &mut [f64]) {
-    let k = zn.len() as f64;
-    let mean = zn.iter().sum::<f64>() / k;
-    let alpha = w
-        .iter()
-        .zip(zn)
-        .find(|(_, z)| (**z - mean).abs() > 0.0)
-        .map(|(w, z)| (w - 1.0 / k) / (z - mean))
-        .unwrap_or(0.0);
-    let mut limit = f64::INFINITY;
-    for z in zn {
-        let d = alpha * (z - mean);
-        if d < 0.0 {
-            limit = limit.min((1.0 / k) / -d);
-        }
-    }
-    let t = limit.min(1.0);
-    for (wj, zj) in w.iter_mut().zip(zn) {
-        *wj = 1.0 / k + t * alpha * (zj - mean);
-    }
+    (
+        mean,
+        if denom > 0.0 {
+            (zi - mean) / denom
+        } else {
+            0.0
+        },
+    )
 }
 
 /// The normal operator x ↦ S·Aᵀ·A·S·x + Λ·x of the correction, A = I − W (CSR, and its
@@ -259,8 +254,8 @@ struct Normal<'a> {
     a: SparseRowMatRef<'a, u32, f32>,
     at: SparseRowMatRef<'a, u32, f32>,
     s: &'a [f64],
-    /// The soft anchors' weights λ (added as λ·x), if any.
-    lambda: Option<&'a [f64]>,
+    /// The soft anchors' weights λ (added as λ·x; 0 elsewhere).
+    lambda: &'a [f64],
 }
 
 impl Normal<'_> {
@@ -277,11 +272,9 @@ impl Normal<'_> {
         out.par_iter_mut()
             .zip(self.s.par_iter())
             .for_each(|(o, s)| *o *= s);
-        if let Some(l) = self.lambda {
-            out.par_iter_mut()
-                .zip(l.par_iter().zip(x.par_iter()))
-                .for_each(|(o, (l, x))| *o += l * x);
-        }
+        out.par_iter_mut()
+            .zip(self.lambda.par_iter().zip(x.par_iter()))
+            .for_each(|(o, (l, x))| *o += l * x);
     }
 }
 
@@ -532,7 +525,6 @@ pub fn correct(
             let zn: Vec<f64> = idx.iter().map(|&j| z[j]).collect();
             let mut wts = vec![0.0; idx.len()];
             reconstruction_weights(z[i], &zn, p.ridge, &mut wts);
-            clamp_weights(&zn, &mut wts);
             let mut row: Vec<(usize, f64)> =
                 idx.into_iter().zip(wts).map(|(j, wj)| (j, -wj)).collect();
             row.push((i, 1.0));
@@ -567,12 +559,9 @@ pub fn correct(
     // Eq. 9 with anchors and Eq. 10's expanded points as soft anchors (module docs): minimise
     // ‖A·y‖² + Σ λ_i (y_i − G_i)², λ = C / (1 − C), over every node but the fixed ones; with
     // no expanded point it is plain GDC.
-    // The depth the unknowns are measured from (0: Eq. 9 as written; measuring from D instead,
-    // a residual form, was tried and was worse: the weights reproduce D only up to the ridge).
-    let origin: Vec<f64> = vec![0.0; n];
     let mask: Vec<f64> = s.iter().map(|&v| if v > 0.0 { 1.0 } else { 0.0 }).collect();
     let fixed: Vec<f64> = (0..n)
-        .map(|i| if s[i] > 0.0 { 0.0 } else { f[i] - origin[i] })
+        .map(|i| if s[i] > 0.0 { 0.0 } else { f[i] })
         .collect();
     let lambda: Vec<f64> = s
         .iter()
@@ -588,7 +577,7 @@ pub fn correct(
         a: a.as_ref(),
         at,
         s: &mask,
-        lambda: Some(&lambda),
+        lambda: &lambda,
     };
     let mut af = vec![0.0; n];
     csr_mul(op.a, &fixed, &mut af);
@@ -598,7 +587,7 @@ pub fn correct(
     let rhs: Vec<f64> = (0..n)
         .map(|i| {
             let g = if lambda[i] > 0.0 {
-                lambda[i] * (f[i] / (1.0 - s[i]) - origin[i])
+                lambda[i] * f[i] / (1.0 - s[i])
             } else {
                 0.0
             };
@@ -607,13 +596,7 @@ pub fn correct(
         .collect();
     // Start from D, and at expanded points from the Eq. 3 blend C·G + (1 − C)·D.
     let mut x: Vec<f64> = (0..n)
-        .map(|i| {
-            if s[i] > 0.0 {
-                f[i] + s[i] * z[i] - origin[i]
-            } else {
-                0.0
-            }
-        })
+        .map(|i| if s[i] > 0.0 { f[i] + s[i] * z[i] } else { 0.0 })
         .collect();
     let mut precond = jacobi(at, &mask);
     for i in 0..n {
@@ -628,7 +611,7 @@ pub fn correct(
     stats.solve_ms = t1.elapsed().as_secs_f64() * 1e3;
 
     for (node, &i) in pixels.iter().enumerate() {
-        let y = origin[node] + fixed[node] + mask[node] * x[node];
+        let y = fixed[node] + mask[node] * x[node];
         out.data[i] = if y.is_finite() && y > 0.0 {
             y as f32
         } else {
@@ -723,27 +706,22 @@ mod tests {
     }
 
     /// Inside its neighbours' range a point keeps the exact reconstruction; outside it the
-    /// weights become the convex combination nearest to it (none negative, Σw = 1).
+    /// minimum-norm weights would extrapolate with a negative weight, and the weights become the
+    /// convex combination nearest to it (none negative, Σw = 1).
     #[test]
-    fn clamped_weights_are_convex_and_exact_inside_the_range() {
+    fn weights_are_convex_and_exact_inside_the_range() {
         let zn = [2.0, 2.5, 3.0, 3.5, 4.0];
         let mut w = [0.0; 5];
-        reconstruction_weights(3.2, &zn, 0.0, &mut w);
-        let exact = w;
-        clamp_weights(&zn, &mut w);
-        assert_eq!(w, exact, "3.2 lies inside [2, 4]: nothing to clamp");
-        // 4.5 is outside: the unclamped weights extrapolate with a negative weight.
+        let (mean, alpha) = min_norm_alpha(4.5, &zn, 0.0);
+        assert!(
+            0.2 + alpha * (2.0 - mean) < -1e-9,
+            "unclamped, the weight of 2.0 is negative"
+        );
         reconstruction_weights(4.5, &zn, 0.0, &mut w);
-        assert!(w.iter().any(|&v| v < -1e-9), "{w:?}");
-        clamp_weights(&zn, &mut w);
         assert!(w.iter().all(|&v| v >= -1e-12), "{w:?}");
         assert!((w.iter().sum::<f64>() - 1.0).abs() < 1e-12);
         let rec: f64 = w.iter().zip(&zn).map(|(a, b)| a * b).sum();
         assert!(rec > 3.5 && rec <= 4.0 + 1e-12, "{rec}");
-        // One shared depth: uniform weights stay uniform.
-        reconstruction_weights(3.0, &[2.0; 5], 1e-5, &mut w);
-        clamp_weights(&[2.0; 5], &mut w);
-        assert!(w.iter().all(|&v| (v - 0.2).abs() < 1e-12));
     }
 
     /// A slanted plane seen with a wrong offset in one region: anchors on the true plane pull
