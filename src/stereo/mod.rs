@@ -79,9 +79,11 @@ pub enum Plan {
 /// raw volume (1).
 const FULL_BYTES_PER_CELL: u64 = 8;
 
-/// Bytes per pixel the rest of a run holds beside the matcher (images, the census descriptors,
-/// the maps of the base, the signal, an expansion and a guided run, the views' textures),
-/// measured with `/usr/bin/time` on the full-size sample (docs/BENCHMARKS.md).
+/// Bytes per pixel the rest of a run holds beside the matcher (images, the maps of the base, the
+/// signal, an expansion and a guided run): a margin of 2.5× over what was measured on the
+/// full-size sample (2964×2000, streamed, `/usr/bin/time`) — `run --expansion adhoc --guidance
+/// gsm` peaked at 851 MiB, of which this module's estimate of the streamed matcher is 481 MiB,
+/// ~62 bytes a pixel beside it (docs/BENCHMARKS.md).
 const PIXEL_BYTES: u64 = 160;
 
 const MIB: u64 = 1 << 20;
