@@ -181,7 +181,7 @@ pub fn window(ctx: &egui::Context, st: &AppState, thumbs: &mut Thumbs, out: &mut
                             ),
                         );
                     }
-                    sources_table(ui, st, item.id.as_str(), e, insp.selected_source(&item.id), out);
+                    sources_table(ui, item.id.as_str(), e, insp.selected_source(&item.id), out);
                     if let Some(k) = insp.selected_source(&item.id) {
                         if let Some((crop, patch)) = thumbs.get(ctx, st, &item.id, e, k) {
                             ui.horizontal(|ui| {
@@ -207,7 +207,6 @@ pub fn window(ctx: &egui::Context, st: &AppState, thumbs: &mut Thumbs, out: &mut
 
 fn sources_table(
     ui: &mut egui::Ui,
-    _st: &AppState,
     id: &str,
     e: &Explanation,
     selected: Option<usize>,
