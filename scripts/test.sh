@@ -16,4 +16,11 @@ export RERUN_ANALYTICS=0
 "$rerun" analytics disable >/dev/null 2>&1 || true
 export SUPERDENSE_RERUN="$rerun"
 export SUPERDENSE_REQUIRE_RERUN=1
+# The real frames of ../shared/data (KITTI, NYU; kept outside the clone by their terms): the
+# tests that use them fail instead of skipping when they are missing.
+if [ ! -d ../shared/data ]; then
+    echo "scripts/test.sh: ../shared/data (the real frames beside the clone) is missing" >&2
+    exit 1
+fi
+export SUPERDENSE_REQUIRE_SHARED=1
 cargo test "$@"

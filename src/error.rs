@@ -97,3 +97,40 @@ impl Error {
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// Runs `f`, turning a panic (a bug of ours, never the input's) into an internal error of
+/// `what`, so that a caller serving many requests (the app's worker, eval's frame threads)
+/// reports it and goes on.
+pub fn guarded<T>(what: &'static str, f: impl FnOnce() -> Result<T>) -> Result<T> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f))
+        .unwrap_or_else(|p| Err(Error::internal(what, panic_reason(p.as_ref()))))
+}
+
+/// What a caught panic says.
+pub fn panic_reason(payload: &(dyn std::any::Any + Send)) -> String {
+    let why = payload
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| payload.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "a panic".into());
+    format!("panicked: {why}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_panic_becomes_an_internal_error_and_other_errors_pass_through() {
+        let e = guarded("a test", || -> Result<()> { panic!("boom {}", 7) }).unwrap_err();
+        assert!(e.is_internal() && !e.is_bad_input(), "{e}");
+        let t = e.to_string();
+        assert!(
+            t.contains("a test") && t.contains("boom 7") && t.contains("please report"),
+            "{t}"
+        );
+        let e = guarded("a test", || -> Result<()> { Err(Error::input("x", "bad")) }).unwrap_err();
+        assert!(e.is_bad_input(), "{e}");
+        assert_eq!(guarded("a test", || Ok(3)).unwrap(), 3);
+    }
+}

@@ -88,3 +88,56 @@ impl Drop for Staging {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn names(dir: &Path) -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    }
+
+    /// The bytes are written (into the temporary sibling), then the rename fails: the error
+    /// names the target, what was there stays, and no temporary file is left.
+    #[test]
+    fn a_write_that_fails_after_its_bytes_leaves_nothing_behind() {
+        let d = tempfile::tempdir().unwrap();
+        let target = d.path().join("out.png");
+        std::fs::create_dir(&target).unwrap();
+        std::fs::write(target.join("kept"), b"old").unwrap();
+        let e = write_atomic(&target, b"new bytes").unwrap_err();
+        assert!(matches!(e, Error::Write { .. }), "{e}");
+        assert!(e.to_string().contains("out.png"), "{e}");
+        assert_eq!(names(d.path()), ["out.png"]);
+        assert_eq!(std::fs::read(target.join("kept")).unwrap(), b"old");
+        // A file over an old one replaces it whole.
+        let f = d.path().join("t.csv");
+        std::fs::write(&f, b"old").unwrap();
+        write_atomic(&f, b"new").unwrap();
+        assert_eq!(std::fs::read(&f).unwrap(), b"new");
+        assert_eq!(names(d.path()), ["out.png", "t.csv"]);
+    }
+
+    /// A staged folder dropped before its commit (a later file failed) leaves no trace; a
+    /// committed one replaces the folder.
+    #[test]
+    fn an_uncommitted_staging_folder_is_removed() {
+        let d = tempfile::tempdir().unwrap();
+        let out = d.path().join("run");
+        {
+            let stage = Staging::new(&out).unwrap();
+            write_atomic(&stage.path("a.txt"), b"a").unwrap();
+        }
+        assert!(names(d.path()).is_empty(), "{:?}", names(d.path()));
+        let stage = Staging::new(&out).unwrap();
+        write_atomic(&stage.path("a.txt"), b"a").unwrap();
+        stage.commit().unwrap();
+        assert_eq!(names(&out), ["a.txt"]);
+        assert_eq!(names(d.path()), ["run"]);
+    }
+}

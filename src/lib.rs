@@ -18,6 +18,7 @@ pub mod error;
 pub mod evaluate;
 pub mod expand;
 pub mod export;
+pub mod fuzz;
 pub mod guide;
 pub mod io;
 pub mod learn;

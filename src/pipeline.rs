@@ -604,12 +604,7 @@ impl Evaluator {
             }
         }
         let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
-        let k = band_pixels / 4;
-        let edge_top_quarter_error = (k > 0 && band.len() >= k).then(|| {
-            // Most confident first; ties keep pixel order, so the pick is deterministic.
-            band.sort_by(|a, b| b.0.total_cmp(&a.0));
-            band[..k].iter().map(|p| p.1).sum::<f64>() / k as f64
-        });
+        let edge_top_quarter_error = top_quarter_error(&mut band, band_pixels);
         ExpandedStats {
             density: e.density(),
             patches: e.patches,
@@ -973,11 +968,36 @@ pub struct Slices {
     pub sparse_row: Vec<f32>,
 }
 
+/// The mean error of the `band_pixels / 4` most confident of `band`'s (C, |error|) pairs: the
+/// edge error at matched density (every method ranked on the same number of pixels). `None`
+/// when the expansion covers fewer pixels of the band than that.
+fn top_quarter_error(band: &mut [(f32, f64)], band_pixels: usize) -> Option<f64> {
+    let k = band_pixels / 4;
+    (k > 0 && band.len() >= k).then(|| {
+        // Most confident first; ties keep pixel order, so the pick is deterministic.
+        band.sort_by(|a, b| b.0.total_cmp(&a.0));
+        band[..k].iter().map(|p| p.1).sum::<f64>() / k as f64
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::scene::{load_scene, SceneSpec};
     use crate::signal::{build_signal, SampleSpec};
+
+    /// The rule itself: a quarter of the band's pixels, the most confident ones, ties in pixel
+    /// order; none when fewer pixels of the band were expanded.
+    #[test]
+    fn the_edge_error_takes_the_most_confident_quarter_of_the_band() {
+        let mut band = vec![(0.2, 9.0), (0.9, 1.0), (0.5, 4.0), (0.9, 3.0), (0.1, 7.0)];
+        // 12 band pixels: k = 3 → C 0.9 (1.0), 0.9 (3.0), 0.5 (4.0).
+        assert_eq!(top_quarter_error(&mut band.clone(), 12), Some(8.0 / 3.0));
+        // 4 band pixels: k = 1 → the first of the tied 0.9s, in pixel order.
+        assert_eq!(top_quarter_error(&mut band.clone(), 4), Some(1.0));
+        assert_eq!(top_quarter_error(&mut band, 24), None);
+        assert_eq!(top_quarter_error(&mut [], 3), None);
+    }
 
     #[test]
     fn edge_error_at_matched_density_needs_a_quarter_of_the_band() {

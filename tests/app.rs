@@ -401,18 +401,26 @@ fn methods_in_columns_on_the_gpu() {
 /// The S³ run reports its patches and stops when cancelled; Recompute runs it again.
 #[test]
 fn s3_shows_progress_and_cancels() {
-    // A signal of its own, so no other test has its patches cached.
+    // A signal of its own and an emptied patch cache, so nothing of this run is cached; every
+    // point expanded (rate 1, ≈ 51 k patches, seconds of work), and the click comes while less
+    // than half is done: the run cannot finish before the cancel reaches it.
+    s3::clear_cache();
     let mut load = sample_load();
     load.sample = Some(superdense::signal::SampleSpec::Uniform(0.15));
     load.seed = 7;
     let mut h = harness_with(load, false);
     wait(&mut h, "the first result", |a: &App| a.state().has_result());
-    h.key_press(egui::Key::Num5);
+    let mut settings = h.state().state().settings.clone();
+    let mut p: S3Params = settings.params.get(s3::ID).unwrap();
+    p.sample_rate = 1.0;
+    settings.params.set(s3::ID, &p);
+    settings.expansion = s3::ID;
+    h.state_mut().apply(Command::Settings(Box::new(settings)));
     wait(&mut h, "S³ progress", |a| {
         a.state()
             .activity()
             .and_then(|x| x.control.progress())
-            .is_some_and(|(_, total)| total > 1000)
+            .is_some_and(|(done, total)| total > 40_000 && done > 0 && done < total / 2)
     });
     h.get_by_label_contains("patches");
     h.get_by_label("Cancel").click();
@@ -489,6 +497,11 @@ fn the_source_picker_loads_a_map_file_and_a_lidar_scan() {
     let root =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/kitti_object_000000");
     if !root.exists() {
+        assert!(
+            std::env::var_os("SUPERDENSE_REQUIRE_SHARED").is_none(),
+            "SUPERDENSE_REQUIRE_SHARED is set but {} is missing",
+            root.display()
+        );
         eprintln!("skipped: {} is not here", root.display());
         return;
     }
@@ -846,4 +859,91 @@ fn a_pair_over_the_memory_budget_is_refused_and_the_scene_stays() {
     wait(&mut h, "the nearest run", |a| {
         a.state().run_of(superdense::expand::nearest::ID).is_some()
     });
+}
+
+/// Where no native dialog exists (as under a bare X server without a desktop portal) every
+/// open and save goes through the in-window browser, and the frame never blocks on it:
+/// *Open folder…* opens the folder chosen in it, *model…* sets S³'s model, and the metrics
+/// table is saved where the browser points.
+#[test]
+fn the_in_window_file_browser_opens_a_folder_a_model_and_saves_a_table() {
+    use superdense::app::dialogs::{Backend, Dialogs};
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let d = tempfile::tempdir().unwrap();
+    let scene = d.path().join("copy_of_the_sample");
+    std::fs::create_dir(&scene).unwrap();
+    for f in [
+        "motorcycle_left.png",
+        "motorcycle_right.png",
+        "motorcycle_disp.npz",
+        "calib.txt",
+    ] {
+        std::fs::copy(root.join("assets/sample").join(f), scene.join(f)).unwrap();
+    }
+    // egui_file marks folders and files with emoji that egui 0.37's default fonts lack (they
+    // show as boxes): the only test that allows missing glyphs.
+    let mut h = Harness::builder()
+        .with_size([1600.0, 1000.0])
+        .allow_missing_glyphs()
+        .build_eframe(|cc| App::new(cc, LaunchOptions::new(sample_load())));
+    *h.state_mut().dialogs() = Dialogs::new(Backend::InWindow);
+    wait(&mut h, "the first result", |a: &App| a.state().has_result());
+
+    h.get_by_label("Open folder…").click();
+    h.run_steps(2);
+    h.get_by_label_contains("Open a folder");
+    h.state_mut()
+        .dialogs()
+        .in_window()
+        .expect("the in-window browser is open")
+        .set_path(&scene);
+    h.run_steps(2);
+    h.get_by_label("Open").click();
+    wait(&mut h, "the folder's scene", |a| {
+        a.state()
+            .loaded()
+            .is_some_and(|l| l.info.name == "copy_of_the_sample")
+            && a.state().has_result()
+    });
+    assert!(!h.state_mut().dialogs().is_open());
+
+    // A method's file parameter: S³'s model.
+    let mut s = h.state().state().settings.clone();
+    s.expansion = s3::ID;
+    h.state_mut().apply(Command::Settings(Box::new(s)));
+    h.run_steps(2);
+    h.get_by_label("model…").click();
+    h.run_steps(2);
+    h.state_mut()
+        .dialogs()
+        .in_window()
+        .expect("the model browser is open")
+        .set_path(root.join("assets/models"));
+    h.run_steps(2);
+    h.get_by_label_contains("s3-b4-gsm.onnx").click();
+    h.run_steps(2);
+    h.get_by_label("Open").click();
+    h.run_steps(3);
+    let p: S3Params = h.state().state().settings.params.get(s3::ID).unwrap();
+    assert_eq!(
+        p.model.as_deref().and_then(|m| m.file_name()),
+        Some(std::ffi::OsStr::new("s3-b4-gsm.onnx")),
+        "{:?}",
+        h.state().state().error()
+    );
+    h.state_mut().apply(Command::Cancel);
+
+    // A save: the metrics table, under the name the dialog proposes.
+    h.get_by_label("metrics table… (.md/.csv/.tex)").click();
+    h.run_steps(2);
+    h.state_mut()
+        .dialogs()
+        .in_window()
+        .expect("the save browser is open")
+        .set_path(d.path());
+    h.run_steps(2);
+    h.get_by_label("Save").click();
+    h.run_steps(3);
+    let table = std::fs::read_to_string(d.path().join("metrics.md")).expect("metrics.md saved");
+    assert!(table.contains("Avg"), "{table}");
 }

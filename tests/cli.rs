@@ -1,22 +1,15 @@
 //! The CLI, as a user runs it, on the bundled sample and (when present) the shared KITTI frames.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use serde_json::Value;
 
 mod common;
-use common::{ok, run, s};
+use common::{ok, run, s, shared};
 
 fn json(dir: &Path) -> Value {
     let text = std::fs::read_to_string(dir.join("metrics.json")).expect("metrics.json written");
     serde_json::from_str(&text).expect("metrics.json parses")
-}
-
-fn shared(rel: &str) -> Option<PathBuf> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../shared/data")
-        .join(rel);
-    p.exists().then_some(p)
 }
 
 #[test]
@@ -509,7 +502,6 @@ fn bad_input_names_the_file_exits_2_and_writes_nothing() {
 #[test]
 fn kitti_velodyne_projects_to_four_percent() {
     let Some(dir) = shared("kitti_object_000000") else {
-        eprintln!("skipped: ../shared/data/kitti_object_000000 not present");
         return;
     };
     let d = tempfile::tempdir().unwrap();
@@ -547,7 +539,6 @@ fn kitti_velodyne_projects_to_four_percent() {
 #[test]
 fn kitti_stereo_frame_loads() {
     let Some(dir) = shared("kitti2015_000046") else {
-        eprintln!("skipped: ../shared/data/kitti2015_000046 not present");
         return;
     };
     let d = tempfile::tempdir().unwrap();
@@ -792,7 +783,44 @@ fn sweep_writes_the_csv_and_the_plot() {
     ]);
     let csv = std::fs::read_to_string(out.join("sweep.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + 2 * 2, "{csv}");
-    assert!(csv.lines().nth(1).unwrap().contains(",none,gsm,"), "{csv}");
+    // The values, by their columns: each row at its requested density, S³ expanding beyond the
+    // raw points, and more raw hints helping GSM.
+    let head: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| head.iter().position(|h| *h == name).expect(name);
+    let rows: Vec<Vec<&str>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    let num = |r: &Vec<&str>, name: &str| -> f64 { r[col(name)].parse().unwrap() };
+    let row = |density: f64, method: &str| {
+        rows.iter()
+            .find(|r| {
+                r[col("expansion")] == method && (num(r, "density") / density - 1.0).abs() < 0.1
+            })
+            .unwrap_or_else(|| panic!("no {method} row at {density}: {csv}"))
+    };
+    for d in [0.01, 0.05] {
+        let (raw, s3) = (row(d, "none"), row(d, "s3"));
+        assert_eq!(raw[col("guidance")], "gsm");
+        assert!(
+            (num(raw, "expanded_density") / num(raw, "density") - 1.0).abs() < 0.15,
+            "{csv}"
+        );
+        assert!(
+            num(s3, "expanded_density") > 5.0 * num(raw, "expanded_density"),
+            "{csv}"
+        );
+        for r in [raw, s3] {
+            let avg = num(r, "avg");
+            assert!(avg > 0.0 && avg < 5.0, "{csv}");
+        }
+    }
+    assert!(
+        num(row(0.05, "none"), "avg") < num(row(0.01, "none"), "avg"),
+        "{csv}"
+    );
+    assert!(num(row(0.05, "none"), "points") > 4.0 * num(row(0.01, "none"), "points"));
     let png = image::open(out.join("sweep.png")).unwrap();
     assert_eq!((png.width(), png.height()), (1520, 520));
     // Not a blank canvas: lines and text make many non-white pixels.
@@ -892,7 +920,13 @@ fn train_writes_a_model_that_run_loads() {
         rec["metadata"]["superdense.validation"].is_string(),
         "{rec}"
     );
-    assert!(!d.path().join("tiny.onnx.partial").exists());
+    // write_atomic's temporary sibling (.tiny.onnx.tmp-PID) is gone: only finished files stay.
+    let left: Vec<String> = std::fs::read_dir(d.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with('.') || n.contains("tmp-") || n.contains("partial"))
+        .collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
 }
 
 #[test]
@@ -967,4 +1001,35 @@ fn a_pair_over_the_memory_budget_is_refused_and_a_tight_one_streams() {
     let base = |p: &Path| json(p)["base"]["metrics"]["all"].clone();
     assert_eq!(base(&full), base(&streamed));
     assert!(base(&full)["avg"].as_f64().is_some());
+}
+
+/// A write that fails midway (the file-size limit reached while writing: EFBIG, the signal that
+/// would kill the process ignored) exits 1, names the file, and leaves no output folder and no
+/// staged files behind.
+#[test]
+fn a_write_that_fails_midway_exits_1_and_leaves_nothing() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("run");
+    let o = std::process::Command::new("sh")
+        .arg("-c")
+        .arg(r#"trap '' XFSZ; ulimit -f 16; exec "$@""#)
+        .arg("sh")
+        .arg(env!("CARGO_BIN_EXE_superdense"))
+        .args([
+            "run",
+            "--expansion",
+            "adhoc",
+            "--no-stereo",
+            "--scale",
+            "0.5",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("cannot write"), "{err}");
+    let left: Vec<_> = std::fs::read_dir(d.path()).unwrap().collect();
+    assert!(left.is_empty(), "left behind: {left:?}\n{err}");
 }

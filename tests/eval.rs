@@ -252,16 +252,13 @@ fn three_shards_merged_give_the_summary_of_one_run_and_a_bad_frame_is_counted() 
 /// with depth metrics, the KITTI object frame (no GT) recorded as failed.
 #[test]
 fn shared_datasets_evaluate_by_their_folders() {
-    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data");
-    let (mb, nyu, obj) = (
-        data.join("middlebury_2001_2003"),
-        data.join("nyu_depth_v2_mini"),
-        data.join("kitti_object_000000"),
-    );
-    if !mb.is_dir() || !nyu.is_dir() || !obj.is_dir() {
-        eprintln!("skipped: ../shared/data not present");
+    let (Some(mb), Some(nyu), Some(obj)) = (
+        common::shared("middlebury_2001_2003"),
+        common::shared("nyu_depth_v2_mini"),
+        common::shared("kitti_object_000000"),
+    ) else {
         return;
-    }
+    };
     let d = tempfile::tempdir().unwrap();
     let out = d.path().join("e");
     let o = run(&[
@@ -335,11 +332,9 @@ fn shared_datasets_evaluate_by_their_folders() {
 /// estimate — and guiding it with the 15 % signal must bring it closer.
 #[test]
 fn rgbd_frames_take_a_base_estimate_from_base_dir() {
-    let nyu = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/nyu_depth_v2_mini");
-    if !nyu.is_dir() {
-        eprintln!("skipped: ../shared/data not present");
+    let Some(nyu) = common::shared("nyu_depth_v2_mini") else {
         return;
-    }
+    };
     let d = tempfile::tempdir().unwrap();
     let bases = d.path().join("bases");
     std::fs::create_dir(&bases).unwrap();

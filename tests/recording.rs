@@ -119,12 +119,8 @@ fn sample_recording_has_every_map_and_cloud() {
 /// The real LiDAR path: the KITTI object frame's projected Velodyne scan and its expansion.
 #[test]
 fn kitti_lidar_recording() {
-    let Some(scene) = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../shared/data/kitti_object_000000")
-        .canonicalize()
-        .ok()
+    let Some(scene) = common::shared("kitti_object_000000").and_then(|p| p.canonicalize().ok())
     else {
-        eprintln!("../shared/data/kitti_object_000000 not present: skipped");
         return;
     };
     let d = tempfile::tempdir().unwrap();

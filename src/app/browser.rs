@@ -5,8 +5,8 @@
 use eframe::egui::{self, Color32, RichText};
 
 use super::dataset::{SortKey, Stat};
+use super::dialogs::{Ask, Then};
 use super::method_colour;
-use super::panels::save_dialog;
 use super::state::{AppState, Command};
 use crate::export::plot::{box_spread, strip_offset};
 
@@ -90,15 +90,21 @@ pub fn window(ctx: &egui::Context, st: &AppState, out: &mut Vec<Command>) {
                 ui.separator();
                 if ui.button("Export figure…").clicked() {
                     let name = format!("{}_per_frame.png", b.dataset.name);
-                    if let Some(p) = save_dialog("figure", &["png", "svg"], &name) {
-                        out.push(Command::ExportDatasetFigure(p));
-                    }
+                    out.push(Command::Ask(Box::new(Ask::save(
+                        "figure",
+                        &["png", "svg"],
+                        &name,
+                        Then::ExportDatasetFigure,
+                    ))));
                 }
                 if ui.button("Export table…").clicked() {
                     let name = format!("{}_frames.csv", b.dataset.name);
-                    if let Some(p) = save_dialog("table", &["csv", "md", "tex"], &name) {
-                        out.push(Command::ExportDatasetTable(p));
-                    }
+                    out.push(Command::Ask(Box::new(Ask::save(
+                        "table",
+                        &["csv", "md", "tex"],
+                        &name,
+                        Then::ExportDatasetTable,
+                    ))));
                 }
             });
             ui.separator();

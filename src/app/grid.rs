@@ -8,10 +8,10 @@ use std::sync::Arc;
 use eframe::egui::{self, Color32, TextureHandle, Vec2};
 use image::RgbImage;
 
+use super::gpu;
 use super::state::{AppState, Command};
 use super::view::{map_view_ui, texture, ViewImage};
 use super::worker::Loaded;
-use super::{gpu, panels};
 use crate::pipeline::RunOutput;
 use crate::views::{Colouring, MapRef, ViewId};
 use crate::Map;
@@ -239,9 +239,12 @@ impl Grid {
         }
         if let Some((v, id, title)) = export {
             let name = format!("{}.png", title.replace([' ', '·', '(', ')'], "_"));
-            if let Some(p) = panels::save_dialog("PNG", &["png"], &name) {
-                out.push(Command::ExportView(v, id, p));
-            }
+            out.push(Command::Ask(Box::new(super::dialogs::Ask::save(
+                "PNG",
+                &["png"],
+                &name,
+                super::dialogs::Then::ExportView(v, id),
+            ))));
         }
         if let Some((x, y)) = clicked {
             out.push(Command::Click(x, y));

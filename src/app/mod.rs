@@ -12,6 +12,7 @@
 pub mod bench;
 pub mod browser;
 pub mod dataset;
+pub mod dialogs;
 pub mod gpu;
 pub mod grid;
 pub mod inspector;
@@ -97,7 +98,7 @@ impl LaunchOptions {
     /// The settings the app starts with: `stored` (the last session's) with what these
     /// options choose.
     pub fn settings(&self, stored: Option<Settings>) -> Settings {
-        let mut s = stored.unwrap_or_default();
+        let mut s = stored.map(Settings::sanitized).unwrap_or_default();
         if self.columns {
             s.columns = true;
         }
@@ -152,6 +153,9 @@ pub struct App {
     commands: Vec<Command>,
     /// `--inspect X,Y`: clicked once the scene loads.
     pending_inspect: Option<(usize, usize)>,
+    dialogs: dialogs::Dialogs,
+    /// Repaints the window (a native dialog's thread calls it when the user has chosen).
+    wake: Arc<dyn Fn() + Send + Sync>,
 }
 
 impl App {
@@ -193,6 +197,33 @@ impl App {
             frames_since_result: 0,
             commands: Vec::new(),
             pending_inspect: opts.inspect,
+            dialogs: dialogs::Dialogs::default(),
+            wake: {
+                let c = cc.egui_ctx.clone();
+                Arc::new(move || c.request_repaint())
+            },
+        }
+    }
+
+    /// The window's file dialogs (tests drive the in-window browser through it).
+    pub fn dialogs(&mut self) -> &mut dialogs::Dialogs {
+        &mut self.dialogs
+    }
+
+    /// Opens the dialogs asked for, draws the open one and applies what it produced.
+    fn run_dialogs(&mut self, ctx: &egui::Context) {
+        for a in self.state.take_asks() {
+            let wake = self.wake.clone();
+            if let Some(note) = self.dialogs.ask(a, move || wake()) {
+                self.state.apply(Command::Note(note));
+            }
+        }
+        let outcome = self.dialogs.show(ctx);
+        if let Some(note) = outcome.note {
+            self.state.apply(Command::Note(note));
+        }
+        for (then, p) in outcome.picked {
+            self.state.apply(Command::picked(then, p));
         }
     }
 
@@ -255,9 +286,7 @@ impl App {
         }
         let save = ctx.input(|i| i.modifiers.command && i.key_pressed(egui::Key::S));
         if save {
-            if let Some(p) = panels::save_figure_dialog() {
-                self.commands.push(Command::ExportFigure(p));
-            }
+            self.commands.push(panels::ask_figure());
         }
         // Files dropped onto the window open as a scene.
         let dropped: Vec<PathBuf> = ctx.input(|i| {
@@ -422,6 +451,11 @@ impl eframe::App for App {
         browser::window(&ctx, &self.state, &mut out);
         self.commands.append(&mut out);
         self.flush();
+        self.run_dialogs(&ctx);
+        if self.dialogs.is_open() {
+            // A native dialog answers from its thread: look for it now and then.
+            ctx.request_repaint_after(std::time::Duration::from_millis(200));
+        }
         if !self.state.wanted().is_empty() || self.state.activity().is_some() {
             ctx.request_repaint_after(std::time::Duration::from_millis(100));
         }

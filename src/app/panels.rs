@@ -6,6 +6,7 @@ use std::path::PathBuf;
 
 use eframe::egui::{self, Color32, RichText};
 
+use super::dialogs::{Ask, Then};
 use super::grid::Grid;
 use super::plots;
 use super::state::{gsm_params, AppState, Command};
@@ -14,37 +15,34 @@ use crate::expand;
 use crate::export::colormap;
 use crate::views;
 
-/// A native file dialog to open a file.
-pub fn pick_file(what: &str, extensions: &[&str]) -> Option<PathBuf> {
-    rfd::FileDialog::new()
-        .add_filter(what, extensions)
-        .pick_file()
-}
-
-/// A native file dialog to save a file.
-pub fn save_dialog(what: &str, extensions: &[&str], name: &str) -> Option<PathBuf> {
-    rfd::FileDialog::new()
-        .add_filter(what, extensions)
-        .set_file_name(name)
-        .save_file()
-}
-
 /// Where to save the figure (PNG or SVG).
-pub fn save_figure_dialog() -> Option<PathBuf> {
-    rfd::FileDialog::new()
-        .add_filter("PNG", &["png"])
-        .add_filter("SVG", &["svg"])
-        .set_file_name("superdense_figure.png")
-        .save_file()
+pub fn ask_figure() -> Command {
+    Command::Ask(Box::new(Ask::save(
+        "figure",
+        &["png", "svg"],
+        "superdense_figure.png",
+        Then::ExportFigure,
+    )))
 }
 
-/// The app's file dialogs, for the methods' own controls.
-struct Dialogs;
+/// A method's controls asking for files: the answer sets that method's parameter.
+struct Dialogs<'a> {
+    method: expand::ExpansionId,
+    out: &'a mut Vec<Command>,
+}
 
-impl expand::method::ControlEnv for Dialogs {
-    fn pick_file(&mut self, what: &str, extensions: &[&str]) -> Option<PathBuf> {
-        pick_file(what, extensions)
+impl expand::method::ControlEnv for Dialogs<'_> {
+    fn ask_file(&mut self, field: &'static str, what: &str, extensions: &[&str]) {
+        self.out.push(Command::Ask(Box::new(Ask::open(
+            what,
+            extensions,
+            Then::MethodFile(self.method, field),
+        ))));
     }
+}
+
+fn ask(out: &mut Vec<Command>, a: Ask) {
+    out.push(Command::Ask(Box::new(a)));
 }
 
 /// A one-line text field showing `now`; the edited text when the user changed it.
@@ -61,14 +59,13 @@ fn text_field(ui: &mut egui::Ui, now: &str, width: f32, hint: &str) -> Option<St
 pub fn top_ui(ui: &mut egui::Ui, st: &AppState, out: &mut Vec<Command>) {
     ui.horizontal(|ui| {
         if ui.button("Open folder…").clicked() {
-            if let Some(p) = rfd::FileDialog::new().pick_folder() {
-                out.push(Command::OpenPath(p));
-            }
+            ask(out, Ask::folder(Then::OpenPath));
         }
         if ui.button("Open image…").clicked() {
-            if let Some(p) = pick_file("image", &["png", "jpg", "jpeg"]) {
-                out.push(Command::OpenPath(p));
-            }
+            ask(
+                out,
+                Ask::open("image", &["png", "jpg", "jpeg"], Then::OpenPath),
+            );
         }
         ui.menu_button("Open dataset…", |ui| {
             if ui
@@ -78,15 +75,14 @@ pub fn top_ui(ui: &mut egui::Ui, st: &AppState, out: &mut Vec<Command>) {
                 )
                 .clicked()
             {
-                if let Some(p) = rfd::FileDialog::new().pick_folder() {
-                    out.push(Command::OpenDataset(p));
-                }
+                ask(out, Ask::folder(Then::OpenDataset));
                 ui.close();
             }
             if ui.button("manifest…").clicked() {
-                if let Some(p) = pick_file("manifest", &["csv", "json"]) {
-                    out.push(Command::OpenDataset(p));
-                }
+                ask(
+                    out,
+                    Ask::open("manifest", &["csv", "json"], Then::OpenDataset),
+                );
                 ui.close();
             }
         });
@@ -169,18 +165,21 @@ fn signal_ui(ui: &mut egui::Ui, st: &AppState, out: &mut Vec<Command>) {
             .on_hover_text("A sparse map (.pfm, .npy, .npz, .png; invalid or 0 = no point)")
             .clicked()
         {
-            if let Some(f) = pick_file("sparse map", &["pfm", "npy", "npz", "png"]) {
-                out.push(Command::SparseFile(f));
-            }
+            ask(
+                out,
+                Ask::open(
+                    "sparse map",
+                    &["pfm", "npy", "npz", "png"],
+                    Then::SparseFile,
+                ),
+            );
         }
         if ui
             .button("LiDAR scan…")
             .on_hover_text("A raw KITTI Velodyne scan (.bin), projected with the scene's calib")
             .clicked()
         {
-            if let Some(f) = pick_file("Velodyne scan", &["bin"]) {
-                out.push(Command::Lidar(f));
-            }
+            ask(out, Ask::open("Velodyne scan", &["bin"], Then::Lidar));
         }
         if ui
             .button("scene's own")
@@ -285,9 +284,10 @@ fn method_ui(ui: &mut egui::Ui, st: &AppState, s: &mut super::Settings, out: &mu
             ui.add(egui::Slider::new(&mut p.common.radius, 1..=32).text("L (patch 2L+1)"));
             ui.add(egui::Slider::new(&mut p.common.falloff_px, 0.5..=16.0).text("falloff px"));
         }
-        let mut own = p.raw(s.expansion);
-        if method.controls(ui, &mut own, &mut Dialogs) {
-            p.methods.set_raw(s.expansion, own);
+        let id = s.expansion;
+        let mut own = p.raw(id);
+        if method.controls(ui, &mut own, &mut Dialogs { method: id, out }) {
+            p.methods.set_raw(id, own);
         }
     }
 }
@@ -411,14 +411,18 @@ fn tools_ui(ui: &mut egui::Ui, st: &AppState, out: &mut Vec<Command>) {
         .on_hover_text("The grid with titles and colour bars, at native resolution")
         .clicked()
     {
-        if let Some(p) = save_figure_dialog() {
-            out.push(Command::ExportFigure(p));
-        }
+        out.push(ask_figure());
     }
     if ui.button("metrics table… (.md/.csv/.tex)").clicked() {
-        if let Some(p) = save_dialog("table", &["md", "csv", "tex"], "metrics.md") {
-            out.push(Command::ExportTable(p));
-        }
+        ask(
+            out,
+            Ask::save(
+                "table",
+                &["md", "csv", "tex"],
+                "metrics.md",
+                Then::ExportTable,
+            ),
+        );
     }
     ui.separator();
     ui.heading("3D (rerun)");
@@ -446,9 +450,15 @@ fn tools_ui(ui: &mut egui::Ui, st: &AppState, out: &mut Vec<Command>) {
             .on_disabled_hover_text(why)
             .clicked()
         {
-            if let Some(p) = save_dialog("rerun recording", &["rrd"], "superdense.rrd") {
-                out.push(Command::Record3d(Some(p)));
-            }
+            ask(
+                out,
+                Ask::save(
+                    "rerun recording",
+                    &["rrd"],
+                    "superdense.rrd",
+                    Then::Record3d,
+                ),
+            );
         }
         if busy {
             ui.spinner();

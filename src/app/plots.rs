@@ -220,15 +220,20 @@ pub fn confidence_window(ctx: &egui::Context, st: &AppState, out: &mut Vec<Comma
             });
             ui.horizontal(|ui| {
                 if ui.button("export figure…").clicked() {
-                    let p = super::panels::save_dialog("figure", &["png", "svg"], "confidence.png");
-                    if let Some(p) = p {
-                        out.push(Command::ExportConfidenceFigure(p));
-                    }
+                    out.push(Command::Ask(Box::new(super::dialogs::Ask::save(
+                        "figure",
+                        &["png", "svg"],
+                        "confidence.png",
+                        super::dialogs::Then::ExportConfidenceFigure,
+                    ))));
                 }
                 if ui.button("export CSV…").clicked() {
-                    if let Some(p) = super::panels::save_dialog("CSV", &["csv"], "confidence.csv") {
-                        out.push(Command::ExportConfidenceTable(p));
-                    }
+                    out.push(Command::Ask(Box::new(super::dialogs::Ask::save(
+                        "CSV",
+                        &["csv"],
+                        "confidence.csv",
+                        super::dialogs::Then::ExportConfidenceTable,
+                    ))));
                 }
             });
             let panels = crate::export::confidence::panels(&curves);

@@ -9,6 +9,7 @@ use crate::guide::{self, GuidanceId};
 use crate::views::{self, ViewId};
 
 pub use super::dataset::SortKey;
+use super::dialogs::{Ask, Then};
 
 /// Shared zoom/pan of the views: `center` in image pixels, `zoom` in screen points per image
 /// pixel relative to fitting the whole image.
@@ -87,6 +88,76 @@ impl Default for Settings {
     }
 }
 
+/// How many recently opened paths the app keeps.
+pub const RECENT: usize = 8;
+
+impl Settings {
+    /// The settings with every value the app cannot use replaced by its default: what the app
+    /// starts with from a stored file that another version, a crash or a hand edit left odd
+    /// (a zoom of 0 or NaN, a volume index out of range, parameters that fail validation).
+    pub fn sanitized(mut self) -> Settings {
+        let d = Settings::default();
+        let tf = &mut self.transform;
+        if !(tf.zoom.is_finite() && (1.0..=64.0).contains(&tf.zoom)) {
+            tf.zoom = d.transform.zoom;
+        }
+        for c in &mut tf.center {
+            if !c.is_finite() {
+                *c = f32::NAN;
+            }
+        }
+        if self.slice_volume > 2 {
+            self.slice_volume = d.slice_volume;
+        }
+        if self.params.validate().is_err() {
+            self.params = d.params;
+        }
+        dedup(&mut self.views);
+        dedup(&mut self.column_views);
+        dedup(&mut self.column_methods);
+        if self.views.is_empty() {
+            self.views = d.views;
+        }
+        if self.column_views.is_empty() {
+            self.column_views = d.column_views;
+        }
+        if self.column_methods.is_empty() {
+            self.column_methods = d.column_methods;
+        }
+        self.recent.truncate(RECENT);
+        self
+    }
+}
+
+fn dedup<T: PartialEq>(v: &mut Vec<T>) {
+    let mut i = 0;
+    while i < v.len() {
+        if v[..i].contains(&v[i]) {
+            v.remove(i);
+        } else {
+            i += 1;
+        }
+    }
+}
+
+/// Fuzz target (`superdense::fuzz`): a stored settings value as eframe reads it (RON), then
+/// sanitised; what comes out must be usable.
+pub fn fuzz_settings(data: &[u8]) {
+    let Ok(text) = std::str::from_utf8(data) else {
+        return;
+    };
+    let Ok(s) = ron::from_str::<Settings>(text) else {
+        return;
+    };
+    let s = s.sanitized();
+    assert!(s.params.validate().is_ok(), "sanitised parameters fail");
+    assert!(s.transform.zoom.is_finite() && s.transform.zoom >= 1.0);
+    assert!(s.slice_volume <= 2 && s.recent.len() <= RECENT);
+    assert!(!s.views.is_empty() && !s.column_methods.is_empty());
+    // Sanitising is idempotent: a second pass changes nothing.
+    assert_eq!(s.clone().sanitized(), s);
+}
+
 /// Everything a user can do to the state. Panels, shortcuts and tests all go through
 /// [`AppState::apply`].
 #[derive(Clone, Debug)]
@@ -160,4 +231,71 @@ pub enum Command {
     /// The browser's strip plot (.png / .svg) or table (.csv / .md).
     ExportDatasetFigure(PathBuf),
     ExportDatasetTable(PathBuf),
+    /// Asks the user for a path (the window opens the dialog; the answer comes back as the
+    /// command [`Command::picked`] makes of it).
+    Ask(Box<Ask>),
+    /// A path chosen for a method's path parameter (S³'s `model`).
+    MethodFile(ExpansionId, &'static str, PathBuf),
+    /// Something the window tells the user (in the error line).
+    Note(String),
+}
+
+impl Command {
+    /// The command a dialog's chosen path stands for.
+    pub fn picked(then: Then, p: PathBuf) -> Command {
+        match then {
+            Then::OpenPath => Command::OpenPath(p),
+            Then::OpenDataset => Command::OpenDataset(p),
+            Then::SparseFile => Command::SparseFile(p),
+            Then::Lidar => Command::Lidar(p),
+            Then::ExportFigure => Command::ExportFigure(p),
+            Then::ExportTable => Command::ExportTable(p),
+            Then::ExportView(v, id) => Command::ExportView(v, id, p),
+            Then::Record3d => Command::Record3d(Some(p)),
+            Then::ExportDatasetFigure => Command::ExportDatasetFigure(p),
+            Then::ExportDatasetTable => Command::ExportDatasetTable(p),
+            Then::ExportConfidenceFigure => Command::ExportConfidenceFigure(p),
+            Then::ExportConfidenceTable => Command::ExportConfidenceTable(p),
+            Then::MethodFile(id, field) => Command::MethodFile(id, field, p),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A stored file with values the app cannot use starts with those values at their
+    /// defaults and keeps the rest; sanitising twice changes nothing.
+    #[test]
+    fn odd_stored_settings_are_sanitised_and_the_rest_kept() {
+        let mut s = Settings::default();
+        s.transform.zoom = 0.0;
+        s.transform.center = [f32::INFINITY, 3.0];
+        s.slice_volume = 9;
+        s.params.common.radius = 0;
+        s.views = vec![views::ERROR, views::ERROR];
+        s.column_methods.clear();
+        s.recent = (0..20).map(|i| format!("scene{i}")).collect();
+        s.guidance = guide::gsm::ID;
+        let t = s.sanitized();
+        assert_eq!(t.transform.zoom, 1.0);
+        assert!(t.transform.center[0].is_nan() && t.transform.center[1] == 3.0);
+        assert_eq!(t.slice_volume, 2);
+        assert!(t.params.validate().is_ok());
+        assert_eq!(t.views, [views::ERROR]);
+        assert_eq!(t.column_methods, Settings::default().column_methods);
+        assert_eq!(t.recent.len(), RECENT);
+        assert_eq!(t.guidance, guide::gsm::ID, "a usable value is kept");
+        assert_eq!(t.clone().sanitized(), t);
+        // The fuzz target's seed: the stored file of a real session.
+        let seed = std::fs::read(
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("fuzz/corpus/settings/stored.ron"),
+        )
+        .unwrap();
+        let stored: Settings = ron::from_str(std::str::from_utf8(&seed).unwrap()).unwrap();
+        assert_eq!(stored.expansion, expand::s3::ID);
+        fuzz_settings(&seed);
+    }
 }

@@ -57,6 +57,8 @@ pub struct AppState {
     pub(super) show_inspector: bool,
     /// The confidence-analysis panel (sparsification, calibration, edge profile).
     pub(super) show_confidence: bool,
+    /// Paths asked for and not yet handed to the window's dialogs.
+    pub(super) asks: Vec<super::dialogs::Ask>,
 }
 
 /// The inspector at one pixel: one explanation per shown run (its id), or why there is none.
@@ -144,6 +146,27 @@ impl AppState {
             inspection: None,
             show_inspector: false,
             show_confidence: false,
+            asks: Vec::new(),
+        }
+    }
+
+    /// The paths asked for since the last call (the window opens their dialogs).
+    pub fn take_asks(&mut self) -> Vec<super::dialogs::Ask> {
+        std::mem::take(&mut self.asks)
+    }
+
+    /// Sets a method's path parameter `field` (as its controls named it) to `p`; a value the
+    /// method refuses is reported and the settings stay.
+    fn set_method_file(&mut self, id: ExpansionId, field: &'static str, p: PathBuf) {
+        let mut raw = self.settings.params.raw(id);
+        if let Some(o) = raw.as_object_mut() {
+            o.insert(field.into(), serde_json::json!(p));
+        }
+        let mut s = self.settings.clone();
+        s.params.methods.set_raw(id, raw);
+        match s.params.validate() {
+            Ok(()) => self.apply(Command::Settings(Box::new(s))),
+            Err(e) => self.error = Some(crate::pipeline::describe_for_people(&e)),
         }
     }
 
@@ -416,6 +439,9 @@ impl AppState {
             Command::Cancel => self.cancel(),
             Command::Retry => self.stopped.clear(),
             Command::DismissError => self.error = None,
+            Command::Ask(a) => self.asks.push(*a),
+            Command::Note(n) => self.error = Some(n),
+            Command::MethodFile(id, field, p) => self.set_method_file(id, field, p),
             Command::SweepText(t) => self.sweep_text = t,
             Command::StartSweep => self.start_sweep(),
             Command::ShowSweep(on) => self.show_sweep = on && self.sweep.is_some(),
@@ -593,9 +619,19 @@ impl AppState {
     /// Takes the worker's results; true when anything arrived.
     pub fn receive(&mut self) -> bool {
         let mut any = self.browser.as_mut().is_some_and(|b| b.poll());
-        while let Ok(r) = self.worker.rx.try_recv() {
-            any = true;
-            self.take(r);
+        loop {
+            match self.worker.rx.try_recv() {
+                Ok(r) => {
+                    any = true;
+                    self.take(r);
+                }
+                Err(std::sync::mpsc::TryRecvError::Empty) => break,
+                Err(std::sync::mpsc::TryRecvError::Disconnected) => {
+                    self.restart_worker();
+                    any = true;
+                    break;
+                }
+            }
         }
         self.receive_recording();
         any
@@ -776,13 +812,33 @@ impl AppState {
         let s = p.display().to_string();
         self.settings.recent.retain(|r| r != &s);
         self.settings.recent.insert(0, s);
-        self.settings.recent.truncate(8);
+        self.settings.recent.truncate(super::settings::RECENT);
         let mut load = self.load.clone();
         load.scene = crate::scene::SceneSpec {
             path: Some(p),
             ..Default::default()
         };
         self.send_load(load);
+    }
+
+    /// The worker thread ended (a failure outside every guarded computation, which is a bug):
+    /// says so as an internal error, starts a new worker and reloads the shown scene, so the
+    /// window is never left waiting for a thread that is gone.
+    fn restart_worker(&mut self) {
+        if self.worker.failed.is_some() {
+            return;
+        }
+        let w = self.wake.clone();
+        self.worker = Worker::spawn(move || w());
+        let e = crate::Error::internal("the app's worker", "the thread stopped; restarted it");
+        self.error = Some(self.worker.failed.clone().unwrap_or_else(|| e.to_string()));
+        let load = self
+            .loaded
+            .take()
+            .map(|l| l.spec.clone())
+            .unwrap_or_else(|| self.load.clone());
+        self.sent.clear();
+        self.worker.send(Request::Load(Box::new(load)));
     }
 
     /// Asks for a scene; a run in progress is cancelled first (its result would belong to the
@@ -1042,5 +1098,41 @@ mod tests {
         let e = s.error().unwrap_or_default();
         assert!(e.starts_with("Ad-hoc: largest colour difference"), "{e}");
         assert!(!e.contains("--"), "{e}");
+    }
+
+    /// A bug in a computation (the test-only probe panics) is shown as an internal error, not
+    /// as bad input; the worker lives on, and the next run computes.
+    #[test]
+    fn a_panic_in_a_run_is_an_internal_error_and_the_worker_goes_on() {
+        let mut s = state();
+        settle(&mut s, "the first result", AppState::has_result);
+        let mut set = s.settings.clone();
+        set.expansion = expand::probe::ID;
+        set.params.set(
+            expand::probe::ID,
+            &expand::probe::ProbeParams {
+                panic: true,
+                ..Default::default()
+            },
+        );
+        s.apply(Command::Settings(Box::new(set)));
+        settle(&mut s, "the failed run", |s| {
+            s.error().is_some() && s.activity().is_none()
+        });
+        let e = s.error().unwrap_or_default().to_string();
+        assert!(
+            e.contains("internal error") && e.contains("please report"),
+            "{e}"
+        );
+        assert!(e.contains("asked to panic"), "{e}");
+        assert!(s.is_stopped(expand::probe::ID));
+        let mut set = s.settings.clone();
+        set.expansion = expand::nearest::ID;
+        s.apply(Command::Settings(Box::new(set)));
+        settle(&mut s, "the next run", AppState::has_result);
+        assert_eq!(
+            s.shown_run().map(|r| r.record.expansion),
+            Some(expand::nearest::ID)
+        );
     }
 }

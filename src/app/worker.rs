@@ -6,6 +6,7 @@ use std::sync::mpsc::{channel, Receiver, Sender, TryRecvError};
 use std::sync::{Arc, Mutex};
 
 use crate::control::Control;
+use crate::error::guarded;
 use crate::expand::explain::Explanation;
 use crate::expand::{ExpandConfig, ExpansionId};
 use crate::guide::GuidanceId;
@@ -211,7 +212,8 @@ fn start(status: &Status, what: String, id: String, unit: &'static str) -> Contr
 /// Loads a scene and its signal, showing "loading scene" meanwhile.
 fn load(status: &Status, spec: &LoadSpec) -> Result<(Scene, SparseSignal), String> {
     set(status, Some("loading scene"));
-    let r = load_scene(&spec.scene).and_then(|scene| {
+    let r = guarded("loading a scene", || {
+        let scene = load_scene(&spec.scene)?;
         // A pair the matcher cannot take within its memory budget is refused here, before the
         // current scene's evaluator is given up.
         crate::pipeline::stereo_plan(&scene, &spec.config)?;
@@ -250,7 +252,9 @@ fn serve(rx: Receiver<Request>, tx: Sender<Response>, status: Status, wake: impl
         };
         set(&status, Some("stereo matching"));
         let (scene, signal) = (Arc::new(scene), Arc::new(signal));
-        let ev = Evaluator::new(scene.clone(), signal.clone(), &spec.config);
+        let ev = guarded("preparing the scene", || {
+            Evaluator::new(scene.clone(), signal.clone(), &spec.config)
+        });
         set(&status, None);
         let ev = match ev {
             Ok(ev) => ev,
@@ -344,7 +348,9 @@ fn serve(rx: Receiver<Request>, tx: Sender<Response>, status: Status, wake: impl
                 let items = keys
                     .into_iter()
                     .map(|k| {
-                        let r = ev.explain(k.expansion, &k.params, x, y);
+                        let r = guarded("the contribution inspector", || {
+                            ev.explain(k.expansion, &k.params, x, y)
+                        });
                         (k, r.map_err(|e| describe_for_people(&e)))
                     })
                     .collect();
@@ -359,7 +365,9 @@ fn serve(rx: Receiver<Request>, tx: Sender<Response>, status: Status, wake: impl
             }
             if let Some((key, row, x)) = slice.take() {
                 set(&status, Some("cost-volume slices"));
-                let r = ev.slices(key.expansion, &key.params, row, x);
+                let r = guarded("the cost-volume slices", || {
+                    ev.slices(key.expansion, &key.params, row, x)
+                });
                 set(&status, None);
                 match r {
                     Ok(s) => send(Response::Slice {
@@ -372,7 +380,9 @@ fn serve(rx: Receiver<Request>, tx: Sender<Response>, status: Status, wake: impl
             }
             if let Some(sw) = sweep.take() {
                 let control = start(&status, "density sweep".into(), SWEEP_ID.into(), "runs");
-                let r = crate::sweep::run(&scene, &sw, &control, &mut |_| {});
+                let r = guarded("the density sweep", || {
+                    crate::sweep::run(&scene, &sw, &control, &mut |_| {})
+                });
                 set(&status, None);
                 match r {
                     Ok(rows) => send(Response::Sweep { generation, rows }),
@@ -386,7 +396,9 @@ fn serve(rx: Receiver<Request>, tx: Sender<Response>, status: Status, wake: impl
             };
             let what = format!("{} × {}", key.expansion.as_str(), key.guidance.as_str());
             let control = start(&status, what, key.id(), "patches");
-            let r = ev.run_with(key.expansion, key.guidance, &key.params, &control);
+            let r = guarded("a run", || {
+                ev.run_with(key.expansion, key.guidance, &key.params, &control)
+            });
             set(&status, None);
             match r {
                 Ok(output) => send(Response::Run {

@@ -703,7 +703,13 @@ pub fn message(e: &anyhow::Error) -> String {
 /// The `superdense` binary.
 pub fn main() -> std::process::ExitCode {
     let args = Cli::parse();
-    match dispatch(args) {
+    // A panic is a bug of ours: reported as an internal error (exit 3), after unwinding has
+    // removed any staged output.
+    let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| dispatch(args)))
+        .unwrap_or_else(|p| {
+            Err(crate::Error::internal("superdense", crate::error::panic_reason(p.as_ref())).into())
+        });
+    match r {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {}", message(&e));

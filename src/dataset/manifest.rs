@@ -97,16 +97,22 @@ impl Row {
 /// The frames of a manifest file (a bad row is named by its line).
 pub fn read(path: &Path) -> Result<Vec<Frame>> {
     let bytes = std::fs::read(path).map_err(|e| Error::read(path, e))?;
+    parse(&bytes, path)
+}
+
+/// The frames of manifest bytes: JSON when `path` ends in `.json`, CSV otherwise; relative
+/// file names are taken from `path`'s folder.
+pub fn parse(bytes: &[u8], path: &Path) -> Result<Vec<Frame>> {
     let dir = path.parent().unwrap_or(Path::new("."));
     let is_json = path
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("json"));
     let rows: Vec<Row> = if is_json {
-        match serde_json::from_slice::<JsonManifest>(&bytes) {
+        match serde_json::from_slice::<JsonManifest>(bytes) {
             Ok(JsonManifest::Rows(r)) | Ok(JsonManifest::Wrapped { frames: r }) => r,
             Err(_) => {
                 // Untagged enums hide the reason: parse as plain rows for the message.
-                let e = serde_json::from_slice::<Vec<Row>>(&bytes)
+                let e = serde_json::from_slice::<Vec<Row>>(bytes)
                     .err()
                     .map(|e| e.to_string())
                     .unwrap_or_else(|| "not a manifest".into());
@@ -120,7 +126,7 @@ pub fn read(path: &Path) -> Result<Vec<Frame>> {
         let mut reader = csv::ReaderBuilder::new()
             .trim(csv::Trim::All)
             .comment(Some(b'#'))
-            .from_reader(bytes.as_slice());
+            .from_reader(bytes);
         let mut rows = Vec::new();
         for r in reader.deserialize::<Row>() {
             rows.push(r.map_err(|e| {

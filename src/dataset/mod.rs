@@ -352,12 +352,18 @@ impl FrameFilter {
     }
 }
 
-/// The shared real data (`../shared/data` beside the clone) in tests, when present.
+/// The shared real data (`../shared/data` beside the clone) in tests, when present; required
+/// (a missing folder fails) when `SUPERDENSE_REQUIRE_SHARED` is set, as scripts/test.sh does.
 #[cfg(test)]
 pub(crate) fn shared(rel: &str) -> Option<PathBuf> {
     let p = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../shared/data")
         .join(rel);
+    assert!(
+        p.exists() || std::env::var_os("SUPERDENSE_REQUIRE_SHARED").is_none(),
+        "SUPERDENSE_REQUIRE_SHARED is set but {} is missing",
+        p.display()
+    );
     p.exists().then_some(p)
 }
 

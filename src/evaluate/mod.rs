@@ -345,16 +345,10 @@ pub fn run_jobs(
                     let Some(job) = jobs.get(j) else { break };
                     // A panic is a bug of ours, not the frame's: recorded as an internal error
                     // of that frame, and the others go on.
-                    let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                        evaluate_frame(&job.dataset, &job.frame, plan, control)
-                    }))
-                    .unwrap_or_else(|p| {
-                        let why = p
-                            .downcast_ref::<&str>()
-                            .map(|s| s.to_string())
-                            .or_else(|| p.downcast_ref::<String>().cloned())
-                            .unwrap_or_else(|| "a panic".into());
-                        let e = Error::internal("frame evaluation", why);
+                    let r = crate::error::guarded("frame evaluation", || {
+                        Ok(evaluate_frame(&job.dataset, &job.frame, plan, control))
+                    })
+                    .unwrap_or_else(|e| {
                         FrameResult::failed(
                             &job.dataset,
                             &job.frame.id,

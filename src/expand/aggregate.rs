@@ -145,20 +145,27 @@ mod tests {
     #[test]
     fn eq1_interpolates_eq2_takes_max() {
         let s = two_points();
-        // Point 0 gives 0.8 to pixel 2, point 1 gives 0.2; both give 0.5 to each other's pixel.
+        // Point 0 gives 0.3 to pixel 2, point 1 gives 0.2: the weights sum to 0.5, so Eq. 1's
+        // division by ΣC matters (without it G_exp would be 7). Point 1 gives 1.5 to pixel 1:
+        // Eq. 2 takes it, clamped to 1. Both give 0.5 to each other's pixel.
         let e = aggregate(&s, |p, acc| {
-            let c2 = if p.x == 0 { 0.8 } else { 0.2 };
+            let c2 = if p.x == 0 { 0.3 } else { 0.2 };
             acc.add(2, p.value, c2);
+            if p.x == 4 {
+                acc.add(1, p.value, 1.5);
+            }
             acc.add(if p.x == 0 { 4 } else { 0 }, p.value, 0.5);
         });
         let g = e.value.get(2, 0);
-        assert!((g - (0.8 * 10.0 + 0.2 * 20.0)).abs() < 1e-5, "{g}");
-        assert_eq!(e.confidence.get(2, 0), 0.8);
+        assert!((g - (0.3 * 10.0 + 0.2 * 20.0) / 0.5).abs() < 1e-5, "{g}");
+        assert_eq!(e.confidence.get(2, 0), 0.3);
+        assert_eq!(e.value.get(1, 0), 20.0);
+        assert_eq!(e.confidence.get(1, 0), 1.0);
         // Source pixels keep their own value and C = 1.
         assert_eq!(e.value.get(0, 0), 10.0);
         assert_eq!(e.confidence.get(4, 0), 1.0);
-        // Nothing expanded at pixels 1 and 3.
-        assert!(e.value.get(1, 0).is_nan());
+        // Nothing expanded at pixel 3.
+        assert!(e.value.get(3, 0).is_nan());
         assert_eq!(e.confidence.get(3, 0), 0.0);
         assert_eq!(e.patches, 2);
     }

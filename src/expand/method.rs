@@ -131,8 +131,10 @@ pub trait Method: Send + Sync + 'static {
 /// What a method's controls may ask of the app.
 #[cfg(feature = "gui")]
 pub trait ControlEnv {
-    /// Asks the user for a file (`what` names the filter, `extensions` without the dot).
-    fn pick_file(&mut self, what: &str, extensions: &[&str]) -> Option<std::path::PathBuf>;
+    /// Asks the user for a file for the parameter `field` (a path) of the method whose
+    /// controls are drawn (`what` names the filter, `extensions` without the dot). It does not
+    /// wait: once the user has chosen, the app sets that parameter and reruns.
+    fn ask_file(&mut self, field: &'static str, what: &str, extensions: &[&str]);
 }
 
 /// The object-safe face of every [`Method`] (implemented for all of them), through which the

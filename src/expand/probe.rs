@@ -24,11 +24,18 @@ pub struct ProbeParams {
     /// Probe: the confidence of every patch pixel.
     #[arg(id = "probe_confidence", long = "probe-confidence", default_value_t = 0.5)]
     pub confidence: f32,
+    /// Probe: panic while expanding (a stand-in for a bug, for the tests of how one is
+    /// reported).
+    #[arg(id = "probe_panic", long = "probe-panic")]
+    pub panic: bool,
 }
 
 impl Default for ProbeParams {
     fn default() -> Self {
-        ProbeParams { confidence: 0.5 }
+        ProbeParams {
+            confidence: 0.5,
+            panic: false,
+        }
     }
 }
 
@@ -60,6 +67,7 @@ impl Method for ProbeMethod {
         Ok(Box::new(Probe {
             radius: c.radius,
             confidence: p.confidence,
+            panic: p.panic,
         }))
     }
 }
@@ -67,6 +75,7 @@ impl Method for ProbeMethod {
 struct Probe {
     radius: usize,
     confidence: f32,
+    panic: bool,
 }
 
 impl Probe {
@@ -87,6 +96,7 @@ impl Expander for Probe {
     }
     fn expand(&self, image: &RgbImage, signal: &SparseSignal) -> Result<Expansion> {
         check_sizes(image, signal)?;
+        assert!(!self.panic, "probe: asked to panic (a stand-in for a bug)");
         Ok(aggregate(signal, |p, acc| self.patch(p, acc)))
     }
     fn explain(&self, image: &RgbImage, signal: &SparseSignal, x: usize, y: usize) -> Result<Explanation> {
@@ -107,7 +117,13 @@ mod tests {
     fn the_probe_is_registered_and_expands() {
         assert!(all().contains(&ID));
         let mut cfg = ExpandConfig::default();
-        cfg.set(ID, &ProbeParams { confidence: 0.25 });
+        cfg.set(
+            ID,
+            &ProbeParams {
+                confidence: 0.25,
+                ..Default::default()
+            },
+        );
         let mut m = crate::Map::invalid(8, 8);
         m.data[4 * 8 + 4] = 10.0;
         let signal = SparseSignal::from_map(&m, "test");

@@ -360,9 +360,7 @@ impl Method for S3Method {
             ui.label(format!("model: {name}"))
                 .on_hover_ui(|ui| model_record_ui(ui, p.model.as_deref()));
             if ui.small_button("model…").clicked() {
-                if let Some(f) = env.pick_file("ONNX", &["onnx"]) {
-                    p.model = Some(f);
-                }
+                env.ask_file("model", "ONNX model", &["onnx"]);
             }
             if p.model.is_some() && ui.small_button("built-in").clicked() {
                 p.model = None;

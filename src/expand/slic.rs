@@ -490,6 +490,43 @@ mod tests {
                 assert_eq!(quadrant_of[l], q(x, y), "label {l} straddles at ({x},{y})");
             }
         }
+        // Connected: a 4-neighbour flood fill from each label's first pixel reaches all of it.
+        let (w, h) = (80usize, 60usize);
+        let mut seen = vec![false; w * h];
+        let mut components = vec![0usize; sp.count];
+        for start in 0..w * h {
+            if seen[start] {
+                continue;
+            }
+            let l = sp.labels[start];
+            components[l as usize] += 1;
+            let mut stack = vec![start];
+            seen[start] = true;
+            while let Some(i) = stack.pop() {
+                let (x, y) = (i % w, i / w);
+                let mut push = |j: usize| {
+                    if !seen[j] && sp.labels[j] == l {
+                        seen[j] = true;
+                        stack.push(j);
+                    }
+                };
+                if x > 0 {
+                    push(i - 1);
+                }
+                if x + 1 < w {
+                    push(i + 1);
+                }
+                if y > 0 {
+                    push(i - w);
+                }
+                if y + 1 < h {
+                    push(i + w);
+                }
+            }
+        }
+        for (l, &n) in components.iter().enumerate() {
+            assert!(n <= 1, "label {l} has {n} separate components");
+        }
     }
 
     #[test]

@@ -30,3 +30,22 @@ pub fn ok(args: &[&str]) -> Output {
 pub fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
+
+/// A real frame of `../shared/data` (KITTI, NYU: their terms keep them outside the repository).
+/// `None` when absent, unless `SUPERDENSE_REQUIRE_SHARED` is set (scripts/test.sh sets it, so
+/// that CI cannot pass by skipping them): then a missing folder fails the test.
+pub fn shared(rel: &str) -> Option<std::path::PathBuf> {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/data")
+        .join(rel);
+    if p.exists() {
+        return Some(p);
+    }
+    assert!(
+        std::env::var_os("SUPERDENSE_REQUIRE_SHARED").is_none(),
+        "SUPERDENSE_REQUIRE_SHARED is set but {} is missing",
+        p.display()
+    );
+    eprintln!("skipped: {} not present", p.display());
+    None
+}

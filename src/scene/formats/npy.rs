@@ -133,8 +133,15 @@ pub fn decode_npz<R: std::io::Read + std::io::Seek>(reader: R, path: &Path) -> R
             ),
         ));
     }
-    let mut bytes = Vec::with_capacity(entry.size() as usize);
-    std::io::Read::read_to_end(&mut entry, &mut bytes)
+    // The declared size may lie: reserve no more than the compressed bytes can expand to
+    // (deflate: at most 1032:1), and read no more than declared.
+    let room = entry
+        .compressed_size()
+        .saturating_mul(1032)
+        .saturating_add(1 << 16);
+    let declared = entry.size();
+    let mut bytes = Vec::with_capacity(declared.min(room) as usize);
+    std::io::Read::read_to_end(&mut std::io::Read::take(&mut entry, declared), &mut bytes)
         .map_err(|e| Error::format(path, format!("array '{name}': {e}")))?;
     decode_npy(&bytes, &path.join(&name))
 }

@@ -10,8 +10,12 @@ use crate::{Error, Map, Result};
 /// Reads a map: 16-bit or 8-bit gray, or RGB with three equal channels (read as 8-bit gray).
 pub fn read(path: &Path, scale: Option<f32>) -> Result<Map> {
     let bytes = std::fs::read(path).map_err(|e| Error::read(path, e))?;
-    let img = image::load_from_memory_with_format(&bytes, image::ImageFormat::Png)
-        .map_err(|e| Error::format(path, format!("cannot decode PNG: {e}")))?;
+    decode(&bytes, path, scale)
+}
+
+/// Decodes PNG map bytes; `path` names them in errors.
+pub fn decode(bytes: &[u8], path: &Path, scale: Option<f32>) -> Result<Map> {
+    let img = super::decode_checked(bytes, path, Some(image::ImageFormat::Png))?;
     let (w, h) = (img.width() as usize, img.height() as usize);
     let (raw, default_scale): (Vec<f32>, f32) = match img {
         DynamicImage::ImageLuma16(b) => (b.into_raw().into_iter().map(f32::from).collect(), 256.0),
