@@ -260,3 +260,49 @@ fn onnxruntime_agrees_with_tract_on_the_shipped_models() {
         onnx_parity(&python, &path, dir.path());
     }
 }
+
+/// The patch cache changes nothing: a run answered from it, and a run at a higher sample rate
+/// that reuses the patches of a lower one, equal a cold run bit for bit; the lower rate's
+/// points are a subset of the higher one's (the seeded shuffle).
+#[test]
+fn cached_patches_give_the_cold_run_exactly() {
+    use superdense::expand::s3::{self, S3Params};
+    use superdense::expand::{make_expander, ExpandConfig};
+    let (img, signal) = scene();
+    let run = |rate: f32| {
+        let mut cfg = ExpandConfig::default();
+        let p = S3Params {
+            sample_rate: rate,
+            ..cfg.get(s3::ID).unwrap()
+        };
+        cfg.set(s3::ID, &p);
+        make_expander(s3::ID, &cfg)
+            .unwrap()
+            .expand(&img, &signal)
+            .unwrap()
+    };
+    let bits = |e: &superdense::expand::Expansion| -> Vec<(u32, u32)> {
+        e.value
+            .data
+            .iter()
+            .zip(&e.confidence.data)
+            .map(|(v, c)| (v.to_bits(), c.to_bits()))
+            .collect()
+    };
+    s3::clear_cache();
+    let half_cold = run(0.5);
+    let half_cached = run(0.5);
+    assert_eq!(bits(&half_cold), bits(&half_cached));
+    let full_warm = run(1.0);
+    s3::clear_cache();
+    let full_cold = run(1.0);
+    assert_eq!(bits(&full_warm), bits(&full_cold));
+    assert!(full_cold.patches > half_cold.patches);
+    let a = superdense::model::sample_points(1000, 0.25, 3);
+    let b = superdense::model::sample_points(1000, 0.75, 3);
+    assert!(
+        a.iter().all(|i| b.contains(i)),
+        "a lower rate's points are among a higher one's"
+    );
+    assert!(a.windows(2).all(|w| w[0] < w[1]) && b.iter().all(|&i| i < 1000));
+}

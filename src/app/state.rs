@@ -1100,6 +1100,61 @@ mod tests {
         assert!(!e.contains("--"), "{e}");
     }
 
+    /// A density sweep stops on Cancel like a run: no rows arrive and the app is idle, its
+    /// scene still shown.
+    #[test]
+    fn a_sweep_is_cancelled() {
+        let mut s = state();
+        settle(&mut s, "the first result", AppState::has_result);
+        s.apply(Command::SweepText("0.01,0.02,0.05,0.1,0.15,0.2,0.3".into()));
+        s.apply(Command::StartSweep);
+        settle(&mut s, "the sweep to start", |s| {
+            s.activity().is_some_and(|a| a.what == "density sweep")
+        });
+        s.apply(Command::Cancel);
+        settle(&mut s, "the sweep to stop", |s| s.activity().is_none());
+        for _ in 0..20 {
+            s.receive();
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        assert!(s.sweep_rows().is_none(), "a cancelled sweep shows no rows");
+        assert!(
+            s.loaded().is_some() && s.error().is_none(),
+            "{:?}",
+            s.error()
+        );
+    }
+
+    /// A response of a scene that has been replaced (an older generation) is dropped: its
+    /// error, its sweep and its cancellation do not reach the shown scene.
+    #[test]
+    fn responses_of_a_replaced_scene_are_dropped() {
+        let mut s = state();
+        settle(&mut s, "the first result", AppState::has_result);
+        let now = s.loaded().map(|l| l.generation).unwrap_or_default();
+        let key = s.key();
+        let stale = now.wrapping_sub(1);
+        s.take(Response::RunFailed {
+            generation: stale,
+            key: key.clone(),
+            error: "a stale failure".into(),
+        });
+        s.take(Response::Sweep {
+            generation: stale,
+            rows: Vec::new(),
+        });
+        assert!(s.error().is_none() && s.sweep_rows().is_none());
+        assert!(!s.is_stopped_id(&key.id()));
+        // The same responses of the shown scene's generation land.
+        s.take(Response::RunFailed {
+            generation: now,
+            key: key.clone(),
+            error: "a failure".into(),
+        });
+        assert_eq!(s.error(), Some("a failure"));
+        assert!(s.is_stopped_id(&key.id()));
+    }
+
     /// A bug in a computation (the test-only probe panics) is shown as an internal error, not
     /// as bad input; the worker lives on, and the next run computes.
     #[test]

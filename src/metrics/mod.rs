@@ -220,6 +220,24 @@ mod tests {
         assert!((m.irmse.unwrap() - irmse).abs() < 1e-9);
     }
 
+    /// A depth scene (GT in metres, no calibration): depth metrics, and no disparity ones.
+    #[test]
+    fn depth_metrics_of_a_depth_scene() {
+        let gt = Map::from_values(3, 1, vec![2.0, 4.0, f32::NAN]);
+        let pred = Map::from_values(3, 1, vec![2.5, 4.0, 1.0]);
+        let m = evaluate(&pred, &gt, &[true; 3], Representation::Depth, None);
+        assert_eq!(m.count, 2);
+        assert!((m.mae.unwrap() - 0.25).abs() < 1e-9);
+        assert!((m.rmse.unwrap() - 0.125f64.sqrt()).abs() < 1e-9);
+        assert!((m.abs_rel.unwrap() - 0.125).abs() < 1e-9);
+        // 2.5 / 2 = 1.25 is not < 1.25: one of the two pixels within δ1.
+        assert_eq!(m.delta1, Some(0.5));
+        assert!(
+            m.avg.is_none() && m.bad3.is_none(),
+            "no disparity without a calibration"
+        );
+    }
+
     #[test]
     fn coverage_counts_missing_predictions() {
         let gt = Map::from_values(2, 1, vec![1.0, 2.0]);
