@@ -18,9 +18,20 @@ export SUPERDENSE_RERUN="$rerun"
 export SUPERDENSE_REQUIRE_RERUN=1
 # The real frames of ../shared/data (KITTI, NYU; kept outside the clone by their terms): the
 # tests that use them fail instead of skipping when they are missing.
-if [ ! -d ../shared/data ]; then
-    echo "scripts/test.sh: ../shared/data (the real frames beside the clone) is missing" >&2
+# Beside the clone, or beside the repository it was cloned from (a clean clone elsewhere on the
+# same machine, as CI makes); SUPERDENSE_SHARED_DATA overrides both.
+shared_data="${SUPERDENSE_SHARED_DATA:-}"
+if [ -z "$shared_data" ]; then
+    origin="$(git config --get remote.origin.url 2>/dev/null || true)"
+    origin="${origin#file://}"
+    for d in ../shared/data "${origin:+$origin/../shared/data}"; do
+        if [ -n "$d" ] && [ -d "$d" ]; then shared_data="$(cd "$d" && pwd)"; break; fi
+    done
+fi
+if [ -z "$shared_data" ] || [ ! -d "$shared_data" ]; then
+    echo "scripts/test.sh: the real frames (../shared/data beside the clone, or SUPERDENSE_SHARED_DATA) are missing" >&2
     exit 1
 fi
+export SUPERDENSE_SHARED_DATA="$shared_data"
 export SUPERDENSE_REQUIRE_SHARED=1
 cargo test "$@"

@@ -494,8 +494,11 @@ fn launch_options_choose_the_method_and_the_model() {
 /// shared data is present).
 #[test]
 fn the_source_picker_loads_a_map_file_and_a_lidar_scan() {
-    let root =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/kitti_object_000000");
+    let root = match std::env::var_os("SUPERDENSE_SHARED_DATA") {
+        Some(p) => std::path::PathBuf::from(p),
+        None => std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"),
+    }
+    .join("kitti_object_000000");
     if !root.exists() {
         assert!(
             std::env::var_os("SUPERDENSE_REQUIRE_SHARED").is_none(),

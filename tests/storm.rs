@@ -100,7 +100,11 @@ fn no_partial_files(dir: &Path, step: usize) {
 #[test]
 fn the_app_survives_a_storm_of_user_actions() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let kitti = root.join("../shared/data/kitti2015_000046");
+    let kitti = match std::env::var_os("SUPERDENSE_SHARED_DATA") {
+        Some(p) => PathBuf::from(p),
+        None => root.join("../shared/data"),
+    }
+    .join("kitti2015_000046");
     assert!(
         kitti.exists() || std::env::var_os("SUPERDENSE_REQUIRE_SHARED").is_none(),
         "SUPERDENSE_REQUIRE_SHARED is set but {} is missing",

@@ -201,6 +201,15 @@ mod tests {
         if shared("kitti2015_000046").is_none() {
             return;
         }
+        // Its paths are relative to the clone: a clone elsewhere (the data found through
+        // SUPERDENSE_SHARED_DATA) cannot resolve them.
+        if !Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../shared/data")
+            .exists()
+        {
+            eprintln!("skipped: the manifest's ../shared/data is not beside this clone");
+            return;
+        }
         let frames = read(&m).unwrap();
         assert!(frames.len() >= 2);
         for f in &frames {

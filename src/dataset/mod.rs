@@ -356,9 +356,11 @@ impl FrameFilter {
 /// (a missing folder fails) when `SUPERDENSE_REQUIRE_SHARED` is set, as scripts/test.sh does.
 #[cfg(test)]
 pub(crate) fn shared(rel: &str) -> Option<PathBuf> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../shared/data")
-        .join(rel);
+    let root = match std::env::var_os("SUPERDENSE_SHARED_DATA") {
+        Some(p) => PathBuf::from(p),
+        None => Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"),
+    };
+    let p = root.join(rel);
     assert!(
         p.exists() || std::env::var_os("SUPERDENSE_REQUIRE_SHARED").is_none(),
         "SUPERDENSE_REQUIRE_SHARED is set but {} is missing",

@@ -31,13 +31,20 @@ pub fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
+/// Where the shared real data is: `SUPERDENSE_SHARED_DATA` (scripts/test.sh sets it, also for
+/// a clone elsewhere on the machine), else `../shared/data` beside the clone.
+pub fn shared_root() -> std::path::PathBuf {
+    match std::env::var_os("SUPERDENSE_SHARED_DATA") {
+        Some(p) => p.into(),
+        None => Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"),
+    }
+}
+
 /// A real frame of `../shared/data` (KITTI, NYU: their terms keep them outside the repository).
 /// `None` when absent, unless `SUPERDENSE_REQUIRE_SHARED` is set (scripts/test.sh sets it, so
 /// that CI cannot pass by skipping them): then a missing folder fails the test.
 pub fn shared(rel: &str) -> Option<std::path::PathBuf> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../shared/data")
-        .join(rel);
+    let p = shared_root().join(rel);
     if p.exists() {
         return Some(p);
     }
