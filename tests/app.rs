@@ -883,12 +883,9 @@ fn the_in_window_file_browser_opens_a_folder_a_model_and_saves_a_table() {
     ] {
         std::fs::copy(root.join("assets/sample").join(f), scene.join(f)).unwrap();
     }
-    // egui_file marks folders and files with emoji that egui 0.37's default fonts lack (they
-    // show as boxes): the only test that allows missing glyphs.
-    let mut h = Harness::builder()
-        .with_size([1600.0, 1000.0])
-        .allow_missing_glyphs()
-        .build_eframe(|cc| App::new(cc, LaunchOptions::new(sample_load())));
+    // egui_file marks folders and files with symbols egui's default fonts lack; the app adds
+    // a font for them, so the harness's missing-glyph panic checks that they draw.
+    let mut h = harness();
     *h.state_mut().dialogs() = Dialogs::new(Backend::InWindow);
     wait(&mut h, "the first result", |a: &App| a.state().has_result());
 

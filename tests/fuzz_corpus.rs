@@ -85,3 +85,42 @@ fn the_map_seeds_decode_to_the_same_crop() {
         );
     }
 }
+
+/// fuzz/seeds.py writes the file-tree seeds with the names of `superdense::fuzz`'s list: each
+/// seed builds the tree of its layout, and a Middlebury 2014 seed opens as a scene.
+#[test]
+fn the_tree_seeds_build_their_layouts() {
+    let d = tempfile::tempdir().unwrap();
+    let seeds = fuzz_dir().join("corpus/dataset_folder");
+    let expect = [
+        (
+            "middlebury2014.bin",
+            &["im0.png", "im1.png", "disp0.pfm", "calib.txt"][..],
+        ),
+        (
+            "kitti_stereo.bin",
+            &["image_2/000000_10.png", "disp_occ_0/000000_10.png"][..],
+        ),
+        (
+            "tum.bin",
+            &["rgb.txt", "depth.txt", "rgb/1.png", "depth/1.png"][..],
+        ),
+        ("manifest.bin", &["m.csv", "im0.png"][..]),
+    ];
+    for (seed, files) in expect {
+        let root = d.path().join(seed);
+        let bytes = std::fs::read(seeds.join(seed)).unwrap();
+        superdense::fuzz::build_tree(&bytes, &root).unwrap();
+        for f in files {
+            assert!(root.join(f).is_file(), "{seed}: {f} missing");
+        }
+    }
+    let ds = superdense::dataset::open(
+        &d.path().join("middlebury2014.bin"),
+        None,
+        &superdense::dataset::Overrides::default(),
+    )
+    .unwrap();
+    let scene = superdense::scene::load_scene(&ds.frames[0].spec).unwrap();
+    assert_eq!((scene.width(), scene.height()), (12, 8));
+}

@@ -164,6 +164,7 @@ impl App {
             .storage
             .and_then(|s| eframe::get_value(s, eframe::APP_KEY));
         let settings = opts.settings(stored);
+        add_symbol_font(&cc.egui_ctx);
         let ctx = cc.egui_ctx.clone();
         let rs = cc.wgpu_render_state.as_ref();
         let software =
@@ -392,6 +393,22 @@ impl App {
         }
         ctx.request_repaint();
     }
+}
+
+/// The few symbols egui 0.37's default fonts lack and the in-window file browser (egui_file)
+/// draws: folder, file, floppy, up and refresh. A subset of Symbola (George Douros, "free for
+/// any use"; assets/fonts/LICENSE-Symbola.txt), 3 KiB, as every family's last fallback.
+fn add_symbol_font(ctx: &egui::Context) {
+    use egui::epaint::text::{FontInsert, FontPriority, InsertFontFamily};
+    let data = egui::FontData::from_static(include_bytes!("../../assets/fonts/symbola-subset.ttf"));
+    let families = [egui::FontFamily::Proportional, egui::FontFamily::Monospace]
+        .into_iter()
+        .map(|family| InsertFontFamily {
+            family,
+            priority: FontPriority::Lowest,
+        })
+        .collect();
+    ctx.add_font(FontInsert::new("symbola-subset", data, families));
 }
 
 /// One colour per method in every plot (the matcher alone: `None`), as the method declares it.

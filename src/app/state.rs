@@ -1106,7 +1106,9 @@ mod tests {
     fn a_sweep_is_cancelled() {
         let mut s = state();
         settle(&mut s, "the first result", AppState::has_result);
-        s.apply(Command::SweepText("0.01,0.02,0.05,0.1,0.15,0.2,0.3".into()));
+        // Many densities: seconds of work, so the sweep is still running when Cancel comes.
+        let densities: Vec<String> = (1..=40).map(|i| format!("{}", i as f64 / 100.0)).collect();
+        s.apply(Command::SweepText(densities.join(",")));
         s.apply(Command::StartSweep);
         settle(&mut s, "the sweep to start", |s| {
             s.activity().is_some_and(|a| a.what == "density sweep")
