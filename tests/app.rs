@@ -866,10 +866,10 @@ fn a_pair_over_the_memory_budget_is_refused_and_the_scene_stays() {
 
 /// Where no native dialog exists (as under a bare X server without a desktop portal) every
 /// open and save goes through the in-window browser, and the frame never blocks on it:
-/// *Open folder…* opens the folder chosen in it, *model…* sets S³'s model, and the metrics
-/// table is saved where the browser points.
+/// *Open folder…* opens the folder chosen in it, *map file…* makes a map the sparse signal,
+/// *model…* sets S³'s model, and the metrics table is saved where the browser points.
 #[test]
-fn the_in_window_file_browser_opens_a_folder_a_model_and_saves_a_table() {
+fn the_in_window_file_browser_opens_a_folder_a_map_a_model_and_saves_a_table() {
     use superdense::app::dialogs::{Backend, Dialogs};
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let d = tempfile::tempdir().unwrap();
@@ -906,6 +906,32 @@ fn the_in_window_file_browser_opens_a_folder_a_model_and_saves_a_table() {
             && a.state().has_result()
     });
     assert!(!h.state_mut().dialogs().is_open());
+
+    // The sparse source picker's *map file…*: the sample's GT as the sparse map.
+    let sparse = d.path().join("maps");
+    std::fs::create_dir(&sparse).unwrap();
+    std::fs::copy(
+        root.join("assets/sample/motorcycle_disp.npz"),
+        sparse.join("dense_gt.npz"),
+    )
+    .unwrap();
+    h.get_by_label("map file…").click();
+    h.run_steps(2);
+    h.state_mut()
+        .dialogs()
+        .in_window()
+        .expect("the map browser is open")
+        .set_path(&sparse);
+    h.run_steps(2);
+    h.get_by_label_contains("dense_gt.npz").click();
+    h.run_steps(2);
+    h.get_by_label("Open").click();
+    wait(&mut h, "the map file as the signal", |a| {
+        a.state()
+            .signal_source()
+            .is_some_and(|s| s.contains("dense_gt.npz"))
+            && a.state().has_result()
+    });
 
     // A method's file parameter: S³'s model.
     let mut s = h.state().state().settings.clone();

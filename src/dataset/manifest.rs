@@ -107,8 +107,9 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<Vec<Frame>> {
     let is_json = path
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("json"));
-    let rows: Vec<Row> = if is_json {
-        match serde_json::from_slice::<JsonManifest>(bytes) {
+    // Each row with where it is (named in errors).
+    let rows: Vec<(String, Row)> = if is_json {
+        let rows = match serde_json::from_slice::<JsonManifest>(bytes) {
             Ok(JsonManifest::Rows(r)) | Ok(JsonManifest::Wrapped { frames: r }) => r,
             Err(_) => {
                 // Untagged enums hide the reason: parse as plain rows for the message.
@@ -121,25 +122,59 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<Vec<Frame>> {
                     format!("not a JSON manifest (an array of rows or {{\"frames\": [...]}}): {e}"),
                 ));
             }
-        }
+        };
+        rows.into_iter()
+            .enumerate()
+            .map(|(i, r)| (format!("row {}", i + 1), r))
+            .collect()
     } else {
         let mut reader = csv::ReaderBuilder::new()
             .trim(csv::Trim::All)
             .comment(Some(b'#'))
             .from_reader(bytes);
+        let csv_error = |e: csv::Error| {
+            let line = e
+                .position()
+                .map(|p| format!("line {}: ", p.line()))
+                .unwrap_or_default();
+            Error::format(path, format!("{line}{e}"))
+        };
+        let headers = reader.headers().map_err(csv_error)?.clone();
         let mut rows = Vec::new();
-        for r in reader.deserialize::<Row>() {
-            rows.push(r.map_err(|e| {
-                let line = e
-                    .position()
-                    .map(|p| format!("line {}: ", p.line()))
-                    .unwrap_or_default();
-                Error::format(path, format!("{line}{e}"))
-            })?);
+        for rec in reader.records() {
+            let rec = rec.map_err(csv_error)?;
+            let line = rec.position().map_or(0, |p| p.line());
+            let row = rec
+                .deserialize::<Row>(Some(&headers))
+                .map_err(|e| Error::format(path, format!("line {line}: {e}")))?;
+            rows.push((format!("line {line}"), row));
         }
         rows
     };
-    Ok(rows.into_iter().map(|r| r.frame(dir)).collect())
+    // Frame ids name each frame's outputs and results: one per row, none empty.
+    let mut seen: std::collections::HashMap<String, String> = Default::default();
+    let mut frames = Vec::with_capacity(rows.len());
+    for (at, row) in rows {
+        let f = row.frame(dir);
+        if f.id.is_empty() {
+            return Err(Error::format(
+                path,
+                format!("{at}: the frame has no id: give it an `id` (its left image names none)"),
+            ));
+        }
+        if let Some(first) = seen.insert(f.id.clone(), at.clone()) {
+            return Err(Error::format(
+                path,
+                format!(
+                    "{at}: frame id '{}' is also the id of {first} (ids name each frame's \
+                     outputs): give the rows distinct `id`s",
+                    f.id
+                ),
+            ));
+        }
+        frames.push(f);
+    }
+    Ok(frames)
 }
 
 #[cfg(test)]
@@ -192,6 +227,32 @@ mod tests {
         std::fs::write(&json, r#"[{"right": "r.png"}]"#).unwrap();
         let e = read(&json).unwrap_err().to_string();
         assert!(e.contains("m.json") && e.contains("left"), "{e}");
+    }
+
+    /// Found by the fuzzer: a row whose left image has no file name gave a frame without an id.
+    /// Two rows with one id (two folders' `im0.png`) would overwrite each other's outputs.
+    #[test]
+    fn every_frame_gets_its_own_id() {
+        let d = tempfile::tempdir().unwrap();
+        let csv = d.path().join("m.csv");
+        std::fs::write(&csv, "left\na/im0.png\n..\n").unwrap();
+        let e = read(&csv).unwrap_err().to_string();
+        assert!(
+            e.contains("m.csv") && e.contains("line 3") && e.contains("no id"),
+            "{e}"
+        );
+        std::fs::write(&csv, "left\na/im0.png\nb/im0.png\n").unwrap();
+        let e = read(&csv).unwrap_err().to_string();
+        assert!(
+            e.contains("line 3") && e.contains("'im0'") && e.contains("line 2"),
+            "{e}"
+        );
+        std::fs::write(&csv, "id,left\na,a/im0.png\nb,b/im0.png\n").unwrap();
+        assert_eq!(read(&csv).unwrap().len(), 2);
+        let json = d.path().join("m.json");
+        std::fs::write(&json, r#"[{"left": "x/l.png"}, {"left": "y/l.png"}]"#).unwrap();
+        let e = read(&json).unwrap_err().to_string();
+        assert!(e.contains("row 2") && e.contains("row 1"), "{e}");
     }
 
     /// The manifest committed for the shared real frames loads every frame.
