@@ -1033,3 +1033,36 @@ fn a_write_that_fails_midway_exits_1_and_leaves_nothing() {
     let left: Vec<_> = std::fs::read_dir(d.path()).unwrap().collect();
     assert!(left.is_empty(), "left behind: {left:?}\n{err}");
 }
+
+/// GDC with exact hints (32 scan lines of the sample's GT): its Avg does not rise over the
+/// matcher's (it did before the leash: 1.206 → 1.211 px; 1.111 with it), and the hint pixels
+/// keep their exact values (the error summed over all pixels equals the sum away from the
+/// hints). Its bad-3 still rises (5.54 → 5.80 %): docs/BENCHMARKS.md.
+#[test]
+fn gdc_with_exact_scan_lines_does_not_raise_the_error() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("gdc");
+    ok(&[
+        "run",
+        "--sample",
+        "lines:32",
+        "--expansion",
+        "none",
+        "--guidance",
+        "gdc",
+        "--out",
+        s(&out),
+    ]);
+    let j = json(&out);
+    let base = j["base"]["metrics"]["all"]["avg"].as_f64().unwrap();
+    let m = &j["runs"][0]["metrics"];
+    let avg = m["all"]["avg"].as_f64().unwrap();
+    assert!(avg < base, "GDC Avg {avg} over the matcher's {base}");
+    let sum = |r: &str| m[r]["avg"].as_f64().unwrap() * m[r]["count"].as_f64().unwrap();
+    assert!(m["all"]["count"].as_u64() > m["noguide"]["count"].as_u64());
+    let at_hints = sum("all") - sum("noguide");
+    assert!(
+        at_hints.abs() < 1e-3 * sum("all"),
+        "error at the exact hints: {at_hints}"
+    );
+}

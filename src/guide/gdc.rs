@@ -18,7 +18,15 @@
 //!    15 % Avg 0.542 → 0.518 px, 32 exact scan lines 1.298 → 1.211 px, half the CG iterations.
 //!    Stored as f32 (CG reads them in f64).
 //! 4. The correction (Eq. 9): Z' = argmin ‖(I − W)Z'‖² with the hint points fixed, by
-//!    Jacobi-preconditioned conjugate gradient on the normal equations, starting from D.
+//!    Jacobi-preconditioned conjugate gradient on the normal equations, starting from D; with a
+//!    leash λ₀ Σ (Z' − D)² over the points without a hint (`--gdc-leash`, default 0.001; 0 is
+//!    Eq. 9 as published). Why: Eq. 9 spreads a hint's correction to every point the graph
+//!    connects, and the graph is built on D. A hint where D is wrong (a fattened edge, an
+//!    occlusion) sits in the graph among the neighbours D gave it — the wrong surface — and
+//!    drags them along: with 32 exact scan lines on the sample, 78 % of the pixels GDC made
+//!    wrong by > 3 px lie within 3 px of a GT depth edge, 1–7 rows from the nearest line, and
+//!    had moved 8 px on average from a D that was right (0.48 px). The leash lets a correction
+//!    fade with graph distance from its hints.
 //!
 //! S³-GDC (Eq. 10) writes every node as y = C'·G_exp + (1 − C')·Z' with C' = 1 at raw points,
 //! C at expanded points and 0 elsewhere, and minimises ‖(I − W)y‖² over Z'. Taken literally y is
@@ -136,6 +144,22 @@ pub struct GdcParams {
     /// GDC: hints farther than this from D are dropped (m of depth).
     #[arg(id = "gdc_gate", long = "gdc-gate", default_value_t = 2.0)]
     pub gate: f32,
+    /// GDC: weight of a point's pull back to its own D where no hint is (a leash, λ₀ in
+    /// ‖(I − W)Z'‖² + λ₀ Σ (Z' − D)²): corrections fade with graph distance from the hints
+    /// instead of reaching every point the graph connects. 0: Eq. 9 as published.
+    #[serde(default = "default_leash")]
+    #[arg(id = "gdc_leash", long = "gdc-leash", default_value_t = DEFAULT_LEASH)]
+    pub leash: f64,
+}
+
+/// See [`GdcParams::leash`]. Chosen on the training scenes only (Middlebury 2001–2003, 4
+/// scenes × `lines:16`, `lines:32`, `uniform:0.15`, `uniform:0.02`; grid 0, 0.001, 0.003, 0.01,
+/// 0.03; docs/BENCHMARKS.md): the smallest value with which GDC raises neither Avg nor bad-3 over
+/// the base in any of the 16 cases (0 raises cones' bad-3 at `lines:16`, 6.45 → 6.68 %).
+pub const DEFAULT_LEASH: f64 = 0.001;
+
+fn default_leash() -> f64 {
+    DEFAULT_LEASH
 }
 
 impl Default for GdcParams {
@@ -148,6 +172,7 @@ impl Default for GdcParams {
             min_depth: 1.0,
             max_depth: 80.0,
             gate: 2.0,
+            leash: DEFAULT_LEASH,
         }
     }
 }
@@ -180,6 +205,9 @@ impl Params for GdcParams {
         }
         if !(self.gate > 0.0) {
             return Err(Error::param("gdc_gate", "must be > 0"));
+        }
+        if !(self.leash >= 0.0 && self.leash.is_finite()) {
+            return Err(Error::param("gdc_leash", "must be a number ≥ 0"));
         }
         Ok(())
     }
@@ -563,16 +591,20 @@ pub fn correct(
     let fixed: Vec<f64> = (0..n)
         .map(|i| if s[i] > 0.0 { 0.0 } else { f[i] })
         .collect();
-    let lambda: Vec<f64> = s
-        .iter()
-        .map(|&v| {
+    // λ and the target of each soft term: an expanded point's G (λ = C / (1 − C)); a point
+    // with no hint its own D (λ = the leash).
+    let (lambda, target): (Vec<f64>, Vec<f64>) = (0..n)
+        .map(|i| {
+            let v = s[i];
             if v > 0.0 && v < 1.0 {
-                (1.0 - v) / v
+                ((1.0 - v) / v, f[i] / (1.0 - v))
+            } else if v >= 1.0 && p.leash > 0.0 {
+                (p.leash, z[i])
             } else {
-                0.0
+                (0.0, 0.0)
             }
         })
-        .collect();
+        .unzip();
     let op = Normal {
         a: a.as_ref(),
         at,
@@ -583,16 +615,8 @@ pub fn correct(
     csr_mul(op.a, &fixed, &mut af);
     let mut ataf = vec![0.0; n];
     csr_mul(op.at, &af, &mut ataf);
-    // The soft anchors' targets G_i = f_i / C_i.
     let rhs: Vec<f64> = (0..n)
-        .map(|i| {
-            let g = if lambda[i] > 0.0 {
-                lambda[i] * f[i] / (1.0 - s[i])
-            } else {
-                0.0
-            };
-            -mask[i] * ataf[i] + g
-        })
+        .map(|i| -mask[i] * ataf[i] + lambda[i] * target[i])
         .collect();
     // Start from D, and at expanded points from the Eq. 3 blend C·G + (1 − C)·D.
     let mut x: Vec<f64> = (0..n)
@@ -762,6 +786,51 @@ mod tests {
         };
         assert!(err(&base) > 0.49);
         assert!(err(&out) < 0.05, "mean error after GDC {}", err(&out));
+    }
+
+    /// The leash: anchors on one row of a plane seen 0.5 m too far. Without it the correction
+    /// reaches every row alike; with it the correction fades with the distance from the row,
+    /// and a strong leash keeps the far rows at D.
+    #[test]
+    fn the_leash_lets_corrections_fade_with_distance() {
+        let (w, h) = (32, 24);
+        let base = Map::filled(w, h, 3.5);
+        let mut hint = Map::invalid(w, h);
+        let mut raw = vec![false; w * h];
+        for x in 0..w {
+            hint.data[2 * w + x] = 3.0;
+            raw[2 * w + x] = true;
+        }
+        let conf = Map::filled(w, h, 0.0);
+        let hints = Hints {
+            depth: &hint,
+            confidence: &conf,
+        };
+        let run = |leash: f64| {
+            let p = GdcParams {
+                leash,
+                tolerance: 1e-8,
+                ..GdcParams::default()
+            };
+            let (out, _) = correct(&base, &hints, &raw, &calib(), &p).expect("gdc");
+            let shift = |y: usize| (3.5 - out.get(w / 2, y)) as f64;
+            (shift(3), shift(20))
+        };
+        let (near0, far0) = run(0.0);
+        assert!(
+            near0 > 0.4 && far0 > 0.4,
+            "plain GDC moves the whole plane: {near0} {far0}"
+        );
+        let (near, far) = run(0.01);
+        assert!(
+            near > far && far < 0.5 * far0,
+            "leash 0.01: {near} near, {far} far"
+        );
+        let (_, far_strong) = run(10.0);
+        assert!(
+            far_strong.abs() < 0.01,
+            "a strong leash keeps far points at D: {far_strong}"
+        );
     }
 
     /// Points with C' close to 1 barely move; C' = 0 leaves plain GDC.
