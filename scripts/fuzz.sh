@@ -5,7 +5,8 @@
 # target from its committed seeds in fuzz/corpus/<target>/ into a working corpus outside the
 # clone. A crash or hang lands in fuzz/artifacts/<target>/ (then: fix it, and copy the input to
 # fuzz/regressions/<target>/, which `cargo test` replays). One line per target goes to
-# fuzz/last-run.tsv: target, seconds, executions, corpus size, result.
+# fuzz/last-run.tsv (a target not run keeps its row): target, seconds, executions, corpus size,
+# result.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 secs="${1:-600}"
@@ -33,6 +34,7 @@ for t in "${targets[@]}"; do
     log="$work/$t.log"
     echo "== $t: ${secs} s" >&2
     rc=0
+    start=$SECONDS
     SUPERDENSE_FUZZ_TARGET="$t" "$bin" "$work/$t" "fuzz/corpus/$t" \
         -max_total_time="$secs" -timeout=10 -rss_limit_mb=2048 -malloc_limit_mb=512 \
         -max_len=65536 -print_final_stats=1 -artifact_prefix="fuzz/artifacts/$t/" \
@@ -40,9 +42,15 @@ for t in "${targets[@]}"; do
     execs="$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" | tail -1)"
     corpus="$(find "$work/$t" -type f | wc -l)"
     if [ "$rc" -eq 0 ]; then result=ok; else result="FAILED (exit $rc; see $log)"; status=1; fi
-    printf '%s\t%s\t%s\t%s\t%s\n' "$t" "$secs" "${execs:-?}" "$corpus" "$result" >>"$out.partial"
+    printf '%s\t%s\t%s\t%s\t%s\n' "$t" "$((SECONDS - start))" "${execs:-?}" "$corpus" "$result" >>"$out.partial"
     tail -3 "$log" >&2
 done
+# Rows of targets not run this time stay from the last run.
+if [ -f "$out" ]; then
+    tail -n +2 "$out" | while IFS=$'\t' read -r name rest; do
+        grep -q "^$name"$'\t' "$out.partial" || printf '%s\t%s\n' "$name" "$rest" >>"$out.partial"
+    done
+fi
 mv "$out.partial" "$out"
 cat "$out"
 exit "$status"
