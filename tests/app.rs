@@ -864,6 +864,24 @@ fn a_pair_over_the_memory_budget_is_refused_and_the_scene_stays() {
     });
 }
 
+/// In the in-window browser just asked for: goes to `dir`, clicks `file` if given, then the
+/// `button` (Open / Save).
+fn browse(h: &mut Harness<'static, App>, dir: &std::path::Path, file: Option<&str>, button: &str) {
+    h.run_steps(2);
+    h.state_mut()
+        .dialogs()
+        .in_window()
+        .expect("the in-window browser is open")
+        .set_path(dir);
+    h.run_steps(2);
+    if let Some(f) = file {
+        h.get_by_label_contains(f).click();
+        h.run_steps(2);
+    }
+    h.get_by_label(button).click();
+    h.run_steps(2);
+}
+
 /// Where no native dialog exists (as under a bare X server without a desktop portal) every
 /// open and save goes through the in-window browser, and the frame never blocks on it:
 /// *Open folder…* opens the folder chosen in it, *map file…* makes a map the sparse signal,
@@ -892,13 +910,7 @@ fn the_in_window_file_browser_opens_a_folder_a_map_a_model_and_saves_a_table() {
     h.get_by_label("Open folder…").click();
     h.run_steps(2);
     h.get_by_label_contains("Open a folder");
-    h.state_mut()
-        .dialogs()
-        .in_window()
-        .expect("the in-window browser is open")
-        .set_path(&scene);
-    h.run_steps(2);
-    h.get_by_label("Open").click();
+    browse(&mut h, &scene, None, "Open");
     wait(&mut h, "the folder's scene", |a| {
         a.state()
             .loaded()
@@ -916,16 +928,7 @@ fn the_in_window_file_browser_opens_a_folder_a_map_a_model_and_saves_a_table() {
     )
     .unwrap();
     h.get_by_label("map file…").click();
-    h.run_steps(2);
-    h.state_mut()
-        .dialogs()
-        .in_window()
-        .expect("the map browser is open")
-        .set_path(&sparse);
-    h.run_steps(2);
-    h.get_by_label_contains("dense_gt.npz").click();
-    h.run_steps(2);
-    h.get_by_label("Open").click();
+    browse(&mut h, &sparse, Some("dense_gt.npz"), "Open");
     wait(&mut h, "the map file as the signal", |a| {
         a.state()
             .signal_source()
@@ -939,17 +942,13 @@ fn the_in_window_file_browser_opens_a_folder_a_map_a_model_and_saves_a_table() {
     h.state_mut().apply(Command::Settings(Box::new(s)));
     h.run_steps(2);
     h.get_by_label("model…").click();
-    h.run_steps(2);
-    h.state_mut()
-        .dialogs()
-        .in_window()
-        .expect("the model browser is open")
-        .set_path(root.join("assets/models"));
-    h.run_steps(2);
-    h.get_by_label_contains("s3-b4-gsm.onnx").click();
-    h.run_steps(2);
-    h.get_by_label("Open").click();
-    h.run_steps(3);
+    browse(
+        &mut h,
+        &root.join("assets/models"),
+        Some("s3-b4-gsm.onnx"),
+        "Open",
+    );
+    h.run_steps(1);
     let p: S3Params = h.state().state().settings.params.get(s3::ID).unwrap();
     assert_eq!(
         p.model.as_deref().and_then(|m| m.file_name()),
@@ -961,15 +960,8 @@ fn the_in_window_file_browser_opens_a_folder_a_map_a_model_and_saves_a_table() {
 
     // A save: the metrics table, under the name the dialog proposes.
     h.get_by_label("metrics table… (.md/.csv/.tex)").click();
-    h.run_steps(2);
-    h.state_mut()
-        .dialogs()
-        .in_window()
-        .expect("the save browser is open")
-        .set_path(d.path());
-    h.run_steps(2);
-    h.get_by_label("Save").click();
-    h.run_steps(3);
+    browse(&mut h, d.path(), None, "Save");
+    h.run_steps(1);
     let table = std::fs::read_to_string(d.path().join("metrics.md")).expect("metrics.md saved");
     assert!(table.contains("Avg"), "{table}");
 }
