@@ -16,6 +16,8 @@ use superdense::guide::{gsm, output, GuidanceId};
 use superdense::pipeline::PipelineConfig;
 use superdense::scene::SceneSpec;
 
+mod common;
+
 fn sample_load() -> LoadSpec {
     LoadSpec {
         scene: SceneSpec::default(),
@@ -494,20 +496,9 @@ fn launch_options_choose_the_method_and_the_model() {
 /// shared data is present).
 #[test]
 fn the_source_picker_loads_a_map_file_and_a_lidar_scan() {
-    let root = match std::env::var_os("SUPERDENSE_SHARED_DATA") {
-        Some(p) => std::path::PathBuf::from(p),
-        None => std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"),
-    }
-    .join("kitti_object_000000");
-    if !root.exists() {
-        assert!(
-            std::env::var_os("SUPERDENSE_REQUIRE_SHARED").is_none(),
-            "SUPERDENSE_REQUIRE_SHARED is set but {} is missing",
-            root.display()
-        );
-        eprintln!("skipped: {} is not here", root.display());
+    let Some(root) = common::shared("kitti_object_000000") else {
         return;
-    }
+    };
     let mut load = sample_load();
     load.scene = SceneSpec {
         path: Some(root.clone()),

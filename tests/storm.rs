@@ -18,6 +18,8 @@ use superdense::guide::{gsm, output};
 use superdense::pipeline::PipelineConfig;
 use superdense::scene::SceneSpec;
 
+mod common;
+
 /// Actions per storm: a few hundred, sized to CI's time (≈ 15 s here).
 const ACTIONS: usize = 400;
 
@@ -100,16 +102,7 @@ fn no_partial_files(dir: &Path, step: usize) {
 #[test]
 fn the_app_survives_a_storm_of_user_actions() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let kitti = match std::env::var_os("SUPERDENSE_SHARED_DATA") {
-        Some(p) => PathBuf::from(p),
-        None => root.join("../shared/data"),
-    }
-    .join("kitti2015_000046");
-    assert!(
-        kitti.exists() || std::env::var_os("SUPERDENSE_REQUIRE_SHARED").is_none(),
-        "SUPERDENSE_REQUIRE_SHARED is set but {} is missing",
-        kitti.display()
-    );
+    let kitti = common::shared("kitti2015_000046");
     let d = tempfile::tempdir().unwrap();
     let bad = d.path().join("cut.png");
     let png = std::fs::read(root.join("assets/sample/motorcycle_left.png")).unwrap();
@@ -117,9 +110,7 @@ fn the_app_survives_a_storm_of_user_actions() {
     let exports = d.path().join("exports");
     std::fs::create_dir(&exports).unwrap();
     let mut scenes: Vec<PathBuf> = vec![root.join("assets/sample"), bad.clone()];
-    if kitti.exists() {
-        scenes.push(kitti);
-    }
+    scenes.extend(kitti);
 
     let mut h = harness();
     settle(&mut h);
