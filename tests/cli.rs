@@ -929,6 +929,160 @@ fn train_writes_a_model_that_run_loads() {
     assert!(left.is_empty(), "left behind: {left:?}");
 }
 
+/// The `superdense.*` record of a model file.
+#[cfg(feature = "train")]
+fn model_record(model: &Path) -> superdense::model::onnx::ModelInfo {
+    let bytes = std::fs::read(model).unwrap();
+    let proto = superdense::model::onnx::decode(model, &bytes).unwrap();
+    superdense::model::onnx::check_contract(model, &proto).unwrap()
+}
+
+#[cfg(feature = "train")]
+#[test]
+fn train_fits_to_a_lidar_scan_without_ground_truth() {
+    use superdense::model::meta;
+    let Some(dir) = shared("kitti_object_000000") else {
+        return;
+    };
+    let d = tempfile::tempdir().unwrap();
+    let model = d.path().join("fitted.onnx");
+    let o = ok(&[
+        "train",
+        "--self-supervised",
+        s(&dir),
+        "--scenes",
+        "0",
+        "--steps",
+        "12",
+        "--bce",
+        "1",
+        "--max-patches",
+        "32",
+        "--val-scenes",
+        "1",
+        "--out",
+        s(&model),
+    ]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    // One table: every method on the same evaluation points, S³ before and after.
+    let rows: Vec<Vec<String>> = out
+        .lines()
+        .filter(|l| l.starts_with("| ") && !l.starts_with("| method"))
+        .map(|l| l.split('|').map(|c| c.trim().to_string()).collect())
+        .collect();
+    let names: Vec<&str> = rows.iter().map(|r| r[1].as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "nearest",
+            "adhoc",
+            "s3 before fitting (rate 0.25)",
+            "s3 before fitting (rate 1)",
+            "s3 fitted (rate 0.25)",
+            "s3 fitted (rate 1)"
+        ],
+        "{out}"
+    );
+    let total = rows[0][5].split(" of ").nth(1).unwrap().to_string();
+    for r in &rows {
+        let mae: f64 = r[2].parse().unwrap();
+        let rmse: f64 = r[3].parse().unwrap();
+        assert!(mae > 0.0 && rmse >= mae, "{out}");
+        assert!(r[5].ends_with(&format!(" of {total}")), "{out}");
+    }
+    // About 10 % of the scan's ~20 000 points were kept apart.
+    let total: usize = total.parse().unwrap();
+    assert!((1000..4000).contains(&total), "{out}");
+    // The record says what it was fitted on and from what.
+    let info = model_record(&model);
+    let from = info.prop(meta::FINE_TUNED_FROM).unwrap();
+    assert!(
+        from.contains("built-in") || from.contains("s3-b4"),
+        "{from}"
+    );
+    let data = info.prop(meta::TRAINING_DATA).unwrap();
+    assert!(
+        data.contains("self-supervised scenes (no GT): kitti_object_000000"),
+        "{data}"
+    );
+    assert!(info.prop(meta::LOSS).unwrap().contains("BCE"));
+}
+
+#[cfg(feature = "train")]
+#[test]
+fn train_on_real_frames_records_the_split_and_refuses_an_unknown_validation_frame() {
+    use superdense::model::meta;
+    let Some(mb) = shared("middlebury_2001_2003") else {
+        return;
+    };
+    let d = tempfile::tempdir().unwrap();
+    let model = d.path().join("real.onnx");
+    let args = |val: &'static str, out: &Path| -> Vec<String> {
+        [
+            "train",
+            "--real",
+            s(&mb),
+            "--val-frames",
+            val,
+            "--scenes",
+            "1",
+            "--size",
+            "96x64",
+            "--max-disp",
+            "16",
+            "--steps",
+            "4",
+            "--max-patches",
+            "16",
+            "--val-scenes",
+            "1",
+            "--out",
+            s(out),
+        ]
+        .iter()
+        .map(|a| a.to_string())
+        .collect()
+    };
+    let a = args("teddy", &model);
+    ok(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    let info = model_record(&model);
+    let split = info.prop(meta::SPLIT).unwrap();
+    assert_eq!(
+        split,
+        "train: middlebury_2001_2003/cones, middlebury_2001_2003/tsukuba, \
+         middlebury_2001_2003/venus; validation: middlebury_2001_2003/teddy"
+    );
+    let val = info.prop(meta::VALIDATION).unwrap();
+    assert!(val.contains("middlebury_2001_2003 15.0 %: s3 "), "{val}");
+    // With real frames the same command still trains the same weights, bit for bit.
+    let again = d.path().join("again.onnx");
+    let a = args("teddy", &again);
+    ok(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    let weights = |p: &Path| {
+        let bytes = std::fs::read(p).unwrap();
+        let proto = superdense::model::onnx::decode(p, &bytes).unwrap();
+        let g = proto.graph.unwrap();
+        g.initializer
+            .into_iter()
+            .map(|t| (t.name, t.raw_data))
+            .collect::<Vec<_>>()
+    };
+    assert!(
+        weights(&model) == weights(&again),
+        "two runs trained different weights"
+    );
+    let bad = d.path().join("bad.onnx");
+    let a = args("teddy,nosuch", &bad);
+    let o = run(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--val-frames") && err.contains("nosuch"),
+        "{err}"
+    );
+    assert!(!bad.exists());
+}
+
 #[test]
 fn bench_times_s3_at_every_requested_batch_and_refuses_batch_0() {
     let o = ok(&[

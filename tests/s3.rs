@@ -236,6 +236,7 @@ fn onnxruntime_agrees_with_tract_on_the_shipped_models() {
         "assets/models/s3-b8.onnx",
         "assets/models/s3-b16.onnx",
         "assets/models/s3-b4-gsm.onnx",
+        "assets/models/s3-b4-real.onnx",
     ] {
         let path = root.join(file);
         let model = S3Model::load(Some(&path)).expect("load");

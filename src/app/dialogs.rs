@@ -42,6 +42,8 @@ pub enum Then {
     ExportConfidenceTable,
     /// A path parameter (`field`) of a method's settings, e.g. S³'s `model`.
     MethodFile(ExpansionId, &'static str),
+    /// Where *fit S³ to this scene* writes its model.
+    FitS3,
 }
 
 /// One request for a path.

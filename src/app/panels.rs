@@ -152,6 +152,15 @@ pub fn top_ui(ui: &mut egui::Ui, st: &AppState, out: &mut Vec<Command>) {
             }
         });
     }
+    if let Some(n) = st.notice() {
+        ui.horizontal(|ui| {
+            // Monospace: the report is a Markdown table, read as one.
+            ui.label(RichText::new(n).monospace());
+            if ui.small_button("dismiss").clicked() {
+                out.push(Command::DismissError);
+            }
+        });
+    }
 }
 
 fn signal_ui(ui: &mut egui::Ui, st: &AppState, out: &mut Vec<Command>) {
@@ -404,6 +413,25 @@ fn tools_ui(ui: &mut egui::Ui, st: &AppState, out: &mut Vec<Command>) {
             out.push(Command::ShowSweep(true));
         }
     });
+    if cfg!(feature = "train") {
+        ui.separator();
+        ui.heading("Fit S³");
+        if ui
+            .button("fit S³ to this scene…")
+            .on_hover_text(
+                "Fine-tunes S³'s current model on this scene's own sparse points, without GT: \
+                 each step holds out a part of them as the targets of the rest. A tenth is kept \
+                 apart to score the fit beside nearest and ad-hoc. Writes the model, then S³ \
+                 uses it. Runs in the background; Cancel stops it.",
+            )
+            .clicked()
+        {
+            ask(
+                out,
+                Ask::save("ONNX model", &["onnx"], "s3-fitted.onnx", Then::FitS3),
+            );
+        }
+    }
     ui.separator();
     ui.heading("Export");
     if ui

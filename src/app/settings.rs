@@ -193,6 +193,9 @@ pub enum Command {
     SweepText(String),
     StartSweep,
     ShowSweep(bool),
+    /// Fits S³ to the shown scene's signal without its GT (in the background, cancellable),
+    /// writes the model here and switches S³ to it.
+    FitS3(PathBuf),
     /// The shared value range of the value maps.
     Range(f32, f32),
     ResetRange,
@@ -257,6 +260,7 @@ impl Command {
             Then::ExportConfidenceFigure => Command::ExportConfidenceFigure(p),
             Then::ExportConfidenceTable => Command::ExportConfidenceTable(p),
             Then::MethodFile(id, field) => Command::MethodFile(id, field, p),
+            Then::FitS3 => Command::FitS3(p),
         }
     }
 }

@@ -25,6 +25,8 @@ pub struct AppState {
     pub(super) load: LoadSpec,
     pub(super) loaded: Option<Box<Loaded>>,
     pub(super) error: Option<String>,
+    /// A result to read that is not an error (the report of *fit S³ to this scene*).
+    pub(super) notice: Option<String>,
     pub(super) cache: HashMap<String, Arc<RunOutput>>,
     /// The run ids last sent to the worker (it computes them in this order).
     pub(super) sent: Vec<String>,
@@ -59,6 +61,8 @@ pub struct AppState {
     pub(super) show_confidence: bool,
     /// Paths asked for and not yet handed to the window's dialogs.
     pub(super) asks: Vec<super::dialogs::Ask>,
+    /// Steps of *fit S³ to this scene* (the CLI's self-supervised default; tests take fewer).
+    pub(super) fit_steps: usize,
 }
 
 /// The inspector at one pixel: one explanation per shown run (its id), or why there is none.
@@ -123,6 +127,7 @@ impl AppState {
             load,
             loaded: None,
             error,
+            notice: None,
             cache: HashMap::new(),
             sent: Vec::new(),
             stopped: HashSet::new(),
@@ -147,6 +152,7 @@ impl AppState {
             show_inspector: false,
             show_confidence: false,
             asks: Vec::new(),
+            fit_steps: 300,
         }
     }
 
@@ -340,6 +346,10 @@ impl AppState {
     pub fn error(&self) -> Option<&str> {
         self.error.as_deref()
     }
+    /// A result shown until dismissed (not an error).
+    pub fn notice(&self) -> Option<&str> {
+        self.notice.as_deref()
+    }
     /// True while a 3D recording is being built or sent.
     pub fn recording_busy(&self) -> bool {
         self.recording.is_some()
@@ -438,12 +448,16 @@ impl AppState {
             }
             Command::Cancel => self.cancel(),
             Command::Retry => self.stopped.clear(),
-            Command::DismissError => self.error = None,
+            Command::DismissError => {
+                self.error = None;
+                self.notice = None;
+            }
             Command::Ask(a) => self.asks.push(*a),
             Command::Note(n) => self.error = Some(n),
             Command::MethodFile(id, field, p) => self.set_method_file(id, field, p),
             Command::SweepText(t) => self.sweep_text = t,
             Command::StartSweep => self.start_sweep(),
+            Command::FitS3(p) => self.start_fit(p),
             Command::ShowSweep(on) => self.show_sweep = on && self.sweep.is_some(),
             Command::Range(lo, hi) => self.range = Some((lo, hi)),
             Command::ResetRange => {
@@ -663,6 +677,7 @@ impl AppState {
                 self.sent.clear();
                 self.stopped.clear();
                 self.error = None;
+                self.notice = None;
             }
             Response::Failed(e) => self.error = Some(e),
             Response::RunFailed {
@@ -695,6 +710,28 @@ impl AppState {
                 if self.same_generation(generation) {
                     self.sweep = Some(rows);
                     self.show_sweep = true;
+                }
+            }
+            #[cfg(feature = "train")]
+            Response::Fitted {
+                generation,
+                path,
+                report,
+            } => {
+                if self.same_generation(generation) {
+                    let id = crate::expand::s3::ID;
+                    let mut p: crate::expand::s3::S3Params =
+                        self.settings.params.get(id).unwrap_or_default();
+                    p.model = Some(path.clone());
+                    self.settings.params.set(id, &p);
+                    // A model written again at the same path gives the same run ids.
+                    self.cache.retain(|_, r| r.record.expansion != id);
+                    self.sent.clear();
+                    self.stopped.clear();
+                    self.notice = Some(format!(
+                        "S³ fitted to this scene; S³ now uses {}\n\n{report}",
+                        path.display()
+                    ));
                 }
             }
             Response::Slice { generation, slices } => {
@@ -782,7 +819,7 @@ impl AppState {
         if let Some(a) = self.activity() {
             if a.run
                 .as_ref()
-                .is_some_and(|r| r != worker::SWEEP_ID && !ids.contains(r))
+                .is_some_and(|r| r != worker::SWEEP_ID && r != worker::FIT_ID && !ids.contains(r))
             {
                 a.control.cancel();
             }
@@ -912,6 +949,30 @@ impl AppState {
             guidance: self.settings.guidance,
             params: self.settings.params.clone(),
         });
+    }
+
+    /// Asks the worker to fit S³ (its current model) to the shown scene's signal.
+    fn start_fit(&mut self, out: PathBuf) {
+        #[cfg(feature = "train")]
+        {
+            if self.loaded.is_none() {
+                self.error = Some("fit S³: no scene loaded".into());
+                return;
+            }
+            let model = self
+                .settings
+                .params
+                .get::<crate::expand::s3::S3Params>(crate::expand::s3::ID)
+                .ok()
+                .and_then(|p| p.model);
+            let steps = self.fit_steps;
+            self.worker.send(Request::Fit { out, model, steps });
+        }
+        #[cfg(not(feature = "train"))]
+        {
+            let _ = out;
+            self.error = Some("fit S³: this build has no training (feature `train`)".into());
+        }
     }
 
     /// Hands the scene, the base and every cached run to rerun on a thread of its own.
@@ -1098,6 +1159,52 @@ mod tests {
         let e = s.error().unwrap_or_default();
         assert!(e.starts_with("Ad-hoc: largest colour difference"), "{e}");
         assert!(!e.contains("--"), "{e}");
+    }
+
+    /// *Fit S³ to this scene* writes a model, reports it beside the baselines and switches S³
+    /// to it; a fit cancelled midway writes nothing and leaves the app idle.
+    #[cfg(feature = "train")]
+    #[test]
+    fn fit_s3_to_the_shown_scene_writes_a_model_and_switches_to_it() {
+        use crate::expand::s3::{S3Params, ID};
+        let mut s = state();
+        settle(&mut s, "the first result", AppState::has_result);
+        s.fit_steps = 20;
+        let d = tempfile::tempdir().unwrap();
+        let out = d.path().join("fitted.onnx");
+        s.apply(Command::FitS3(out.clone()));
+        settle(&mut s, "the fit", |s| {
+            s.error().is_some() || s.notice().is_some()
+        });
+        assert!(s.error().is_none(), "{:?}", s.error());
+        let note = s.notice().unwrap_or_default().to_string();
+        for row in [
+            "| nearest |",
+            "| adhoc |",
+            "| s3 before fitting (rate 1) |",
+            "| s3 fitted (rate 1) |",
+        ] {
+            assert!(note.contains(row), "{note}");
+        }
+        assert!(out.is_file());
+        let p: S3Params = s.settings.params.get(ID).unwrap();
+        assert_eq!(p.model.as_deref(), Some(out.as_path()));
+        // Cancelled: nothing written, the scene still shown.
+        s.apply(Command::DismissError);
+        s.fit_steps = 1_000_000;
+        let never = d.path().join("cancelled.onnx");
+        s.apply(Command::FitS3(never.clone()));
+        settle(&mut s, "the fit to start", |s| {
+            s.activity().is_some_and(|a| a.what.starts_with("fitting"))
+        });
+        s.apply(Command::Cancel);
+        settle(&mut s, "the fit to stop", |s| s.activity().is_none());
+        assert!(!never.exists());
+        assert!(
+            s.loaded().is_some() && s.error().is_none(),
+            "{:?}",
+            s.error()
+        );
     }
 
     /// A density sweep stops on Cancel like a run: no rows arrive and the app is idle, its

@@ -20,6 +20,8 @@ use crate::sweep::{SweepRow, SweepSpec};
 
 /// The activity id of a running density sweep (cancelled like a run).
 pub const SWEEP_ID: &str = "sweep";
+/// The activity id of a running *fit S³ to this scene* (cancelled like a run).
+pub const FIT_ID: &str = "fit";
 use crate::Map;
 
 /// What to load: the scene, how to draw its signal, and the whole pipeline configuration
@@ -94,6 +96,14 @@ pub enum Request {
         guidance: GuidanceId,
         params: ExpandConfig,
     },
+    /// Fit S³ (`model`; `None`: the built-in one) to the shown scene's signal, without its GT,
+    /// and write the fitted model to `out`.
+    #[cfg(feature = "train")]
+    Fit {
+        out: std::path::PathBuf,
+        model: Option<std::path::PathBuf>,
+        steps: usize,
+    },
 }
 
 pub enum Response {
@@ -123,6 +133,13 @@ pub enum Response {
     Sweep {
         generation: u64,
         rows: Vec<SweepRow>,
+    },
+    /// A fit finished: the model file and the before / after table on the held-out points.
+    #[cfg(feature = "train")]
+    Fitted {
+        generation: u64,
+        path: std::path::PathBuf,
+        report: String,
     },
     /// The inspector's explanations at (x, y), one per key (or why it has none).
     Explain {
@@ -286,8 +303,16 @@ fn serve(rx: Receiver<Request>, tx: Sender<Response>, status: Status, wake: impl
         let mut slice: Option<(RunKey, usize, usize)> = None;
         let mut explain: Option<(Vec<RunKey>, usize, usize)> = None;
         let mut sweep: Option<SweepSpec> = None;
+        #[cfg(feature = "train")]
+        let mut fit: Option<(std::path::PathBuf, Option<std::path::PathBuf>, usize)> = None;
+        #[cfg(not(feature = "train"))]
+        let fit: Option<()> = None;
         loop {
-            let idle = runs.is_empty() && slice.is_none() && sweep.is_none() && explain.is_none();
+            let idle = runs.is_empty()
+                && slice.is_none()
+                && sweep.is_none()
+                && explain.is_none()
+                && fit.is_none();
             let first = if idle {
                 match rx.recv() {
                     Ok(r) => Some(r),
@@ -319,6 +344,8 @@ fn serve(rx: Receiver<Request>, tx: Sender<Response>, status: Status, wake: impl
                         },
                     })
                 }
+                #[cfg(feature = "train")]
+                Request::Fit { out, model, steps } => fit = Some((out, model, steps)),
             };
             if let Some(r) = first {
                 take(r);
@@ -375,6 +402,34 @@ fn serve(rx: Receiver<Request>, tx: Sender<Response>, status: Status, wake: impl
                         slices: Box::new(s),
                     }),
                     Err(e) => send(Response::Failed(describe_for_people(&e))),
+                }
+                continue;
+            }
+            #[cfg(feature = "train")]
+            if let Some((out, model, steps)) = fit.take() {
+                let what = "fitting S³ to this scene".to_string();
+                let control = start(&status, what, FIT_ID.into(), "steps");
+                let r = guarded("fitting S³", || {
+                    let fit = crate::learn::data::Fit {
+                        out: &out,
+                        model,
+                        steps,
+                        seed: spec.seed,
+                    };
+                    crate::learn::data::fit_scene(&scene, &signal, &fit, &control)
+                });
+                set(&status, None);
+                match r {
+                    Ok(report) => send(Response::Fitted {
+                        generation,
+                        path: out,
+                        report,
+                    }),
+                    Err(crate::Error::Cancelled) => {}
+                    Err(e) => send(Response::Failed(format!(
+                        "fit S³: {}",
+                        describe_for_people(&e)
+                    ))),
                 }
                 continue;
             }

@@ -178,6 +178,42 @@ pub struct TrainArgs {
     /// disparity under the matcher's cost curve modulated by Eq. 7 with the step's C and G_exp.
     #[arg(long, default_value_t = 0.0)]
     pub gsm_loss: f64,
+    /// Real frames to train on beside the synthetic ones: a dataset root (any layout `eval`
+    /// reads) whose frames have a ground truth; repeat for more. Never an evaluation scene.
+    #[arg(long)]
+    pub real: Vec<PathBuf>,
+    /// Frames of the --real datasets kept for validation (ids or dataset/id, comma-separated):
+    /// scored during and after training, never trained on. The split goes into the model.
+    #[arg(long, value_delimiter = ',')]
+    pub val_frames: Vec<String>,
+    /// Share of the steps drawn from the real frames (and self-supervised scenes).
+    #[arg(long, default_value_t = 0.5)]
+    pub real_share: f32,
+    /// Fit to scenes without ground truth (a LiDAR scan, a sparse map): each step a random part
+    /// of a scene's own points is held out as the target of the rest. Starts from the built-in
+    /// model unless --init says otherwise; reports the error on 10 % of the points that training
+    /// never sees, before and after, beside nearest and ad-hoc.
+    #[arg(long, num_args = 1..)]
+    pub self_supervised: Vec<PathBuf>,
+    /// Share of a self-supervised scene's points held out as targets on each step.
+    #[arg(long, default_value_t = 0.2)]
+    pub holdout: f32,
+    /// Weight of the correctness term: binary cross-entropy of each patch pixel's confidence
+    /// against whether the patch's value is within τ (1 px; depth 5 %) of the truth there.
+    #[arg(long, default_value_t = 0.0)]
+    pub bce: f64,
+    /// Start from this model's weights: a file, or `builtin` (the default with
+    /// --self-supervised). Its network size and P replace --base and --patch.
+    #[arg(long)]
+    pub init: Option<String>,
+    /// The network's input channels, comma-separated: r, g, b, gray, sparse_logratio,
+    /// sparse_mask, radius, color_distance (the model file lists them; S³ builds what it says).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "r,g,b,sparse_logratio,sparse_mask,radius"
+    )]
+    pub channels: Vec<String>,
 }
 
 #[derive(Args, Debug, Clone)]

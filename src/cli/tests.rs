@@ -214,3 +214,36 @@ fn a_read_error_names_its_reason_once() {
     let m = message(&wrapped);
     assert!(m.contains("frame 3") && m.contains("no such file"), "{m}");
 }
+
+/// The app's *fit to this scene* trains with the CLI's self-supervised defaults.
+#[cfg(feature = "train")]
+#[test]
+fn the_apps_fit_uses_the_clis_self_supervised_defaults() {
+    use crate::learn::train::{Init, TrainConfig, FIT_STEPS};
+    let steps = FIT_STEPS.to_string();
+    let Some(Command::Train(a)) = parse(&[
+        "train",
+        "--self-supervised",
+        "scene",
+        "--scenes",
+        "0",
+        "--bce",
+        "1",
+        "--steps",
+        &steps,
+        "--val-scenes",
+        "0",
+        "--out",
+        "fit.onnx",
+    ])
+    .command
+    else {
+        panic!("not train");
+    };
+    let from_flags = super::train::config_of(&a, "c".into()).unwrap();
+    let fit = TrainConfig {
+        self_supervised: vec!["scene".into()],
+        ..TrainConfig::fit("fit.onnx".into(), Init::Builtin, "c".into())
+    };
+    assert_eq!(from_flags, fit);
+}

@@ -51,7 +51,7 @@ pub const BUILTIN_NAME: &str = concat!(
 /// The largest `--s3-batch` (and `bench --s3-bench-batch`) accepted.
 pub const MAX_BATCH: usize = 4096;
 
-fn builtin_bytes() -> Option<&'static [u8]> {
+pub fn builtin_bytes() -> Option<&'static [u8]> {
     Some(include_bytes!(concat!(
         "../../assets/models/",
         builtin_stem!(),
@@ -146,29 +146,36 @@ impl S3Model {
         })
     }
 
-    /// The model of `params` (loaded once per file and kept).
+    /// The model of `params` (loaded once per file content and kept: a file written again,
+    /// as the app's *fit to this scene* does, loads again).
     pub fn load(model: Option<&Path>) -> Result<Arc<S3Model>> {
-        static LOADED: OnceLock<Mutex<HashMap<Option<PathBuf>, Arc<S3Model>>>> = OnceLock::new();
-        let key = model.map(Path::to_path_buf);
+        type Loaded = HashMap<(Option<PathBuf>, u64), Arc<S3Model>>;
+        static LOADED: OnceLock<Mutex<Loaded>> = OnceLock::new();
+        let (bytes, name, path): (std::borrow::Cow<[u8]>, String, &Path) = match model {
+            Some(p) => (
+                std::fs::read(p).map_err(|e| Error::read(p, e))?.into(),
+                p.display().to_string(),
+                p,
+            ),
+            None => (
+                builtin_bytes()
+                    .ok_or_else(|| {
+                        Error::param(
+                            "model",
+                            "this build has no built-in S³ model; pass --model FILE.onnx",
+                        )
+                    })?
+                    .into(),
+                BUILTIN_NAME.into(),
+                Path::new(BUILTIN_NAME),
+            ),
+        };
+        let key = (model.map(Path::to_path_buf), digest(&bytes));
         let cache = LOADED.get_or_init(Default::default);
         if let Some(m) = cache.lock().ok().and_then(|c| c.get(&key).cloned()) {
             return Ok(m);
         }
-        let m = Arc::new(match model {
-            Some(p) => {
-                let bytes = std::fs::read(p).map_err(|e| Error::read(p, e))?;
-                S3Model::from_bytes(p, p.display().to_string(), &bytes)?
-            }
-            None => {
-                let bytes = builtin_bytes().ok_or_else(|| {
-                    Error::param(
-                        "model",
-                        "this build has no built-in S³ model; pass --model FILE.onnx",
-                    )
-                })?;
-                S3Model::from_bytes(Path::new(BUILTIN_NAME), BUILTIN_NAME.into(), bytes)?
-            }
-        });
+        let m = Arc::new(S3Model::from_bytes(path, name, &bytes)?);
         if let Ok(mut c) = cache.lock() {
             c.insert(key, m.clone());
         }

@@ -5,6 +5,8 @@
 pub mod arch;
 #[cfg(feature = "train")]
 pub mod conv;
+#[cfg(feature = "train")]
+pub mod data;
 pub mod onnx;
 pub mod synth;
 #[cfg(feature = "train")]

@@ -246,3 +246,78 @@ fn join(v: &[f32; 3]) -> String {
         .collect::<Vec<_>>()
         .join(",")
 }
+
+/// The network size, P, inputs and weights of a model file this project wrote (the start of a
+/// fine-tuning run, `superdense train --init`). A model of another shape is refused by name:
+/// only [`Arch`]'s networks can be trained further here.
+pub fn read_weights(
+    path: &std::path::Path,
+    bytes: &[u8],
+) -> Result<(Arch, usize, InputSpec, Weights)> {
+    let proto = crate::model::onnx::decode(path, bytes)?;
+    let info = crate::model::onnx::check_contract(path, &proto)?;
+    let arch = info
+        .prop(meta::ARCH)
+        .and_then(|a| Arch::parse(a, info.spec.channels.len()))
+        .ok_or_else(|| {
+            Error::format(
+                path,
+                format!(
+                    "{} is missing or not a network this project trains (unet2-bN)",
+                    meta::ARCH
+                ),
+            )
+        })?;
+    let graph = proto
+        .graph
+        .as_ref()
+        .ok_or_else(|| Error::format(path, "the model has no graph"))?;
+    let mut weights = Weights::new();
+    for t in &graph.initializer {
+        if t.data_type != pb::tensor_proto::DataType::Float as i32 {
+            continue;
+        }
+        let data: Vec<f32> = if !t.float_data.is_empty() {
+            t.float_data.clone()
+        } else {
+            t.raw_data
+                .chunks_exact(4)
+                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                .collect()
+        };
+        let dims: Vec<usize> = t.dims.iter().map(|&d| d.max(0) as usize).collect();
+        if data.len() != dims.iter().product::<usize>() {
+            return Err(Error::format(
+                path,
+                format!(
+                    "tensor {} holds {} values for shape {dims:?}",
+                    t.name,
+                    data.len()
+                ),
+            ));
+        }
+        weights.insert(t.name.clone(), (dims, data));
+    }
+    for c in arch.convs() {
+        let want = [
+            (
+                format!("{}.weight", c.name),
+                vec![c.out_ch, c.in_ch, c.kernel, c.kernel],
+            ),
+            (format!("{}.bias", c.name), vec![c.out_ch]),
+        ];
+        for (key, dims) in want {
+            match weights.get(&key) {
+                Some((d, _)) if *d == dims => {}
+                Some((d, _)) => {
+                    return Err(Error::format(
+                        path,
+                        format!("{key} has shape {d:?}, {} needs {dims:?}", arch.name()),
+                    ))
+                }
+                None => return Err(Error::format(path, format!("{key} is missing"))),
+            }
+        }
+    }
+    Ok((arch, info.patch, info.spec, weights))
+}

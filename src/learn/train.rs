@@ -21,16 +21,19 @@ use rand_chacha::ChaCha8Rng;
 
 use super::arch::Arch;
 use super::onnx::Weights;
-use super::synth::{render, SynthParams, SynthScene};
+use super::synth::{render, SynthParams};
+use crate::control::Control;
 use crate::guide::gsm::GsmParams;
 use crate::model::{extract_patches, meta, InputSpec, SparseLookup};
+use crate::scene::Representation;
 use crate::signal::{sample, SparsePoint, SparseSignal};
 use crate::stereo::cost::MAX_COST;
 use crate::stereo::{match_pair, match_pair_keeping_volumes, StereoParams};
 use crate::{Error, Map, Result};
+use image::RgbImage;
 
 /// Every setting of a training run (all recorded in the model's metadata).
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct TrainConfig {
     pub arch: Arch,
     pub patch: usize,
@@ -75,6 +78,91 @@ pub struct TrainConfig {
     /// under the matcher's cost curve at each loss pixel, modulated by Eq. 7 with this step's
     /// C and G_exp ([`gsm_terms`]).
     pub gsm_loss: f64,
+    /// Real frames to train on: dataset roots (any layout `superdense eval` reads) whose
+    /// frames have a ground truth.
+    pub real: Vec<PathBuf>,
+    /// Ids of the `real` frames kept for validation (scored, never trained on).
+    pub val_frames: Vec<String>,
+    /// Share of the steps drawn from the real training frames (when there are synthetic ones
+    /// too).
+    pub real_share: f32,
+    /// Scenes with only an image and sparse points (no GT): self-supervised fitting.
+    pub self_supervised: Vec<PathBuf>,
+    /// Share of a self-supervised scene's points held out each step as the targets.
+    pub holdout: f32,
+    /// Weight of the correctness term: binary cross-entropy of each patch pixel's C_k against
+    /// whether the patch's value is within τ of D* there (0: recipes 1–4).
+    pub bce: f64,
+    /// Start from this model's weights (fine-tuning) instead of the seeded initialisation.
+    pub init: Option<Init>,
+    /// The network's input channels (a fine-tuning run keeps its model's).
+    pub channels: Vec<crate::model::Channel>,
+}
+
+/// Steps of the app's *fit to this scene* (and the CLI's usual self-supervised run).
+pub const FIT_STEPS: usize = 300;
+
+impl TrainConfig {
+    /// A self-supervised fit of `init` to scenes given to [`train_on`], written to `out`: the
+    /// defaults of `superdense train --self-supervised … --scenes 0 --bce 1 --steps 300
+    /// --val-scenes 0` (a test checks that the two agree).
+    pub fn fit(out: PathBuf, init: Init, command: String) -> TrainConfig {
+        TrainConfig {
+            arch: Arch {
+                base: 4,
+                in_channels: 0,
+            },
+            patch: 16,
+            steps: FIT_STEPS,
+            max_minutes: 30.0,
+            max_patches: 256,
+            lr: 1e-3,
+            lambda1: 5.0,
+            lambda2: 0.0,
+            seed: 0,
+            scenes: 0,
+            width: 192,
+            height: 144,
+            max_disp: 24.0,
+            textureless: 0.1,
+            ground: 0.5,
+            clip: 5.0,
+            lidar: 0.3,
+            cosine: true,
+            out,
+            command,
+            window: true,
+            val_scenes: 0,
+            val_every: 1000,
+            gsm_loss: 0.0,
+            real: Vec::new(),
+            val_frames: Vec::new(),
+            real_share: 0.5,
+            self_supervised: Vec::new(),
+            holdout: 0.2,
+            bce: 1.0,
+            init: Some(init),
+            channels: InputSpec::default().channels,
+        }
+    }
+}
+
+/// Where a fine-tuning run starts.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Init {
+    /// The model built into the binary.
+    Builtin,
+    File(PathBuf),
+}
+
+impl Init {
+    /// The model file (`None`: the built-in model), as S³'s `model` setting names it.
+    pub fn file(&self) -> Option<PathBuf> {
+        match self {
+            Init::Builtin => None,
+            Init::File(p) => Some(p.clone()),
+        }
+    }
 }
 
 impl TrainConfig {
@@ -83,10 +171,10 @@ impl TrainConfig {
         if self.arch.base == 0 || self.arch.base > 64 {
             return Err(Error::param("base", "must be in 1..=64"));
         }
-        if self.steps == 0 || self.scenes == 0 || self.max_patches == 0 {
+        if self.steps == 0 || self.max_patches == 0 {
             return Err(Error::input(
                 "train",
-                "--steps, --scenes and --max-patches must be at least 1",
+                "--steps and --max-patches must be at least 1",
             ));
         }
         if self.width < 32 || self.height < 32 || self.width > 4096 || self.height > 4096 {
@@ -122,6 +210,37 @@ impl TrainConfig {
         }
         if !(self.lr > 0.0 && self.lambda1 >= 0.0 && self.lambda2 >= 0.0) {
             return Err(Error::input("train", "need --lr > 0, λ1 ≥ 0, λ2 ≥ 0"));
+        }
+        if !(0.0..=1.0).contains(&self.real_share) {
+            return Err(Error::param("real_share", "must be in [0, 1]"));
+        }
+        if !(self.holdout > 0.0 && self.holdout < 1.0) {
+            return Err(Error::param(
+                "holdout",
+                "must be in (0, 1): the share of a scene's points held out as targets",
+            ));
+        }
+        let mut seen = Vec::new();
+        for c in &self.channels {
+            if seen.contains(c) {
+                return Err(Error::param(
+                    "channels",
+                    format!("{} is listed twice", c.name()),
+                ));
+            }
+            seen.push(*c);
+        }
+        if self.channels.is_empty() {
+            return Err(Error::param("channels", "needs at least one channel"));
+        }
+        if !(self.bce >= 0.0 && self.bce.is_finite()) {
+            return Err(Error::param("bce", "must be a finite number ≥ 0 (0: off)"));
+        }
+        if !self.val_frames.is_empty() && self.real.is_empty() {
+            return Err(Error::param(
+                "val_frames",
+                "needs --real datasets to pick them from",
+            ));
         }
         if !(self.gsm_loss >= 0.0 && self.gsm_loss.is_finite()) {
             return Err(Error::param(
@@ -259,12 +378,98 @@ pub fn weights_of(net: &Net) -> Result<Weights> {
     Ok(out)
 }
 
-/// A training scene: the pair, its exact disparity and the matcher's D.
+/// A network holding `weights` (as [`weights_of`] gives them, or a model file's).
+pub fn net_from_weights(arch: Arch, weights: &Weights) -> Result<Net> {
+    let dev = Device::Cpu;
+    let mut convs = Vec::new();
+    for shape in arch.convs() {
+        let (k, cin, cout) = (shape.kernel, shape.in_ch, shape.out_ch);
+        let get = |key: String| {
+            weights
+                .get(&key)
+                .ok_or_else(|| Error::input("model weights", format!("{key} is missing")))
+        };
+        let (_, oihw) = get(format!("{}.weight", shape.name))?;
+        let (_, bias) = get(format!("{}.bias", shape.name))?;
+        if oihw.len() != cout * cin * k * k || bias.len() != cout {
+            return Err(Error::input(
+                "model weights",
+                format!("{} does not have {}'s shape", shape.name, arch.name()),
+            ));
+        }
+        let mut wm = vec![0f32; cout * cin * k * k];
+        for o in 0..cout {
+            for ci in 0..cin {
+                for dy in 0..k {
+                    for dx in 0..k {
+                        let r = (dy * k + dx) * cin + ci;
+                        wm[r * cout + o] = oihw[((o * cin + ci) * k + dy) * k + dx];
+                    }
+                }
+            }
+        }
+        let var = |v: Vec<f32>, dims: (usize, usize)| -> Result<Var> {
+            let t = Tensor::from_vec(v, dims, &dev).map_err(ce)?;
+            Var::from_tensor(&t).map_err(ce)
+        };
+        convs.push(ConvVars {
+            shape,
+            w: var(wm, (k * k * cin, cout))?,
+            b: var(bias.clone(), (1, cout))?,
+        });
+    }
+    Ok(Net { arch, convs })
+}
+
+/// The file name and bytes a fine-tuning run starts from.
+fn init_bytes(init: &Init) -> Result<(PathBuf, Vec<u8>)> {
+    match init {
+        Init::File(p) => Ok((p.clone(), std::fs::read(p).map_err(|e| Error::read(p, e))?)),
+        Init::Builtin => {
+            let bytes = crate::expand::s3::builtin_bytes().ok_or_else(|| {
+                Error::param(
+                    "init",
+                    "this build has no built-in model; pass --init FILE.onnx",
+                )
+            })?;
+            Ok((
+                PathBuf::from(crate::expand::s3::BUILTIN_NAME),
+                bytes.to_vec(),
+            ))
+        }
+    }
+}
+
+/// A training scene: an image, its exact values D* and, where a right image exists, the
+/// matcher's D. Synthetic pairs, real frames (`--real`) and self-supervised scenes
+/// (`--self-supervised`) are all this.
 pub struct Sample {
-    pub scene: SynthScene,
-    pub base: Map,
+    /// Where it came from: `synthetic 12`, or the dataset and frame id.
+    pub name: String,
+    pub left: RgbImage,
+    /// D*, `NaN` where unknown (dense for synthetic scenes; real GT has holes; empty for
+    /// self-supervised scenes, whose targets are drawn each step from [`Sample::own`]).
+    pub gt: Map,
+    /// Disparity (px) or depth (m): sets the tolerance τ every error is measured in.
+    pub repr: Representation,
+    /// The matcher's D (stereo scenes in disparity); `None` for RGB-D frames and scenes without
+    /// a right image, which train C through Eq. 1 and the correctness term only.
+    pub base: Option<Map>,
     /// The matcher's cost volumes, kept only for the GSM term.
     pub volumes: Option<CostCurves>,
+    /// Self-supervised: the scene's own sparse points (a LiDAR scan, a sparse map), less the
+    /// evaluation points. Each step holds out a random share of them as the targets of the rest.
+    pub own: Option<SparseSignal>,
+}
+
+/// The tolerance τ at a true value `t`: 1 px for disparity, 5 % of the depth for depth (the
+/// reliability diagram's "within"). Every training error is measured in units of τ, so that
+/// disparity and depth frames weigh alike and synthetic disparity losses stay in px.
+pub fn tolerance(repr: Representation, t: f32) -> f32 {
+    match repr {
+        Representation::Disparity => 1.0,
+        Representation::Depth => (0.05 * t.abs()).max(1e-3),
+    }
 }
 
 /// The matcher's cost curves of a scene, pixel-major (`(y·w + x)·ndisp + d`): the raw
@@ -305,28 +510,31 @@ fn make_samples_from(
                 ground: cfg.ground,
             };
             let scene = render(cfg.width, cfg.height, &params, &mut rng);
+            let name = format!("synthetic {}", first + i as u64);
             let sp = StereoParams::default();
-            if !keep_volumes {
+            let (base, volumes) = if !keep_volumes {
                 let base = match_pair(&scene.left, &scene.right, ndisp, &sp)?.disparity;
-                return Ok(Sample {
-                    scene,
-                    base,
-                    volumes: None,
-                });
-            }
-            let (matched, cv, aggregated) =
-                match_pair_keeping_volumes(&scene.left, &scene.right, ndisp, &sp)?;
-            let base = matched.disparity;
-            debug_assert_eq!((cv.offset, aggregated.offset), (0, 0));
-            Ok(Sample {
-                scene,
-                base,
-                volumes: Some(CostCurves {
+                (base, None)
+            } else {
+                let (matched, cv, aggregated) =
+                    match_pair_keeping_volumes(&scene.left, &scene.right, ndisp, &sp)?;
+                debug_assert_eq!((cv.offset, aggregated.offset), (0, 0));
+                let curves = CostCurves {
                     ndisp,
                     raw: cv.data,
                     aggregated: aggregated.data,
                     paths: sp.paths,
-                }),
+                };
+                (matched.disparity, Some(curves))
+            };
+            Ok(Sample {
+                name,
+                left: scene.left,
+                gt: scene.disparity,
+                repr: Representation::Disparity,
+                base: Some(base),
+                volumes,
+                own: None,
             })
         })
         .collect()
@@ -420,28 +628,45 @@ fn draw_window(
     }
 }
 
-/// One held-out score: output guidance (Eq. 3) at one density, over every non-source pixel
-/// with a GT and a matcher value, averaged over the held-out scenes.
+/// One held-out score, averaged over a set of held-out scenes: output guidance (Eq. 3) over
+/// every non-source pixel with a GT and a D; on scenes without a D, G_exp alone over the pixels
+/// S³ covers (`nearest` on the same pixels). Errors in units of τ ([`tolerance`]: px on
+/// disparity scenes), "bad" = error > 3τ (bad-3 in disparity).
 #[derive(Clone, Debug)]
 pub struct ValRow {
+    /// `synthetic`, or the real frames' dataset.
+    pub set: String,
     pub signal: ValSignal,
-    /// Mean |D_out − D*| (px) with S³ (sample rate 25 %, as the CLI's default), `nearest`,
-    /// and the matcher alone.
+    /// "px" when every scene of the set is in disparity, else "τ".
+    pub unit: &'static str,
+    /// Mean error with S³ (sample rate 25 %, as the CLI's default) and `nearest`.
     pub s3: f64,
     pub nearest: f64,
-    pub matcher: f64,
-    /// Bad-3 (%) of S³ and `nearest`.
+    /// The matcher alone, where the scenes have a D.
+    pub matcher: Option<f64>,
+    /// Bad (%) of S³ and `nearest`.
     pub s3_bad3: f64,
     pub nearest_bad3: f64,
+    /// Share of the scored pixels (GT, not a source) that S³ covers on the scenes without a D
+    /// (1 where every scene has one).
+    pub coverage: f64,
 }
 
 impl std::fmt::Display for ValRow {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let u = self.unit;
         write!(
             f,
-            "{}: s3 {:.3} px / {:.2} %, nearest {:.3} px / {:.2} %, matcher {:.3} px",
-            self.signal, self.s3, self.s3_bad3, self.nearest, self.nearest_bad3, self.matcher
-        )
+            "{} {}: s3 {:.3} {u} / {:.2} %, nearest {:.3} {u} / {:.2} %",
+            self.set, self.signal, self.s3, self.s3_bad3, self.nearest, self.nearest_bad3
+        )?;
+        if let Some(m) = self.matcher {
+            write!(f, ", matcher {m:.3} {u}")?;
+        }
+        if self.coverage < 1.0 {
+            write!(f, ", S³ covers {:.1} %", 100.0 * self.coverage)?;
+        }
+        Ok(())
     }
 }
 
@@ -476,74 +701,111 @@ pub const VAL_SIGNALS: [ValSignal; 3] = [
     },
 ];
 
-/// Scores `net` on held-out scenes (see [`ValRow`]): the same patches, merge (Eq. 1/2, the
-/// inference code's accumulator) and fusion as `superdense run --expansion s3 --guidance output`.
-pub fn validate(net: &Net, patch: usize, val: &[Sample]) -> Result<Vec<ValRow>> {
+/// Scores `net` on held-out scenes (see [`ValRow`]), one row per set and signal: the same
+/// patches, merge (Eq. 1/2, the inference code's accumulator) and fusion as
+/// `superdense run --expansion s3 --guidance output` (or `none` without a D).
+pub fn validate(net: &Net, patch: usize, spec: &InputSpec, val: &[Sample]) -> Result<Vec<ValRow>> {
     use crate::expand::aggregate::Accumulator;
     use crate::expand::s3::{add_patch, S3Params};
     use crate::expand::{make_expander, nearest, ExpandConfig};
     use crate::guide::output::fuse;
-    let spec = InputSpec::default();
     // The CLI's defaults: sample rate 25 %, seed 0.
     let cli = S3Params::default();
     let nearest = make_expander(nearest::ID, &ExpandConfig::default())?;
     let c = spec.channels.len();
     let pp = patch * patch;
-    let mut rows = Vec::new();
-    for &kind in &VAL_SIGNALS {
-        // Sums over scenes of: S³ error, nearest error, matcher error, S³ bad, nearest bad, n.
-        let mut sum = [0f64; 6];
-        for (i, s) in val.iter().enumerate() {
-            let gt = &s.scene.disparity;
-            let mut rng = ChaCha8Rng::seed_from_u64(i as u64);
-            let signal = match kind {
-                ValSignal::Uniform(d) => {
-                    sample::uniform(gt, d, &mut rng, "held-out synthetic GT", 0)?
-                }
-                ValSignal::Rows { every, fraction } => {
-                    lidar_rows(gt, every, i % every, fraction, &mut rng)?
-                }
-            };
-            let chosen =
-                crate::model::sample_points(signal.points.len(), cli.sample_rate, cli.seed);
-            let centres: Vec<SparsePoint> = chosen.iter().map(|&k| signal.points[k]).collect();
-            let (w, h) = (signal.width, signal.height);
-            let mut acc = Accumulator::new(w, h);
-            if !centres.is_empty() {
-                let mut input = vec![0f32; centres.len() * c * pp];
-                let lookup = SparseLookup::new(&signal);
-                extract_patches(&spec, patch, &s.scene.left, &lookup, &centres, &mut input);
-                let conf = forward_values(net, input, [centres.len(), c, patch, patch])?;
-                for (pt, cp) in centres.iter().zip(conf.chunks(pp)) {
-                    add_patch(&mut acc, pt, cp, patch);
-                }
-            }
-            let s3 = fuse(&acc.finish(&signal, centres.len()), &s.base)?;
-            let nn = fuse(&nearest.expand(&s.scene.left, &signal)?, &s.base)?;
-            let source = signal.mask();
-            for p in 0..w * h {
-                let (t, d) = (gt.data[p], s.base.data[p]);
-                if source[p] || !t.is_finite() || !d.is_finite() {
-                    continue;
-                }
-                let (e3, en) = ((s3.data[p] - t).abs(), (nn.data[p] - t).abs());
-                sum[0] += e3 as f64;
-                sum[1] += en as f64;
-                sum[2] += (d - t).abs() as f64;
-                sum[3] += (e3 > 3.0) as u8 as f64;
-                sum[4] += (en > 3.0) as u8 as f64;
-                sum[5] += 1.0;
-            }
+    let set_of = |s: &Sample| match s.name.split_once('/') {
+        Some((set, _)) => set.to_string(),
+        None => "synthetic".to_string(),
+    };
+    let mut sets: Vec<String> = Vec::new();
+    for s in val {
+        if !sets.contains(&set_of(s)) {
+            sets.push(set_of(s));
         }
-        let n = sum[5].max(1.0);
-        rows.push(ValRow {
-            signal: kind,
-            s3: sum[0] / n,
-            nearest: sum[1] / n,
-            matcher: sum[2] / n,
-            s3_bad3: 100.0 * sum[3] / n,
-            nearest_bad3: 100.0 * sum[4] / n,
-        });
+    }
+    let mut rows = Vec::new();
+    for set in &sets {
+        let members: Vec<&Sample> = val.iter().filter(|s| set_of(s) == *set).collect();
+        let all_disparity = members.iter().all(|s| s.repr == Representation::Disparity);
+        let all_with_d = members.iter().all(|s| s.base.is_some());
+        for &kind in &VAL_SIGNALS {
+            // Sums of: S³ error, nearest error, matcher error, S³ bad, nearest bad, n, and the
+            // pixels scored on scenes without D and the ones of those S³ covered.
+            let mut sum = [0f64; 8];
+            for (i, s) in members.iter().enumerate() {
+                let gt = &s.gt;
+                let mut rng = ChaCha8Rng::seed_from_u64(i as u64);
+                let signal = match kind {
+                    ValSignal::Uniform(d) => sample::uniform(gt, d, &mut rng, "held-out GT", 0)?,
+                    ValSignal::Rows { every, fraction } => {
+                        lidar_rows(gt, every, i % every, fraction, &mut rng)?
+                    }
+                };
+                let chosen =
+                    crate::model::sample_points(signal.points.len(), cli.sample_rate, cli.seed);
+                let centres: Vec<SparsePoint> = chosen.iter().map(|&k| signal.points[k]).collect();
+                let (w, h) = (signal.width, signal.height);
+                let mut acc = Accumulator::new(w, h);
+                if !centres.is_empty() {
+                    let mut input = vec![0f32; centres.len() * c * pp];
+                    let lookup = SparseLookup::new(&signal);
+                    extract_patches(spec, patch, &s.left, &lookup, &centres, &mut input);
+                    let conf = forward_values(net, input, [centres.len(), c, patch, patch])?;
+                    for (pt, cp) in centres.iter().zip(conf.chunks(pp)) {
+                        add_patch(&mut acc, pt, cp, patch);
+                    }
+                }
+                let expanded = acc.finish(&signal, centres.len());
+                let nn = nearest.expand(&s.left, &signal)?;
+                let (s3, nn) = match &s.base {
+                    Some(d) => (fuse(&expanded, d)?, fuse(&nn, d)?),
+                    None => (expanded.value, nn.value),
+                };
+                let source = signal.mask();
+                for p in 0..w * h {
+                    let t = gt.data[p];
+                    if source[p] || !t.is_finite() {
+                        continue;
+                    }
+                    let d = match &s.base {
+                        Some(b) if !b.data[p].is_finite() => continue,
+                        Some(b) => Some(b.data[p]),
+                        None => {
+                            sum[6] += 1.0;
+                            // Matched coverage: the pixels both cover (nearest stops at
+                            // its largest distance).
+                            if !(s3.data[p].is_finite() && nn.data[p].is_finite()) {
+                                continue;
+                            }
+                            sum[7] += 1.0;
+                            None
+                        }
+                    };
+                    let tau = tolerance(s.repr, t);
+                    let (e3, en) = ((s3.data[p] - t).abs() / tau, (nn.data[p] - t).abs() / tau);
+                    sum[0] += e3 as f64;
+                    sum[1] += en as f64;
+                    sum[2] += d.map_or(0.0, |d| ((d - t).abs() / tau) as f64);
+                    sum[3] += (e3 > 3.0) as u8 as f64;
+                    sum[4] += (en > 3.0) as u8 as f64;
+                    sum[5] += 1.0;
+                }
+            }
+            let n = sum[5].max(1.0);
+            let with_d_n = (sum[5] - sum[7]).max(1.0);
+            rows.push(ValRow {
+                set: set.clone(),
+                signal: kind,
+                unit: if all_disparity { "px" } else { "τ" },
+                s3: sum[0] / n,
+                nearest: sum[1] / n,
+                matcher: all_with_d.then_some(sum[2] / with_d_n),
+                s3_bad3: 100.0 * sum[3] / n,
+                nearest_bad3: 100.0 * sum[4] / n,
+                coverage: if sum[6] > 0.0 { sum[7] / sum[6] } else { 1.0 },
+            });
+        }
     }
     Ok(rows)
 }
@@ -561,7 +823,7 @@ struct Batch {
 fn build_batch(
     spec: &InputSpec,
     patch: usize,
-    s: &Sample,
+    left: &RgbImage,
     signal: &SparseSignal,
     chosen: &[SparsePoint],
 ) -> Result<Batch> {
@@ -572,7 +834,7 @@ fn build_batch(
     extract_patches(
         spec,
         patch,
-        &s.scene.left,
+        left,
         &SparseLookup::new(signal),
         chosen,
         &mut input,
@@ -597,12 +859,17 @@ fn build_batch(
     })
 }
 
-/// The loss terms of one scene (scalars): L_sup, λ1 term, λ2 term, and the mean
-/// |D_out − D*| of the plain matcher on the same pixels, for the log.
+/// The loss of one step, and its parts for the log.
 struct Losses {
     total: Tensor,
-    sup: f32,
-    base_err: f32,
+    /// L_sup (τ units), on steps whose scene has a D.
+    sup: Option<f32>,
+    /// The matcher's error on the same pixels.
+    base_err: Option<f32>,
+    /// Mean |G_exp − D*| (τ units) over the loss pixels.
+    g_err: f32,
+    /// The correctness term's BCE, when it is on.
+    bce: Option<f32>,
     /// Mean C (Eq. 2) over the same pixels: near 0 means the net stopped trusting any patch.
     mean_c: f32,
     /// The GSM term's numbers, when it is on.
@@ -633,15 +900,13 @@ fn fit_temperature(samples: &[Sample]) -> candle_core::Result<f32> {
         .take(16)
         .filter_map(|s| {
             let v = s.volumes.as_ref()?;
-            let (pixels, dstar): (Vec<u32>, Vec<f32>) = s
-                .scene
-                .disparity
-                .data
-                .iter()
-                .enumerate()
-                .filter(|(_, d)| d.is_finite())
-                .map(|(p, &d)| (p as u32, d))
-                .unzip();
+            let (pixels, dstar): (Vec<u32>, Vec<f32>) =
+                s.gt.data
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, d)| d.is_finite())
+                    .map(|(p, &d)| (p as u32, d))
+                    .unzip();
             Some((v, pixels, dstar))
         })
         .filter(|(_, pixels, _)| !pixels.is_empty())
@@ -734,10 +999,20 @@ fn gsm_terms(
     Ok((nll, log))
 }
 
+/// The loss of one step. Pixels: covered by a patch, not a source, with a finite D* in `gt`
+/// (this step's targets) and inside `region`. Errors are in units of τ ([`tolerance`]).
+/// - L_sup = |D_out − D*| with D_out from Eq. 3, on the pixels where the scene has a D;
+/// - λ1·C_detached·|D* − G_exp| + λ2·C (Eq. 4–5) on all of them;
+/// - with `--bce` μ: μ·BCE(C_k(p), [|d_k − D*(p)| ≤ τ]) over every patch pixel p of every
+///   expanded point k: each patch's own confidence learns where its value holds, so a patch
+///   that crosses a depth edge is taught to stop there (the edge bleeding of Eq. 1);
+/// - with `--gsm-loss` μ: the GSM term on scenes that kept their cost volumes.
+#[allow(clippy::too_many_arguments)]
 fn losses(
     net: &Net,
     cfg: &TrainConfig,
     s: &Sample,
+    gt: &Map,
     signal: &SparseSignal,
     batch: &Batch,
     region: Option<Window>,
@@ -757,16 +1032,24 @@ fn losses(
         }
     }
     let source = signal.mask();
-    let (mut tp, mut ta, mut d, mut dstar) = (vec![], vec![], vec![], vec![]);
+    let inside = |p: usize| region.is_none_or(|r| r.contains(p % w, p / w));
+    let (mut tp, mut ta, mut dstar, mut inv_tau) = (vec![], vec![], vec![], vec![]);
+    // The pixels (indices into tp) with a D, and D there.
+    let (mut with_d, mut d) = (vec![], vec![]);
     for p in 0..hw {
-        // The matcher's fill can leave a pixel without a value; it has no D to blend with.
-        let inside = region.is_none_or(|r| r.contains(p % w, p / w));
-        if inside && best[p].1 != u32::MAX && !source[p] && s.base.data[p].is_finite() {
-            tp.push(p as u32);
-            ta.push(best[p].1);
-            d.push(s.base.data[p]);
-            dstar.push(s.scene.disparity.data[p]);
+        let t = gt.data[p];
+        if !(inside(p) && best[p].1 != u32::MAX && !source[p] && t.is_finite()) {
+            continue;
         }
+        // The matcher's fill can leave a pixel without a value; it has no D to blend with.
+        if let Some(base) = s.base.as_ref().map(|b| b.data[p]).filter(|v| v.is_finite()) {
+            with_d.push(tp.len() as u32);
+            d.push(base);
+        }
+        tp.push(p as u32);
+        ta.push(best[p].1);
+        dstar.push(t);
+        inv_tau.push(1.0 / tolerance(s.repr, t));
     }
     if tp.is_empty() {
         return Ok(None);
@@ -782,42 +1065,104 @@ fn losses(
     let ta = Tensor::from_vec(ta, n, &dev)?;
     let g = (num.index_select(&tp, 0)? / (den.index_select(&tp, 0)? + 1e-6)?)?;
     let c = conf.index_select(&ta, 0)?;
-    let d_t = Tensor::from_vec(d.clone(), n, &dev)?;
     let ds_t = Tensor::from_vec(dstar.clone(), n, &dev)?;
-    // Eq. 3: D_out = G_exp·C + D·(1 − C).
-    let out = ((&g * &c)? + (&d_t * (1.0 - &c)?)?)?;
-    let l_sup = (out - &ds_t)?.abs()?.mean_all()?;
-    let l1 = (c.detach() * (&ds_t - &g)?.abs()?)?.mean_all()?;
+    let it_t = Tensor::from_vec(inv_tau.clone(), n, &dev)?;
+    let zero = Tensor::new(0f32, &dev)?;
+    // Eq. 3: D_out = G_exp·C + D·(1 − C), where the scene has a D.
+    let (l_sup, base_err) = if with_d.is_empty() {
+        (zero.clone(), None)
+    } else {
+        let m = with_d.len();
+        let idx = Tensor::from_vec(with_d.clone(), m, &dev)?;
+        let (gd, cd) = (g.index_select(&idx, 0)?, c.index_select(&idx, 0)?);
+        let (dsd, itd) = (ds_t.index_select(&idx, 0)?, it_t.index_select(&idx, 0)?);
+        let d_t = Tensor::from_vec(d.clone(), m, &dev)?;
+        let out = ((&gd * &cd)? + (&d_t * (1.0 - &cd)?)?)?;
+        let l = ((out - &dsd)?.abs()? * &itd)?.mean_all()?;
+        let base = with_d
+            .iter()
+            .zip(&d)
+            .map(|(&k, v)| ((v - dstar[k as usize]).abs() * inv_tau[k as usize]) as f64)
+            .sum::<f64>()
+            / m as f64;
+        (l, Some(base as f32))
+    };
+    let l1 = ((c.detach() * (&ds_t - &g)?.abs()?)? * &it_t)?.mean_all()?;
     let l2 = c.mean_all()?;
     let mut total = ((&l_sup + (l1 * cfg.lambda1)?)? + (l2 * cfg.lambda2)?)?;
+    let mut bce_value = None;
+    if cfg.bce > 0.0 {
+        let (idx, target) = correctness_targets(batch, gt, s.repr, &source, region);
+        if !idx.is_empty() {
+            let m = idx.len();
+            let ck = conf
+                .index_select(&Tensor::from_vec(idx, m, &dev)?, 0)?
+                .clamp(1e-6f32, 1.0 - 1e-6)?;
+            let y = Tensor::from_vec(target, m, &dev)?;
+            let ll = ((&y * ck.log()?)? + ((1.0 - &y)? * (1.0 - &ck)?.log()?)?)?;
+            let bce = ll.mean_all()?.neg()?;
+            bce_value = Some(bce.to_scalar::<f32>()?);
+            total = (total + (bce * cfg.bce)?)?;
+        }
+    }
     let mut gsm = None;
     if let (Some(v), true) = (&s.volumes, cfg.gsm_loss > 0.0) {
         let (nll, log) = gsm_terms(v, &g, &c, &pixels, &dstar, gsm_temp, &GsmParams::default())?;
         total = (total + (nll * cfg.gsm_loss)?)?;
         gsm = Some(log);
     }
-    let base_err = d
-        .iter()
-        .zip(&dstar)
-        .map(|(a, b)| (a - b).abs())
-        .sum::<f32>()
-        / n as f32;
+    let g_err = ((&ds_t - &g)?.abs()? * &it_t)?
+        .mean_all()?
+        .to_scalar::<f32>()?;
     Ok(Some(Losses {
-        sup: l_sup.to_scalar::<f32>()?,
+        sup: base_err.map(|_| l_sup.to_scalar::<f32>()).transpose()?,
         mean_c: c.mean_all()?.to_scalar::<f32>()?,
         total,
         base_err,
+        g_err,
+        bce: bce_value,
         gsm,
     }))
+}
+
+/// The correctness term's targets: for every patch pixel (index into the batch's patch
+/// pixels) inside the image and `region`, not a source, with a finite D*: 1 if the patch's
+/// value is within τ of D* there, else 0. A patch that crosses a depth edge gets 0 beyond it.
+fn correctness_targets(
+    batch: &Batch,
+    gt: &Map,
+    repr: Representation,
+    source: &[bool],
+    region: Option<Window>,
+) -> (Vec<u32>, Vec<f32>) {
+    let hw = gt.len();
+    let (mut idx, mut target) = (vec![], vec![]);
+    for (f, &q) in batch.pix.iter().enumerate() {
+        let q = q as usize;
+        if q >= hw || source[q] || !region.is_none_or(|r| r.contains(q % gt.width, q / gt.width)) {
+            continue;
+        }
+        let t = gt.data[q];
+        if t.is_finite() {
+            idx.push(f as u32);
+            let right = (batch.vals[f] - t).abs() <= tolerance(repr, t);
+            target.push(right as u8 as f32);
+        }
+    }
+    (idx, target)
 }
 
 /// Means over the steps since the previous log entry.
 #[derive(Clone, Copy, Debug)]
 pub struct StepLoss {
-    /// L_sup (px).
-    pub sup: f32,
-    /// The matcher's error on the same pixels (px).
-    pub matcher: f32,
+    /// L_sup (τ units: px on disparity scenes), over the steps whose scene has a D.
+    pub sup: Option<f32>,
+    /// The matcher's error on the same pixels.
+    pub matcher: Option<f32>,
+    /// Mean |G_exp − D*| (τ units) over the loss pixels.
+    pub expansion: f32,
+    /// The correctness term's BCE, when it is on.
+    pub bce: Option<f32>,
     /// Mean C over the same pixels.
     pub confidence: f32,
     /// The largest global gradient norm, before clipping.
@@ -825,6 +1170,59 @@ pub struct StepLoss {
     /// With the GSM term: its mean NLL (nats), and the soft-argmin error of the modulated and
     /// of the unmodulated cost curves (px), on the same pixels.
     pub gsm: Option<[f32; 3]>,
+}
+
+/// Running sums of the log's means.
+#[derive(Default)]
+struct Sums {
+    steps: usize,
+    with_d: usize,
+    sup: f64,
+    base: f64,
+    g: f64,
+    bce: f64,
+    bce_steps: usize,
+    c: f64,
+    max_norm: f32,
+    gsm: [f64; 3],
+    gsm_steps: usize,
+}
+
+impl Sums {
+    fn add(&mut self, l: &Losses, norm: f32) {
+        self.steps += 1;
+        if let (Some(sup), Some(base)) = (l.sup, l.base_err) {
+            self.with_d += 1;
+            self.sup += sup as f64;
+            self.base += base as f64;
+        }
+        self.g += l.g_err as f64;
+        if let Some(b) = l.bce {
+            self.bce_steps += 1;
+            self.bce += b as f64;
+        }
+        self.c += l.mean_c as f64;
+        self.max_norm = self.max_norm.max(norm);
+        if let Some(g) = l.gsm {
+            self.gsm_steps += 1;
+            for (a, b) in self.gsm.iter_mut().zip([g.nll, g.err, g.err_unguided]) {
+                *a += b as f64;
+            }
+        }
+    }
+
+    fn means(&self) -> StepLoss {
+        let mean = |v: f64, n: usize| (n > 0).then(|| (v / n as f64) as f32);
+        StepLoss {
+            sup: mean(self.sup, self.with_d),
+            matcher: mean(self.base, self.with_d),
+            expansion: mean(self.g, self.steps).unwrap_or(f32::NAN),
+            bce: mean(self.bce, self.bce_steps),
+            confidence: mean(self.c, self.steps).unwrap_or(f32::NAN),
+            max_grad_norm: self.max_norm,
+            gsm: (self.gsm_steps > 0).then(|| self.gsm.map(|v| (v / self.gsm_steps as f64) as f32)),
+        }
+    }
 }
 
 /// Progress of a run, for the caller's log.
@@ -856,22 +1254,62 @@ fn grad_norm(grads: &candle_core::backprop::GradStore, vars: &[Var]) -> candle_c
 }
 
 /// Trains, writes the ONNX model to `cfg.out` (atomically) and returns its bytes.
-pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>> {
+pub fn train(cfg: &TrainConfig, log: impl FnMut(&StepLog)) -> Result<Vec<u8>> {
+    let own = super::data::own_scenes(&cfg.self_supervised, cfg.seed)?;
+    train_on(cfg, &own, &Control::default(), log)
+}
+
+/// [`train`] with the self-supervised scenes already loaded (`cfg.self_supervised` is not
+/// read; the app fits to the scene it shows), counting steps on `control` and stopping with
+/// [`Error::Cancelled`] when it is cancelled (nothing is written then).
+pub fn train_on(
+    cfg: &TrainConfig,
+    own: &[super::data::OwnScene],
+    control: &Control,
+    mut log: impl FnMut(&StepLog),
+) -> Result<Vec<u8>> {
     cfg.validate()?;
-    let spec = InputSpec::default();
-    let arch = Arch {
-        base: cfg.arch.base,
-        in_channels: spec.channels.len(),
-    };
     let t0 = Instant::now();
+    // The start: seeded weights, or a model's (fine-tuning), which also fixes the size, P and
+    // the inputs.
+    let (net, patch, spec, init_name) = match &cfg.init {
+        None => {
+            let spec = InputSpec {
+                channels: cfg.channels.clone(),
+                ..InputSpec::default()
+            };
+            let arch = Arch {
+                base: cfg.arch.base,
+                in_channels: spec.channels.len(),
+            };
+            (init_net(arch, cfg.seed)?, cfg.patch, spec, None)
+        }
+        Some(init) => {
+            let (path, bytes) = init_bytes(init)?;
+            let (arch, patch, spec, weights) = super::onnx::read_weights(&path, &bytes)?;
+            let net = net_from_weights(arch, &weights)?;
+            (net, patch, spec, Some(path.display().to_string()))
+        }
+    };
+    let arch = net.arch();
     let samples = make_samples(cfg)?;
     let val = make_val_samples(cfg)?;
+    let real = super::data::real_samples(&cfg.real, &cfg.val_frames)?;
+    let mut pool: Vec<Sample> = real.train;
+    for o in own {
+        pool.push(o.to_sample()?);
+    }
+    if samples.is_empty() && pool.is_empty() {
+        return Err(Error::input(
+            "train",
+            "nothing to train on: --scenes 0 needs --real or --self-supervised scenes",
+        ));
+    }
     let gsm_temp = if cfg.gsm_loss > 0.0 {
         fit_temperature(&samples).map_err(ce)?
     } else {
         0.0
     };
-    let net = init_net(arch, cfg.seed)?;
     let mut opt = candle_nn::AdamW::new(
         net.vars(),
         candle_nn::ParamsAdamW {
@@ -882,9 +1320,7 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
     )
     .map_err(ce)?;
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5353);
-    let (mut sum_sup, mut sum_base, mut sum_c, mut max_norm, mut count) =
-        (0f64, 0f64, 0f64, 0f32, 0usize);
-    let mut sum_gsm = [0f64; 3];
+    let mut sums = Sums::default();
     let vars = net.vars();
     let mut done = 0;
     // The schedule's clock starts after scene generation, so that a run which finishes its steps
@@ -892,12 +1328,35 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
     // follow the clock for the first ~90 steps, while the generation time dominated it).
     let t_steps = Instant::now();
     let step_budget = (cfg.max_minutes * 60.0 - t0.elapsed().as_secs_f64()).max(1e-9);
+    let scored = |net: &Net| -> Result<Vec<ValRow>> {
+        let mut rows = validate(net, patch, &spec, &val)?;
+        rows.extend(validate(net, patch, &spec, &real.val)?);
+        Ok(rows)
+    };
+    control.set_total(cfg.steps);
     for step in 0..cfg.steps {
         if t0.elapsed().as_secs_f64() > cfg.max_minutes * 60.0 {
             break;
         }
-        let s = &samples[rng.random_range(0..samples.len())];
-        let signal = draw_signal(&s.scene.disparity, cfg.lidar, &mut rng)?;
+        control.check()?;
+        control.advance(1);
+        // Without real frames no extra number is drawn, so synthetic-only runs repeat the
+        // earlier recipes' streams.
+        let s = if pool.is_empty() {
+            &samples[rng.random_range(0..samples.len())]
+        } else if samples.is_empty() || rng.random::<f32>() < cfg.real_share {
+            &pool[rng.random_range(0..pool.len())]
+        } else {
+            &samples[rng.random_range(0..samples.len())]
+        };
+        let (signal, targets) = match &s.own {
+            None => (draw_signal(&s.gt, cfg.lidar, &mut rng)?, None),
+            Some(own) => {
+                let (kept, held) = super::data::hold_out(own, cfg.holdout, &mut rng);
+                (kept, Some(held))
+            }
+        };
+        let gt = targets.as_ref().unwrap_or(&s.gt);
         if signal.points.is_empty() {
             continue;
         }
@@ -909,11 +1368,11 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
         };
         let region = cfg
             .window
-            .then(|| draw_window(&signal, rate, cfg.patch, cfg.max_patches, &mut rng));
+            .then(|| draw_window(&signal, rate, patch, cfg.max_patches, &mut rng));
         let mut chosen: Vec<SparsePoint> = signal
             .points
             .iter()
-            .filter(|p| region.is_none_or(|r| r.feeds(p, cfg.patch)))
+            .filter(|p| region.is_none_or(|r| r.feeds(p, patch)))
             .filter(|_| rng.random::<f64>() < rate)
             .copied()
             .collect();
@@ -924,15 +1383,21 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
         if chosen.is_empty() {
             continue;
         }
-        let batch = build_batch(&spec, cfg.patch, s, &signal, &chosen)?;
+        let batch = build_batch(&spec, patch, &s.left, &signal, &chosen)?;
         debug_assert_eq!(batch.k, chosen.len());
-        let Some(l) = losses(&net, cfg, s, &signal, &batch, region, gsm_temp).map_err(ce)? else {
+        let Some(l) = losses(&net, cfg, s, gt, &signal, &batch, region, gsm_temp).map_err(ce)?
+        else {
             continue;
         };
-        if !l.sup.is_finite() {
+        let total = l.total.to_scalar::<f32>().map_err(ce)?;
+        if !total.is_finite() {
             return Err(Error::input(
                 "training",
-                format!("the loss became {} at step {}", l.sup, step + 1),
+                format!(
+                    "the loss became {total} at step {} (scene {})",
+                    step + 1,
+                    s.name
+                ),
             ));
         }
         if cfg.cosine {
@@ -952,41 +1417,24 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
             }
         }
         opt.step(&grads).map_err(ce)?;
-        sum_sup += l.sup as f64;
-        sum_base += l.base_err as f64;
-        sum_c += l.mean_c as f64;
-        max_norm = max_norm.max(norm);
-        if let Some(g) = l.gsm {
-            for (a, b) in sum_gsm.iter_mut().zip([g.nll, g.err, g.err_unguided]) {
-                *a += b as f64;
-            }
-        }
-        count += 1;
+        sums.add(&l, norm);
         done = step + 1;
-        if count == 50 || done == cfg.steps {
-            let scored = cfg.val_every > 0 && done % cfg.val_every < 50 && done >= cfg.val_every;
+        if sums.steps == 50 || done == cfg.steps {
+            let score = cfg.val_every > 0 && done % cfg.val_every < 50 && done >= cfg.val_every;
             log(&StepLog {
                 step: done,
                 seconds: t0.elapsed().as_secs_f64(),
-                loss: Some(StepLoss {
-                    sup: (sum_sup / count.max(1) as f64) as f32,
-                    matcher: (sum_base / count.max(1) as f64) as f32,
-                    confidence: (sum_c / count.max(1) as f64) as f32,
-                    max_grad_norm: max_norm,
-                    gsm: (cfg.gsm_loss > 0.0)
-                        .then(|| sum_gsm.map(|v| (v / count.max(1) as f64) as f32)),
-                }),
-                val: if scored && done != cfg.steps {
-                    validate(&net, cfg.patch, &val)?
+                loss: Some(sums.means()),
+                val: if score && done != cfg.steps {
+                    scored(&net)?
                 } else {
                     Vec::new()
                 },
             });
-            (sum_sup, sum_base, sum_c, max_norm, count) = (0.0, 0.0, 0.0, 0.0, 0);
-            sum_gsm = [0.0; 3];
+            sums = Sums::default();
         }
     }
-    let final_val = validate(&net, cfg.patch, &val)?;
+    let final_val = scored(&net)?;
     log(&StepLog {
         step: done,
         seconds: t0.elapsed().as_secs_f64(),
@@ -999,7 +1447,7 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
     } else {
         String::new()
     };
-    let record = [
+    let mut record = vec![
         (
             meta::TRAINING_DATA,
             format!(
@@ -1028,8 +1476,10 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
                 format!(
                     "superdense-train/{}: Adam lr {}{}, up to {} patches per step from one window of \
                      the scene sized to inference's patch overlap, loss inside the window, sample \
-                     rate U(0.1, 1.0), P = {}, seeded init{}",
-                    if cfg.gsm_loss > 0.0 {
+                     rate U(0.1, 1.0), P = {}, {}{}",
+                    if cfg.bce > 0.0 || !cfg.real.is_empty() || !cfg.self_supervised.is_empty() {
+                        5
+                    } else if cfg.gsm_loss > 0.0 {
                         4
                     } else if cfg.ground > 0.0 || cfg.lidar > 0.0 || cfg.clip > 0.0 {
                         3
@@ -1039,14 +1489,15 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
                     cfg.lr,
                     if cfg.cosine { " with cosine decay to 0" } else { "" },
                     cfg.max_patches,
-                    cfg.patch,
+                    patch,
+                    if cfg.init.is_some() { "weights of the fine-tuned model" } else { "seeded init" },
                     clipped
                 )
             } else {
                 format!(
                     "superdense-train/1: Adam lr {}, up to {} patches per step, sample rate U(0.1, 0.6), \
                      P = {}, seeded init{}",
-                    cfg.lr, cfg.max_patches, cfg.patch, clipped
+                    cfg.lr, cfg.max_patches, patch, clipped
                 )
             },
         ),
@@ -1076,8 +1527,14 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
         (
             meta::VALIDATION,
             format!(
-                "{} held-out synthetic scenes, output guidance, sample rate 25 %: {}",
+                "{} held-out synthetic scenes{}, output guidance (G_exp alone without a D), sample \
+                 rate 25 %: {}",
                 cfg.val_scenes,
+                if real.val_names.is_empty() {
+                    String::new()
+                } else {
+                    format!(" and the real validation frames {}", real.val_names.join(", "))
+                },
                 final_val
                     .iter()
                     .map(|r| r.to_string())
@@ -1086,7 +1543,59 @@ pub fn train(cfg: &TrainConfig, mut log: impl FnMut(&StepLog)) -> Result<Vec<u8>
             ),
         ),
     ];
-    let bytes = super::onnx::model_bytes(&arch, &weights, &spec, cfg.patch, &record)?;
+    // What beyond the synthetic scenes trained it, and how the real frames were split.
+    if let Some((_, data)) = record.iter_mut().find(|(k, _)| *k == meta::TRAINING_DATA) {
+        if samples.is_empty() {
+            *data = "no synthetic scenes".into();
+        }
+        if !real.train_names.is_empty() {
+            data.push_str(&format!(
+                "; real frames ({} % of the steps when mixed): {}, signals drawn from their GT \
+                 as above, D from the superdense matcher where a right image exists",
+                percent(cfg.real_share),
+                real.train_names.join(", ")
+            ));
+        }
+        if !own.is_empty() {
+            data.push_str(&format!(
+                "; self-supervised scenes (no GT): {}; each step {} % of a scene's points held \
+                 out as the targets of the rest, 10 % kept apart for evaluation (seed {})",
+                own.iter()
+                    .map(|o| o.name.clone())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                percent(cfg.holdout),
+                cfg.seed
+            ));
+        }
+    }
+    if !cfg.real.is_empty() {
+        record.push((
+            meta::SPLIT,
+            format!(
+                "train: {}; validation: {}",
+                real.train_names.join(", "),
+                if real.val_names.is_empty() {
+                    "none".to_string()
+                } else {
+                    real.val_names.join(", ")
+                }
+            ),
+        ));
+    }
+    if let Some(name) = init_name {
+        record.push((meta::FINE_TUNED_FROM, name));
+    }
+    if cfg.bce > 0.0 {
+        if let Some((_, loss)) = record.iter_mut().find(|(k, _)| *k == meta::LOSS) {
+            loss.push_str(&format!(
+                " + {}·BCE(C_k, |d_k - D*| <= tau) over every patch pixel (tau: 1 px, or 5 % of \
+                 depth; every error in units of tau)",
+                cfg.bce
+            ));
+        }
+    }
+    let bytes = super::onnx::model_bytes(&arch, &weights, &spec, patch, &record)?;
     crate::io::write_atomic(&cfg.out, &bytes)?;
     Ok(bytes)
 }
@@ -1210,6 +1719,14 @@ mod tests {
             val_scenes: 2,
             val_every: 0,
             gsm_loss: 0.0,
+            real: Vec::new(),
+            val_frames: Vec::new(),
+            real_share: 0.5,
+            self_supervised: Vec::new(),
+            holdout: 0.2,
+            bce: 0.0,
+            init: None,
+            channels: InputSpec::default().channels,
         }
     }
 
@@ -1249,6 +1766,41 @@ mod tests {
                 "--gsm-loss",
                 TrainConfig {
                     gsm_loss: -0.1,
+                    ..small_config()
+                },
+            ),
+            (
+                "--holdout",
+                TrainConfig {
+                    holdout: 1.0,
+                    ..small_config()
+                },
+            ),
+            (
+                "--real-share",
+                TrainConfig {
+                    real_share: 2.0,
+                    ..small_config()
+                },
+            ),
+            (
+                "--bce",
+                TrainConfig {
+                    bce: f64::INFINITY,
+                    ..small_config()
+                },
+            ),
+            (
+                "--channels",
+                TrainConfig {
+                    channels: vec![crate::model::Channel::R, crate::model::Channel::R],
+                    ..small_config()
+                },
+            ),
+            (
+                "--val-frames",
+                TrainConfig {
+                    val_frames: vec!["teddy".into()],
                     ..small_config()
                 },
             ),
@@ -1331,7 +1883,10 @@ mod tests {
             (v.raw.len(), v.aggregated.len()),
             (hw * v.ndisp, hw * v.ndisp)
         );
-        let (a, b) = (&kept[0].base.data, &plain[0].base.data);
+        let (a, b) = (
+            &kept[0].base.as_ref().unwrap().data,
+            &plain[0].base.as_ref().unwrap().data,
+        );
         assert!(a
             .iter()
             .zip(b)
@@ -1343,7 +1898,7 @@ mod tests {
         let mut perfect = kept;
         let s = &mut perfect[0];
         let v = s.volumes.as_ref().unwrap();
-        for (p, d) in s.scene.disparity.data.iter_mut().enumerate() {
+        for (p, d) in s.gt.data.iter_mut().enumerate() {
             let curve = &v.aggregated[p * v.ndisp..(p + 1) * v.ndisp];
             let k = (0..v.ndisp).min_by_key(|&k| curve[k]).unwrap();
             *d = k as f32;
@@ -1368,13 +1923,113 @@ mod tests {
         head.b
             .set(&Tensor::full(-40f32, (1, 1), &Device::Cpu).unwrap())
             .unwrap();
-        let rows = validate(&net, 16, &val).unwrap();
+        let rows = validate(&net, 16, &InputSpec::default(), &val).unwrap();
         assert_eq!(rows.len(), VAL_SIGNALS.len());
         for r in &rows {
-            assert!(r.matcher > 0.0 && r.nearest.is_finite(), "{r}");
-            assert!((r.s3 - r.matcher).abs() < 1e-4, "{r}");
+            let m = r.matcher.unwrap();
+            assert!(m > 0.0 && r.nearest.is_finite(), "{r}");
+            assert!((r.s3 - m).abs() < 1e-4, "{r}");
+            assert_eq!(
+                (r.set.as_str(), r.unit, r.coverage),
+                ("synthetic", "px", 1.0)
+            );
         }
         // An untrusting S³ is not the nearest fill.
         assert!(rows.iter().any(|r| (r.s3 - r.nearest).abs() > 1e-3));
+    }
+
+    #[test]
+    fn weights_round_trip_through_a_model_file() {
+        let net = init_net(
+            Arch {
+                base: 4,
+                in_channels: 6,
+            },
+            7,
+        )
+        .unwrap();
+        let w = weights_of(&net).unwrap();
+        let spec = InputSpec::default();
+        let bytes = super::super::onnx::model_bytes(&net.arch(), &w, &spec, 16, &[]).unwrap();
+        let path = std::path::Path::new("m.onnx");
+        let (arch, patch, read_spec, read) =
+            super::super::onnx::read_weights(path, &bytes).unwrap();
+        assert_eq!((arch, patch, read_spec), (net.arch(), 16, spec));
+        for (k, v) in &w {
+            assert_eq!(read.get(k), Some(v), "{k}");
+        }
+        let again = net_from_weights(arch, &read).unwrap();
+        let x: Vec<f32> = (0..2 * 6 * 16 * 16)
+            .map(|i| ((i * 37 % 101) as f32) / 50.0 - 1.0)
+            .collect();
+        let (a, b) = (
+            forward_values(&net, x.clone(), [2, 6, 16, 16]).unwrap(),
+            forward_values(&again, x, [2, 6, 16, 16]).unwrap(),
+        );
+        assert_eq!(a, b);
+    }
+
+    #[test]
+    fn the_builtin_model_is_a_start_and_a_cut_file_is_refused_by_name() {
+        let (path, bytes) = init_bytes(&Init::Builtin).unwrap();
+        let (arch, patch, _, w) = super::super::onnx::read_weights(&path, &bytes).unwrap();
+        assert_eq!((arch.base, patch), (4, 16));
+        net_from_weights(arch, &w).unwrap();
+        let cut = std::path::Path::new("cut.onnx");
+        let err = super::super::onnx::read_weights(cut, &bytes[..bytes.len() / 2]).unwrap_err();
+        assert!(err.to_string().contains("cut.onnx"), "{err}");
+        let missing = init_bytes(&Init::File("no/such.onnx".into())).unwrap_err();
+        assert!(missing.to_string().contains("no/such.onnx"), "{missing}");
+    }
+
+    #[test]
+    fn correctness_targets_stop_at_a_depth_edge() {
+        // 10 px left of x = 8, 20 px from there on; an 8×8 patch of value 10 centred on
+        // (6, 8) covers x = 2..=9, so its last two columns cross the edge.
+        let (w, h) = (16, 16);
+        let mut gt = Map::filled(w, h, 10.0);
+        for y in 0..h {
+            for x in 8..w {
+                gt.set(x, y, 20.0);
+            }
+        }
+        let p = SparsePoint {
+            x: 6,
+            y: 8,
+            value: 10.0,
+        };
+        let signal = SparseSignal {
+            width: w,
+            height: h,
+            points: vec![p],
+            source: "test".into(),
+        };
+        let left = RgbImage::new(w as u32, h as u32);
+        let batch = build_batch(&InputSpec::default(), 8, &left, &signal, &[p]).unwrap();
+        let source = signal.mask();
+        let (idx, t) = correctness_targets(&batch, &gt, Representation::Disparity, &source, None);
+        // Every patch pixel but the source.
+        assert_eq!(idx.len(), 63);
+        for (&f, &y) in idx.iter().zip(&t) {
+            let q = batch.pix[f as usize] as usize;
+            assert_eq!(y, if q % w < 8 { 1.0 } else { 0.0 }, "pixel {q}");
+        }
+        assert_eq!(t.iter().filter(|&&y| y == 0.0).count(), 16);
+        // A window keeps only its own pixels; depth is within 5 %: 10 vs 10.4 holds, 11 not.
+        let r = Window {
+            x0: 0,
+            y0: 0,
+            x1: 4,
+            y1: 16,
+        };
+        let (idx, _) =
+            correctness_targets(&batch, &gt, Representation::Disparity, &source, Some(r));
+        assert_eq!(idx.len(), 2 * 8);
+        let near = Map::filled(w, h, 10.4);
+        let (_, t) = correctness_targets(&batch, &near, Representation::Depth, &source, None);
+        assert!(t.iter().all(|&y| y == 1.0));
+        let far = Map::filled(w, h, 11.0);
+        let (_, t) = correctness_targets(&batch, &far, Representation::Depth, &source, None);
+        assert!(t.iter().all(|&y| y == 0.0));
     }
 }

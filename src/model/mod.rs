@@ -45,6 +45,10 @@ pub mod meta {
     pub const LOSS: &str = "superdense.loss";
     /// Scores on held-out synthetic scenes at the end of training.
     pub const VALIDATION: &str = "superdense.validation";
+    /// Which real frames trained the model and which validated it (`superdense train --real`).
+    pub const SPLIT: &str = "superdense.split";
+    /// The model a fine-tuning run started from (`superdense train --init`).
+    pub const FINE_TUNED_FROM: &str = "superdense.fine_tuned_from";
 }
 
 /// The contract version this build reads.
@@ -66,6 +70,10 @@ pub enum Channel {
     SparseMask,
     /// Distance to the centre over P / 2.
     Radius,
+    /// How far the pixel's colour is from the centre's: the mean over R, G, B of
+    /// |I(p) − I(centre)| / 255, over `rgb_std[0]` (the colour channels' scale). The cue of the
+    /// ad-hoc baseline's colour threshold, given to the network rather than relearnt.
+    ColorDistance,
 }
 
 impl Channel {
@@ -78,6 +86,7 @@ impl Channel {
             Channel::SparseLogratio => "sparse_logratio",
             Channel::SparseMask => "sparse_mask",
             Channel::Radius => "radius",
+            Channel::ColorDistance => "color_distance",
         }
     }
     pub fn parse(s: &str) -> Option<Channel> {
@@ -89,6 +98,7 @@ impl Channel {
             "sparse_logratio" => Channel::SparseLogratio,
             "sparse_mask" => Channel::SparseMask,
             "radius" => Channel::Radius,
+            "color_distance" => Channel::ColorDistance,
             _ => return None,
         })
     }
@@ -191,6 +201,10 @@ pub fn extract_patches(
     for (k, p) in centres.iter().enumerate() {
         let base = &mut out[k * c * pp..(k + 1) * c * pp];
         let vc = p.value.abs().max(1e-6);
+        let cpx = ((p.y as i64).clamp(0, h - 1) as usize * w as usize
+            + (p.x as i64).clamp(0, w - 1) as usize)
+            * 3;
+        let centre = [raw[cpx] as f32, raw[cpx + 1] as f32, raw[cpx + 2] as f32];
         for i in 0..patch {
             let y = p.y as i64 - half + i as i64;
             let yc = y.clamp(0, h - 1) as usize;
@@ -234,6 +248,12 @@ pub fn extract_patches(
                             let dx = j as f32 - half as f32;
                             let dy = i as f32 - half as f32;
                             (dx * dx + dy * dy).sqrt() * inv_half
+                        }
+                        Channel::ColorDistance => {
+                            let d = (rgb[0] - centre[0]).abs()
+                                + (rgb[1] - centre[1]).abs()
+                                + (rgb[2] - centre[2]).abs();
+                            d / (3.0 * 255.0) / spec.rgb_std[0]
                         }
                     };
                 }
@@ -330,6 +350,54 @@ mod tests {
         assert_eq!(out8[4 * 64 + 5 * 8 + 6], 1.0);
         // Radius channel: 1 at P/2 from the centre.
         assert_eq!(out8[5 * 64 + 4 * 8], 1.0);
+    }
+
+    #[test]
+    fn the_colour_distance_channel_is_the_mean_difference_to_the_centre() {
+        let mut img = RgbImage::new(6, 5);
+        for (x, y, p) in img.enumerate_pixels_mut() {
+            *p = image::Rgb([(x * 40) as u8, (y * 50) as u8, 7]);
+        }
+        let signal = SparseSignal {
+            width: 6,
+            height: 5,
+            points: vec![SparsePoint {
+                x: 2,
+                y: 1,
+                value: 20.0,
+            }],
+            source: "t".into(),
+        };
+        let spec = InputSpec {
+            channels: vec![Channel::ColorDistance],
+            ..InputSpec::default()
+        };
+        assert_eq!(
+            Channel::parse("color_distance"),
+            Some(Channel::ColorDistance)
+        );
+        let p = 4;
+        let mut out = vec![0.0; p * p];
+        extract_patches(
+            &spec,
+            p,
+            &img,
+            &SparseLookup::new(&signal),
+            &signal.points,
+            &mut out,
+        );
+        // The centre (row 2, column 2) is the point: 0.
+        assert_eq!(out[2 * p + 2], 0.0);
+        // Patch pixel (3, 3) is image pixel (3, 2): |120 − 80| + |100 − 50| + 0 = 90, over
+        // 3 · 255 and the colour scale 0.25.
+        let expected = 90.0 / (3.0 * 255.0) / 0.25;
+        assert!(
+            (out[3 * p + 3] - expected).abs() < 1e-6,
+            "{}",
+            out[3 * p + 3]
+        );
+        // Outside the image (row 0 is y = −1): the border pixel's colour, as for R, G, B.
+        assert_eq!(out[0], out[p]);
     }
 
     #[test]
