@@ -25,7 +25,10 @@ pub struct RealSplit {
     pub val_names: Vec<String>,
 }
 
-/// The matcher's D of a stereo scene in disparity (`None` without a right image or in depth).
+/// The matcher's D of a stereo scene in disparity (`None` without a right image or in depth),
+/// with the synthetic scenes' range convention (largest disparity + 8), not `run`'s
+/// (`Scene::max_disp`, largest GT disparity + 1): the shipped `s3-b4-real` was trained so, and
+/// its recorded command must keep reproducing it.
 fn matcher_base(scene: &Scene) -> Result<Option<Map>> {
     let Some(right) = &scene.right else {
         return Ok(None);
