@@ -100,8 +100,8 @@ pub(super) fn config_of(
                 crate::Error::param(
                     "channels",
                     format!(
-                        "'{c}' is not a channel (r, g, b, gray, sparse_logratio, sparse_mask, \
-                         radius, color_distance)"
+                        "'{c}' is not a channel ({})",
+                        crate::model::Channel::ALL.map(|c| c.name()).join(", ")
                     ),
                 )
             })

@@ -345,6 +345,21 @@ pub fn init_net(arch: Arch, seed: u64) -> Result<Net> {
     Ok(Net { arch, convs })
 }
 
+/// The one layout map between a convolution's ONNX weight (OIHW) and its im2col matrix
+/// ([k·k·C_in, C_out], row (dy·k + dx)·C_in + c): every (OIHW index, im2col index) pair.
+fn oihw_to_im2col(s: super::arch::ConvShape) -> impl Iterator<Item = (usize, usize)> {
+    let (k, cin, cout) = (s.kernel, s.in_ch, s.out_ch);
+    (0..cout).flat_map(move |o| {
+        (0..cin).flat_map(move |ci| {
+            (0..k * k).map(move |t| {
+                let (dy, dx) = (t / k, t % k);
+                let r = (dy * k + dx) * cin + ci;
+                (((o * cin + ci) * k + dy) * k + dx, r * cout + o)
+            })
+        })
+    })
+}
+
 /// The parameters as named ONNX tensors (`<conv>.weight` OIHW, `<conv>.bias`).
 pub fn weights_of(net: &Net) -> Result<Weights> {
     let mut out = Weights::new();
@@ -357,15 +372,8 @@ pub fn weights_of(net: &Net) -> Result<Weights> {
                 .and_then(|t| t.to_vec1::<f32>())
                 .map_err(ce)?;
         let mut oihw = vec![0f32; cout * cin * k * k];
-        for o in 0..cout {
-            for ci in 0..cin {
-                for dy in 0..k {
-                    for dx in 0..k {
-                        let r = (dy * k + dx) * cin + ci;
-                        oihw[((o * cin + ci) * k + dy) * k + dx] = wm[r * cout + o];
-                    }
-                }
-            }
+        for (i, j) in oihw_to_im2col(s) {
+            oihw[i] = wm[j];
         }
         let b =
             c.b.as_tensor()
@@ -398,15 +406,8 @@ pub fn net_from_weights(arch: Arch, weights: &Weights) -> Result<Net> {
             ));
         }
         let mut wm = vec![0f32; cout * cin * k * k];
-        for o in 0..cout {
-            for ci in 0..cin {
-                for dy in 0..k {
-                    for dx in 0..k {
-                        let r = (dy * k + dx) * cin + ci;
-                        wm[r * cout + o] = oihw[((o * cin + ci) * k + dy) * k + dx];
-                    }
-                }
-            }
+        for (i, j) in oihw_to_im2col(shape) {
+            wm[j] = oihw[i];
         }
         let var = |v: Vec<f32>, dims: (usize, usize)| -> Result<Var> {
             let t = Tensor::from_vec(v, dims, &dev).map_err(ce)?;

@@ -77,6 +77,18 @@ pub enum Channel {
 }
 
 impl Channel {
+    /// Every channel, in the order the contract lists them.
+    pub const ALL: [Channel; 8] = [
+        Channel::R,
+        Channel::G,
+        Channel::B,
+        Channel::Gray,
+        Channel::SparseLogratio,
+        Channel::SparseMask,
+        Channel::Radius,
+        Channel::ColorDistance,
+    ];
+
     pub fn name(self) -> &'static str {
         match self {
             Channel::R => "r",
@@ -90,17 +102,7 @@ impl Channel {
         }
     }
     pub fn parse(s: &str) -> Option<Channel> {
-        Some(match s.trim() {
-            "r" => Channel::R,
-            "g" => Channel::G,
-            "b" => Channel::B,
-            "gray" => Channel::Gray,
-            "sparse_logratio" => Channel::SparseLogratio,
-            "sparse_mask" => Channel::SparseMask,
-            "radius" => Channel::Radius,
-            "color_distance" => Channel::ColorDistance,
-            _ => return None,
-        })
+        Channel::ALL.into_iter().find(|c| c.name() == s.trim())
     }
 }
 
@@ -376,6 +378,10 @@ mod tests {
             Channel::parse("color_distance"),
             Some(Channel::ColorDistance)
         );
+        for c in Channel::ALL {
+            assert_eq!(Channel::parse(c.name()), Some(c));
+        }
+        assert_eq!(Channel::parse("depth"), None);
         let p = 4;
         let mut out = vec![0.0; p * p];
         extract_patches(
