@@ -7,11 +7,14 @@ use std::path::Path;
 
 use rand::{Rng, SeedableRng};
 use superdense::expand::s3::{Control, S3Model};
-use superdense::learn::arch::Arch;
-use superdense::learn::onnx::model_bytes;
+use superdense::learn::arch::{Arch, EncHead};
+use superdense::learn::onnx::{model_bytes, points_model_bytes};
+use superdense::learn::points::PointsNet;
 use superdense::learn::train::{forward_values, init_net, weights_of};
 use superdense::model::onnx::decode;
-use superdense::model::{extract_patches, meta, InputSpec, SparseLookup};
+use superdense::model::{
+    extract_patches, image_input, meta, InputSpec, Rect, SparseLookup, POINTS_CHANNELS,
+};
 use superdense::signal::{SparsePoint, SparseSignal};
 
 fn random_model(base: usize, seed: u64) -> (superdense::learn::train::Net, Vec<u8>) {
@@ -153,13 +156,15 @@ fn ort_python() -> Option<String> {
 /// max abs difference to `dir/y.npy` under 1e-4).
 fn onnx_parity(python: &str, model: &Path, dir: &Path) {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/onnx_parity.py");
-    let out = std::process::Command::new(python)
-        .arg(&script)
+    let mut cmd = std::process::Command::new(python);
+    cmd.arg(&script)
         .arg(model)
         .arg(dir.join("x.npy"))
-        .arg(dir.join("y.npy"))
-        .output()
-        .expect("python");
+        .arg(dir.join("y.npy"));
+    if dir.join("points.npy").exists() {
+        cmd.arg("--points").arg(dir.join("points.npy"));
+    }
+    let out = cmd.output().expect("python");
     let text =
         String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{}: {text}", model.display());
@@ -306,4 +311,135 @@ fn cached_patches_give_the_cold_run_exactly() {
         "a lower rate's points are among a higher one's"
     );
     assert!(a.windows(2).all(|w| w[0] < w[1]) && b.iter().all(|&i| i < 1000));
+}
+
+fn points_spec() -> InputSpec {
+    InputSpec {
+        channels: POINTS_CHANNELS.to_vec(),
+        ..InputSpec::default()
+    }
+}
+
+/// A points model (contract 2) with seeded weights and a head moved off its start, so every
+/// term of the head counts.
+fn random_points_model(k: usize, seed: u64, patch: usize) -> (PointsNet, Vec<u8>) {
+    let arch = EncHead { features: k };
+    let net = PointsNet::seeded(arch, seed).expect("init");
+    let mut w = net.weights().expect("weights");
+    w.insert("head.scalars".into(), (vec![4], vec![3.0, 0.7, -1.5, 1.0]));
+    let net = PointsNet::from_weights(arch, &w).expect("weights");
+    let bytes = points_model_bytes(&arch, &w, &points_spec(), patch, &[]).expect("onnx");
+    (net, bytes)
+}
+
+/// Contract 2: tract runs the encoder once and the head per batch of points, with the numbers
+/// of candle's twin, at the image's borders too (the points include every corner) and for a
+/// last batch that is padded.
+#[test]
+fn tract_runs_a_points_model_like_candle() {
+    let (img, mut signal) = scene();
+    for (x, y) in [(0, 0), (39, 0), (0, 29), (39, 29)] {
+        signal.points.push(SparsePoint { x, y, value: 12.0 });
+    }
+    for (k, patch) in [(4, 16), (3, 8)] {
+        let (net, bytes) = random_points_model(k, 5, patch);
+        let model = S3Model::from_bytes(Path::new("mem.onnx"), "mem".into(), &bytes).expect("load");
+        assert!(model.takes_points());
+        let centres = &signal.points[signal.points.len() - 30..];
+        let got = model
+            .predict(&img, &signal, centres, patch, 7, &Control::default())
+            .expect("predict");
+        let want = net
+            .values(&points_spec(), patch, &img, &signal, centres)
+            .expect("candle");
+        assert_eq!(got.len(), want.len());
+        let max = got
+            .iter()
+            .zip(&want)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        assert!(max < 1e-4, "k {k} P {patch}: max |tract − candle| = {max}");
+        let spread =
+            want.iter().fold(0f32, |m, v| m.max(*v)) - want.iter().fold(1f32, |m, v| m.min(*v));
+        assert!(
+            spread > 0.1,
+            "the confidences barely vary ({spread}): a weak check"
+        );
+    }
+}
+
+/// Contract 2 in onnxruntime: the same file, the whole image and the points as inputs.
+#[test]
+fn onnxruntime_agrees_with_candle_on_a_points_model() {
+    let Some(python) = ort_python() else {
+        return;
+    };
+    let dir = tempfile::tempdir().expect("tmp");
+    let patch = 16;
+    let (net, bytes) = random_points_model(4, 9, patch);
+    let model_path = dir.path().join("m.onnx");
+    std::fs::write(&model_path, &bytes).expect("write");
+    let (img, signal) = scene();
+    let spec = points_spec();
+    let centres = &signal.points[..25];
+    let want = net
+        .values(&spec, patch, &img, &signal, centres)
+        .expect("candle");
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    let image = image_input(
+        &spec,
+        &img,
+        &signal,
+        &SparseLookup::new(&signal),
+        Rect { x0: 0, y0: 0, w, h },
+    );
+    let x = ndarray::Array4::from_shape_vec((1, spec.channels.len(), h, w), image).expect("shape");
+    ndarray_npy::write_npy(dir.path().join("x.npy"), &x).expect("npy");
+    let pts: Vec<f32> = centres
+        .iter()
+        .flat_map(|p| [p.x as f32, p.y as f32, p.value])
+        .collect();
+    let pts = ndarray::Array2::from_shape_vec((centres.len(), 3), pts).expect("shape");
+    ndarray_npy::write_npy(dir.path().join("points.npy"), &pts).expect("npy");
+    let y = ndarray::Array4::from_shape_vec((centres.len(), 1, patch, patch), want).expect("shape");
+    ndarray_npy::write_npy(dir.path().join("y.npy"), &y).expect("npy");
+    onnx_parity(&python, &model_path, dir.path());
+}
+
+/// Contract 2 models that break it are refused, naming the file and the reason.
+#[test]
+fn points_models_that_break_the_contract_are_refused() {
+    let (_, bytes) = random_points_model(4, 1, 16);
+    let p = Path::new("bad2.onnx");
+    let err = |b: &[u8]| match S3Model::from_bytes(p, "bad".into(), b) {
+        Ok(_) => panic!("accepted a bad model"),
+        Err(e) => e.to_string(),
+    };
+    let relative = with_props(&bytes, |p| {
+        for (k, v) in p.iter_mut() {
+            if k == meta::CHANNELS {
+                *v = "r,g,b,radius".into();
+            }
+        }
+    });
+    let e = err(&relative);
+    assert!(e.contains("bad2.onnx") && e.contains("radius"), "{e}");
+    let no_features = with_props(&bytes, |p| p.retain(|(k, _)| k != meta::FEATURES));
+    assert!(err(&no_features).contains(meta::FEATURES));
+    let unknown = with_props(&bytes, |p| {
+        for (k, v) in p.iter_mut() {
+            if k == meta::FEATURES {
+                *v = "nowhere".into();
+            }
+        }
+    });
+    assert!(err(&unknown).contains("'nowhere'"));
+    let channels = with_props(&bytes, |p| {
+        for (k, v) in p.iter_mut() {
+            if k == meta::CHANNELS {
+                *v = "r,g,b".into();
+            }
+        }
+    });
+    assert!(err(&channels).contains("[1, 3, H, W]"));
 }

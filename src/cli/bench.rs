@@ -20,7 +20,7 @@ fn peak_rss_mib() -> Option<f64> {
 /// of `repeat` runs.
 fn bench_s3(a: &BenchArgs, scene: &Scene, signal: &SparseSignal, repeat: usize) -> Result<Table> {
     use crate::expand::s3::{Control, S3Model};
-    use crate::learn::arch::Arch;
+    use crate::learn::arch::{Arch, EncHead};
     use crate::model::meta;
     if signal.points.is_empty() {
         anyhow::bail!("bench --what s3 needs sparse points");
@@ -61,7 +61,9 @@ fn bench_s3(a: &BenchArgs, scene: &Scene, signal: &SparseSignal, repeat: usize) 
         )?;
         let arch = m.info.prop(meta::ARCH).unwrap_or("?").to_string();
         let params = Arch::parse(&arch, m.info.spec.channels.len())
-            .map_or("?".to_string(), |x| x.parameters().to_string());
+            .map(|x| x.parameters())
+            .or_else(|| EncHead::parse(&arch).map(|x| x.parameters()))
+            .map_or("?".to_string(), |n| n.to_string());
         let run = || {
             m.predict(
                 &scene.left,
@@ -91,6 +93,83 @@ fn bench_s3(a: &BenchArgs, scene: &Scene, signal: &SparseSignal, repeat: usize) 
             format!("{med:.4}"),
             format!("{:.4}", ts[0]),
             format!("{:.0}", 1000.0 / med),
+        ]);
+    }
+    Ok(table)
+}
+
+/// End-to-end S³ expansion (every chosen point's patch from the network, then Eq. 1 / Eq. 2;
+/// no cache) of the built-in model and each --s3-models at each --s3-rates. The settings take
+/// turns within each repeat, so that a slow minute of a noisy machine falls on all of them.
+fn bench_s3_expand(
+    a: &BenchArgs,
+    ev: &Evaluator,
+    signal: &SparseSignal,
+    repeat: usize,
+) -> Result<Table> {
+    use crate::expand::s3::{self, S3Params};
+    use crate::expand::MethodParams;
+    let base = a.expand.config.get::<S3Params>(s3::ID)?;
+    let mut models: Vec<Option<std::path::PathBuf>> = vec![None];
+    models.extend(a.s3_models.iter().cloned().map(Some));
+    let mut settings = Vec::new();
+    for m in &models {
+        for &rate in &a.s3_rates {
+            let mut cfg = a.expand.config.clone();
+            let p = S3Params {
+                model: m.clone(),
+                sample_rate: rate,
+                ..base.clone()
+            };
+            p.validate()?;
+            cfg.set(s3::ID, &p);
+            let name = m
+                .as_ref()
+                .map_or(s3::BUILTIN_LABEL.to_string(), |p| p.display().to_string());
+            settings.push((name, rate, cfg));
+        }
+    }
+    let mut times = vec![Vec::new(); settings.len()];
+    let mut expanded = vec![0usize; settings.len()];
+    for round in 0..=repeat {
+        for (i, (_, _, cfg)) in settings.iter().enumerate() {
+            s3::clear_cache();
+            let t = Instant::now();
+            let e = std::hint::black_box(ev.expand(s3::ID, cfg)?);
+            // Round 0 warms up (model loading and tract's plans).
+            if round > 0 {
+                times[i].push(t.elapsed().as_secs_f64() * 1000.0);
+            }
+            expanded[i] = e.patches;
+        }
+    }
+    let mut table = Table {
+        header: [
+            "S³ model",
+            "sample rate",
+            "points expanded",
+            "of",
+            "threads",
+            "median ms",
+            "min ms",
+            "max ms",
+        ]
+        .map(String::from)
+        .to_vec(),
+        rows: Vec::new(),
+    };
+    for (i, (name, rate, _)) in settings.iter().enumerate() {
+        let ts = &mut times[i];
+        ts.sort_by(f64::total_cmp);
+        table.rows.push(vec![
+            name.clone(),
+            rate.to_string(),
+            expanded[i].to_string(),
+            signal.points.len().to_string(),
+            rayon::current_num_threads().to_string(),
+            format!("{:.0}", ts[ts.len() / 2]),
+            format!("{:.0}", ts[0]),
+            format!("{:.0}", ts[ts.len() - 1]),
         ]);
     }
     Ok(table)
@@ -295,6 +374,7 @@ pub(super) fn bench(a: BenchArgs) -> Result<()> {
     println!("{}", table.markdown());
     if matches!(a.what, BenchWhat::All | BenchWhat::S3) {
         println!("{}", bench_s3(&a, &scene, &signal, repeat)?.markdown());
+        println!("{}", bench_s3_expand(&a, &ev, &signal, repeat)?.markdown());
     }
     if let Some(mib) = peak_rss_mib() {
         println!("peak resident memory of this process: {mib:.0} MiB");

@@ -112,7 +112,12 @@ pub struct TrainArgs {
     /// The ONNX file to write.
     #[arg(long)]
     pub out: PathBuf,
-    /// Channels at full resolution (4: the built-in default model; 8 and 16: the larger ones).
+    /// The network: `unet2`, the patch U-Net (contract 1), or `enchead`, the points model
+    /// (contract 2: an encoder once per image and a light per-point head, for sample rate 1).
+    #[arg(long, default_value = "unet2", value_parser = ["unet2", "enchead"])]
+    pub arch: String,
+    /// Channels at full resolution (4: the built-in default model; 8 and 16: the larger ones);
+    /// with `--arch enchead`, the encoder's feature channels k.
     #[arg(long, default_value_t = 4)]
     pub base: usize,
     /// Patch side P (a multiple of 4).
@@ -208,11 +213,9 @@ pub struct TrainArgs {
     pub init: Option<String>,
     /// The network's input channels, comma-separated: r, g, b, gray, sparse_logratio,
     /// sparse_mask, radius, color_distance (the model file lists them; S³ builds what it says).
-    #[arg(
-        long,
-        value_delimiter = ',',
-        default_value = "r,g,b,sparse_logratio,sparse_mask,radius"
-    )]
+    /// Default: r,g,b,sparse_logratio,sparse_mask,radius; with `--arch enchead`
+    /// r,g,b,nearest_value (the only set it reads).
+    #[arg(long, value_delimiter = ',')]
     pub channels: Vec<String>,
 }
 
@@ -653,6 +656,9 @@ pub struct BenchArgs {
     /// Batch sizes of the per-patch S³ timing (16: the default `--s3-batch`; 512: the paper's).
     #[arg(long, value_delimiter = ',', default_values_t = [16, 512])]
     pub s3_bench_batch: Vec<usize>,
+    /// Sample rates of the end-to-end S³ expansion timing (every model at each).
+    #[arg(long, value_delimiter = ',', default_values_t = [0.25, 1.0])]
+    pub s3_rates: Vec<f32>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]

@@ -26,6 +26,11 @@ pub(super) fn train(a: TrainArgs) -> Result<()> {
     let start = match &cfg.init {
         Some(Init::Builtin) => "the built-in model".to_string(),
         Some(Init::File(p)) => p.display().to_string(),
+        None if a.arch == "enchead" => format!(
+            "{} (P = {})",
+            crate::learn::arch::EncHead { features: a.base }.name(),
+            a.patch
+        ),
         None => format!(
             "{} (P = {})",
             Arch {
@@ -92,8 +97,23 @@ pub(super) fn config_of(
 ) -> crate::Result<crate::learn::train::TrainConfig> {
     use crate::learn::arch::Arch;
     use crate::learn::train::{Init, TrainConfig};
-    let channels = a
-        .channels
+    let points = a.arch == "enchead";
+    let default_channels: Vec<String> = if points {
+        crate::model::POINTS_CHANNELS
+            .iter()
+            .map(|c| c.name().to_string())
+            .collect()
+    } else {
+        ["r", "g", "b", "sparse_logratio", "sparse_mask", "radius"]
+            .map(String::from)
+            .to_vec()
+    };
+    let given = if a.channels.is_empty() {
+        &default_channels
+    } else {
+        &a.channels
+    };
+    let channels = given
         .iter()
         .map(|c| {
             crate::model::Channel::parse(c).ok_or_else(|| {
@@ -109,6 +129,7 @@ pub(super) fn config_of(
         .collect::<crate::Result<Vec<_>>>()?;
     Ok(TrainConfig {
         channels,
+        points,
         arch: Arch {
             base: a.base,
             in_channels: 0,

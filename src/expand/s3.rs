@@ -24,8 +24,10 @@ use super::{
     check_sizes, Common, Expander, Expansion, ExpansionId, Method, MethodInfo, MethodParams,
 };
 pub use crate::control::Control;
-use crate::model::onnx::{check_contract, decode, ModelInfo};
-use crate::model::{check_patch, extract_patches, patch_pixel, sample_points, SparseLookup};
+use crate::model::onnx::{check_contract, decode, split_points_model, ModelInfo};
+use crate::model::{
+    check_patch, extract_patches, image_input, patch_pixel, sample_points, Rect, SparseLookup,
+};
 use crate::signal::{SparsePoint, SparseSignal};
 use crate::{Error, Result};
 
@@ -119,9 +121,17 @@ pub struct S3Model {
     pub name: String,
     pub info: ModelInfo,
     model: InferenceModel,
+    /// Contract 2: the encoder and the head, cut at the features tensor.
+    points: Option<(InferenceModel, InferenceModel)>,
     digest: u64,
-    plans: Mutex<HashMap<(usize, usize), Plan>>,
+    /// Contract 1: by (batch, P). Contract 2: the encoder by (0, W, H) and the head by
+    /// (batch, W, H).
+    plans: Mutex<HashMap<(usize, usize, usize), Plan>>,
 }
+
+/// Points per head call of a contract-2 model at least (its per-call overhead is paid per
+/// batch, its work per point is small).
+pub const POINTS_MIN_BATCH: usize = 256;
 
 fn digest(bytes: &[u8]) -> u64 {
     let mut h = std::collections::hash_map::DefaultHasher::new();
@@ -134,13 +144,24 @@ impl S3Model {
     pub fn from_bytes(path: &Path, name: String, bytes: &[u8]) -> Result<S3Model> {
         let proto = decode(path, bytes)?;
         let info = check_contract(path, &proto)?;
-        let model = tract_onnx::onnx()
-            .model_for_proto_model(&proto)
-            .map_err(|e| Error::format(path, format!("tract cannot load it: {e:#}")))?;
+        let load = |proto: &tract_onnx::pb::ModelProto| {
+            tract_onnx::onnx()
+                .model_for_proto_model(proto)
+                .map_err(|e| Error::format(path, format!("tract cannot load it: {e:#}")))
+        };
+        let model = load(&proto)?;
+        let points = match &info.features {
+            Some(f) => {
+                let (enc, head) = split_points_model(path, &proto, f)?;
+                Some((load(&enc)?, load(&head)?))
+            }
+            None => None,
+        };
         Ok(S3Model {
             name,
             info,
             model,
+            points,
             digest: digest(bytes),
             plans: Mutex::new(HashMap::new()),
         })
@@ -182,30 +203,91 @@ impl S3Model {
         Ok(m)
     }
 
-    /// The optimised plan for `[batch, C, patch, patch]`.
-    pub fn plan(&self, batch: usize, patch: usize) -> Result<Plan> {
-        let key = (batch, patch);
+    /// Whether the model takes the whole image and the points (contract 2).
+    pub fn takes_points(&self) -> bool {
+        self.points.is_some()
+    }
+
+    fn cached_plan(
+        &self,
+        key: (usize, usize, usize),
+        make: impl FnOnce() -> TractResult<Plan>,
+        what: &str,
+    ) -> Result<Plan> {
         if let Some(p) = self.plans.lock().ok().and_then(|p| p.get(&key).cloned()) {
             return Ok(p);
         }
-        let c = self.info.spec.channels.len();
-        let path = Path::new(&self.name);
-        let plan = self
-            .model
-            .clone()
-            .with_input_fact(0, f32::fact([batch, c, patch, patch]).into())
-            .and_then(|m| m.into_optimized())
-            .and_then(|m| m.into_runnable())
-            .map_err(|e| {
-                Error::format(
-                    path,
-                    format!("cannot run it on [{batch}, {c}, {patch}, {patch}]: {e:#}"),
-                )
-            })?;
+        let plan = make().map_err(|e| {
+            Error::format(Path::new(&self.name), format!("cannot run it on {what}: {e:#}"))
+        })?;
         if let Ok(mut p) = self.plans.lock() {
             p.insert(key, plan.clone());
         }
         Ok(plan)
+    }
+
+    fn points_parts(&self) -> Result<&(InferenceModel, InferenceModel)> {
+        self.points
+            .as_ref()
+            .ok_or_else(|| Error::internal("S³ inference", "not a points model"))
+    }
+
+    /// Contract 2: the encoder's plan for a `w`×`h` image.
+    fn encoder_plan(&self, w: usize, h: usize) -> Result<Plan> {
+        let (enc, _) = self.points_parts()?;
+        let c = self.info.spec.channels.len();
+        self.cached_plan(
+            (0, w, h),
+            || {
+                enc.clone()
+                    .with_input_fact(0, f32::fact([1, c, h, w]).into())?
+                    .into_optimized()?
+                    .into_runnable()
+            },
+            &format!("a {w}x{h} image"),
+        )
+    }
+
+    /// Contract 2: the head's plan for `batch` points on the encoder's `features`.
+    fn head_plan(&self, w: usize, h: usize, batch: usize, features: &[TValue]) -> Result<Plan> {
+        let (_, head) = self.points_parts()?;
+        let c = self.info.spec.channels.len();
+        self.cached_plan(
+            (batch, w, h),
+            || {
+                let mut m = head.clone();
+                let mut f = 0;
+                for i in 0..m.inputs.len() {
+                    let fact: InferenceFact = match m.node(m.inputs[i].node).name.as_str() {
+                        "points" => f32::fact([batch, 3]).into(),
+                        "image" => f32::fact([1, c, h, w]).into(),
+                        _ => {
+                            f += 1;
+                            f32::fact(features[f - 1].shape()).into()
+                        }
+                    };
+                    m = m.with_input_fact(i, fact)?;
+                }
+                m.into_optimized()?.into_runnable()
+            },
+            &format!("{batch} points of a {w}x{h} image"),
+        )
+    }
+
+    /// The optimised plan for `[batch, C, patch, patch]`.
+    pub fn plan(&self, batch: usize, patch: usize) -> Result<Plan> {
+        let c = self.info.spec.channels.len();
+        self.cached_plan(
+            (batch, patch, 0),
+            || {
+                self.model
+                    .clone()
+                    .with_input_fact(0, f32::fact([batch, c, patch, patch]).into())?
+                    .into_optimized()?
+                    .into_runnable()
+            },
+            &format!("[{batch}, {c}, {patch}, {patch}]"),
+        )
     }
 
     /// The patch side for a request (`None` = the model's own), checked.
@@ -227,11 +309,14 @@ impl S3Model {
         batch: usize,
         ctl: &Control,
     ) -> Result<Vec<f32>> {
+        let lookup = SparseLookup::new(signal);
+        if self.points.is_some() {
+            return self.predict_points(image, signal, &lookup, centres, patch, batch, ctl);
+        }
         let plan = self.plan(batch, patch)?;
         let spec = &self.info.spec;
         let c = spec.channels.len();
         let pp = patch * patch;
-        let lookup = SparseLookup::new(signal);
         let path = Path::new(&self.name);
         let mut out = vec![0f32; centres.len() * pp];
         out.par_chunks_mut(batch * pp)
@@ -252,20 +337,7 @@ impl S3Model {
                     let res = state
                         .run(tvec!(t.into_tvalue()))
                         .map_err(|e| Error::format(path, format!("inference failed: {e:#}")))?;
-                    let conf = res[0]
-                        .to_plain_array_view::<f32>()
-                        .map_err(|e| Error::format(path, format!("output: {e:#}")))?;
-                    let conf: Vec<f32> = conf.iter().copied().collect();
-                    if conf.len() != batch * pp {
-                        return Err(Error::format(
-                            path,
-                            format!(
-                                "the output has {} values, the contract needs [{batch}, 1, {patch}, {patch}]",
-                                conf.len()
-                            ),
-                        ));
-                    }
-                    dst.copy_from_slice(&conf[..dst.len()]);
+                    copy_confidence(path, &res[0], batch, patch, dst)?;
                     ctl.advance(pts.len());
                     Ok(())
                 },
@@ -273,6 +345,101 @@ impl S3Model {
             .collect::<Result<Vec<()>>>()?;
         Ok(out)
     }
+
+    /// Contract 2: the encoder once over the whole image, then the head on batches of points
+    /// (at least [`POINTS_MIN_BATCH`]; the last one padded), in parallel.
+    #[allow(clippy::too_many_arguments)]
+    fn predict_points(
+        &self,
+        image: &RgbImage,
+        signal: &SparseSignal,
+        lookup: &SparseLookup,
+        centres: &[SparsePoint],
+        patch: usize,
+        batch: usize,
+        ctl: &Control,
+    ) -> Result<Vec<f32>> {
+        let pp = patch * patch;
+        if centres.is_empty() {
+            return Ok(Vec::new());
+        }
+        let batch = batch.max(POINTS_MIN_BATCH).min(centres.len());
+        let (w, h) = (image.width() as usize, image.height() as usize);
+        let enc = self.encoder_plan(w, h)?;
+        let path = Path::new(&self.name);
+        let spec = &self.info.spec;
+        let input = image_input(spec, image, signal, lookup, Rect { x0: 0, y0: 0, w, h });
+        let tract_err = |e: TractError| Error::format(path, format!("inference failed: {e:#}"));
+        let img = Tensor::from_shape(&[1, spec.channels.len(), h, w], &input)
+            .map_err(|e| Error::internal("S³ inference (tract)", format!("{e:#}")))?
+            .into_tvalue();
+        let features = enc.run(tvec!(img.clone())).map_err(tract_err)?;
+        let head = self.head_plan(w, h, batch, &features)?;
+        let head_inputs: Vec<String> = head
+            .model()
+            .input_outlets()
+            .map_err(tract_err)?
+            .iter()
+            .map(|o| head.model().node(o.node).name.clone())
+            .collect();
+        let mut out = vec![0f32; centres.len() * pp];
+        out.par_chunks_mut(batch * pp)
+            .zip(centres.par_chunks(batch))
+            .map_init(
+                || head.spawn(),
+                |state, (dst, pts)| -> Result<()> {
+                    if ctl.cancelled() {
+                        return Err(Error::Cancelled);
+                    }
+                    let state = state
+                        .as_mut()
+                        .map_err(|e| Error::format(path, format!("tract: {e:#}")))?;
+                    let mut xyv = vec![0f32; batch * 3];
+                    for (k, q) in pts.iter().chain(std::iter::repeat(&pts[0])).take(batch).enumerate() {
+                        xyv[3 * k..3 * k + 3].copy_from_slice(&[q.x as f32, q.y as f32, q.value]);
+                    }
+                    let points = Tensor::from_shape(&[batch, 3], &xyv)
+                        .map_err(|e| Error::internal("S³ inference (tract)", format!("{e:#}")))?
+                        .into_tvalue();
+                    let mut f = features.iter();
+                    let inputs = head_inputs
+                        .iter()
+                        .map(|n| match n.as_str() {
+                            "points" => points.clone(),
+                            "image" => img.clone(),
+                            _ => f.next().cloned().unwrap_or_else(|| points.clone()),
+                        })
+                        .collect();
+                    let res = state.run(inputs).map_err(tract_err)?;
+                    copy_confidence(path, &res[0], batch, patch, dst)?;
+                    ctl.advance(pts.len());
+                    Ok(())
+                },
+            )
+            .collect::<Result<Vec<()>>>()?;
+        Ok(out)
+    }
+}
+
+/// Copies a network call's `confidence` output ([batch, 1, P, P], the last batch padded) into
+/// `dst`, checking its size.
+fn copy_confidence(path: &Path, out: &TValue, batch: usize, patch: usize, dst: &mut [f32]) -> Result<()> {
+    let conf = out
+        .to_plain_array_view::<f32>()
+        .map_err(|e| Error::format(path, format!("output: {e:#}")))?;
+    if conf.len() != batch * patch * patch {
+        return Err(Error::format(
+            path,
+            format!(
+                "the output has {} values, the contract needs [{batch}, 1, {patch}, {patch}]",
+                conf.len()
+            ),
+        ));
+    }
+    for (d, c) in dst.iter_mut().zip(conf.iter()) {
+        *d = *c;
+    }
+    Ok(())
 }
 
 /// Cached patches of one (model, image, signal, P): point index → P² confidences.

@@ -76,6 +76,101 @@ impl Arch {
     }
 }
 
+/// A points model (contract 2, [`crate::model::CONTRACT_POINTS`]): an encoder run once over
+/// the whole image and a light head run per point, so that every point can be expanded.
+///
+/// ```text
+/// image[r,g,b] → enc0 3×3 (k) → enc1 3×3 (k) → enc2 3×3 (k, linear) = F   (once per image)
+/// T(q) = [F(q), α·ln|n(q)|]   n: the value of q's nearest sparse point (channel nearest_value)
+/// per point c, patch pixel p, and m, the pixel halfway from c to p:
+///   C_k(p) = σ(b + w_r·radius(p) − ‖T(p) − T(c)‖₁ − β·‖T(m) − T(c)‖₁),   α, β ≥ 0
+/// ```
+/// Every conv has padding 1, `enc0`/`enc1` a ReLU. The head is a learned bilateral weight:
+/// colour features learnt by the encoder, the depth of the nearest point as the range term,
+/// and an edge term (the pixel halfway to p lies on any edge between c and p, so a pixel
+/// beyond an edge that looks like the centre is still told apart). No convolution over the
+/// patch and no hidden layer: a patch costs two gathers of k + 1 values and ≈ 4·P²·(k + 1)
+/// additions, so that every point can be expanded. Confidence at other sparse points does not
+/// matter (Eq. 1's output keeps every point's own value there), so the head reads no sparse
+/// mask. (A hidden layer of 8 over these distances made tract's head ~2.5× slower, measured:
+/// its thin matrix products run far below the machine's peak.)
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct EncHead {
+    /// Feature channels of the encoder.
+    pub features: usize,
+}
+
+/// The encoder's receptive radius in pixels (three 3×3 convolutions).
+pub const ENCODER_RADIUS: usize = 3;
+
+impl EncHead {
+    /// The metadata name, e.g. `enchead-k6`.
+    pub fn name(&self) -> String {
+        format!("enchead-k{}", self.features)
+    }
+
+    pub fn parse(s: &str) -> Option<EncHead> {
+        let features = s.strip_prefix("enchead-k")?.parse().ok()?;
+        (features > 0).then_some(EncHead { features })
+    }
+
+    /// The encoder's convolutions (OIHW weights `<name>.weight`, `<name>.bias`).
+    pub fn convs(&self) -> [ConvShape; 3] {
+        let k = self.features;
+        let c = |name, out_ch, in_ch| ConvShape {
+            name,
+            out_ch,
+            in_ch,
+            kernel: 3,
+        };
+        [c("enc0", k, 3), c("enc1", k, k), c("enc2", k, k)]
+    }
+
+    /// Every parameter tensor: name and shape. The head is `head.scalars` = [α, β, w_r, b].
+    pub fn tensors(&self) -> Vec<(String, Vec<usize>)> {
+        let mut t = Vec::new();
+        for c in self.convs() {
+            t.push((
+                format!("{}.weight", c.name),
+                vec![c.out_ch, c.in_ch, c.kernel, c.kernel],
+            ));
+            t.push((format!("{}.bias", c.name), vec![c.out_ch]));
+        }
+        t.push(("head.scalars".into(), vec![4]));
+        t
+    }
+
+    pub fn parameters(&self) -> usize {
+        self.tensors()
+            .iter()
+            .map(|(_, d)| d.iter().product::<usize>())
+            .sum()
+    }
+
+    /// Additions of the head per patch of side `p` (the encoder's work is per image pixel).
+    pub fn macs(&self, p: usize) -> usize {
+        p * p * 4 * (self.features + 1)
+    }
+
+    /// Multiply-adds of the encoder per image pixel.
+    pub fn encoder_macs_per_pixel(&self) -> usize {
+        self.convs().iter().map(|c| c.out_ch * c.in_ch * 9).sum()
+    }
+}
+
+/// The offsets (dx, dy) of patch pixel (i, j) from its centre, and of the pixel halfway there
+/// (rounded toward the centre), for every patch pixel in row-major order: the one table both
+/// the ONNX graph (as constants) and the training code read.
+pub fn patch_offsets(patch: usize) -> Vec<[i64; 4]> {
+    let half = (patch / 2) as i64;
+    (0..patch * patch)
+        .map(|o| {
+            let (dy, dx) = ((o / patch) as i64 - half, (o % patch) as i64 - half);
+            [dx, dy, dx / 2, dy / 2]
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -96,5 +191,20 @@ mod tests {
             in_channels: 6,
         };
         assert!(b16.macs(16) > 3 * a.macs(16));
+    }
+
+    #[test]
+    fn points_model_names_round_trip_and_offsets_halve_toward_the_centre() {
+        let e = EncHead { features: 8 };
+        assert_eq!(EncHead::parse(&e.name()), Some(e));
+        assert_eq!(EncHead::parse("enchead-k0"), None);
+        assert_eq!(EncHead::parse("unet2-b4"), None);
+        // enc0 8·3·9 + 8, enc1 and enc2 8·8·9 + 8, head 4.
+        assert_eq!(e.parameters(), 224 + 2 * 584 + 4);
+        let off = patch_offsets(4);
+        assert_eq!(off.len(), 16);
+        assert_eq!(off[0], [-2, -2, -1, -1]);
+        assert_eq!(off[2 * 4 + 2], [0, 0, 0, 0], "the centre is row/column P/2");
+        assert_eq!(off[4 + 3], [1, -1, 0, 0], "row 1, column 3");
     }
 }

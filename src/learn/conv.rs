@@ -10,6 +10,10 @@
 use candle_core::{CpuStorage, CustomOp2, Layout, Shape, Tensor};
 use rayon::prelude::*;
 
+use super::arch::ConvShape;
+use super::onnx::Weights;
+use crate::{Error, Result};
+
 fn slice<'a>(s: &'a CpuStorage, l: &Layout) -> candle_core::Result<&'a [f32]> {
     let CpuStorage::F32(v) = s else {
         candle_core::bail!("conv: f32 only")
@@ -221,6 +225,150 @@ impl CustomOp2 for ConvGradWeight {
             );
         Ok((CpuStorage::F32(gw), Shape::from((rows, co))))
     }
+}
+
+/// One convolution's parameters as training holds them: `w` is the im2col matrix
+/// [k·k·C_in, C_out] (row (dy·k + dx)·C_in + c), `b` is [1, C_out]. The U-Net and the points
+/// model's encoder are both made of these.
+pub struct ConvLayer {
+    pub shape: ConvShape,
+    pub w: candle_core::Var,
+    pub b: candle_core::Var,
+}
+
+/// The one layout map between a convolution's ONNX weight (OIHW) and its im2col matrix: every
+/// (OIHW index, im2col index) pair.
+fn oihw_to_im2col(s: ConvShape) -> impl Iterator<Item = (usize, usize)> {
+    let (k, cin, cout) = (s.kernel, s.in_ch, s.out_ch);
+    (0..cout).flat_map(move |o| {
+        (0..cin).flat_map(move |ci| {
+            (0..k * k).map(move |t| {
+                let (dy, dx) = (t / k, t % k);
+                let r = (dy * k + dx) * cin + ci;
+                (((o * cin + ci) * k + dy) * k + dx, r * cout + o)
+            })
+        })
+    })
+}
+
+impl ConvLayer {
+    /// Seeded weights, uniform in ±1/√fan_in (PyTorch's default for conv layers): the weight
+    /// first, then the bias, from `rng`.
+    pub fn seeded(shape: ConvShape, rng: &mut impl rand::Rng) -> candle_core::Result<ConvLayer> {
+        let fan_in = shape.in_ch * shape.kernel * shape.kernel;
+        let bound = 1.0 / (fan_in as f32).sqrt();
+        let dev = candle_core::Device::Cpu;
+        let mut draw = |n: usize, dims: (usize, usize)| -> candle_core::Result<candle_core::Var> {
+            let vals: Vec<f32> = (0..n).map(|_| rng.random_range(-bound..bound)).collect();
+            candle_core::Var::from_tensor(&Tensor::from_vec(vals, dims, &dev)?)
+        };
+        let w = draw(fan_in * shape.out_ch, (fan_in, shape.out_ch))?;
+        let b = draw(shape.out_ch, (1, shape.out_ch))?;
+        Ok(ConvLayer { shape, w, b })
+    }
+
+    /// From ONNX tensors: `oihw` [C_out, C_in, k, k] and `bias` [C_out].
+    pub fn from_onnx(
+        shape: ConvShape,
+        oihw: &[f32],
+        bias: &[f32],
+    ) -> Option<candle_core::Result<ConvLayer>> {
+        let (k, cin, cout) = (shape.kernel, shape.in_ch, shape.out_ch);
+        if oihw.len() != cout * cin * k * k || bias.len() != cout {
+            return None;
+        }
+        let mut wm = vec![0f32; cout * cin * k * k];
+        for (i, j) in oihw_to_im2col(shape) {
+            wm[j] = oihw[i];
+        }
+        let dev = candle_core::Device::Cpu;
+        let var = |v: Vec<f32>, dims: (usize, usize)| {
+            candle_core::Var::from_tensor(&Tensor::from_vec(v, dims, &dev)?)
+        };
+        Some((|| {
+            Ok(ConvLayer {
+                shape,
+                w: var(wm, (k * k * cin, cout))?,
+                b: var(bias.to_vec(), (1, cout))?,
+            })
+        })())
+    }
+
+    /// As ONNX tensors: (OIHW weight, bias).
+    pub fn to_onnx(&self) -> candle_core::Result<(Vec<f32>, Vec<f32>)> {
+        let s = self.shape;
+        let wm = self.w.as_tensor().flatten_all()?.to_vec1::<f32>()?;
+        let mut oihw = vec![0f32; s.out_ch * s.in_ch * s.kernel * s.kernel];
+        for (i, j) in oihw_to_im2col(s) {
+            oihw[i] = wm[j];
+        }
+        Ok((oihw, self.b.as_tensor().flatten_all()?.to_vec1::<f32>()?))
+    }
+
+    /// `x` [N, H, W, C_in] → [N, H, W, C_out] ("same" padding with zeros), bias added.
+    pub fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        let (n, h, w, _) = x.dims4()?;
+        let y = x.contiguous()?.apply_op2(
+            self.w.as_tensor(),
+            Conv {
+                k: self.shape.kernel,
+            },
+        )?;
+        // The bias as a product with a column of ones: candle's broadcast add splits its work
+        // in pieces of C_out values, which took a quarter of a step's time here.
+        let ones = Tensor::ones((n * h * w, 1), candle_core::DType::F32, x.device())?;
+        let b = ones.matmul(self.b.as_tensor())?;
+        y + b.reshape((n, h, w, self.shape.out_ch))?
+    }
+}
+
+/// A candle error as the library's (training failed inside candle).
+pub(super) fn ce(e: candle_core::Error) -> Error {
+    Error::internal("training (candle)", e)
+}
+
+/// Convolutions as named ONNX tensors.
+pub(super) fn conv_weights(convs: &[ConvLayer]) -> Result<Weights> {
+    let mut out = Weights::new();
+    for c in convs {
+        let s = c.shape;
+        let (oihw, b) = c.to_onnx().map_err(ce)?;
+        out.insert(
+            format!("{}.weight", s.name),
+            (vec![s.out_ch, s.in_ch, s.kernel, s.kernel], oihw),
+        );
+        out.insert(format!("{}.bias", s.name), (vec![s.out_ch], b));
+    }
+    Ok(out)
+}
+
+/// The convolutions of `shapes` holding `weights` (as [`conv_weights`] gives them, or a model
+/// file's); `net` names the network in errors.
+pub(super) fn convs_from_weights(
+    shapes: &[super::arch::ConvShape],
+    weights: &Weights,
+    net: &str,
+) -> Result<Vec<ConvLayer>> {
+    shapes
+        .iter()
+        .map(|&shape| {
+            let get = |key: String| {
+                weights
+                    .get(&key)
+                    .ok_or_else(|| Error::input("model weights", format!("{key} is missing")))
+            };
+            let (_, oihw) = get(format!("{}.weight", shape.name))?;
+            let (_, bias) = get(format!("{}.bias", shape.name))?;
+            ConvLayer::from_onnx(shape, oihw, bias)
+                .ok_or_else(|| {
+                    Error::input(
+                        "model weights",
+                        format!("{} does not have {net}'s shape", shape.name),
+                    )
+                })?
+                .map_err(ce)
+        })
+        .collect()
 }
 
 #[cfg(test)]

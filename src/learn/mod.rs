@@ -8,6 +8,8 @@ pub mod conv;
 #[cfg(feature = "train")]
 pub mod data;
 pub mod onnx;
+#[cfg(feature = "train")]
+pub mod points;
 pub mod synth;
 #[cfg(feature = "train")]
 pub mod train;

@@ -9,8 +9,8 @@ use std::collections::BTreeMap;
 use prost::Message;
 use tract_onnx::pb;
 
-use super::arch::Arch;
-use crate::model::{meta, InputSpec, CONTRACT};
+use super::arch::{patch_offsets, Arch, EncHead};
+use crate::model::{meta, InputSpec, CONTRACT, CONTRACT_POINTS};
 use crate::{Error, Result};
 
 /// Named parameter tensors: `<conv>.weight` (OIHW) and `<conv>.bias`.
@@ -54,14 +54,35 @@ fn node(op: &str, name: &str, inputs: &[&str], attrs: Vec<pb::AttributeProto>) -
     }
 }
 
-fn tensor(name: &str, dims: &[usize], data: &[f32]) -> pb::TensorProto {
+/// An initializer of `dims` holding `raw` (little-endian values of `dtype`).
+fn raw_tensor(
+    name: &str,
+    dims: &[usize],
+    dtype: pb::tensor_proto::DataType,
+    raw: Vec<u8>,
+) -> pb::TensorProto {
     pb::TensorProto {
         name: name.into(),
         dims: dims.iter().map(|&d| d as i64).collect(),
-        data_type: pb::tensor_proto::DataType::Float as i32,
-        raw_data: data.iter().flat_map(|v| v.to_le_bytes()).collect(),
+        data_type: dtype as i32,
+        raw_data: raw,
         ..Default::default()
     }
+}
+
+fn tensor(name: &str, dims: &[usize], data: &[f32]) -> pb::TensorProto {
+    let raw = data.iter().flat_map(|v| v.to_le_bytes()).collect();
+    raw_tensor(name, dims, pb::tensor_proto::DataType::Float, raw)
+}
+
+fn tensor_i64(name: &str, dims: &[usize], data: &[i64]) -> pb::TensorProto {
+    let raw = data.iter().flat_map(|v| v.to_le_bytes()).collect();
+    raw_tensor(name, dims, pb::tensor_proto::DataType::Int64, raw)
+}
+
+fn tensor_i32(name: &str, dims: &[usize], data: &[i32]) -> pb::TensorProto {
+    let raw = data.iter().flat_map(|v| v.to_le_bytes()).collect();
+    raw_tensor(name, dims, pb::tensor_proto::DataType::Int32, raw)
 }
 
 fn value_info(name: &str, dims: &[Result<i64, &str>]) -> pb::ValueInfoProto {
@@ -89,6 +110,29 @@ fn value_info(name: &str, dims: &[Result<i64, &str>]) -> pb::ValueInfoProto {
     }
 }
 
+/// The initializers of the network's parameter `tensors` (name, shape), each checked against
+/// `weights`.
+fn initializers(
+    weights: &Weights,
+    tensors: &[(String, Vec<usize>)],
+) -> Result<Vec<pb::TensorProto>> {
+    tensors
+        .iter()
+        .map(|(key, dims)| {
+            let (shape, data) = weights
+                .get(key)
+                .ok_or_else(|| Error::input("model weights", format!("{key} is missing")))?;
+            if shape != dims || data.len() != dims.iter().product::<usize>() {
+                return Err(Error::input(
+                    "model weights",
+                    format!("{key} has shape {shape:?}, the network needs {dims:?}"),
+                ));
+            }
+            Ok(tensor(key, shape, data))
+        })
+        .collect()
+}
+
 /// The ONNX bytes of `arch` with `weights`. `record` is the training record, added to the
 /// contract keys in `metadata_props`.
 pub fn model_bytes(
@@ -99,25 +143,7 @@ pub fn model_bytes(
     record: &[(&str, String)],
 ) -> Result<Vec<u8>> {
     let mut nodes = Vec::new();
-    let mut init = Vec::new();
-    for c in arch.convs() {
-        for (suffix, dims) in [
-            ("weight", vec![c.out_ch, c.in_ch, c.kernel, c.kernel]),
-            ("bias", vec![c.out_ch]),
-        ] {
-            let key = format!("{}.{suffix}", c.name);
-            let (shape, data) = weights
-                .get(&key)
-                .ok_or_else(|| Error::input("model weights", format!("{key} is missing")))?;
-            if *shape != dims || data.len() != dims.iter().product::<usize>() {
-                return Err(Error::input(
-                    "model weights",
-                    format!("{key} has shape {shape:?}, the network needs {dims:?}"),
-                ));
-            }
-            init.push(tensor(&key, shape, data));
-        }
-    }
+    let mut init = initializers(weights, &Network::Unet(*arch).tensors())?;
     init.push(tensor("up.scales", &[4], &[1.0, 1.0, 2.0, 2.0]));
     let conv = |nodes: &mut Vec<pb::NodeProto>, name: &'static str, x: &str, k: usize| {
         let p = (k / 2) as i64;
@@ -206,6 +232,255 @@ pub fn model_bytes(
         (meta::ARCH, arch.name()),
     ];
     props.extend(record.iter().cloned());
+    let input = vec![value_info(
+        "patches",
+        &[Err("N"), Ok(c), Err("P"), Err("P")],
+    )];
+    let output = value_info("confidence", &[Err("N"), Ok(1), Err("P"), Err("P")]);
+    Ok(encode(nodes, init, input, output, props))
+}
+
+/// Adds a node to the graph being built: op, name (also its output), inputs, attributes.
+type AddNode<'a> = dyn FnMut(&str, &str, &[&str], Vec<pb::AttributeProto>) -> String + 'a;
+
+/// The image-only tensor of the points models written here ([`meta::FEATURES`]): the table
+/// [F, α·ln|n|] of the padded image, [(H + P)·(W + P), k + 1].
+pub const FEATURES_TENSOR: &str = "features";
+
+/// The ONNX bytes of the points model `arch` (contract 2) with `weights` for patch side
+/// `patch`. The graph (opset 13) is [`EncHead`]'s: the encoder over `image`'s colour channels,
+/// the features and the two sparse channels as one [H·W, k + 2] table (`features`), then per
+/// point the patch, halfway and centre pixels gathered from it (indices clamped to the image,
+/// as contract 1 repeats border colours), the head's inputs and its two matrices.
+pub fn points_model_bytes(
+    arch: &EncHead,
+    weights: &Weights,
+    spec: &InputSpec,
+    patch: usize,
+    record: &[(&str, String)],
+) -> Result<Vec<u8>> {
+    if spec.channels != crate::model::POINTS_CHANNELS {
+        return Err(Error::input(
+            "model weights",
+            format!(
+                "{} reads the channels {}, not {}",
+                arch.name(),
+                crate::model::POINTS_CHANNELS.map(|c| c.name()).join(","),
+                spec.channel_list()
+            ),
+        ));
+    }
+    let mut init = initializers(weights, &arch.tensors())?;
+    let k = arch.features;
+    let pp = patch * patch;
+    let half = patch / 2;
+    let off = patch_offsets(patch);
+    // (`head.scalars` itself is kept above as the file's record of the head, which
+    // `read_weights` reads back; the nodes use these forms of it.)
+    let scalars = &weights["head.scalars"].1;
+    let (alpha, beta, w_r, b) = (scalars[0], scalars[1], scalars[2], scalars[3]);
+    init.push(tensor("head.alpha", &[], &[alpha]));
+    init.push(tensor("head.beta", &[], &[beta]));
+    // b + w_r · radius, one value per patch pixel, laid out [P², 1].
+    let radius_bias: Vec<f32> = off
+        .iter()
+        .map(|o| b + w_r * ((o[0] * o[0] + o[1] * o[1]) as f32).sqrt() / half as f32)
+        .collect();
+    init.push(tensor("head.radius_bias", &[pp, 1], &radius_bias));
+    // Row offsets of the patch pixels and the halfway pixels, laid out [P², 1].
+    let col = |c: usize| off.iter().map(|o| o[c] as i32).collect::<Vec<i32>>();
+    for (name, c) in [("off.x", 0), ("off.y", 1), ("mid.x", 2), ("mid.y", 3)] {
+        init.push(tensor_i32(name, &[pp, 1], &col(c)));
+    }
+    let ints = |name: &str, v: &[i64]| tensor_i64(name, &[v.len()], v);
+    let h = half as i64;
+    for (name, v) in [
+        ("i.0", vec![0]),
+        ("i.1", vec![1]),
+        ("i.2", vec![2]),
+        ("i.3", vec![3]),
+        ("i.4", vec![4]),
+        ("pad", vec![0, 0, h, h, 0, 0, h, h]),
+        ("shape.flat", vec![0, 0, -1]),
+        ("shape.table", vec![-1, k as i64 + 1]),
+        ("shape.row", vec![1, -1]),
+        ("shape.pn", vec![pp as i64, -1]),
+        ("shape.out", vec![-1, 1, patch as i64, patch as i64]),
+    ] {
+        init.push(ints(name, &v));
+    }
+    init.push(tensor_i32("half", &[], &[half as i32]));
+    init.push(tensor_i32("side", &[], &[patch as i32]));
+    init.push(tensor("eps", &[], &[1e-6]));
+    init.push(tensor("ones", &[k + 1, 1], &vec![1.0; k + 1]));
+
+    let mut nodes: Vec<pb::NodeProto> = Vec::new();
+    let mut op = |op: &str, name: &str, inputs: &[&str], attrs: Vec<pb::AttributeProto>| {
+        nodes.push(node(op, name, inputs, attrs));
+        name.to_string()
+    };
+    // Indices are int32: tract runs int64 arithmetic as symbolic dimensions, ~50× slower
+    // (measured).
+    let cast = |to: pb::tensor_proto::DataType| vec![attr_int("to", to as i64)];
+    use pb::tensor_proto::DataType::Int32;
+    // The encoder, once per image: the table T = [F, α·ln|n|] of the image padded by P/2 on
+    // every side by repeating its border (contract 1 repeats the border colours), one row per
+    // pixel, so that a patch pixel's row is its centre's plus a fixed offset.
+    op("Slice", "rgb", &["image", "i.0", "i.3", "i.1"], vec![]);
+    op("Slice", "nearest", &["image", "i.3", "i.4", "i.1"], vec![]);
+    let mut x = "rgb".to_string();
+    for (i, c) in arch.convs().iter().enumerate() {
+        let conv = op(
+            "Conv",
+            &format!("{}.conv", c.name),
+            &[
+                &x,
+                &format!("{}.weight", c.name),
+                &format!("{}.bias", c.name),
+            ],
+            vec![
+                attr_ints("kernel_shape", &[3, 3]),
+                attr_ints("pads", &[1, 1, 1, 1]),
+                attr_ints("strides", &[1, 1]),
+            ],
+        );
+        x = if i + 1 < arch.convs().len() {
+            op("Relu", &format!("{}.relu", c.name), &[&conv], vec![])
+        } else {
+            conv
+        };
+    }
+    op("Abs", "n.abs", &["nearest"], vec![]);
+    op("Max", "n.pos", &["n.abs", "eps"], vec![]);
+    op("Log", "n.ln", &["n.pos"], vec![]);
+    op("Mul", "n.scaled", &["n.ln", "head.alpha"], vec![]);
+    op(
+        "Concat",
+        "t.cat",
+        &[&x, "n.scaled"],
+        vec![attr_int("axis", 1)],
+    );
+    op(
+        "Pad",
+        "t.pad",
+        &["t.cat", "pad"],
+        vec![attr_str("mode", "edge")],
+    );
+    op("Reshape", "t.flat", &["t.pad", "shape.flat"], vec![]);
+    op(
+        "Transpose",
+        "t.t",
+        &["t.flat"],
+        vec![attr_ints("perm", &[0, 2, 1])],
+    );
+    op("Reshape", FEATURES_TENSOR, &["t.t", "shape.table"], vec![]);
+    // Rows, laid out [P², N]: the gathers give [P², N, k + 1], so that the centre's row
+    // broadcasts over whole blocks (tract's broadcasts along an inner axis and its reductions
+    // over a short last axis were 5-10× slower than this, measured).
+    op("Shape", "img.shape.d", &["image"], vec![]);
+    op("Cast", "img.shape", &["img.shape.d"], cast(Int32));
+    op(
+        "Slice",
+        "img.w",
+        &["img.shape", "i.3", "i.4", "i.0"],
+        vec![],
+    );
+    op("Add", "pad.w", &["img.w", "side"], vec![]);
+    op("Cast", "pts.i", &["points"], cast(Int32));
+    op("Slice", "pts.x", &["pts.i", "i.0", "i.1", "i.1"], vec![]);
+    op("Slice", "pts.y", &["pts.i", "i.1", "i.2", "i.1"], vec![]);
+    op("Add", "c.x", &["pts.x", "half"], vec![]);
+    op("Add", "c.y", &["pts.y", "half"], vec![]);
+    op("Mul", "c.row", &["c.y", "pad.w"], vec![]);
+    op("Add", "c.col", &["c.row", "c.x"], vec![]);
+    op("Reshape", "c.idx", &["c.col", "shape.row"], vec![]);
+    for tag in ["off", "mid"] {
+        op(
+            "Mul",
+            &format!("{tag}.row"),
+            &[&format!("{tag}.y"), "pad.w"],
+            vec![],
+        );
+        op(
+            "Add",
+            &format!("{tag}.d"),
+            &[&format!("{tag}.row"), &format!("{tag}.x")],
+            vec![],
+        );
+        op(
+            "Add",
+            &format!("{tag}.idx"),
+            &[&format!("{tag}.d"), "c.idx"],
+            vec![],
+        );
+    }
+    let gather = |op: &mut AddNode, name: &str, idx: &str| {
+        op(
+            "Gather",
+            name,
+            &[FEATURES_TENSOR, idx],
+            vec![attr_int("axis", 0)],
+        )
+    };
+    gather(&mut op, "t.p", "off.idx");
+    gather(&mut op, "t.m", "mid.idx");
+    gather(&mut op, "t.c", "c.idx");
+    // The head: σ(b + w_r·radius − ‖T(p) − T(c)‖₁ − β·‖T(m) − T(c)‖₁); the channel sum as a
+    // product with ones.
+    for tag in ["p", "m"] {
+        op(
+            "Sub",
+            &format!("d.{tag}"),
+            &[&format!("t.{tag}"), "t.c"],
+            vec![],
+        );
+        op("Abs", &format!("a.{tag}"), &[&format!("d.{tag}")], vec![]);
+    }
+    op("Mul", "a.m.beta", &["a.m", "head.beta"], vec![]);
+    op("Add", "a", &["a.p", "a.m.beta"], vec![]);
+    op("MatMul", "l1", &["a", "ones"], vec![]);
+    op("Reshape", "l1.pn", &["l1", "shape.pn"], vec![]);
+    op("Sub", "logit", &["head.radius_bias", "l1.pn"], vec![]);
+    op("Sigmoid", "head.c", &["logit"], vec![]);
+    op(
+        "Transpose",
+        "head.np",
+        &["head.c"],
+        vec![attr_ints("perm", &[1, 0])],
+    );
+    op("Reshape", "confidence", &["head.np", "shape.out"], vec![]);
+
+    let c = spec.channels.len() as i64;
+    let mut props = vec![
+        (meta::CONTRACT, CONTRACT_POINTS.to_string()),
+        (meta::PATCH, patch.to_string()),
+        (meta::CHANNELS, spec.channel_list()),
+        (meta::RGB_MEAN, join(&spec.rgb_mean)),
+        (meta::RGB_STD, join(&spec.rgb_std)),
+        (meta::LOGRATIO_SCALE, spec.logratio_scale.to_string()),
+        (meta::LOGRATIO_CLIP, spec.logratio_clip.to_string()),
+        (meta::ARCH, arch.name()),
+        (meta::FEATURES, FEATURES_TENSOR.to_string()),
+    ];
+    props.extend(record.iter().cloned());
+    let inputs = vec![
+        value_info("image", &[Ok(1), Ok(c), Err("H"), Err("W")]),
+        value_info("points", &[Err("N"), Ok(3)]),
+    ];
+    let output = value_info(
+        "confidence",
+        &[Err("N"), Ok(1), Ok(patch as i64), Ok(patch as i64)],
+    );
+    Ok(encode(nodes, init, inputs, output, props))
+}
+
+fn encode(
+    nodes: Vec<pb::NodeProto>,
+    init: Vec<pb::TensorProto>,
+    input: Vec<pb::ValueInfoProto>,
+    output: pb::ValueInfoProto,
+    props: Vec<(&str, String)>,
+) -> Vec<u8> {
     let model = pb::ModelProto {
         ir_version: 8,
         opset_import: vec![pb::OperatorSetIdProto {
@@ -218,14 +493,8 @@ pub fn model_bytes(
             name: "s3".into(),
             node: nodes,
             initializer: init,
-            input: vec![value_info(
-                "patches",
-                &[Err("N"), Ok(c), Err("P"), Err("P")],
-            )],
-            output: vec![value_info(
-                "confidence",
-                &[Err("N"), Ok(1), Err("P"), Err("P")],
-            )],
+            input,
+            output: vec![output],
             ..Default::default()
         }),
         metadata_props: props
@@ -237,7 +506,7 @@ pub fn model_bytes(
             .collect(),
         ..Default::default()
     };
-    Ok(model.encode_to_vec())
+    model.encode_to_vec()
 }
 
 fn join(v: &[f32; 3]) -> String {
@@ -247,27 +516,66 @@ fn join(v: &[f32; 3]) -> String {
         .join(",")
 }
 
-/// The network size, P, inputs and weights of a model file this project wrote (the start of a
+/// A network this project trains: the patch U-Net (contract 1) or the points model (2).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Network {
+    Unet(Arch),
+    Points(EncHead),
+}
+
+impl Network {
+    pub fn name(&self) -> String {
+        match self {
+            Network::Unet(a) => a.name(),
+            Network::Points(p) => p.name(),
+        }
+    }
+
+    /// Every parameter tensor the network's file holds: name and shape.
+    pub fn tensors(&self) -> Vec<(String, Vec<usize>)> {
+        match self {
+            Network::Unet(a) => a
+                .convs()
+                .iter()
+                .flat_map(|c| {
+                    [
+                        (
+                            format!("{}.weight", c.name),
+                            vec![c.out_ch, c.in_ch, c.kernel, c.kernel],
+                        ),
+                        (format!("{}.bias", c.name), vec![c.out_ch]),
+                    ]
+                })
+                .collect(),
+            Network::Points(p) => p.tensors(),
+        }
+    }
+}
+
+/// The network, P, inputs and weights of a model file this project wrote (the start of a
 /// fine-tuning run, `superdense train --init`). A model of another shape is refused by name:
-/// only [`Arch`]'s networks can be trained further here.
+/// only [`Arch`]'s and [`EncHead`]'s networks can be trained further here.
 pub fn read_weights(
     path: &std::path::Path,
     bytes: &[u8],
-) -> Result<(Arch, usize, InputSpec, Weights)> {
+) -> Result<(Network, usize, InputSpec, Weights)> {
     let proto = crate::model::onnx::decode(path, bytes)?;
     let info = crate::model::onnx::check_contract(path, &proto)?;
-    let arch = info
-        .prop(meta::ARCH)
-        .and_then(|a| Arch::parse(a, info.spec.channels.len()))
-        .ok_or_else(|| {
-            Error::format(
-                path,
-                format!(
-                    "{} is missing or not a network this project trains (unet2-bN)",
-                    meta::ARCH
-                ),
-            )
-        })?;
+    let name = info.prop(meta::ARCH).unwrap_or_default();
+    let net = match (&info.features, EncHead::parse(name)) {
+        (Some(_), Some(p)) => Some(Network::Points(p)),
+        (None, _) => Arch::parse(name, info.spec.channels.len()).map(Network::Unet),
+        _ => None,
+    }
+    .ok_or_else(|| {
+        Error::format(
+            path,
+            format!(
+                "{} is missing or not a network this project trains (unet2-bN, enchead-kN)",
+                meta::ARCH
+            ),
+        )
+    })?;
     let graph = proto
         .graph
         .as_ref()
@@ -298,26 +606,17 @@ pub fn read_weights(
         }
         weights.insert(t.name.clone(), (dims, data));
     }
-    for c in arch.convs() {
-        let want = [
-            (
-                format!("{}.weight", c.name),
-                vec![c.out_ch, c.in_ch, c.kernel, c.kernel],
-            ),
-            (format!("{}.bias", c.name), vec![c.out_ch]),
-        ];
-        for (key, dims) in want {
-            match weights.get(&key) {
-                Some((d, _)) if *d == dims => {}
-                Some((d, _)) => {
-                    return Err(Error::format(
-                        path,
-                        format!("{key} has shape {d:?}, {} needs {dims:?}", arch.name()),
-                    ))
-                }
-                None => return Err(Error::format(path, format!("{key} is missing"))),
+    for (key, dims) in net.tensors() {
+        match weights.get(&key) {
+            Some((d, _)) if *d == dims => {}
+            Some((d, _)) => {
+                return Err(Error::format(
+                    path,
+                    format!("{key} has shape {d:?}, {} needs {dims:?}", net.name()),
+                ))
             }
+            None => return Err(Error::format(path, format!("{key} is missing"))),
         }
     }
-    Ok((arch, info.patch, info.spec, weights))
+    Ok((net, info.patch, info.spec, weights))
 }

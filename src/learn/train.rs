@@ -20,6 +20,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::arch::Arch;
+use super::conv::{ce, conv_weights, convs_from_weights, ConvLayer};
 use super::onnx::Weights;
 use super::synth::{render, SynthParams};
 use crate::control::Control;
@@ -35,7 +36,11 @@ use image::RgbImage;
 /// Every setting of a training run (all recorded in the model's metadata).
 #[derive(Clone, Debug, PartialEq)]
 pub struct TrainConfig {
+    /// The U-Net's size (`base`); with `points`, the points model's feature channels k.
     pub arch: Arch,
+    /// Train the points model ([`super::arch::EncHead`], contract 2: an encoder over the whole
+    /// image and a per-point head) instead of the patch U-Net.
+    pub points: bool,
     pub patch: usize,
     pub steps: usize,
     /// Stop early after this many minutes (the steps done are recorded).
@@ -112,6 +117,7 @@ impl TrainConfig {
                 base: 4,
                 in_channels: 0,
             },
+            points: false,
             patch: 16,
             steps: FIT_STEPS,
             max_minutes: 30.0,
@@ -233,6 +239,32 @@ impl TrainConfig {
         if self.channels.is_empty() {
             return Err(Error::param("channels", "needs at least one channel"));
         }
+        if self.points && self.init.is_none() && self.channels != crate::model::POINTS_CHANNELS {
+            return Err(Error::param(
+                "channels",
+                format!(
+                    "the points model reads {} (got {})",
+                    crate::model::POINTS_CHANNELS.map(|c| c.name()).join(","),
+                    self.channels
+                        .iter()
+                        .map(|c| c.name())
+                        .collect::<Vec<_>>()
+                        .join(",")
+                ),
+            ));
+        }
+        if !self.points {
+            if let Some(c) = self
+                .channels
+                .iter()
+                .find(|c| **c == crate::model::Channel::NearestValue)
+            {
+                return Err(Error::param(
+                    "channels",
+                    format!("{} is a points-model channel (--arch enchead)", c.name()),
+                ));
+            }
+        }
         if !(self.bce >= 0.0 && self.bce.is_finite()) {
             return Err(Error::param("bce", "must be a finite number ≥ 0 (0: off)"));
         }
@@ -252,23 +284,11 @@ impl TrainConfig {
     }
 }
 
-fn ce(e: candle_core::Error) -> Error {
-    Error::internal("training (candle)", e)
-}
-
-/// One convolution's parameters: `w` is the im2col matrix [k·k·C_in, C_out] (row
-/// (dy·k + dx)·C_in + c), `b` is [1, C_out].
-struct ConvVars {
-    shape: super::arch::ConvShape,
-    w: Var,
-    b: Var,
-}
-
 /// The network of [`Arch`] in candle, channels-last (NHWC), its convolutions the custom op of
 /// [`super::conv`].
 pub struct Net {
     arch: Arch,
-    convs: Vec<ConvVars>,
+    convs: Vec<ConvLayer>,
 }
 
 impl Net {
@@ -284,16 +304,7 @@ impl Net {
     }
 
     fn conv(&self, i: usize, x: &Tensor) -> candle_core::Result<Tensor> {
-        let c = &self.convs[i];
-        let (n, h, w, _) = x.dims4()?;
-        let y = x
-            .contiguous()?
-            .apply_op2(c.w.as_tensor(), super::conv::Conv { k: c.shape.kernel })?;
-        // The bias as a product with a column of ones: candle's broadcast add splits its work
-        // in pieces of C_out values, which took a quarter of a step's time here.
-        let ones = Tensor::ones((n * h * w, 1), DType::F32, x.device())?;
-        let b = ones.matmul(c.b.as_tensor())?;
-        y + b.reshape((n, h, w, c.shape.out_ch))?
+        self.convs[i].forward(x)
     }
 
     /// `x`: [N, P, P, C] → confidence [N, P, P, 1].
@@ -327,99 +338,128 @@ impl Net {
 
 /// A network with seeded weights (uniform in ±1/√fan_in, PyTorch's default for conv layers).
 pub fn init_net(arch: Arch, seed: u64) -> Result<Net> {
-    let dev = Device::Cpu;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut convs = Vec::new();
-    for shape in arch.convs() {
-        let fan_in = shape.in_ch * shape.kernel * shape.kernel;
-        let bound = 1.0 / (fan_in as f32).sqrt();
-        let mut draw = |n: usize, dims: (usize, usize)| -> Result<Var> {
-            let vals: Vec<f32> = (0..n).map(|_| rng.random_range(-bound..bound)).collect();
-            let t = Tensor::from_vec(vals, dims, &dev).map_err(ce)?;
-            Var::from_tensor(&t).map_err(ce)
-        };
-        let w = draw(fan_in * shape.out_ch, (fan_in, shape.out_ch))?;
-        let b = draw(shape.out_ch, (1, shape.out_ch))?;
-        convs.push(ConvVars { shape, w, b });
-    }
+    let convs = arch
+        .convs()
+        .into_iter()
+        .map(|shape| ConvLayer::seeded(shape, &mut rng))
+        .collect::<candle_core::Result<Vec<_>>>()
+        .map_err(ce)?;
     Ok(Net { arch, convs })
-}
-
-/// The one layout map between a convolution's ONNX weight (OIHW) and its im2col matrix
-/// ([k·k·C_in, C_out], row (dy·k + dx)·C_in + c): every (OIHW index, im2col index) pair.
-fn oihw_to_im2col(s: super::arch::ConvShape) -> impl Iterator<Item = (usize, usize)> {
-    let (k, cin, cout) = (s.kernel, s.in_ch, s.out_ch);
-    (0..cout).flat_map(move |o| {
-        (0..cin).flat_map(move |ci| {
-            (0..k * k).map(move |t| {
-                let (dy, dx) = (t / k, t % k);
-                let r = (dy * k + dx) * cin + ci;
-                (((o * cin + ci) * k + dy) * k + dx, r * cout + o)
-            })
-        })
-    })
 }
 
 /// The parameters as named ONNX tensors (`<conv>.weight` OIHW, `<conv>.bias`).
 pub fn weights_of(net: &Net) -> Result<Weights> {
-    let mut out = Weights::new();
-    for c in &net.convs {
-        let s = c.shape;
-        let (k, cin, cout) = (s.kernel, s.in_ch, s.out_ch);
-        let wm =
-            c.w.as_tensor()
-                .flatten_all()
-                .and_then(|t| t.to_vec1::<f32>())
-                .map_err(ce)?;
-        let mut oihw = vec![0f32; cout * cin * k * k];
-        for (i, j) in oihw_to_im2col(s) {
-            oihw[i] = wm[j];
-        }
-        let b =
-            c.b.as_tensor()
-                .flatten_all()
-                .and_then(|t| t.to_vec1::<f32>())
-                .map_err(ce)?;
-        out.insert(format!("{}.weight", s.name), (vec![cout, cin, k, k], oihw));
-        out.insert(format!("{}.bias", s.name), (vec![cout], b));
-    }
-    Ok(out)
+    conv_weights(&net.convs)
 }
 
 /// A network holding `weights` (as [`weights_of`] gives them, or a model file's).
 pub fn net_from_weights(arch: Arch, weights: &Weights) -> Result<Net> {
-    let dev = Device::Cpu;
-    let mut convs = Vec::new();
-    for shape in arch.convs() {
-        let (k, cin, cout) = (shape.kernel, shape.in_ch, shape.out_ch);
-        let get = |key: String| {
-            weights
-                .get(&key)
-                .ok_or_else(|| Error::input("model weights", format!("{key} is missing")))
-        };
-        let (_, oihw) = get(format!("{}.weight", shape.name))?;
-        let (_, bias) = get(format!("{}.bias", shape.name))?;
-        if oihw.len() != cout * cin * k * k || bias.len() != cout {
-            return Err(Error::input(
-                "model weights",
-                format!("{} does not have {}'s shape", shape.name, arch.name()),
-            ));
-        }
-        let mut wm = vec![0f32; cout * cin * k * k];
-        for (i, j) in oihw_to_im2col(shape) {
-            wm[j] = oihw[i];
-        }
-        let var = |v: Vec<f32>, dims: (usize, usize)| -> Result<Var> {
-            let t = Tensor::from_vec(v, dims, &dev).map_err(ce)?;
-            Var::from_tensor(&t).map_err(ce)
-        };
-        convs.push(ConvVars {
-            shape,
-            w: var(wm, (k * k * cin, cout))?,
-            b: var(bias.clone(), (1, cout))?,
-        });
-    }
+    let convs = convs_from_weights(&arch.convs(), weights, &arch.name())?;
     Ok(Net { arch, convs })
+}
+
+/// The network being trained: the patch U-Net or the points model.
+pub enum Model {
+    Patches(Net),
+    Points(super::points::PointsNet),
+}
+
+impl Model {
+    fn vars(&self) -> Vec<Var> {
+        match self {
+            Model::Patches(n) => n.vars(),
+            Model::Points(n) => n.vars(),
+        }
+    }
+
+    pub fn network(&self) -> super::onnx::Network {
+        match self {
+            Model::Patches(n) => super::onnx::Network::Unet(n.arch()),
+            Model::Points(n) => super::onnx::Network::Points(n.arch),
+        }
+    }
+
+    /// A model holding a file's weights.
+    fn from_weights(net: super::onnx::Network, weights: &Weights) -> Result<Model> {
+        Ok(match net {
+            super::onnx::Network::Unet(a) => Model::Patches(net_from_weights(a, weights)?),
+            super::onnx::Network::Points(p) => {
+                Model::Points(super::points::PointsNet::from_weights(p, weights)?)
+            }
+        })
+    }
+
+    /// Every patch pixel's C_k for a step ([N·P²], the batch's order), with gradients.
+    fn confidences(
+        &self,
+        spec: &InputSpec,
+        patch: usize,
+        left: &RgbImage,
+        signal: &SparseSignal,
+        batch: &Batch,
+        region: Option<Window>,
+    ) -> candle_core::Result<Tensor> {
+        match self {
+            Model::Patches(n) => match &batch.x {
+                Some(x) => n.forward(x)?.flatten_all(),
+                None => candle_core::bail!("the patch model needs the batch's patches"),
+            },
+            Model::Points(n) => n.confidences(
+                spec,
+                patch,
+                left,
+                signal,
+                &batch.centres,
+                region.map(|r| crate::model::Rect {
+                    x0: r.x0,
+                    y0: r.y0,
+                    w: r.x1 - r.x0,
+                    h: r.y1 - r.y0,
+                }),
+            ),
+        }
+    }
+
+    /// The confidence patches of `centres` on the whole scene, as plain numbers
+    /// ([N·P²], point-major).
+    pub fn values(
+        &self,
+        spec: &InputSpec,
+        patch: usize,
+        left: &RgbImage,
+        signal: &SparseSignal,
+        centres: &[SparsePoint],
+    ) -> Result<Vec<f32>> {
+        match self {
+            Model::Patches(n) => {
+                let (c, pp) = (spec.channels.len(), patch * patch);
+                let mut input = vec![0f32; centres.len() * c * pp];
+                extract_patches(
+                    spec,
+                    patch,
+                    left,
+                    &SparseLookup::new(signal),
+                    centres,
+                    &mut input,
+                );
+                forward_values(n, input, [centres.len(), c, patch, patch])
+            }
+            Model::Points(n) => n.values(spec, patch, left, signal, centres),
+        }
+    }
+
+    /// The model file.
+    fn bytes(&self, spec: &InputSpec, patch: usize, record: &[(&str, String)]) -> Result<Vec<u8>> {
+        match self {
+            Model::Patches(n) => {
+                super::onnx::model_bytes(&n.arch(), &weights_of(n)?, spec, patch, record)
+            }
+            Model::Points(n) => {
+                super::onnx::points_model_bytes(&n.arch, &n.weights()?, spec, patch, record)
+            }
+        }
+    }
 }
 
 /// The file name and bytes a fine-tuning run starts from.
@@ -705,7 +745,12 @@ pub const VAL_SIGNALS: [ValSignal; 3] = [
 /// Scores `net` on held-out scenes (see [`ValRow`]), one row per set and signal: the same
 /// patches, merge (Eq. 1/2, the inference code's accumulator) and fusion as
 /// `superdense run --expansion s3 --guidance output` (or `none` without a D).
-pub fn validate(net: &Net, patch: usize, spec: &InputSpec, val: &[Sample]) -> Result<Vec<ValRow>> {
+pub fn validate(
+    net: &Model,
+    patch: usize,
+    spec: &InputSpec,
+    val: &[Sample],
+) -> Result<Vec<ValRow>> {
     use crate::expand::aggregate::Accumulator;
     use crate::expand::s3::{add_patch, S3Params};
     use crate::expand::{make_expander, nearest, ExpandConfig};
@@ -713,7 +758,12 @@ pub fn validate(net: &Net, patch: usize, spec: &InputSpec, val: &[Sample]) -> Re
     // The CLI's defaults: sample rate 25 %, seed 0.
     let cli = S3Params::default();
     let nearest = make_expander(nearest::ID, &ExpandConfig::default())?;
-    let c = spec.channels.len();
+    // Points models are made to expand every point (sample rate 1); patch models at the
+    // CLI's default rate.
+    let rate = match net {
+        Model::Points(_) => 1.0,
+        Model::Patches(_) => cli.sample_rate,
+    };
     let pp = patch * patch;
     let set_of = |s: &Sample| match s.name.split_once('/') {
         Some((set, _)) => set.to_string(),
@@ -743,16 +793,12 @@ pub fn validate(net: &Net, patch: usize, spec: &InputSpec, val: &[Sample]) -> Re
                         lidar_rows(gt, every, i % every, fraction, &mut rng)?
                     }
                 };
-                let chosen =
-                    crate::model::sample_points(signal.points.len(), cli.sample_rate, cli.seed);
+                let chosen = crate::model::sample_points(signal.points.len(), rate, cli.seed);
                 let centres: Vec<SparsePoint> = chosen.iter().map(|&k| signal.points[k]).collect();
                 let (w, h) = (signal.width, signal.height);
                 let mut acc = Accumulator::new(w, h);
                 if !centres.is_empty() {
-                    let mut input = vec![0f32; centres.len() * c * pp];
-                    let lookup = SparseLookup::new(&signal);
-                    extract_patches(spec, patch, &s.left, &lookup, &centres, &mut input);
-                    let conf = forward_values(net, input, [centres.len(), c, patch, patch])?;
+                    let conf = net.values(spec, patch, &s.left, &signal, &centres)?;
                     for (pt, cp) in centres.iter().zip(conf.chunks(pp)) {
                         add_patch(&mut acc, pt, cp, patch);
                     }
@@ -813,7 +859,10 @@ pub fn validate(net: &Net, patch: usize, spec: &InputSpec, val: &[Sample]) -> Re
 
 /// One step's tensors and the plain numbers behind them.
 struct Batch {
-    x: Tensor,
+    /// The patch model's input (None for the points model, which reads the scene itself).
+    x: Option<Tensor>,
+    /// The expanded points.
+    centres: Vec<SparsePoint>,
     /// Per patch pixel: its image pixel (or `hw` outside the image).
     pix: Vec<u32>,
     /// Per patch pixel: the centre's value.
@@ -827,19 +876,25 @@ fn build_batch(
     left: &RgbImage,
     signal: &SparseSignal,
     chosen: &[SparsePoint],
+    with_patches: bool,
 ) -> Result<Batch> {
     let (w, h) = (signal.width, signal.height);
     let c = spec.channels.len();
     let pp = patch * patch;
-    let mut input = vec![0f32; chosen.len() * c * pp];
-    extract_patches(
-        spec,
-        patch,
-        left,
-        &SparseLookup::new(signal),
-        chosen,
-        &mut input,
-    );
+    let x = if with_patches {
+        let mut input = vec![0f32; chosen.len() * c * pp];
+        extract_patches(
+            spec,
+            patch,
+            left,
+            &SparseLookup::new(signal),
+            chosen,
+            &mut input,
+        );
+        Some(Tensor::from_vec(input, (chosen.len(), c, patch, patch), &Device::Cpu).map_err(ce)?)
+    } else {
+        None
+    };
     let mut pix = Vec::with_capacity(chosen.len() * pp);
     let mut vals = Vec::with_capacity(chosen.len() * pp);
     for p in chosen {
@@ -851,9 +906,9 @@ fn build_batch(
             }
         }
     }
-    let x = Tensor::from_vec(input, (chosen.len(), c, patch, patch), &Device::Cpu).map_err(ce)?;
     Ok(Batch {
         x,
+        centres: chosen.to_vec(),
         pix,
         vals,
         k: chosen.len(),
@@ -1010,7 +1065,9 @@ fn gsm_terms(
 /// - with `--gsm-loss` μ: the GSM term on scenes that kept their cost volumes.
 #[allow(clippy::too_many_arguments)]
 fn losses(
-    net: &Net,
+    net: &Model,
+    spec: &InputSpec,
+    patch: usize,
     cfg: &TrainConfig,
     s: &Sample,
     gt: &Map,
@@ -1022,7 +1079,7 @@ fn losses(
     let dev = Device::Cpu;
     let (w, h) = (signal.width, signal.height);
     let hw = w * h;
-    let conf = net.forward(&batch.x)?.flatten_all()?;
+    let conf = net.confidences(spec, patch, &s.left, signal, batch, region)?;
     let conf_v = conf.to_vec1::<f32>()?;
     // Eq. 2 needs the arg-max per pixel: found on the values, then gathered with gradient.
     let mut best = vec![(f32::NEG_INFINITY, u32::MAX); hw];
@@ -1279,20 +1336,28 @@ pub fn train_on(
                 channels: cfg.channels.clone(),
                 ..InputSpec::default()
             };
-            let arch = Arch {
-                base: cfg.arch.base,
-                in_channels: spec.channels.len(),
+            let net = if cfg.points {
+                let arch = super::arch::EncHead {
+                    features: cfg.arch.base,
+                };
+                Model::Points(super::points::PointsNet::seeded(arch, cfg.seed)?)
+            } else {
+                let arch = Arch {
+                    base: cfg.arch.base,
+                    in_channels: spec.channels.len(),
+                };
+                Model::Patches(init_net(arch, cfg.seed)?)
             };
-            (init_net(arch, cfg.seed)?, cfg.patch, spec, None)
+            (net, cfg.patch, spec, None)
         }
         Some(init) => {
             let (path, bytes) = init_bytes(init)?;
             let (arch, patch, spec, weights) = super::onnx::read_weights(&path, &bytes)?;
-            let net = net_from_weights(arch, &weights)?;
+            let net = Model::from_weights(arch, &weights)?;
             (net, patch, spec, Some(path.display().to_string()))
         }
     };
-    let arch = net.arch();
+    let with_patches = matches!(net, Model::Patches(_));
     let samples = make_samples(cfg)?;
     let val = make_val_samples(cfg)?;
     let real = super::data::real_samples(&cfg.real, &cfg.val_frames)?;
@@ -1329,7 +1394,7 @@ pub fn train_on(
     // follow the clock for the first ~90 steps, while the generation time dominated it).
     let t_steps = Instant::now();
     let step_budget = (cfg.max_minutes * 60.0 - t0.elapsed().as_secs_f64()).max(1e-9);
-    let scored = |net: &Net| -> Result<Vec<ValRow>> {
+    let scored = |net: &Model| -> Result<Vec<ValRow>> {
         let mut rows = validate(net, patch, &spec, &val)?;
         rows.extend(validate(net, patch, &spec, &real.val)?);
         Ok(rows)
@@ -1384,9 +1449,12 @@ pub fn train_on(
         if chosen.is_empty() {
             continue;
         }
-        let batch = build_batch(&spec, patch, &s.left, &signal, &chosen)?;
+        let batch = build_batch(&spec, patch, &s.left, &signal, &chosen, with_patches)?;
         debug_assert_eq!(batch.k, chosen.len());
-        let Some(l) = losses(&net, cfg, s, gt, &signal, &batch, region, gsm_temp).map_err(ce)?
+        let Some(l) = losses(
+            &net, &spec, patch, cfg, s, gt, &signal, &batch, region, gsm_temp,
+        )
+        .map_err(ce)?
         else {
             continue;
         };
@@ -1442,7 +1510,6 @@ pub fn train_on(
         loss: None,
         val: final_val.clone(),
     });
-    let weights = weights_of(&net)?;
     let clipped = if cfg.clip > 0.0 {
         format!(", global gradient norm clipped to {}", cfg.clip)
     } else {
@@ -1596,7 +1663,7 @@ pub fn train_on(
             ));
         }
     }
-    let bytes = super::onnx::model_bytes(&arch, &weights, &spec, patch, &record)?;
+    let bytes = net.bytes(&spec, patch, &record)?;
     crate::io::write_atomic(&cfg.out, &bytes)?;
     Ok(bytes)
 }
@@ -1693,6 +1760,7 @@ mod tests {
     /// A small valid configuration.
     fn small_config() -> TrainConfig {
         TrainConfig {
+            points: false,
             arch: Arch {
                 base: 4,
                 in_channels: 6,
@@ -1924,6 +1992,7 @@ mod tests {
         head.b
             .set(&Tensor::full(-40f32, (1, 1), &Device::Cpu).unwrap())
             .unwrap();
+        let net = Model::Patches(net);
         let rows = validate(&net, 16, &InputSpec::default(), &val).unwrap();
         assert_eq!(rows.len(), VAL_SIGNALS.len());
         for r in &rows {
@@ -1955,7 +2024,13 @@ mod tests {
         let path = std::path::Path::new("m.onnx");
         let (arch, patch, read_spec, read) =
             super::super::onnx::read_weights(path, &bytes).unwrap();
-        assert_eq!((arch, patch, read_spec), (net.arch(), 16, spec));
+        assert_eq!(
+            (arch, patch, read_spec),
+            (super::super::onnx::Network::Unet(net.arch()), 16, spec)
+        );
+        let super::super::onnx::Network::Unet(arch) = arch else {
+            unreachable!()
+        };
         for (k, v) in &w {
             assert_eq!(read.get(k), Some(v), "{k}");
         }
@@ -1974,6 +2049,9 @@ mod tests {
     fn the_builtin_model_is_a_start_and_a_cut_file_is_refused_by_name() {
         let (path, bytes) = init_bytes(&Init::Builtin).unwrap();
         let (arch, patch, _, w) = super::super::onnx::read_weights(&path, &bytes).unwrap();
+        let super::super::onnx::Network::Unet(arch) = arch else {
+            panic!("the built-in model is a U-Net")
+        };
         assert_eq!((arch.base, patch), (4, 16));
         net_from_weights(arch, &w).unwrap();
         let cut = std::path::Path::new("cut.onnx");
@@ -2006,7 +2084,7 @@ mod tests {
             source: "test".into(),
         };
         let left = RgbImage::new(w as u32, h as u32);
-        let batch = build_batch(&InputSpec::default(), 8, &left, &signal, &[p]).unwrap();
+        let batch = build_batch(&InputSpec::default(), 8, &left, &signal, &[p], true).unwrap();
         let source = signal.mask();
         let (idx, t) = correctness_targets(&batch, &gt, Representation::Disparity, &source, None);
         // Every patch pixel but the source.

@@ -49,10 +49,19 @@ pub mod meta {
     pub const SPLIT: &str = "superdense.split";
     /// The model a fine-tuning run started from (`superdense train --init`).
     pub const FINE_TUNED_FROM: &str = "superdense.fine_tuned_from";
+    /// Contract 2: the intermediate tensor [H·W, F] that depends on `image` alone; the rest of
+    /// the graph (the per-point head) is run on it in batches of points.
+    pub const FEATURES: &str = "superdense.features";
 }
 
-/// The contract version this build reads.
+/// The patch contract: input `patches` [N, C, P, P] → `confidence` [N, 1, P, P].
 pub const CONTRACT: &str = "s3-confidence/1";
+
+/// The points contract: inputs `image` [1, C, H, W] (the whole image, channels per
+/// image pixel) and `points` [N, 3] (x, y, value of each centre) → `confidence` [N, 1, P, P],
+/// the same placement as [`CONTRACT`]. The graph names (meta [`meta::FEATURES`]) a tensor that
+/// depends on the image alone, so the encoder runs once per image and the head once per batch.
+pub const CONTRACT_POINTS: &str = "s3-confidence/2";
 
 /// One input channel of a patch.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -74,11 +83,16 @@ pub enum Channel {
     /// |I(p) − I(centre)| / 255, over `rgb_std[0]` (the colour channels' scale). The cue of the
     /// ad-hoc baseline's colour threshold, given to the network rather than relearnt.
     ColorDistance,
+    /// The sparse value itself at sparse points, 0 elsewhere.
+    SparseValue,
+    /// At every pixel, the value of its nearest sparse point (Euclidean distance in pixels;
+    /// [`nearest_values`]): where the signal says the depth is, for a per-pixel head.
+    NearestValue,
 }
 
 impl Channel {
     /// Every channel, in the order the contract lists them.
-    pub const ALL: [Channel; 8] = [
+    pub const ALL: [Channel; 10] = [
         Channel::R,
         Channel::G,
         Channel::B,
@@ -87,6 +101,8 @@ impl Channel {
         Channel::SparseMask,
         Channel::Radius,
         Channel::ColorDistance,
+        Channel::SparseValue,
+        Channel::NearestValue,
     ];
 
     pub fn name(self) -> &'static str {
@@ -99,11 +115,127 @@ impl Channel {
             Channel::SparseMask => "sparse_mask",
             Channel::Radius => "radius",
             Channel::ColorDistance => "color_distance",
+            Channel::SparseValue => "sparse_value",
+            Channel::NearestValue => "nearest_value",
         }
     }
     pub fn parse(s: &str) -> Option<Channel> {
         Channel::ALL.into_iter().find(|c| c.name() == s.trim())
     }
+
+    /// Whether the channel is a property of an image pixel alone (contract 2's `image` can
+    /// carry it), not of a pixel relative to a patch's centre.
+    pub fn per_image(self) -> bool {
+        !matches!(
+            self,
+            Channel::SparseLogratio | Channel::Radius | Channel::ColorDistance
+        )
+    }
+
+    /// The per-image channel of `rgb` at a pixel whose sparse value is `v` (`NaN` = none) and
+    /// whose nearest point's value is `nearest`; `None` for a channel relative to a centre.
+    fn at_pixel(self, spec: &InputSpec, rgb: [f32; 3], v: f32, nearest: f32) -> Option<f32> {
+        Some(match self {
+            Channel::R => (rgb[0] / 255.0 - spec.rgb_mean[0]) / spec.rgb_std[0],
+            Channel::G => (rgb[1] / 255.0 - spec.rgb_mean[1]) / spec.rgb_std[1],
+            Channel::B => (rgb[2] / 255.0 - spec.rgb_mean[2]) / spec.rgb_std[2],
+            Channel::Gray => {
+                let g = (0.299 * rgb[0] + 0.587 * rgb[1] + 0.114 * rgb[2]) / 255.0;
+                (g - spec.rgb_mean[0]) / spec.rgb_std[0]
+            }
+            Channel::SparseMask => {
+                if v.is_nan() {
+                    0.0
+                } else {
+                    1.0
+                }
+            }
+            Channel::SparseValue => {
+                if v.is_nan() {
+                    0.0
+                } else {
+                    v
+                }
+            }
+            Channel::NearestValue => nearest,
+            Channel::SparseLogratio | Channel::Radius | Channel::ColorDistance => return None,
+        })
+    }
+}
+
+/// The channels contract-2 models trained here read, in order.
+pub const POINTS_CHANNELS: [Channel; 4] =
+    [Channel::R, Channel::G, Channel::B, Channel::NearestValue];
+
+/// A pixel rectangle `[x0, x0 + w) × [y0, y0 + h)` of an image.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Rect {
+    pub x0: usize,
+    pub y0: usize,
+    pub w: usize,
+    pub h: usize,
+}
+
+/// The value of each pixel's nearest point of `signal` over `rect` (row-major; `NaN` without
+/// points): squared Euclidean distance in pixels, ties to the point listed first (kiddo's
+/// k-d tree; the same tree and order for training and inference).
+pub fn nearest_values(signal: &SparseSignal, rect: Rect) -> Vec<f32> {
+    use kiddo::{ImmutableKdTree, SquaredEuclidean};
+    use rayon::prelude::*;
+    let mut out = vec![f32::NAN; rect.w * rect.h];
+    if signal.points.is_empty() {
+        return out;
+    }
+    let coords: Vec<[f32; 2]> = signal
+        .points
+        .iter()
+        .map(|p| [p.x as f32, p.y as f32])
+        .collect();
+    let tree: ImmutableKdTree<f32, 2> = ImmutableKdTree::new_from_slice(&coords);
+    out.par_chunks_mut(rect.w).enumerate().for_each(|(y, row)| {
+        for (x, o) in row.iter_mut().enumerate() {
+            let q = [(rect.x0 + x) as f32, (rect.y0 + y) as f32];
+            let n = tree.nearest_one::<SquaredEuclidean>(&q);
+            *o = signal.points[n.item as usize].value;
+        }
+    });
+    out
+}
+
+/// Contract 2's `image` input over `rect` (the whole image at inference; a crop in training):
+/// `[C, rect.h, rect.w]` values, channel-major. Channels relative to a centre are 0 (the
+/// contract check refuses them).
+pub fn image_input(
+    spec: &InputSpec,
+    image: &RgbImage,
+    signal: &SparseSignal,
+    sparse: &SparseLookup,
+    rect: Rect,
+) -> Vec<f32> {
+    let (w, hw) = (image.width() as usize, rect.w * rect.h);
+    let raw = image.as_raw();
+    let nearest = if spec.channels.contains(&Channel::NearestValue) {
+        nearest_values(signal, rect)
+    } else {
+        Vec::new()
+    };
+    let mut out = vec![0f32; spec.channels.len() * hw];
+    for y in 0..rect.h {
+        for x in 0..rect.w {
+            let q = (rect.y0 + y) * w + rect.x0 + x;
+            let rgb = [
+                raw[3 * q] as f32,
+                raw[3 * q + 1] as f32,
+                raw[3 * q + 2] as f32,
+            ];
+            let v = sparse.values[(rect.y0 + y) * sparse.width + rect.x0 + x];
+            let n = nearest.get(y * rect.w + x).copied().unwrap_or(f32::NAN);
+            for (ch, kind) in spec.channels.iter().enumerate() {
+                out[ch * hw + y * rect.w + x] = kind.at_pixel(spec, rgb, v, n).unwrap_or(0.0);
+            }
+        }
+    }
+    out
 }
 
 /// How patches are built for a model: everything the metadata says about its input.
@@ -223,27 +355,17 @@ pub fn extract_patches(
                 };
                 let o = i * patch + j;
                 for (ch, kind) in spec.channels.iter().enumerate() {
+                    if let Some(value) = kind.at_pixel(spec, rgb, v, f32::NAN) {
+                        base[ch * pp + o] = value;
+                        continue;
+                    }
                     base[ch * pp + o] = match kind {
-                        Channel::R => (rgb[0] / 255.0 - spec.rgb_mean[0]) / spec.rgb_std[0],
-                        Channel::G => (rgb[1] / 255.0 - spec.rgb_mean[1]) / spec.rgb_std[1],
-                        Channel::B => (rgb[2] / 255.0 - spec.rgb_mean[2]) / spec.rgb_std[2],
-                        Channel::Gray => {
-                            let g = (0.299 * rgb[0] + 0.587 * rgb[1] + 0.114 * rgb[2]) / 255.0;
-                            (g - spec.rgb_mean[0]) / spec.rgb_std[0]
-                        }
                         Channel::SparseLogratio => {
                             if v.is_nan() {
                                 0.0
                             } else {
                                 (spec.logratio_scale * (v.abs().max(1e-6) / vc).ln().abs())
                                     .min(spec.logratio_clip)
-                            }
-                        }
-                        Channel::SparseMask => {
-                            if v.is_nan() {
-                                0.0
-                            } else {
-                                1.0
                             }
                         }
                         Channel::Radius => {
@@ -257,6 +379,8 @@ pub fn extract_patches(
                                 + (rgb[2] - centre[2]).abs();
                             d / (3.0 * 255.0) / spec.rgb_std[0]
                         }
+                        // Per-image channels were written above.
+                        _ => 0.0,
                     };
                 }
             }

@@ -5,7 +5,7 @@ use std::path::Path;
 use prost::Message;
 use tract_onnx::pb;
 
-use super::{meta, Channel, InputSpec, CONTRACT};
+use super::{meta, Channel, InputSpec, CONTRACT, CONTRACT_POINTS};
 use crate::{Error, Result};
 
 /// What a model file says about itself, checked against the contract.
@@ -18,6 +18,8 @@ pub struct ModelInfo {
     pub patch_multiple: usize,
     /// Every `metadata_props` entry, for display.
     pub props: Vec<(String, String)>,
+    /// Contract 2 (`image` + `points`): the image-only tensors the head reads.
+    pub features: Option<Vec<String>>,
 }
 
 impl ModelInfo {
@@ -91,10 +93,12 @@ pub fn check_contract(path: &Path, model: &pb::ModelProto) -> Result<ModelInfo> 
             })
     };
     let contract = get(meta::CONTRACT)?;
-    if contract != CONTRACT {
+    if contract != CONTRACT && contract != CONTRACT_POINTS {
         return Err(Error::format(
             path,
-            format!("model contract '{contract}', this build reads '{CONTRACT}'"),
+            format!(
+                "model contract '{contract}', this build reads '{CONTRACT}' and '{CONTRACT_POINTS}'"
+            ),
         ));
     }
     let patch: usize = get(meta::PATCH)?
@@ -117,8 +121,9 @@ pub fn check_contract(path: &Path, model: &pb::ModelProto) -> Result<ModelInfo> 
             Error::format(
                 path,
                 format!(
-                    "unknown input channel '{}' (known: r, g, b, gray, sparse_logratio, sparse_mask, radius)",
-                    name.trim()
+                    "unknown input channel '{}' (known: {})",
+                    name.trim(),
+                    Channel::ALL.map(|c| c.name()).join(", ")
                 ),
             )
         })?);
@@ -153,6 +158,9 @@ pub fn check_contract(path: &Path, model: &pb::ModelProto) -> Result<ModelInfo> 
         .iter()
         .filter(|i| !inits.contains(i.name.as_str()))
         .collect();
+    if contract == CONTRACT_POINTS {
+        return check_points(path, graph, &inputs, spec, patch, props);
+    }
     let [input] = inputs.as_slice() else {
         return Err(Error::format(
             path,
@@ -219,5 +227,257 @@ pub fn check_contract(path: &Path, model: &pb::ModelProto) -> Result<ModelInfo> 
         patch,
         patch_multiple: if fixed { 0 } else { patch_multiple },
         props,
+        features: None,
     })
+}
+
+fn shown(dims: &[Option<i64>]) -> String {
+    dims.iter()
+        .map(|d| d.map_or("?".into(), |v| v.to_string()))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Contract 2: inputs `image` [1, C, H, W] and `points` [N, 3], output `confidence`
+/// [N, 1, P, P], per-image channels only, and a `features` tensor the graph computes.
+fn check_points(
+    path: &Path,
+    graph: &pb::GraphProto,
+    inputs: &[&pb::ValueInfoProto],
+    spec: InputSpec,
+    patch: usize,
+    props: Vec<(String, String)>,
+) -> Result<ModelInfo> {
+    if let Some(c) = spec.channels.iter().find(|c| !c.per_image()) {
+        return Err(Error::format(
+            path,
+            format!(
+                "channel '{}' is relative to a patch centre; contract {CONTRACT_POINTS}'s image takes \
+                 per-pixel channels only",
+                c.name()
+            ),
+        ));
+    }
+    let find = |name: &str| inputs.iter().find(|i| i.name == name);
+    let (Some(image), Some(points), 2) = (find("image"), find("points"), inputs.len()) else {
+        let names: Vec<&str> = inputs.iter().map(|i| i.name.as_str()).collect();
+        return Err(Error::format(
+            path,
+            format!(
+                "contract {CONTRACT_POINTS} needs the inputs 'image' and 'points', the model has [{}]",
+                names.join(", ")
+            ),
+        ));
+    };
+    let [output] = graph.output.as_slice() else {
+        return Err(Error::format(
+            path,
+            format!(
+                "the model must have one output 'confidence', it has {}",
+                graph.output.len()
+            ),
+        ));
+    };
+    let c = spec.channels.len() as i64;
+    let p = patch as i64;
+    let want = |v: &pb::ValueInfoProto, ok: &dyn Fn(&[Option<i64>]) -> bool, need: String| {
+        let dims = dims_of(v).ok_or_else(|| {
+            Error::format(
+                path,
+                format!("'{}' must be an f32 tensor with a shape", v.name),
+            )
+        })?;
+        if ok(&dims) {
+            Ok(())
+        } else {
+            Err(Error::format(
+                path,
+                format!(
+                    "'{}' has shape [{}], the contract needs {need}",
+                    v.name,
+                    shown(&dims)
+                ),
+            ))
+        }
+    };
+    want(
+        image,
+        &|d| d.len() == 4 && d[0].is_none_or(|v| v == 1) && d[1] == Some(c),
+        format!("[1, {c}, H, W]"),
+    )?;
+    want(
+        points,
+        &|d| d.len() == 2 && d[1] == Some(3),
+        "[N, 3]".into(),
+    )?;
+    if output.name != "confidence" {
+        return Err(Error::format(
+            path,
+            format!(
+                "the output is named '{}', the contract needs 'confidence'",
+                output.name
+            ),
+        ));
+    }
+    want(
+        output,
+        &|d| {
+            d.len() == 4 && d[1] == Some(1) && [d[2], d[3]].iter().all(|v| v.is_none_or(|v| v == p))
+        },
+        format!("[N, 1, {patch}, {patch}]"),
+    )?;
+    let features: Vec<String> = props
+        .iter()
+        .find(|(k, _)| k == meta::FEATURES)
+        .map(|(_, v)| v.split(',').map(|s| s.trim().to_string()).collect())
+        .ok_or_else(|| {
+            Error::format(
+                path,
+                format!(
+                    "contract {CONTRACT_POINTS} needs metadata {} (the image-only tensors)",
+                    meta::FEATURES
+                ),
+            )
+        })?;
+    for f in &features {
+        if !graph.node.iter().any(|n| n.output.iter().any(|o| o == f)) {
+            return Err(Error::format(
+                path,
+                format!(
+                    "{} names '{f}', which no node of the graph computes",
+                    meta::FEATURES
+                ),
+            ));
+        }
+    }
+    Ok(ModelInfo {
+        spec,
+        patch,
+        patch_multiple: 0,
+        props,
+        features: Some(features),
+    })
+}
+
+/// Contract 2's graph cut at its feature tensors: the encoder (the nodes they depend on;
+/// input `image`; outputs the features) and the head (every other node; inputs the features,
+/// `points` and, where the head reads it, `image`). Each is a model of its own, so the encoder
+/// runs once per image.
+pub fn split_points_model(
+    path: &Path,
+    model: &pb::ModelProto,
+    features: &[String],
+) -> Result<(pb::ModelProto, pb::ModelProto)> {
+    use std::collections::HashSet;
+    let graph = model
+        .graph
+        .as_ref()
+        .ok_or_else(|| Error::format(path, "the model has no graph"))?;
+    // The nodes the features depend on, walking back from them.
+    let mut need: Vec<String> = features.to_vec();
+    let mut enc: HashSet<usize> = HashSet::new();
+    while let Some(t) = need.pop() {
+        for (i, n) in graph.node.iter().enumerate() {
+            if n.output.contains(&t) && enc.insert(i) {
+                need.extend(n.input.iter().filter(|s| !s.is_empty()).cloned());
+            }
+        }
+    }
+    let enc_nodes: Vec<pb::NodeProto> = graph
+        .node
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| enc.contains(i))
+        .map(|(_, n)| n.clone())
+        .collect();
+    if enc_nodes
+        .iter()
+        .any(|n| n.input.iter().any(|i| i == "points"))
+    {
+        return Err(Error::format(
+            path,
+            format!(
+                "the features ({}) depend on 'points'; they must depend on the image alone",
+                meta::FEATURES
+            ),
+        ));
+    }
+    let head_nodes: Vec<pb::NodeProto> = graph
+        .node
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| !enc.contains(i))
+        .map(|(_, n)| n.clone())
+        .collect();
+    let enc_outputs: HashSet<&str> = enc_nodes
+        .iter()
+        .flat_map(|n| n.output.iter().map(String::as_str))
+        .collect();
+    if let Some(t) = head_nodes
+        .iter()
+        .flat_map(|n| n.input.iter())
+        .find(|t| enc_outputs.contains(t.as_str()) && !features.contains(t))
+    {
+        return Err(Error::format(
+            path,
+            format!(
+                "the head reads the encoder's '{t}', not only the features ({})",
+                meta::FEATURES
+            ),
+        ));
+    }
+    let input = |name: &str| graph.input.iter().find(|i| i.name == name).cloned();
+    let (Some(image), Some(points)) = (input("image"), input("points")) else {
+        return Err(Error::format(
+            path,
+            "the model needs the inputs 'image' and 'points'",
+        ));
+    };
+    // f32 tensors of unknown shape (the head's plan fixes them from the encoder's outputs).
+    let features_info: Vec<pb::ValueInfoProto> = features
+        .iter()
+        .map(|f| pb::ValueInfoProto {
+            name: f.clone(),
+            r#type: Some(pb::TypeProto {
+                value: Some(pb::type_proto::Value::TensorType(pb::type_proto::Tensor {
+                    elem_type: pb::tensor_proto::DataType::Float as i32,
+                    shape: None,
+                })),
+                ..Default::default()
+            }),
+            ..Default::default()
+        })
+        .collect();
+    let reads =
+        |nodes: &[pb::NodeProto], t: &str| nodes.iter().any(|n| n.input.iter().any(|i| i == t));
+    let keep_init = |nodes: &[pb::NodeProto]| -> Vec<pb::TensorProto> {
+        graph
+            .initializer
+            .iter()
+            .filter(|t| reads(nodes, &t.name))
+            .cloned()
+            .collect()
+    };
+    let mut head_inputs = features_info.clone();
+    head_inputs.push(points);
+    if reads(&head_nodes, "image") {
+        head_inputs.push(image.clone());
+    }
+    let part = |nodes: Vec<pb::NodeProto>,
+                inputs: Vec<pb::ValueInfoProto>,
+                outputs: Vec<pb::ValueInfoProto>| {
+        let mut m = model.clone();
+        m.graph = Some(pb::GraphProto {
+            name: graph.name.clone(),
+            initializer: keep_init(&nodes),
+            node: nodes,
+            input: inputs,
+            output: outputs,
+            ..Default::default()
+        });
+        m
+    };
+    let encoder = part(enc_nodes, vec![image], features_info);
+    let head = part(head_nodes, head_inputs, graph.output.clone());
+    Ok((encoder, head))
 }
