@@ -129,6 +129,19 @@ pub struct S3Model {
     plans: Mutex<HashMap<(usize, usize, usize), Plan>>,
 }
 
+/// A contract-2 head's inputs other than `points`, by name.
+struct HeadInputs(Vec<(String, TValue)>);
+
+impl HeadInputs {
+    fn get(&self, name: &str) -> TractResult<TValue> {
+        self.0
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, v)| v.clone())
+            .ok_or_else(|| anyhow::anyhow!("the head reads '{name}', which the encoder does not give"))
+    }
+}
+
 /// Points per head call of a contract-2 model at least (its per-call overhead is paid per
 /// batch, its work per point is small).
 pub const POINTS_MIN_BATCH: usize = 256;
@@ -248,25 +261,21 @@ impl S3Model {
         )
     }
 
-    /// Contract 2: the head's plan for `batch` points on the encoder's `features`.
-    fn head_plan(&self, w: usize, h: usize, batch: usize, features: &[TValue]) -> Result<Plan> {
+    /// Contract 2: the head's plan for `batch` points on the encoder's outputs (`inputs`: each
+    /// head input's name and value, the `points` one a stand-in of the batch's shape).
+    fn head_plan(&self, w: usize, h: usize, batch: usize, inputs: &HeadInputs) -> Result<Plan> {
         let (_, head) = self.points_parts()?;
-        let c = self.info.spec.channels.len();
         self.cached_plan(
             (batch, w, h),
             || {
                 let mut m = head.clone();
-                let mut f = 0;
                 for i in 0..m.inputs.len() {
-                    let fact: InferenceFact = match m.node(m.inputs[i].node).name.as_str() {
-                        "points" => f32::fact([batch, 3]).into(),
-                        "image" => f32::fact([1, c, h, w]).into(),
-                        _ => {
-                            f += 1;
-                            f32::fact(features[f - 1].shape()).into()
-                        }
+                    let name = m.node(m.inputs[i].node).name.clone();
+                    let shape: TVec<usize> = match name.as_str() {
+                        "points" => tvec![batch, 3],
+                        _ => inputs.get(&name)?.shape().into(),
                     };
-                    m = m.with_input_fact(i, fact)?;
+                    m = m.with_input_fact(i, f32::fact(shape).into())?;
                 }
                 m.into_optimized()?.into_runnable()
             },
@@ -374,7 +383,18 @@ impl S3Model {
             .map_err(|e| Error::internal("S³ inference (tract)", format!("{e:#}")))?
             .into_tvalue();
         let features = enc.run(tvec!(img.clone())).map_err(tract_err)?;
-        let head = self.head_plan(w, h, batch, &features)?;
+        // The head's inputs by name: the encoder's outputs (the feature tensors, in the order
+        // the metadata lists them), the image, and each batch's points.
+        let mut inputs = HeadInputs(vec![("image".to_string(), img)]);
+        let names = self.info.features.clone().unwrap_or_default();
+        if names.len() != features.len() {
+            return Err(Error::internal(
+                "S³ inference",
+                format!("the encoder gave {} tensors for {} features", features.len(), names.len()),
+            ));
+        }
+        inputs.0.extend(names.into_iter().zip(features));
+        let head = self.head_plan(w, h, batch, &inputs)?;
         let head_inputs: Vec<String> = head
             .model()
             .input_outlets()
@@ -401,16 +421,14 @@ impl S3Model {
                     let points = Tensor::from_shape(&[batch, 3], &xyv)
                         .map_err(|e| Error::internal("S³ inference (tract)", format!("{e:#}")))?
                         .into_tvalue();
-                    let mut f = features.iter();
-                    let inputs = head_inputs
+                    let args = head_inputs
                         .iter()
                         .map(|n| match n.as_str() {
-                            "points" => points.clone(),
-                            "image" => img.clone(),
-                            _ => f.next().cloned().unwrap_or_else(|| points.clone()),
+                            "points" => Ok(points.clone()),
+                            _ => inputs.get(n).map_err(tract_err),
                         })
-                        .collect();
-                    let res = state.run(inputs).map_err(tract_err)?;
+                        .collect::<Result<TVec<TValue>>>()?;
+                    let res = state.run(args).map_err(tract_err)?;
                     copy_confidence(path, &res[0], batch, patch, dst)?;
                     ctl.advance(pts.len());
                     Ok(())

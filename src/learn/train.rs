@@ -680,7 +680,7 @@ pub struct ValRow {
     pub signal: ValSignal,
     /// "px" when every scene of the set is in disparity, else "τ".
     pub unit: &'static str,
-    /// Mean error with S³ (sample rate 25 %, as the CLI's default) and `nearest`.
+    /// Mean error with S³ (at [`validation_rate`]) and `nearest`.
     pub s3: f64,
     pub nearest: f64,
     /// The matcher alone, where the scenes have a D.
@@ -742,6 +742,15 @@ pub const VAL_SIGNALS: [ValSignal; 3] = [
     },
 ];
 
+/// The sample rate held-out scores use: points models are made to expand every point (1),
+/// patch models are scored at the CLI's default rate.
+fn validation_rate(net: &Model) -> f32 {
+    match net {
+        Model::Points(_) => 1.0,
+        Model::Patches(_) => crate::expand::s3::S3Params::default().sample_rate,
+    }
+}
+
 /// Scores `net` on held-out scenes (see [`ValRow`]), one row per set and signal: the same
 /// patches, merge (Eq. 1/2, the inference code's accumulator) and fusion as
 /// `superdense run --expansion s3 --guidance output` (or `none` without a D).
@@ -758,12 +767,7 @@ pub fn validate(
     // The CLI's defaults: sample rate 25 %, seed 0.
     let cli = S3Params::default();
     let nearest = make_expander(nearest::ID, &ExpandConfig::default())?;
-    // Points models are made to expand every point (sample rate 1); patch models at the
-    // CLI's default rate.
-    let rate = match net {
-        Model::Points(_) => 1.0,
-        Model::Patches(_) => cli.sample_rate,
-    };
+    let rate = validation_rate(net);
     let pp = patch * patch;
     let set_of = |s: &Sample| match s.name.split_once('/') {
         Some((set, _)) => set.to_string(),
@@ -1596,13 +1600,14 @@ pub fn train_on(
             meta::VALIDATION,
             format!(
                 "{} held-out synthetic scenes{}, output guidance (G_exp alone without a D), sample \
-                 rate 25 %: {}",
+                 rate {} %: {}",
                 cfg.val_scenes,
                 if real.val_names.is_empty() {
                     String::new()
                 } else {
                     format!(" and the real validation frames {}", real.val_names.join(", "))
                 },
+                percent(validation_rate(&net)),
                 final_val
                     .iter()
                     .map(|r| r.to_string())
