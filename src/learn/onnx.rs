@@ -224,13 +224,9 @@ pub fn model_bytes(
         (meta::CONTRACT, CONTRACT.to_string()),
         (meta::PATCH, patch.to_string()),
         (meta::PATCH_MULTIPLE, "4".to_string()),
-        (meta::CHANNELS, spec.channel_list()),
-        (meta::RGB_MEAN, join(&spec.rgb_mean)),
-        (meta::RGB_STD, join(&spec.rgb_std)),
-        (meta::LOGRATIO_SCALE, spec.logratio_scale.to_string()),
-        (meta::LOGRATIO_CLIP, spec.logratio_clip.to_string()),
         (meta::ARCH, arch.name()),
     ];
+    props.extend(input_props(spec));
     props.extend(record.iter().cloned());
     let input = vec![value_info(
         "patches",
@@ -248,10 +244,10 @@ type AddNode<'a> = dyn FnMut(&str, &str, &[&str], Vec<pb::AttributeProto>) -> St
 pub const FEATURES_TENSOR: &str = "features";
 
 /// The ONNX bytes of the points model `arch` (contract 2) with `weights` for patch side
-/// `patch`. The graph (opset 13) is [`EncHead`]'s: the encoder over `image`'s colour channels,
-/// the features and the two sparse channels as one [H·W, k + 2] table (`features`), then per
-/// point the patch, halfway and centre pixels gathered from it (indices clamped to the image,
-/// as contract 1 repeats border colours), the head's inputs and its two matrices.
+/// `patch`. The graph (opset 13) is [`EncHead`]'s: the encoder over `image`'s colour channels
+/// and the table [F, α·ln|n|] of the image padded by P/2 (`features`), then per point the
+/// patch, halfway and centre rows gathered from it (the padding repeats the border, as
+/// contract 1 repeats border colours), the two L1 distances and the head's sigmoid.
 pub fn points_model_bytes(
     arch: &EncHead,
     weights: &Weights,
@@ -454,14 +450,10 @@ pub fn points_model_bytes(
     let mut props = vec![
         (meta::CONTRACT, CONTRACT_POINTS.to_string()),
         (meta::PATCH, patch.to_string()),
-        (meta::CHANNELS, spec.channel_list()),
-        (meta::RGB_MEAN, join(&spec.rgb_mean)),
-        (meta::RGB_STD, join(&spec.rgb_std)),
-        (meta::LOGRATIO_SCALE, spec.logratio_scale.to_string()),
-        (meta::LOGRATIO_CLIP, spec.logratio_clip.to_string()),
         (meta::ARCH, arch.name()),
         (meta::FEATURES, FEATURES_TENSOR.to_string()),
     ];
+    props.extend(input_props(spec));
     props.extend(record.iter().cloned());
     let inputs = vec![
         value_info("image", &[Ok(1), Ok(c), Err("H"), Err("W")]),
@@ -507,6 +499,17 @@ fn encode(
         ..Default::default()
     };
     model.encode_to_vec()
+}
+
+/// The metadata of a model's input: channels, RGB normalisation, log-ratio scale and clip.
+fn input_props(spec: &InputSpec) -> [(&'static str, String); 5] {
+    [
+        (meta::CHANNELS, spec.channel_list()),
+        (meta::RGB_MEAN, join(&spec.rgb_mean)),
+        (meta::RGB_STD, join(&spec.rgb_std)),
+        (meta::LOGRATIO_SCALE, spec.logratio_scale.to_string()),
+        (meta::LOGRATIO_CLIP, spec.logratio_clip.to_string()),
+    ]
 }
 
 fn join(v: &[f32; 3]) -> String {
