@@ -158,8 +158,17 @@ pub fn check_contract(path: &Path, model: &pb::ModelProto) -> Result<ModelInfo> 
         .iter()
         .filter(|i| !inits.contains(i.name.as_str()))
         .collect();
+    let [output] = graph.output.as_slice() else {
+        return Err(Error::format(
+            path,
+            format!(
+                "the model must have one output 'confidence', it has {}",
+                graph.output.len()
+            ),
+        ));
+    };
     if contract == CONTRACT_POINTS {
-        return check_points(path, graph, &inputs, spec, patch, props);
+        return check_points(path, graph, &inputs, output, spec, patch, props);
     }
     let [input] = inputs.as_slice() else {
         return Err(Error::format(
@@ -167,15 +176,6 @@ pub fn check_contract(path: &Path, model: &pb::ModelProto) -> Result<ModelInfo> 
             format!(
                 "the model must have one input 'patches', it has {}",
                 inputs.len()
-            ),
-        ));
-    };
-    let [output] = graph.output.as_slice() else {
-        return Err(Error::format(
-            path,
-            format!(
-                "the model must have one output 'confidence', it has {}",
-                graph.output.len()
             ),
         ));
     };
@@ -189,34 +189,19 @@ pub fn check_contract(path: &Path, model: &pb::ModelProto) -> Result<ModelInfo> 
         ));
     }
     let c = spec.channels.len() as i64;
-    let check = |v: &pb::ValueInfoProto, want_c: i64| -> Result<()> {
-        let dims = dims_of(v).ok_or_else(|| {
-            Error::format(
-                path,
-                format!("'{}' must be an f32 tensor with a shape", v.name),
-            )
-        })?;
-        let ok = dims.len() == 4
-            && dims[1] == Some(want_c)
-            && [dims[2], dims[3]]
-                .iter()
-                .all(|d| d.is_none() || *d == Some(patch as i64));
-        if ok {
-            Ok(())
-        } else {
-            let shown: Vec<String> = dims
-                .iter()
-                .map(|d| d.map_or("?".into(), |v| v.to_string()))
-                .collect();
-            Err(Error::format(
-                path,
-                format!(
-                    "'{}' has shape [{}], the contract needs [N, {want_c}, {patch}, {patch}]",
-                    v.name,
-                    shown.join(", ")
-                ),
-            ))
-        }
+    let check = |v: &pb::ValueInfoProto, want_c: i64| {
+        check_shape(
+            path,
+            v,
+            &|d| {
+                d.len() == 4
+                    && d[1] == Some(want_c)
+                    && [d[2], d[3]]
+                        .iter()
+                        .all(|d| d.is_none() || *d == Some(patch as i64))
+            },
+            format!("[N, {want_c}, {patch}, {patch}]"),
+        )
     };
     check(input, c)?;
     check(output, 1)?;
@@ -231,11 +216,35 @@ pub fn check_contract(path: &Path, model: &pb::ModelProto) -> Result<ModelInfo> 
     })
 }
 
-fn shown(dims: &[Option<i64>]) -> String {
-    dims.iter()
+/// Checks that `v` is an f32 tensor whose dims (`None` = symbolic) pass `ok`; the error shows
+/// its shape beside `need`.
+fn check_shape(
+    path: &Path,
+    v: &pb::ValueInfoProto,
+    ok: &dyn Fn(&[Option<i64>]) -> bool,
+    need: String,
+) -> Result<()> {
+    let dims = dims_of(v).ok_or_else(|| {
+        Error::format(
+            path,
+            format!("'{}' must be an f32 tensor with a shape", v.name),
+        )
+    })?;
+    if ok(&dims) {
+        return Ok(());
+    }
+    let shown: Vec<String> = dims
+        .iter()
         .map(|d| d.map_or("?".into(), |v| v.to_string()))
-        .collect::<Vec<_>>()
-        .join(", ")
+        .collect();
+    Err(Error::format(
+        path,
+        format!(
+            "'{}' has shape [{}], the contract needs {need}",
+            v.name,
+            shown.join(", ")
+        ),
+    ))
 }
 
 /// Contract 2: inputs `image` [1, C, H, W] and `points` [N, 3], output `confidence`
@@ -244,6 +253,7 @@ fn check_points(
     path: &Path,
     graph: &pb::GraphProto,
     inputs: &[&pb::ValueInfoProto],
+    output: &pb::ValueInfoProto,
     spec: InputSpec,
     patch: usize,
     props: Vec<(String, String)>,
@@ -269,37 +279,9 @@ fn check_points(
             ),
         ));
     };
-    let [output] = graph.output.as_slice() else {
-        return Err(Error::format(
-            path,
-            format!(
-                "the model must have one output 'confidence', it has {}",
-                graph.output.len()
-            ),
-        ));
-    };
     let c = spec.channels.len() as i64;
     let p = patch as i64;
-    let want = |v: &pb::ValueInfoProto, ok: &dyn Fn(&[Option<i64>]) -> bool, need: String| {
-        let dims = dims_of(v).ok_or_else(|| {
-            Error::format(
-                path,
-                format!("'{}' must be an f32 tensor with a shape", v.name),
-            )
-        })?;
-        if ok(&dims) {
-            Ok(())
-        } else {
-            Err(Error::format(
-                path,
-                format!(
-                    "'{}' has shape [{}], the contract needs {need}",
-                    v.name,
-                    shown(&dims)
-                ),
-            ))
-        }
-    };
+    let want = |v, ok: &dyn Fn(&[Option<i64>]) -> bool, need| check_shape(path, v, ok, need);
     want(
         image,
         &|d| d.len() == 4 && d[0].is_none_or(|v| v == 1) && d[1] == Some(c),
