@@ -414,7 +414,11 @@ fn s3_shows_progress_and_cancels() {
     wait(&mut h, "the first result", |a: &App| a.state().has_result());
     let mut settings = h.state().state().settings.clone();
     let mut p: S3Params = settings.params.get(s3::ID).unwrap();
-    p.sample_rate = 1.0;
+    // The patch model s3-b4: its cost is per patch, seconds at rate 1, so the cancel comes in
+    // time (the built-in points model is done in well under a second).
+    p.model =
+        Some(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/s3-b4.onnx"));
+    p.sample_rate = Some(1.0);
     settings.params.set(s3::ID, &p);
     settings.expansion = s3::ID;
     h.state_mut().apply(Command::Settings(Box::new(settings)));
@@ -440,7 +444,7 @@ fn s3_shows_progress_and_cancels() {
     wait(&mut h, "the S³ result", |a: &App| a.state().has_result());
     assert_eq!(h.state().state().settings.expansion, s3::ID);
     // Resting on the model's name shows its training record.
-    h.get_by_label("model: built-in s3-b4").hover();
+    h.get_by_label("model: s3-b4.onnx").hover();
     // egui shows a tooltip once the pointer has rested for its delay; three steps were not
     // enough here, so give it plenty.
     h.run_steps(60);
@@ -462,7 +466,7 @@ fn launch_options_choose_the_method_and_the_model() {
         s3::ID,
         &S3Params {
             model: Some(model),
-            sample_rate: 0.1,
+            sample_rate: Some(0.1),
             ..S3Params::default()
         },
     );
@@ -473,7 +477,7 @@ fn launch_options_choose_the_method_and_the_model() {
     assert_eq!(st.expansion, s3::ID);
     assert_eq!(st.guidance, superdense::guide::gsm::ID);
     let p: S3Params = st.params.get(s3::ID).unwrap();
-    assert_eq!(p.sample_rate, 0.1);
+    assert_eq!(p.sample_rate, Some(0.1));
     let run = h.state().state().run_of(s3::ID).expect("the S³ run");
     assert_eq!(run.record.guidance, superdense::guide::gsm::ID);
     // Sources keep C = 1; a tenth of them were expanded (a quarter would be the default).

@@ -764,6 +764,77 @@ fn s3_expands_with_the_built_in_model_and_refuses_a_bad_one() {
     bad(&["--sample-rate", "0"], "o3", "--sample-rate");
 }
 
+/// Without `--sample-rate` S³ runs at the model's own rate: every point for the built-in points
+/// model, a quarter for a patch model, what `superdense.sample_rate` says where a model sets it
+/// (a value outside (0, 1] is refused, naming the file); metrics.json records the rate.
+#[test]
+fn s3_runs_at_the_models_own_sample_rate() {
+    use prost::Message;
+    let d = tempfile::tempdir().unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let patch_model = root.join("assets/models/s3-b4.onnx");
+    let bytes = std::fs::read(&patch_model).unwrap();
+    let with_rate = |rate: &str, name: &str| {
+        let mut proto = superdense::model::onnx::decode(&patch_model, &bytes).unwrap();
+        proto
+            .metadata_props
+            .push(tract_onnx::pb::StringStringEntryProto {
+                key: superdense::model::meta::SAMPLE_RATE.into(),
+                value: rate.into(),
+            });
+        let f = d.path().join(name);
+        std::fs::write(&f, proto.encode_to_vec()).unwrap();
+        f
+    };
+    let half = with_rate("0.5", "half.onnx");
+    let share = |model: Option<&Path>, name: &str| -> (f64, f64) {
+        let out = d.path().join(name);
+        let mut args = vec![
+            "run",
+            "--expansion",
+            "s3",
+            "--guidance",
+            "none",
+            "--no-stereo",
+            "--out",
+            s(&out),
+        ];
+        if let Some(m) = model {
+            args.extend(["--model", s(m)]);
+        }
+        ok(&args);
+        let j = json(&out);
+        assert!(j["expand_params"]["methods"]["s3"]["sample_rate"].is_null());
+        let points = j["sparse"]["points"].as_u64().unwrap() as f64;
+        let patches = j["runs"][0]["expanded"]["patches"].as_u64().unwrap() as f64;
+        (
+            patches / points,
+            j["s3_model"]["sample_rate"].as_f64().unwrap(),
+        )
+    };
+    assert_eq!(share(None, "builtin"), (1.0, 1.0));
+    let (got, said) = share(Some(&patch_model), "patch");
+    assert!((got - 0.25).abs() < 0.01 && said == 0.25, "{got} {said}");
+    let (got, said) = share(Some(&half), "half");
+    assert!((got - 0.5).abs() < 0.01 && said == 0.5, "{got} {said}");
+    let bad = with_rate("2", "bad-rate.onnx");
+    let o = d.path().join("never");
+    expect_bad_input(
+        &[
+            "run",
+            "--expansion",
+            "s3",
+            "--no-stereo",
+            "--model",
+            s(&bad),
+            "--out",
+            s(&o),
+        ],
+        &o,
+        "bad-rate.onnx",
+    );
+}
+
 #[test]
 fn sweep_writes_the_csv_and_the_plot() {
     let d = tempfile::tempdir().unwrap();
@@ -1078,8 +1149,6 @@ fn train_fits_to_a_lidar_scan_without_ground_truth() {
         "0",
         "--steps",
         "12",
-        "--bce",
-        "1",
         "--max-patches",
         "32",
         "--val-scenes",
@@ -1100,9 +1169,7 @@ fn train_fits_to_a_lidar_scan_without_ground_truth() {
         [
             "nearest",
             "adhoc",
-            "s3 before fitting (rate 0.25)",
             "s3 before fitting (rate 1)",
-            "s3 fitted (rate 0.25)",
             "s3 fitted (rate 1)"
         ],
         "{out}"
@@ -1129,7 +1196,15 @@ fn train_fits_to_a_lidar_scan_without_ground_truth() {
         data.contains("self-supervised scenes (no GT): kitti_object_000000"),
         "{data}"
     );
-    assert!(info.prop(meta::LOSS).unwrap().contains("BCE"));
+    // From the built-in points model the fit runs without the correctness term (fit_bce); from
+    // a patch model with it.
+    assert!(!info.prop(meta::LOSS).unwrap().contains("BCE"));
+    assert_eq!(
+        superdense::learn::train::fit_bce(&superdense::learn::train::Init::File(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/s3-b4.onnx")
+        )),
+        1.0
+    );
 }
 
 #[cfg(feature = "train")]
@@ -1224,7 +1299,7 @@ fn bench_times_s3_at_every_requested_batch_and_refuses_batch_0() {
     // The end-to-end expansion: one row per (model, rate), every chosen point expanded.
     let expand: Vec<Vec<&str>> = text
         .lines()
-        .filter(|l| l.starts_with("| built-in s3-b4 |"))
+        .filter(|l| l.starts_with("| built-in s3-pts |"))
         .map(|l| l.split('|').map(str::trim).collect())
         .collect();
     assert_eq!(expand.len(), 1, "{text}");
@@ -1234,7 +1309,7 @@ fn bench_times_s3_at_every_requested_batch_and_refuses_batch_0() {
     // One row per (model, batch): the built-in model at 4 and at 32 patches per call.
     let rows: Vec<Vec<&str>> = text
         .lines()
-        .filter(|l| l.starts_with("| built-in s3-b4 ("))
+        .filter(|l| l.starts_with("| built-in s3-pts ("))
         .map(|l| l.split('|').map(str::trim).collect())
         .collect();
     assert_eq!(rows.len(), 2, "{text}");

@@ -278,7 +278,7 @@ fn cached_patches_give_the_cold_run_exactly() {
     let run = |rate: f32| {
         let mut cfg = ExpandConfig::default();
         let p = S3Params {
-            sample_rate: rate,
+            sample_rate: Some(rate),
             ..cfg.get(s3::ID).unwrap()
         };
         cfg.set(s3::ID, &p);

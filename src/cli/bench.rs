@@ -118,7 +118,7 @@ fn bench_s3_expand(
             let mut cfg = a.expand.config.clone();
             let p = S3Params {
                 model: m.clone(),
-                sample_rate: rate,
+                sample_rate: Some(rate),
                 ..base.clone()
             };
             p.validate()?;

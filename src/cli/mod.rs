@@ -205,8 +205,9 @@ pub struct TrainArgs {
     pub holdout: f32,
     /// Weight of the correctness term: binary cross-entropy of each patch pixel's confidence
     /// against whether the patch's value is within τ (1 px; depth 5 %) of the truth there.
-    #[arg(long, default_value_t = 0.0)]
-    pub bce: f64,
+    /// Default 0; with --self-supervised 1 from a patch model, 0 from a points model.
+    #[arg(long)]
+    pub bce: Option<f64>,
     /// Start from this model's weights: a file, or `builtin` (the default with
     /// --self-supervised). Its network size and P replace --base and --patch.
     #[arg(long)]

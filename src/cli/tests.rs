@@ -215,7 +215,8 @@ fn a_read_error_names_its_reason_once() {
     assert!(m.contains("frame 3") && m.contains("no such file"), "{m}");
 }
 
-/// The app's *fit to this scene* trains with the CLI's self-supervised defaults.
+/// The app's *fit to this scene* trains with the CLI's self-supervised defaults (the
+/// correctness term's weight included: `fit_bce`).
 #[cfg(feature = "train")]
 #[test]
 fn the_apps_fit_uses_the_clis_self_supervised_defaults() {
@@ -227,8 +228,6 @@ fn the_apps_fit_uses_the_clis_self_supervised_defaults() {
         "scene",
         "--scenes",
         "0",
-        "--bce",
-        "1",
         "--steps",
         &steps,
         "--val-scenes",

@@ -127,6 +127,12 @@ pub(super) fn config_of(
             })
         })
         .collect::<crate::Result<Vec<_>>>()?;
+    let init = match a.init.as_deref() {
+        Some("builtin") => Some(Init::Builtin),
+        Some(p) => Some(Init::File(p.into())),
+        None if !a.self_supervised.is_empty() => Some(Init::Builtin),
+        None => None,
+    };
     Ok(TrainConfig {
         channels,
         points,
@@ -162,12 +168,11 @@ pub(super) fn config_of(
         real_share: a.real_share,
         self_supervised: a.self_supervised.clone(),
         holdout: a.holdout,
-        bce: a.bce,
-        init: match a.init.as_deref() {
-            Some("builtin") => Some(Init::Builtin),
-            Some(p) => Some(Init::File(p.into())),
-            None if !a.self_supervised.is_empty() => Some(Init::Builtin),
-            None => None,
+        bce: match (a.bce, &init) {
+            (Some(b), _) => b,
+            (None, Some(i)) if !a.self_supervised.is_empty() => crate::learn::train::fit_bce(i),
+            (None, _) => 0.0,
         },
+        init,
     })
 }

@@ -27,6 +27,7 @@ pub use crate::control::Control;
 use crate::model::onnx::{check_contract, decode, split_points_model, ModelInfo};
 use crate::model::{
     check_patch, extract_patches, image_input, patch_pixel, sample_points, Rect, SparseLookup,
+    POINTS_SAMPLE_RATE,
 };
 use crate::signal::{SparsePoint, SparseSignal};
 use crate::{Error, Result};
@@ -35,7 +36,7 @@ use crate::{Error, Result};
 /// docs/TRAINING.md): the one place that names it.
 macro_rules! builtin_stem {
     () => {
-        "s3-b4"
+        "s3-pts"
     };
 }
 
@@ -68,9 +69,10 @@ pub struct S3Params {
     /// S³: the ONNX confidence model (default: the built-in one; see the README's model contract).
     #[arg(id = "model", long = "model")]
     pub model: Option<PathBuf>,
-    /// S³: fraction of the points expanded; the rest stay raw (supplementary §1).
-    #[arg(id = "sample_rate", long = "sample-rate", default_value_t = 0.25)]
-    pub sample_rate: f32,
+    /// S³: fraction of the points expanded; the rest stay raw (supplementary §1). Default: the
+    /// model's (1 for the built-in points model, 0.25 for patch models; README's model contract).
+    #[arg(id = "sample_rate", long = "sample-rate")]
+    pub sample_rate: Option<f32>,
     /// S³: patch side P (default: the model's; a multiple of 4 for the models trained here).
     #[arg(id = "patch", long = "patch")]
     pub patch: Option<usize>,
@@ -87,7 +89,7 @@ impl Default for S3Params {
     fn default() -> Self {
         S3Params {
             model: None,
-            sample_rate: 0.25,
+            sample_rate: None,
             patch: None,
             batch: 16,
             seed: 0,
@@ -97,10 +99,10 @@ impl Default for S3Params {
 
 impl MethodParams for S3Params {
     fn validate(&self) -> Result<()> {
-        if !(self.sample_rate > 0.0 && self.sample_rate <= 1.0) {
+        if let Some(r) = self.sample_rate.filter(|r| !(*r > 0.0 && *r <= 1.0)) {
             return Err(Error::param(
                 "sample_rate",
-                format!("must be in (0, 1], got {}", self.sample_rate),
+                format!("must be in (0, 1], got {r}"),
             ));
         }
         if self.batch == 0 || self.batch > MAX_BATCH {
@@ -538,7 +540,35 @@ impl Method for S3Method {
         env: &mut dyn super::method::ControlEnv,
     ) {
         use eframe::egui::{self, Slider};
-        ui.add(Slider::new(&mut p.sample_rate, 0.05..=1.0).text("sample rate"));
+        ui.horizontal(|ui| match p.sample_rate {
+            Some(mut rate) => {
+                if ui
+                    .add(Slider::new(&mut rate, 0.05..=1.0).text("sample rate"))
+                    .changed()
+                {
+                    p.sample_rate = Some(rate);
+                }
+                if ui
+                    .small_button("model's")
+                    .on_hover_text("run at the rate the model is made for")
+                    .clicked()
+                {
+                    p.sample_rate = None;
+                }
+            }
+            None => {
+                ui.label("sample rate: the model's");
+                if ui
+                    .small_button("set…")
+                    .on_hover_text("choose the fraction of points expanded")
+                    .clicked()
+                {
+                    // Loaded (and cached) by the run already; the slider starts at its rate.
+                    let own = S3Model::load(p.model.as_deref()).map(|m| m.info.sample_rate);
+                    p.sample_rate = Some(own.unwrap_or(POINTS_SAMPLE_RATE));
+                }
+            }
+        });
         let mut patch = p.patch.unwrap_or(16);
         let slider = Slider::new(&mut patch, 8..=32).step_by(4.0).text("patch P");
         if ui.add(slider).changed() {
@@ -567,6 +597,9 @@ impl Method for S3Method {
                     egui::Grid::new("s3-model-record")
                         .num_columns(2)
                         .show(ui, |ui| {
+                            ui.label("sample rate");
+                            ui.label(format!("{} (the default)", record.sample_rate));
+                            ui.end_row();
                             for (k, v) in &record.metadata {
                                 ui.label(k.trim_start_matches("superdense."));
                                 ui.add(egui::Label::new(v).wrap());
@@ -588,6 +621,8 @@ impl Method for S3Method {
 #[derive(Clone, Debug, Serialize)]
 pub struct S3ModelRecord {
     pub name: String,
+    /// The rate its runs expand at unless `--sample-rate` says otherwise.
+    pub sample_rate: f32,
     pub metadata: std::collections::BTreeMap<String, String>,
 }
 
@@ -595,6 +630,7 @@ impl S3ModelRecord {
     pub fn of(model: &S3Model) -> S3ModelRecord {
         S3ModelRecord {
             name: model.name.clone(),
+            sample_rate: model.info.sample_rate,
             metadata: model
                 .info
                 .props
@@ -610,6 +646,8 @@ impl S3ModelRecord {
 pub struct S3Expander {
     pub model: Arc<S3Model>,
     pub patch: usize,
+    /// `params.sample_rate`, or the model's own.
+    pub sample_rate: f32,
     pub params: S3Params,
     pub control: Control,
 }
@@ -620,6 +658,7 @@ impl S3Expander {
         let model = S3Model::load(params.model.as_deref())?;
         let patch = model.patch(params.patch)?;
         Ok(S3Expander {
+            sample_rate: params.sample_rate.unwrap_or(model.info.sample_rate),
             model,
             patch,
             params: params.clone(),
@@ -685,7 +724,7 @@ impl Expander for S3Expander {
         check_sizes(image, signal)?;
         let chosen = sample_points(
             signal.points.len(),
-            self.params.sample_rate,
+            self.sample_rate,
             self.params.seed,
         );
         let patches = self.patches(image, signal, &chosen)?;
@@ -712,7 +751,7 @@ impl Expander for S3Expander {
         check_sizes(image, signal)?;
         let chosen = sample_points(
             signal.points.len(),
-            self.params.sample_rate,
+            self.sample_rate,
             self.params.seed,
         );
         // A patch reaches P/2 px from its point (the contract's placement); only the sampled

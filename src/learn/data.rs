@@ -272,30 +272,36 @@ pub fn held_out(o: &OwnScene, method: &str, expander: &dyn Expander) -> Result<H
     })
 }
 
-/// Per scene: `nearest`, `adhoc` and S³ with `model` (`None`: the built-in one) at the
-/// default sample rate 0.25 and at 1, on its evaluation points, in that order.
+/// Per scene: `nearest`, `adhoc` and S³ with `model` (`None`: the built-in one) at its own
+/// sample rate and, when that is not 1, at 1, on its evaluation points, in that order.
 pub fn held_out_table(own: &[OwnScene], model: Option<PathBuf>) -> Result<Vec<Vec<HeldOut>>> {
     use crate::expand::s3::{S3Expander, S3Params};
     use crate::expand::{adhoc, make_expander, nearest, ExpandConfig};
     let cfg = ExpandConfig::default();
     let nn = make_expander(nearest::ID, &cfg)?;
     let ah = make_expander(adhoc::ID, &cfg)?;
-    let s3 = |sample_rate: f32| {
+    let s3 = |sample_rate: Option<f32>| {
         S3Expander::new(&S3Params {
             model: model.clone(),
             sample_rate,
             ..Default::default()
         })
     };
-    let (default_rate, every) = (s3(S3Params::default().sample_rate)?, s3(1.0)?);
+    let own_rate = s3(None)?;
+    let mut s3s = vec![(format!("s3 (rate {})", own_rate.sample_rate), own_rate)];
+    if s3s[0].1.sample_rate != 1.0 {
+        s3s.push(("s3 (rate 1)".into(), s3(Some(1.0))?));
+    }
     own.iter()
         .map(|o| {
-            Ok(vec![
+            let mut rows = vec![
                 held_out(o, "nearest", nn.as_ref())?,
                 held_out(o, "adhoc", ah.as_ref())?,
-                held_out(o, "s3 (rate 0.25)", &default_rate)?,
-                held_out(o, "s3 (rate 1)", &every)?,
-            ])
+            ];
+            for (label, e) in &s3s {
+                rows.push(held_out(o, label, e)?);
+            }
+            Ok(rows)
         })
         .collect()
 }
@@ -332,8 +338,9 @@ pub fn held_out_markdown(
             row(&h.method, h);
         }
         for (when, hs) in [("before fitting", b), ("fitted", a)] {
-            for (h, rate) in hs.iter().skip(2).zip(["0.25", "1"]) {
-                row(&format!("s3 {when} (rate {rate})"), h);
+            for h in hs.iter().skip(2) {
+                let rate = h.method.trim_start_matches("s3 ");
+                row(&format!("s3 {when} {rate}"), h);
             }
         }
     }

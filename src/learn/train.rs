@@ -109,9 +109,10 @@ pub const FIT_STEPS: usize = 300;
 
 impl TrainConfig {
     /// A self-supervised fit of `init` to scenes given to [`train_on`], written to `out`: the
-    /// defaults of `superdense train --self-supervised … --scenes 0 --bce 1 --steps 300
-    /// --val-scenes 0` (a test checks that the two agree).
+    /// defaults of `superdense train --self-supervised … --scenes 0 --steps 300 --val-scenes 0`,
+    /// whose `--bce` is [`fit_bce`] (a test checks that the two agree).
     pub fn fit(out: PathBuf, init: Init, command: String) -> TrainConfig {
+        let bce = fit_bce(&init);
         TrainConfig {
             arch: Arch {
                 base: 4,
@@ -146,10 +147,25 @@ impl TrainConfig {
             real_share: 0.5,
             self_supervised: Vec::new(),
             holdout: 0.2,
-            bce: 1.0,
+            bce,
             init: Some(init),
             channels: InputSpec::default().channels,
         }
+    }
+}
+
+/// The correctness term's weight in a self-supervised fit of `init`: 1 for a patch model
+/// (without it a 100-step U-Net fit drove the mean C to 0.03, docs/TRAINING.md recipe 5), 0 for
+/// a points model, whose bilateral head keeps C up on its own: on the training frames teddy and
+/// cones its fit lowered the held-out error without the term and raised it with it (recipe 6).
+/// A file that does not read gets 1 here; the fit then reports why it does not read.
+pub fn fit_bce(init: &Init) -> f64 {
+    let kind = init_bytes(init)
+        .and_then(|(path, bytes)| super::onnx::read_weights(&path, &bytes))
+        .map(|(network, ..)| network);
+    match kind {
+        Ok(super::onnx::Network::Points(_)) => 0.0,
+        _ => 1.0,
     }
 }
 
@@ -743,11 +759,11 @@ pub const VAL_SIGNALS: [ValSignal; 3] = [
 ];
 
 /// The sample rate held-out scores use: points models are made to expand every point (1),
-/// patch models are scored at the CLI's default rate.
+/// patch models at theirs (the defaults of models without `superdense.sample_rate`).
 fn validation_rate(net: &Model) -> f32 {
     match net {
-        Model::Points(_) => 1.0,
-        Model::Patches(_) => crate::expand::s3::S3Params::default().sample_rate,
+        Model::Points(_) => crate::model::POINTS_SAMPLE_RATE,
+        Model::Patches(_) => crate::model::PATCH_SAMPLE_RATE,
     }
 }
 
@@ -764,7 +780,7 @@ pub fn validate(
     use crate::expand::s3::{add_patch, S3Params};
     use crate::expand::{make_expander, nearest, ExpandConfig};
     use crate::guide::output::fuse;
-    // The CLI's defaults: sample rate 25 %, seed 0.
+    // The CLI's default seed 0 (the rate is the model kind's: validation_rate).
     let cli = S3Params::default();
     let nearest = make_expander(nearest::ID, &ExpandConfig::default())?;
     let rate = validation_rate(net);
@@ -2054,11 +2070,11 @@ mod tests {
     fn the_builtin_model_is_a_start_and_a_cut_file_is_refused_by_name() {
         let (path, bytes) = init_bytes(&Init::Builtin).unwrap();
         let (arch, patch, _, w) = super::super::onnx::read_weights(&path, &bytes).unwrap();
-        let super::super::onnx::Network::Unet(arch) = arch else {
-            panic!("the built-in model is a U-Net")
+        let super::super::onnx::Network::Points(head) = arch else {
+            panic!("the built-in model is a points model")
         };
-        assert_eq!((arch.base, patch), (4, 16));
-        net_from_weights(arch, &w).unwrap();
+        assert_eq!((head.features, patch), (4, 16));
+        super::super::points::PointsNet::from_weights(head, &w).unwrap();
         let cut = std::path::Path::new("cut.onnx");
         let err = super::super::onnx::read_weights(cut, &bytes[..bytes.len() / 2]).unwrap_err();
         assert!(err.to_string().contains("cut.onnx"), "{err}");

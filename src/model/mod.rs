@@ -52,7 +52,18 @@ pub mod meta {
     /// Contract 2: the intermediate tensor [H·W, F] that depends on `image` alone; the rest of
     /// the graph (the per-point head) is run on it in batches of points.
     pub const FEATURES: &str = "superdense.features";
+    /// The fraction of the points the model is meant to expand (the default `--sample-rate`),
+    /// in (0, 1]; absent: [`super::PATCH_SAMPLE_RATE`] for contract 1,
+    /// [`super::POINTS_SAMPLE_RATE`] for contract 2.
+    pub const SAMPLE_RATE: &str = "superdense.sample_rate";
 }
+
+/// The default sample rate of a patch-contract model without [`meta::SAMPLE_RATE`]: its cost
+/// is per patch, so a quarter of the points (supplementary §1's trade-off, docs/RESULTS.md).
+pub const PATCH_SAMPLE_RATE: f32 = 0.25;
+/// The default sample rate of a points-contract model without [`meta::SAMPLE_RATE`]: every
+/// point (the paper: maximise the sample rate), which its per-point head makes affordable.
+pub const POINTS_SAMPLE_RATE: f32 = 1.0;
 
 /// The patch contract: input `patches` [N, C, P, P] → `confidence` [N, 1, P, P].
 pub const CONTRACT: &str = "s3-confidence/1";

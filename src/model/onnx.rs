@@ -5,7 +5,9 @@ use std::path::Path;
 use prost::Message;
 use tract_onnx::pb;
 
-use super::{meta, Channel, InputSpec, CONTRACT, CONTRACT_POINTS};
+use super::{
+    meta, Channel, InputSpec, CONTRACT, CONTRACT_POINTS, PATCH_SAMPLE_RATE, POINTS_SAMPLE_RATE,
+};
 use crate::{Error, Result};
 
 /// What a model file says about itself, checked against the contract.
@@ -20,6 +22,8 @@ pub struct ModelInfo {
     pub props: Vec<(String, String)>,
     /// Contract 2 (`image` + `points`): the image-only tensors the head reads.
     pub features: Option<Vec<String>>,
+    /// The sample rate it runs at unless told otherwise ([`meta::SAMPLE_RATE`]).
+    pub sample_rate: f32,
 }
 
 impl ModelInfo {
@@ -147,6 +151,21 @@ pub fn check_contract(path: &Path, model: &pb::ModelProto) -> Result<ModelInfo> 
     if spec.rgb_std.iter().any(|s| !(s.abs() > 0.0)) {
         return Err(Error::format(path, "metadata rgb_std must not be 0"));
     }
+    let fallback = if contract == CONTRACT_POINTS {
+        POINTS_SAMPLE_RATE
+    } else {
+        PATCH_SAMPLE_RATE
+    };
+    let sample_rate = num(meta::SAMPLE_RATE, fallback)?;
+    if !(sample_rate > 0.0 && sample_rate <= 1.0) {
+        return Err(Error::format(
+            path,
+            format!(
+                "metadata {} must be in (0, 1], got {sample_rate}",
+                meta::SAMPLE_RATE
+            ),
+        ));
+    }
     let graph = model
         .graph
         .as_ref()
@@ -168,7 +187,15 @@ pub fn check_contract(path: &Path, model: &pb::ModelProto) -> Result<ModelInfo> 
         ));
     };
     if contract == CONTRACT_POINTS {
-        return check_points(path, graph, &inputs, output, spec, patch, props);
+        let info = ModelInfo {
+            spec,
+            patch,
+            patch_multiple: 0,
+            props,
+            features: None,
+            sample_rate,
+        };
+        return check_points(path, graph, &inputs, output, info);
     }
     let [input] = inputs.as_slice() else {
         return Err(Error::format(
@@ -213,6 +240,7 @@ pub fn check_contract(path: &Path, model: &pb::ModelProto) -> Result<ModelInfo> 
         patch_multiple: if fixed { 0 } else { patch_multiple },
         props,
         features: None,
+        sample_rate,
     })
 }
 
@@ -254,10 +282,9 @@ fn check_points(
     graph: &pb::GraphProto,
     inputs: &[&pb::ValueInfoProto],
     output: &pb::ValueInfoProto,
-    spec: InputSpec,
-    patch: usize,
-    props: Vec<(String, String)>,
+    info: ModelInfo,
 ) -> Result<ModelInfo> {
+    let (spec, patch, props) = (&info.spec, info.patch, &info.props);
     if let Some(c) = spec.channels.iter().find(|c| !c.per_image()) {
         return Err(Error::format(
             path,
@@ -333,11 +360,8 @@ fn check_points(
         }
     }
     Ok(ModelInfo {
-        spec,
-        patch,
-        patch_multiple: 0,
-        props,
         features: Some(features),
+        ..info
     })
 }
 
