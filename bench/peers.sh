@@ -8,7 +8,7 @@ repeat="${1:-10}"
 venv=bench/.venv
 if [ ! -x "$venv/bin/python" ]; then
   python3 -m venv "$venv"
-  "$venv/bin/pip" install --quiet "scikit-image==0.26.0" "opencv-contrib-python-headless==5.1.0.95" "numpy==2.4.6" "pillow==13.0.0"
+  "$venv/bin/pip" install --quiet "scikit-image==0.26.0" "opencv-contrib-python-headless==5.1.0.95" "numpy==2.4.6" "pillow==13.0.0" "scipy==1.17.1"
 fi
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-/var/tmp/superdense-target}"
 cargo build --release --quiet

@@ -361,8 +361,9 @@ pub(super) fn bench(a: BenchArgs) -> Result<()> {
         let (_, st) = correct()?;
         time(
             &format!(
-                "gdc (k {}, {} anchors, {} CG iterations)",
-                gp.k, st.anchors, st.cg_iterations
+                "gdc (k {}, {} anchors, {} CG iterations; warm-up run: graph {:.0} ms, solve \
+                 {:.0} ms)",
+                gp.k, st.anchors, st.cg_iterations, st.graph_ms, st.solve_ms
             ),
             format!("{} 3D points", st.points),
             &|| {

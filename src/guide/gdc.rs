@@ -48,7 +48,6 @@
 use std::num::NonZero;
 use std::time::Instant;
 
-use faer::sparse::{SparseRowMat, SparseRowMatRef, SymbolicSparseRowMat};
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -179,10 +178,10 @@ impl Default for GdcParams {
 
 impl Params for GdcParams {
     fn validate(&self) -> Result<()> {
-        if !(1..=64).contains(&self.k) {
+        if !(1..=MAX_K).contains(&self.k) {
             return Err(Error::param(
                 "gdc_k",
-                format!("must be 1..64, got {}", self.k),
+                format!("must be 1..{MAX_K}, got {}", self.k),
             ));
         }
         if !(self.tolerance > 0.0 && self.tolerance < 1.0) {
@@ -276,49 +275,143 @@ fn min_norm_alpha(zi: f64, zn: &[f64], ridge: f64) -> (f64, f64) {
     )
 }
 
-/// The normal operator x ↦ S·Aᵀ·A·S·x + Λ·x of the correction, A = I − W (CSR, and its
-/// transpose), S the mask of the free nodes, Λ the soft anchors' weights.
-struct Normal<'a> {
-    a: SparseRowMatRef<'a, u32, f32>,
-    at: SparseRowMatRef<'a, u32, f32>,
-    s: &'a [f64],
-    /// The soft anchors' weights λ (added as λ·x; 0 elsewhere).
-    lambda: &'a [f64],
+/// W of A = I − W: every row holds its node's k neighbours and their weights (the diagonal 1
+/// of A is implicit), in a fixed-stride layout, so rows are written in place in parallel and
+/// need no row pointers.
+///
+/// Written here rather than with faer's sparse matrices: what CG needs is Aᵀ·(A·x), and with A
+/// and its transpose as two CSR products every iteration read the graph twice and the solve
+/// needed a transpose first; [`Graph::at_a`] reads each row once, computing (A·x)_i and
+/// scattering A_iᵀ·(A·x)_i at once, in row blocks that no two threads scatter into at the same
+/// time. Measured on the sample: docs/BENCHMARKS.md ("GDC").
+struct Graph {
+    n: usize,
+    k: usize,
+    cols: Vec<u32>,
+    weights: Vec<f32>,
+    /// Rows per block of [`Graph::at_a`]: more than twice the farthest column any row reaches
+    /// from its own index, so blocks two apart scatter into disjoint ranges.
+    block: usize,
 }
 
-impl Normal<'_> {
-    /// out = S·Aᵀ·A·S·x + Λ·x; `tmp` holds two n-vectors of scratch.
-    fn apply(&self, x: &[f64], out: &mut [f64], tmp: &mut [f64]) {
-        let n = self.s.len();
-        let (scaled, t) = tmp.split_at_mut(n);
-        scaled
-            .par_iter_mut()
-            .zip(x.par_iter().zip(self.s.par_iter()))
-            .for_each(|(o, (x, s))| *o = s * x);
-        csr_mul(self.a, scaled, t);
-        csr_mul(self.at, t, out);
-        out.par_iter_mut()
-            .zip(self.s.par_iter())
-            .for_each(|(o, s)| *o *= s);
-        out.par_iter_mut()
-            .zip(self.lambda.par_iter().zip(x.par_iter()))
-            .for_each(|(o, (l, x))| *o += l * x);
+impl Graph {
+    fn new(n: usize, k: usize, cols: Vec<u32>, weights: Vec<f32>) -> Graph {
+        let span = cols
+            .par_chunks(k.max(1))
+            .enumerate()
+            .map(|(i, row)| {
+                row.iter()
+                    .map(|&j| (j as usize).abs_diff(i))
+                    .max()
+                    .unwrap_or(0)
+            })
+            .max()
+            .unwrap_or(0);
+        Graph {
+            n,
+            k,
+            cols,
+            weights,
+            block: (2 * span + 2).max(8192),
+        }
+    }
+
+    /// out = Aᵀ·A·x. Rows go in blocks of [`Graph::block`]; the even blocks run in parallel,
+    /// then the odd ones, each scattering into its own part of `out` (blocks two apart reach
+    /// disjoint ranges). Every out_j sums its terms in the same order on every run and for any
+    /// number of threads.
+    fn at_a(&self, x: &[f64], out: &mut [f64]) {
+        out.par_iter_mut().for_each(|o| *o = 0.0);
+        let blocks = self.n.div_ceil(self.block);
+        let half = self.block / 2;
+        for parity in 0..2 {
+            // The scatter range of each block of this parity, carved out of `out` in order.
+            let mut parts: Vec<(usize, &mut [f64], usize)> = Vec::new();
+            let mut rest: &mut [f64] = out;
+            let mut offset = 0usize;
+            for b in (parity..blocks).step_by(2) {
+                let start = b * self.block;
+                let lo = start.saturating_sub(half);
+                let hi = (start + self.block + half).min(self.n);
+                let (_, tail) = std::mem::take(&mut rest).split_at_mut(lo - offset);
+                let (mine, tail) = tail.split_at_mut(hi - lo);
+                rest = tail;
+                offset = hi;
+                parts.push((b, mine, lo));
+            }
+            parts.into_par_iter().for_each(|(b, mine, lo)| {
+                for i in b * self.block..((b + 1) * self.block).min(self.n) {
+                    let r = i * self.k..(i + 1) * self.k;
+                    let (cols, wts) = (&self.cols[r.clone()], &self.weights[r]);
+                    let t = x[i]
+                        - cols
+                            .iter()
+                            .zip(wts)
+                            .map(|(&j, &v)| v as f64 * x[j as usize])
+                            .sum::<f64>();
+                    mine[i - lo] += t;
+                    for (&j, &v) in cols.iter().zip(wts) {
+                        mine[j as usize - lo] -= v as f64 * t;
+                    }
+                }
+            });
+        }
+    }
+
+    /// diag(Aᵀ·A)_j = Σ_i A_ij², in row order.
+    fn diag_at_a(&self) -> Vec<f64> {
+        let mut d = vec![1.0; self.n];
+        for (&j, &v) in self.cols.iter().zip(&self.weights) {
+            d[j as usize] += v as f64 * v as f64;
+        }
+        d
     }
 }
 
-/// A Jacobi preconditioner for [`Normal`]: 1 / diag(Aᵀ·A) at the free nodes (`s` > 0).
-fn jacobi(at: SparseRowMatRef<'_, u32, f32>, s: &[f64]) -> Vec<f64> {
-    let (ptr, val) = (at.symbolic().row_ptr(), at.val());
-    // diag(AᵀA)_i = Σ_r A_ri² = the squared norm of row i of Aᵀ.
-    (0..s.len())
-        .into_par_iter()
-        .map(|i| {
-            let d: f64 = val[ptr[i] as usize..ptr[i + 1] as usize]
-                .iter()
-                .map(|&v| v as f64 * v as f64)
-                .sum();
-            if d > 0.0 && s[i] > 0.0 {
-                1.0 / d
+/// The normal operator x ↦ S·Aᵀ·A·S·x + Λ·x of the correction, A = I − W, S the mask of the free
+/// nodes, Λ the soft terms' weights.
+struct Normal<'a> {
+    a: &'a Graph,
+    s: &'a [f64],
+    /// The soft terms' weights λ (added as λ·x; 0 elsewhere).
+    lambda: &'a [f64],
+}
+
+/// Elements per chunk of the parallel vector operations: partial sums are taken per chunk and
+/// added in chunk order, so a correction gives the same result on every run and thread count.
+const CHUNK: usize = 8192;
+
+impl Normal<'_> {
+    /// out = S·Aᵀ·A·S·x + Λ·x for an `x` that is 0 at the fixed nodes (where S is 0, so S·x = x;
+    /// CG keeps its iterates and directions so); returns x·out.
+    fn apply(&self, x: &[f64], out: &mut [f64]) -> f64 {
+        self.a.at_a(x, out);
+        let parts: Vec<f64> = out
+            .par_chunks_mut(CHUNK)
+            .zip(x.par_chunks(CHUNK))
+            .zip(self.s.par_chunks(CHUNK).zip(self.lambda.par_chunks(CHUNK)))
+            .map(|((o, x), (s, l))| {
+                let mut xo = 0.0;
+                for i in 0..o.len() {
+                    o[i] = o[i] * s[i] + l[i] * x[i];
+                    xo += x[i] * o[i];
+                }
+                xo
+            })
+            .collect();
+        parts.iter().sum()
+    }
+}
+
+/// A Jacobi preconditioner for [`Normal`]: 1 / (diag(Aᵀ·A) + λ) at the free nodes, 1 at the
+/// fixed ones; f32, as it only steers CG (its precision does not reach the solution).
+fn jacobi(a: &Graph, s: &[f64], lambda: &[f64]) -> Vec<f32> {
+    a.diag_at_a()
+        .into_iter()
+        .zip(s.iter().zip(lambda))
+        .map(|(d, (&s, &l))| {
+            if s > 0.0 && d + l > 0.0 {
+                (1.0 / (d + l)) as f32
             } else {
                 1.0
             }
@@ -330,23 +423,25 @@ fn jacobi(at: SparseRowMatRef<'_, u32, f32>, s: &[f64]) -> Vec<f64> {
 /// correction gives the same result on every run.
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     let parts: Vec<f64> = a
-        .par_chunks(8192)
-        .zip(b.par_chunks(8192))
+        .par_chunks(CHUNK)
+        .zip(b.par_chunks(CHUNK))
         .map(|(x, y)| x.iter().zip(y).map(|(x, y)| x * y).sum())
         .collect();
     parts.iter().sum()
 }
 
-/// Preconditioned conjugate gradient on `op` from `x`, until ‖b − op·x‖ ≤ tol·‖b‖ or `max_iters`;
-/// returns (iterations, relative residual, converged).
+/// Preconditioned conjugate gradient on `op` from `x` (0 at the fixed nodes, as `b` must be),
+/// until ‖b − op·x‖ ≤ tol·‖b‖ or `max_iters`; returns (iterations, relative residual,
+/// converged).
 ///
 /// Written here rather than taken from faer: faer's `conjugate_gradient` is a block method for
 /// several right-hand sides whose per-iteration dense k×k products (gemm packing, its thread
 /// barrier) cost ~9 ms per iteration on a 370 k-point system here, as much as the operator
-/// itself; this loop is the textbook algorithm with rayon vector operations.
+/// itself; this loop is the textbook algorithm, its vector updates fused into two passes per
+/// iteration (the vectors do not fit in cache together with the graph).
 fn pcg(
     op: &Normal,
-    precond: &[f64],
+    precond: &[f32],
     b: &[f64],
     x: &mut [f64],
     tol: f64,
@@ -357,66 +452,55 @@ fn pcg(
     if b_norm == 0.0 {
         return (0, 0.0, true);
     }
-    let mut tmp = vec![0.0; 2 * n];
     let mut q = vec![0.0; n];
-    op.apply(x, &mut q, &mut tmp);
+    op.apply(x, &mut q);
     let mut r: Vec<f64> = b.par_iter().zip(q.par_iter()).map(|(b, q)| b - q).collect();
-    let mut z: Vec<f64> = r
+    let mut p: Vec<f64> = r
         .par_iter()
         .zip(precond.par_iter())
-        .map(|(r, m)| r * m)
+        .map(|(r, &m)| r * m as f64)
         .collect();
-    let mut p = z.clone();
-    let mut rz = dot(&r, &z);
+    let mut rz = dot(&r, &p);
     let mut rel = dot(&r, &r).sqrt() / b_norm;
     for it in 0..max_iters {
         if rel <= tol {
             return (it, rel, true);
         }
-        op.apply(&p, &mut q, &mut tmp);
-        let pq = dot(&p, &q);
+        let pq = op.apply(&p, &mut q);
         if pq <= 0.0 || !pq.is_finite() {
             // Only a zero direction (the fixed points' rows) gives this: nothing left to move.
             return (it, rel, false);
         }
         let alpha = rz / pq;
-        x.par_iter_mut()
-            .zip(p.par_iter())
-            .for_each(|(x, p)| *x += alpha * p);
-        r.par_iter_mut()
-            .zip(q.par_iter())
-            .for_each(|(r, q)| *r -= alpha * q);
-        rel = dot(&r, &r).sqrt() / b_norm;
-        z.par_iter_mut()
-            .zip(r.par_iter().zip(precond.par_iter()))
-            .for_each(|(z, (r, m))| *z = r * m);
-        let rz_new = dot(&r, &z);
+        // x += α·p, r −= α·q, with r·r and r·z (z = M·r) in the same pass.
+        let parts: Vec<(f64, f64)> = x
+            .par_chunks_mut(CHUNK)
+            .zip(r.par_chunks_mut(CHUNK))
+            .zip(p.par_chunks(CHUNK).zip(q.par_chunks(CHUNK)))
+            .zip(precond.par_chunks(CHUNK))
+            .map(|(((xs, rs), (ps, qs)), ms)| {
+                let (mut rr, mut rzs) = (0.0, 0.0);
+                for i in 0..xs.len() {
+                    xs[i] += alpha * ps[i];
+                    rs[i] -= alpha * qs[i];
+                    rr += rs[i] * rs[i];
+                    rzs += rs[i] * (rs[i] * ms[i] as f64);
+                }
+                (rr, rzs)
+            })
+            .collect();
+        let (rr, rz_new) = parts
+            .iter()
+            .fold((0.0, 0.0), |(a, b), &(c, d)| (a + c, b + d));
+        rel = rr.sqrt() / b_norm;
         let beta = rz_new / rz;
         rz = rz_new;
+        // p = M·r + β·p.
         p.par_iter_mut()
-            .zip(z.par_iter())
-            .for_each(|(p, z)| *p = z + beta * *p);
+            .zip(r.par_iter().zip(precond.par_iter()))
+            .for_each(|(p, (r, &m))| *p = r * m as f64 + beta * *p);
     }
     (max_iters, rel, rel <= tol)
-}
-
-/// y = M·x for a CSR matrix, rows in parallel. Written here rather than taken from faer: with
-/// faer's sparse × dense product (`LinOp::apply`, through its transposed-CSC kernel) the solve
-/// on the sample took 8.6 s against 3.7 s with this loop (dev build, same 104 iterations); the
-/// loop reads faer's own arrays.
-fn csr_mul(m: SparseRowMatRef<'_, u32, f32>, x: &[f64], y: &mut [f64]) {
-    let (ptr, col, val) = (m.symbolic().row_ptr(), m.symbolic().col_idx(), m.val());
-    y.par_chunks_mut(4096).enumerate().for_each(|(c, ys)| {
-        for (k, yi) in ys.iter_mut().enumerate() {
-            let i = c * 4096 + k;
-            let (lo, hi) = (ptr[i] as usize, ptr[i + 1] as usize);
-            *yi = col[lo..hi]
-                .iter()
-                .zip(&val[lo..hi])
-                .map(|(&j, &v)| v as f64 * x[j as usize])
-                .sum();
-        }
-    });
 }
 
 /// Corrects `base` (depth, m) with `hints`; returns the corrected depth map and statistics.
@@ -499,10 +583,13 @@ pub fn correct(
             [q[0] as f32, q[1] as f32, q[2] as f32]
         })
         .collect();
-    // Node of every pixel (u32::MAX: none), for the image-window neighbour search.
+    // Every pixel's 3D point (NaN where it is no node) and node index (u32::MAX: none), on the
+    // image grid, for the image-window neighbour search.
+    let mut grid_pts = vec![[f32::NAN; 3]; w * h];
     let mut node_of = vec![u32::MAX; w * h];
     for (node, &i) in pixels.iter().enumerate() {
         node_of[i] = node as u32;
+        grid_pts[i] = pts[node];
     }
     // The global k-d tree, built only if some node's window holds fewer than k nodes.
     let tree: std::sync::OnceLock<ImmutableKdTree<f32, 3>> = std::sync::OnceLock::new();
@@ -511,8 +598,7 @@ pub fn correct(
         w,
         h,
         node_of: &node_of,
-        pixels: &pixels,
-        pts: &pts,
+        pts: &grid_pts,
     };
 
     if n * (k + 1) >= u32::MAX as usize {
@@ -521,49 +607,48 @@ pub fn correct(
             format!("{n} points are too many for one graph"),
         ));
     }
-    // Rows of A = I − W: k neighbours and the point itself, columns sorted; every row has
-    // k + 1 entries, so the rows are written in place, in parallel.
-    let stride = k + 1;
-    let mut col_idx = vec![0u32; n * stride];
+    // Rows of W: the k neighbours and their weights; every row has k entries, so the rows are
+    // written in place, in parallel.
+    let mut col_idx = vec![0u32; n * k];
     // The weights are stored as f32 (CG's products read them in f64): half the memory and the
     // memory traffic of each product, far below the CG tolerance in precision.
-    let mut vals = vec![0.0f32; n * stride];
+    let mut vals = vec![0.0f32; n * k];
     let short = std::sync::atomic::AtomicBool::new(false);
     col_idx
-        .par_chunks_mut(stride)
-        .zip(vals.par_chunks_mut(stride))
+        .par_chunks_mut(k)
+        .zip(vals.par_chunks_mut(k))
         .enumerate()
         .for_each(|(i, (cols, vs))| {
-            let idx = grid.nearest(i, k).unwrap_or_else(|| {
+            // Per node: fixed-size buffers on the stack (k ≤ 64), no allocation.
+            let mut idx = [0u32; MAX_K];
+            if !grid.nearest(pixels[i], k, &mut idx) {
                 let tree = tree.get_or_init(|| ImmutableKdTree::new_from_slice(&pts));
                 let nn = tree.nearest_n::<SquaredEuclidean>(&pts[i], qty);
-                let mut idx: Vec<usize> = nn.iter().map(|m| m.item as usize).collect();
+                let mut found: Vec<u32> = nn.iter().map(|m| m.item as u32).collect();
                 // Self is excluded; where duplicates hide it, the farthest neighbour goes.
-                match idx.iter().position(|&j| j == i) {
+                match found.iter().position(|&j| j as usize == i) {
                     Some(pos) => {
-                        idx.remove(pos);
+                        found.remove(pos);
                     }
                     None => {
-                        idx.pop();
+                        found.pop();
                     }
                 }
-                idx.truncate(k);
-                idx
-            });
-            let zn: Vec<f64> = idx.iter().map(|&j| z[j]).collect();
-            let mut wts = vec![0.0; idx.len()];
-            reconstruction_weights(z[i], &zn, p.ridge, &mut wts);
-            let mut row: Vec<(usize, f64)> =
-                idx.into_iter().zip(wts).map(|(j, wj)| (j, -wj)).collect();
-            row.push((i, 1.0));
-            row.sort_unstable_by_key(|e| e.0);
-            if row.len() != stride {
-                short.store(true, std::sync::atomic::Ordering::Relaxed);
-                return;
+                if found.len() < k {
+                    short.store(true, std::sync::atomic::Ordering::Relaxed);
+                    return;
+                }
+                idx[..k].copy_from_slice(&found[..k]);
             }
-            for (slot, (j, v)) in row.into_iter().enumerate() {
-                cols[slot] = j as u32;
-                vs[slot] = v as f32;
+            let mut zn = [0.0f64; MAX_K];
+            for (zj, &j) in zn.iter_mut().zip(&idx[..k]) {
+                *zj = z[j as usize];
+            }
+            let mut wts = [0.0f64; MAX_K];
+            reconstruction_weights(z[i], &zn[..k], p.ridge, &mut wts[..k]);
+            cols.copy_from_slice(&idx[..k]);
+            for (v, &wj) in vs.iter_mut().zip(&wts[..k]) {
+                *v = wj as f32;
             }
         });
     if short.load(std::sync::atomic::Ordering::Relaxed) {
@@ -572,14 +657,7 @@ pub fn correct(
             "the kNN search returned too few neighbours",
         ));
     }
-    let row_ptr: Vec<u32> = (0..=n).map(|i| (i * stride) as u32).collect();
-    let sym = SymbolicSparseRowMat::new_checked(n, n, row_ptr, None, col_idx);
-    let a = SparseRowMat::new(sym, vals);
-    let a_csc = a
-        .to_col_major()
-        .map_err(|e| Error::input("gdc", format!("out of memory building Aᵀ: {e:?}")))?;
-    // The CSC form of A is the CSR form of Aᵀ.
-    let at = a_csc.as_ref().transpose();
+    let graph = Graph::new(n, k, col_idx, vals);
 
     stats.graph_ms = t0.elapsed().as_secs_f64() * 1e3;
 
@@ -606,15 +684,12 @@ pub fn correct(
         })
         .unzip();
     let op = Normal {
-        a: a.as_ref(),
-        at,
+        a: &graph,
         s: &mask,
         lambda: &lambda,
     };
-    let mut af = vec![0.0; n];
-    csr_mul(op.a, &fixed, &mut af);
     let mut ataf = vec![0.0; n];
-    csr_mul(op.at, &af, &mut ataf);
+    graph.at_a(&fixed, &mut ataf);
     let rhs: Vec<f64> = (0..n)
         .map(|i| -mask[i] * ataf[i] + lambda[i] * target[i])
         .collect();
@@ -622,12 +697,7 @@ pub fn correct(
     let mut x: Vec<f64> = (0..n)
         .map(|i| if s[i] > 0.0 { f[i] + s[i] * z[i] } else { 0.0 })
         .collect();
-    let mut precond = jacobi(at, &mask);
-    for i in 0..n {
-        if lambda[i] > 0.0 {
-            precond[i] = 1.0 / (1.0 / precond[i] + lambda[i]);
-        }
-    }
+    let precond = jacobi(&graph, &mask, &lambda);
     let (iters, rel, converged) = pcg(&op, &precond, &rhs, &mut x, p.tolerance, p.max_iters);
     stats.cg_iterations = iters;
     stats.cg_rel_residual = rel;
@@ -649,51 +719,69 @@ pub fn correct(
 /// Half-width and half-height of the image window searched for a node's neighbours.
 const WINDOW: (usize, usize) = (5, 3);
 
+/// Pixels in that window.
+const WINDOW_NODES: usize = (2 * WINDOW.0 + 1) * (2 * WINDOW.1 + 1);
+
+/// The largest k ([`GdcParams::validate`]): the per-node buffers are this long.
+const MAX_K: usize = 64;
+
 /// The nodes on the image grid, for the neighbour search.
 struct Grid<'a> {
     w: usize,
     h: usize,
+    /// Node of every pixel (u32::MAX: none).
     node_of: &'a [u32],
-    pixels: &'a [usize],
+    /// 3D point of every pixel (NaN where it is no node).
     pts: &'a [[f32; 3]],
 }
 
 impl Grid<'_> {
-    /// The k nodes nearest in 3D to node `i` among the nodes in an 11 × 7 image window around
-    /// its pixel (self excluded; ties by node index), or `None` when the window holds fewer
-    /// than k. A dense depth map samples each surface on the pixel grid, so a point's nearest 3D
-    /// neighbours are its image neighbours: measured on the sample and KITTI 000046, this gives
-    /// the global k-d tree's accuracy (docs/BENCHMARKS.md) at a fraction of its time.
-    fn nearest(&self, i: usize, k: usize) -> Option<Vec<usize>> {
+    /// The k nodes nearest in 3D to the node at `pixel` among the nodes in an 11 × 7 image
+    /// window around it (self excluded; ties by node index), written into `out[..k]`; false when
+    /// the window holds fewer than k. A dense depth map samples each surface on the pixel grid,
+    /// so a point's nearest 3D neighbours are its image neighbours: measured on the sample and
+    /// KITTI 000046, this gives the global k-d tree's accuracy (docs/BENCHMARKS.md) at a
+    /// fraction of its time.
+    fn nearest(&self, pixel: usize, k: usize, out: &mut [u32; MAX_K]) -> bool {
         let (rx, ry) = WINDOW;
-        let p = self.pixels[i];
-        let (x, y) = (p % self.w, p / self.w);
-        let q = self.pts[i];
-        // The k best so far, sorted by distance: candidates come in node order, so inserting
-        // only on a strictly smaller distance breaks ties by node index.
-        let mut best = [(f32::INFINITY, u32::MAX); 64];
-        let mut found = 0usize;
+        let (x, y) = (pixel % self.w, pixel / self.w);
+        let q = self.pts[pixel];
+        let (x0, x1) = (x.saturating_sub(rx), (x + rx + 1).min(self.w));
+        // Every pixel of the window as one integer key: the squared distance's bits (a
+        // non-negative f32 orders as its bits do; NaN — no node, or the node itself — above
+        // every distance) over its place in the window. The k smallest keys are the k nearest
+        // nodes, ties to the lower pixel index, which is the lower node.
+        let ww = x1 - x0;
+        let mut keys = [u64::MAX; WINDOW_NODES];
+        let mut m = 0usize;
         for yy in y.saturating_sub(ry)..(y + ry + 1).min(self.h) {
-            let row = &self.node_of[yy * self.w..(yy + 1) * self.w];
-            for &j in &row[x.saturating_sub(rx)..(x + rx + 1).min(self.w)] {
-                if j == u32::MAX || j as usize == i {
-                    continue;
-                }
-                let o = self.pts[j as usize];
+            let row = &self.pts[yy * self.w + x0..yy * self.w + x1];
+            for (key, o) in keys[m..m + ww].iter_mut().zip(row) {
                 let d = (o[0] - q[0]).powi(2) + (o[1] - q[1]).powi(2) + (o[2] - q[2]).powi(2);
-                found += 1;
-                if d >= best[k - 1].0 {
-                    continue;
-                }
-                let mut at = k - 1;
-                while at > 0 && best[at - 1].0 > d {
-                    best[at] = best[at - 1];
-                    at -= 1;
-                }
-                best[at] = (d, j);
+                *key = ((d.to_bits() as u64) << 32) | m as u64;
+                m += 1;
+            }
+            if yy == y {
+                keys[m - ww + (x - x0)] = u64::MAX;
             }
         }
-        (found >= k).then(|| best[..k].iter().map(|&(_, j)| j as usize).collect())
+        let keys = &mut keys[..m];
+        let found = keys
+            .iter()
+            .filter(|&&key| !f32::from_bits((key >> 32) as u32).is_nan())
+            .count();
+        if found < k {
+            return false;
+        }
+        if m > k {
+            keys.select_nth_unstable(k - 1);
+        }
+        let y0 = y.saturating_sub(ry);
+        for (o, &key) in out.iter_mut().zip(&keys[..k]) {
+            let at = (key & 0xffff_ffff) as usize;
+            *o = self.node_of[(y0 + at / ww) * self.w + x0 + at % ww];
+        }
+        true
     }
 }
 
@@ -746,6 +834,68 @@ mod tests {
         assert!((w.iter().sum::<f64>() - 1.0).abs() < 1e-12);
         let rec: f64 = w.iter().zip(&zn).map(|(a, b)| a * b).sum();
         assert!(rec > 3.5 && rec <= 4.0 + 1e-12, "{rec}");
+    }
+
+    /// The fused blocked product equals Aᵀ·(A·x) taken the plain way, on graphs spanning many
+    /// blocks (near neighbours) and one block (a far neighbour), and gives the same bits on one
+    /// thread as on two.
+    #[test]
+    fn fused_product_is_at_a_and_thread_count_free() {
+        let (n, k) = (40_000usize, 4usize);
+        let mut seed = 12345u64;
+        let mut next = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 33) as usize
+        };
+        for far in [false, true] {
+            let mut cols = vec![0u32; n * k];
+            let mut wts = vec![0.0f32; n * k];
+            for i in 0..n {
+                for s in 0..k {
+                    let j = if far && i == 7 && s == 0 {
+                        n - 1
+                    } else {
+                        (i + next() % 201).saturating_sub(100).min(n - 1)
+                    };
+                    cols[i * k + s] = j as u32;
+                    wts[i * k + s] = (next() % 1000) as f32 / 4000.0;
+                }
+            }
+            let g = Graph::new(n, k, cols.clone(), wts.clone());
+            assert_eq!(g.n.div_ceil(g.block) > 2, !far, "blocks: {}", g.block);
+            let x: Vec<f64> = (0..n).map(|_| (next() % 1000) as f64 / 100.0).collect();
+            let mut ax = x.clone();
+            for i in 0..n {
+                for s in 0..k {
+                    ax[i] -= wts[i * k + s] as f64 * x[cols[i * k + s] as usize];
+                }
+            }
+            let mut plain = ax.clone();
+            for i in 0..n {
+                for s in 0..k {
+                    plain[cols[i * k + s] as usize] -= wts[i * k + s] as f64 * ax[i];
+                }
+            }
+            let run = |threads: usize| {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .expect("thread pool");
+                let mut out = vec![0.0; n];
+                pool.install(|| g.at_a(&x, &mut out));
+                out
+            };
+            let (one, two) = (run(1), run(2));
+            assert_eq!(one, two, "far {far}: thread count changed the sums");
+            let worst = one
+                .iter()
+                .zip(&plain)
+                .map(|(a, b)| (a - b).abs() / b.abs().max(1.0))
+                .fold(0.0f64, f64::max);
+            assert!(worst < 1e-12, "far {far}: {worst}");
+        }
     }
 
     /// A slanted plane seen with a wrong offset in one region: anchors on the true plane pull
