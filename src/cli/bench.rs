@@ -358,19 +358,31 @@ pub(super) fn bench(a: BenchArgs) -> Result<()> {
                 &gp,
             )
         };
-        let (_, st) = correct()?;
-        time(
-            &format!(
-                "gdc (k {}, {} anchors, {} CG iterations; warm-up run: graph {:.0} ms, solve \
-                 {:.0} ms)",
-                gp.k, st.anchors, st.cg_iterations, st.graph_ms, st.solve_ms
-            ),
-            format!("{} 3D points", st.points),
-            &|| {
-                std::hint::black_box(correct()?);
-                Ok(())
-            },
-        )?;
+        // Every run's statistics, warm-up included; the medians of the graph and solve split
+        // go in the label.
+        let runs = std::cell::RefCell::new(Vec::new());
+        time("gdc", String::new(), &|| {
+            runs.borrow_mut().push(correct()?.1);
+            Ok(())
+        })?;
+        let runs = runs.into_inner();
+        let median = |f: fn(&crate::guide::gdc::GdcStats) -> f64| {
+            let mut v: Vec<f64> = runs.iter().map(f).collect();
+            v.sort_by(f64::total_cmp);
+            v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+        };
+        if let (Some(st), Some(row)) = (runs.last(), table.rows.last_mut()) {
+            row[0] = format!(
+                "gdc (k {}, {} anchors, {} CG iterations; medians: graph {:.0} ms, solve {:.0} \
+                 ms)",
+                gp.k,
+                st.anchors,
+                st.cg_iterations,
+                median(|s| s.graph_ms),
+                median(|s| s.solve_ms)
+            );
+            row[2] = format!("{} 3D points", st.points);
+        }
     }
     println!("{}", table.markdown());
     if matches!(a.what, BenchWhat::All | BenchWhat::S3) {

@@ -601,10 +601,10 @@ pub fn correct(
         pts: &grid_pts,
     };
 
-    if n * (k + 1) >= u32::MAX as usize {
+    if n * (k + 1) >= u32::MAX as usize || w * h >= u32::MAX as usize {
         return Err(Error::input(
             "gdc",
-            format!("{n} points are too many for one graph"),
+            format!("{n} points of a {w}x{h} image are too many for one graph"),
         ));
     }
     // Rows of W: the k neighbours and their weights; every row has k entries, so the rows are
@@ -665,13 +665,18 @@ pub fn correct(
     // Eq. 9 with anchors and Eq. 10's expanded points as soft anchors (module docs): minimise
     // ‖A·y‖² + Σ λ_i (y_i − G_i)², λ = C / (1 − C), over every node but the fixed ones; with
     // no expanded point it is plain GDC.
-    let mask: Vec<f64> = s.iter().map(|&v| if v > 0.0 { 1.0 } else { 0.0 }).collect();
+    let mask: Vec<f64> = s
+        .par_iter()
+        .map(|&v| if v > 0.0 { 1.0 } else { 0.0 })
+        .collect();
     let fixed: Vec<f64> = (0..n)
+        .into_par_iter()
         .map(|i| if s[i] > 0.0 { 0.0 } else { f[i] })
         .collect();
     // λ and the target of each soft term: an expanded point's G (λ = C / (1 − C)); a point
     // with no hint its own D (λ = the leash).
     let (lambda, target): (Vec<f64>, Vec<f64>) = (0..n)
+        .into_par_iter()
         .map(|i| {
             let v = s[i];
             if v > 0.0 && v < 1.0 {
@@ -691,10 +696,12 @@ pub fn correct(
     let mut ataf = vec![0.0; n];
     graph.at_a(&fixed, &mut ataf);
     let rhs: Vec<f64> = (0..n)
+        .into_par_iter()
         .map(|i| -mask[i] * ataf[i] + lambda[i] * target[i])
         .collect();
     // Start from D, and at expanded points from the Eq. 3 blend C·G + (1 − C)·D.
     let mut x: Vec<f64> = (0..n)
+        .into_par_iter()
         .map(|i| if s[i] > 0.0 { f[i] + s[i] * z[i] } else { 0.0 })
         .collect();
     let precond = jacobi(&graph, &mask, &lambda);
@@ -737,49 +744,91 @@ struct Grid<'a> {
 
 impl Grid<'_> {
     /// The k nodes nearest in 3D to the node at `pixel` among the nodes in an 11 × 7 image
-    /// window around it (self excluded; ties by node index), written into `out[..k]`; false when
-    /// the window holds fewer than k. A dense depth map samples each surface on the pixel grid,
-    /// so a point's nearest 3D neighbours are its image neighbours: measured on the sample and
-    /// KITTI 000046, this gives the global k-d tree's accuracy (docs/BENCHMARKS.md) at a
-    /// fraction of its time.
+    /// window around it (self excluded; ties by node index), written into `out[..k]` nearest
+    /// first; false when the window holds fewer than k. A dense depth map samples each surface
+    /// on the pixel grid, so a point's nearest 3D neighbours are its image neighbours: measured
+    /// on the sample and KITTI 000046, this gives the global k-d tree's accuracy
+    /// (docs/BENCHMARKS.md) at a fraction of its time.
+    ///
+    /// Every pixel of the window is one integer key: the squared distance's bits (a
+    /// non-negative f32 orders as its bits do) over the pixel index, u64::MAX where there is no
+    /// node or it is the node itself. The k smallest keys are the k nearest nodes, ties to the
+    /// lower pixel, which is the lower node. For the default k they are kept by a branchless
+    /// chain of compare-exchanges ([`Grid::nearest_chain`]); any other k selects.
     fn nearest(&self, pixel: usize, k: usize, out: &mut [u32; MAX_K]) -> bool {
+        match k {
+            10 => self.nearest_chain::<10>(pixel, out),
+            _ => self.nearest_select(pixel, k, out),
+        }
+    }
+
+    /// Calls `each` with the key of every pixel of `pixel`'s window, in row order.
+    fn window_keys(&self, pixel: usize, mut each: impl FnMut(u64)) {
         let (rx, ry) = WINDOW;
         let (x, y) = (pixel % self.w, pixel / self.w);
         let q = self.pts[pixel];
         let (x0, x1) = (x.saturating_sub(rx), (x + rx + 1).min(self.w));
-        // Every pixel of the window as one integer key: the squared distance's bits (a
-        // non-negative f32 orders as its bits do; NaN — no node, or the node itself — above
-        // every distance) over its place in the window. The k smallest keys are the k nearest
-        // nodes, ties to the lower pixel index, which is the lower node.
-        let ww = x1 - x0;
-        let mut keys = [u64::MAX; WINDOW_NODES];
-        let mut m = 0usize;
         for yy in y.saturating_sub(ry)..(y + ry + 1).min(self.h) {
-            let row = &self.pts[yy * self.w + x0..yy * self.w + x1];
-            for (key, o) in keys[m..m + ww].iter_mut().zip(row) {
+            let start = yy * self.w + x0;
+            for (j, o) in (start..).zip(&self.pts[start..yy * self.w + x1]) {
                 let d = (o[0] - q[0]).powi(2) + (o[1] - q[1]).powi(2) + (o[2] - q[2]).powi(2);
-                *key = ((d.to_bits() as u64) << 32) | m as u64;
-                m += 1;
-            }
-            if yy == y {
-                keys[m - ww + (x - x0)] = u64::MAX;
+                each(if d.is_nan() || j == pixel {
+                    u64::MAX
+                } else {
+                    ((d.to_bits() as u64) << 32) | j as u64
+                });
             }
         }
-        let keys = &mut keys[..m];
-        let found = keys
-            .iter()
-            .filter(|&&key| !f32::from_bits((key >> 32) as u32).is_nan())
-            .count();
-        if found < k {
-            return false;
+    }
+
+    /// [`Grid::nearest`] for a k known when compiling: the K smallest keys so far, ascending,
+    /// and each new key passed down the list by min / max, without a branch. A quickselect over
+    /// the 77 keys mispredicts about every other comparison; measured here this chain takes a
+    /// third of its time (docs/BENCHMARKS.md, "GDC").
+    fn nearest_chain<const K: usize>(&self, pixel: usize, out: &mut [u32; MAX_K]) -> bool {
+        let mut keys = [u64::MAX; WINDOW_NODES];
+        let mut m = 0;
+        self.window_keys(pixel, |key| {
+            keys[m] = key;
+            m += 1;
+        });
+        let mut best = [u64::MAX; K];
+        for &key in &keys {
+            let mut key = key;
+            for b in best.iter_mut() {
+                let lo = (*b).min(key);
+                key = (*b).max(key);
+                *b = lo;
+            }
         }
-        if m > k {
+        self.write_nodes(&best, out)
+    }
+
+    /// [`Grid::nearest`] for any k: every key of the window, the k smallest selected, then
+    /// sorted (the same order as the chain's).
+    fn nearest_select(&self, pixel: usize, k: usize, out: &mut [u32; MAX_K]) -> bool {
+        let mut keys = [u64::MAX; WINDOW_NODES];
+        let mut m = 0;
+        self.window_keys(pixel, |key| {
+            keys[m] = key;
+            m += 1;
+        });
+        let keys = &mut keys[..m.max(k)];
+        if keys.len() > k {
             keys.select_nth_unstable(k - 1);
         }
-        let y0 = y.saturating_sub(ry);
-        for (o, &key) in out.iter_mut().zip(&keys[..k]) {
-            let at = (key & 0xffff_ffff) as usize;
-            *o = self.node_of[(y0 + at / ww) * self.w + x0 + at % ww];
+        let best = &mut keys[..k];
+        best.sort_unstable();
+        self.write_nodes(best, out)
+    }
+
+    /// The nodes of the k smallest keys `best` (ascending) into `out`; false if one is no node.
+    fn write_nodes(&self, best: &[u64], out: &mut [u32; MAX_K]) -> bool {
+        if best.last().is_none_or(|&key| key == u64::MAX) {
+            return false;
+        }
+        for (o, &key) in out.iter_mut().zip(best) {
+            *o = self.node_of[(key & 0xffff_ffff) as usize];
         }
         true
     }
@@ -836,19 +885,81 @@ mod tests {
         assert!(rec > 3.5 && rec <= 4.0 + 1e-12, "{rec}");
     }
 
+    /// A small deterministic generator (an LCG) for the tests' inputs.
+    fn lcg(mut seed: u64) -> impl FnMut() -> usize {
+        move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 33) as usize
+        }
+    }
+
+    #[test]
+    fn window_chain_equals_window_selection() {
+        // A 37 × 23 grid: depths on a few levels (many equal distances, so ties matter),
+        // pixels with no node, and every border; the chain for k = 10 and the selection must
+        // agree on every pixel, and the selection must be the k smallest (distance, pixel).
+        let (w, h) = (37usize, 23usize);
+        let mut next = lcg(99);
+        let mut pts = vec![[f32::NAN; 3]; w * h];
+        let mut node_of = vec![u32::MAX; w * h];
+        let mut node = 0u32;
+        for (i, p) in pts.iter_mut().enumerate() {
+            if next().is_multiple_of(7) {
+                continue;
+            }
+            let z = 1.0 + (next() % 4) as f32 * 0.01;
+            *p = [(i % w) as f32 * 0.003, (i / w) as f32 * 0.003, z];
+            node_of[i] = node;
+            node += 1;
+        }
+        let grid = Grid {
+            w,
+            h,
+            node_of: &node_of,
+            pts: &pts,
+        };
+        let mut checked = 0;
+        for pixel in (0..w * h).filter(|&i| node_of[i] != u32::MAX) {
+            let (mut a, mut b) = ([0u32; MAX_K], [0u32; MAX_K]);
+            let chain = grid.nearest_chain::<10>(pixel, &mut a);
+            let select = grid.nearest_select(pixel, 10, &mut b);
+            assert_eq!(chain, select, "pixel {pixel}");
+            if !chain {
+                continue;
+            }
+            assert_eq!(a[..10], b[..10], "pixel {pixel}");
+            // Brute force over the window: (squared distance, pixel), self and holes excluded.
+            let (x, y) = (pixel % w, pixel / w);
+            let q = pts[pixel];
+            let mut all: Vec<(f32, usize)> = Vec::new();
+            for yy in y.saturating_sub(WINDOW.1)..(y + WINDOW.1 + 1).min(h) {
+                for xx in x.saturating_sub(WINDOW.0)..(x + WINDOW.0 + 1).min(w) {
+                    let j = yy * w + xx;
+                    if j == pixel || node_of[j] == u32::MAX {
+                        continue;
+                    }
+                    let o = pts[j];
+                    let d = (o[0] - q[0]).powi(2) + (o[1] - q[1]).powi(2) + (o[2] - q[2]).powi(2);
+                    all.push((d, j));
+                }
+            }
+            all.sort_by(|p, q| p.0.total_cmp(&q.0).then(p.1.cmp(&q.1)));
+            let want: Vec<u32> = all[..10].iter().map(|&(_, j)| node_of[j]).collect();
+            assert_eq!(a[..10], want[..], "pixel {pixel}");
+            checked += 1;
+        }
+        assert!(checked > 500, "only {checked} pixels had 10 neighbours");
+    }
+
     /// The fused blocked product equals Aᵀ·(A·x) taken the plain way, on graphs spanning many
     /// blocks (near neighbours) and one block (a far neighbour), and gives the same bits on one
     /// thread as on two.
     #[test]
     fn fused_product_is_at_a_and_thread_count_free() {
         let (n, k) = (40_000usize, 4usize);
-        let mut seed = 12345u64;
-        let mut next = move || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 33) as usize
-        };
+        let mut next = lcg(12345);
         for far in [false, true] {
             let mut cols = vec![0u32; n * k];
             let mut wts = vec![0.0f32; n * k];
