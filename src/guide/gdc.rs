@@ -762,8 +762,11 @@ impl Grid<'_> {
         }
     }
 
-    /// Calls `each` with the key of every pixel of `pixel`'s window, in row order.
-    fn window_keys(&self, pixel: usize, mut each: impl FnMut(u64)) {
+    /// The keys of `pixel`'s window in row order and how many pixels it holds (fewer where the
+    /// image border clips it; u64::MAX after them).
+    fn window_keys(&self, pixel: usize) -> ([u64; WINDOW_NODES], usize) {
+        let mut keys = [u64::MAX; WINDOW_NODES];
+        let mut m = 0;
         let (rx, ry) = WINDOW;
         let (x, y) = (pixel % self.w, pixel / self.w);
         let q = self.pts[pixel];
@@ -772,13 +775,15 @@ impl Grid<'_> {
             let start = yy * self.w + x0;
             for (j, o) in (start..).zip(&self.pts[start..yy * self.w + x1]) {
                 let d = (o[0] - q[0]).powi(2) + (o[1] - q[1]).powi(2) + (o[2] - q[2]).powi(2);
-                each(if d.is_nan() || j == pixel {
+                keys[m] = if d.is_nan() || j == pixel {
                     u64::MAX
                 } else {
                     ((d.to_bits() as u64) << 32) | j as u64
-                });
+                };
+                m += 1;
             }
         }
+        (keys, m)
     }
 
     /// [`Grid::nearest`] for a k known when compiling: the K smallest keys so far, ascending,
@@ -786,12 +791,7 @@ impl Grid<'_> {
     /// the 77 keys mispredicts about every other comparison; measured here this chain takes a
     /// third of its time (docs/BENCHMARKS.md, "GDC").
     fn nearest_chain<const K: usize>(&self, pixel: usize, out: &mut [u32; MAX_K]) -> bool {
-        let mut keys = [u64::MAX; WINDOW_NODES];
-        let mut m = 0;
-        self.window_keys(pixel, |key| {
-            keys[m] = key;
-            m += 1;
-        });
+        let (keys, _) = self.window_keys(pixel);
         let mut best = [u64::MAX; K];
         for &key in &keys {
             let mut key = key;
@@ -807,12 +807,7 @@ impl Grid<'_> {
     /// [`Grid::nearest`] for any k: every key of the window, the k smallest selected, then
     /// sorted (the same order as the chain's).
     fn nearest_select(&self, pixel: usize, k: usize, out: &mut [u32; MAX_K]) -> bool {
-        let mut keys = [u64::MAX; WINDOW_NODES];
-        let mut m = 0;
-        self.window_keys(pixel, |key| {
-            keys[m] = key;
-            m += 1;
-        });
+        let (mut keys, m) = self.window_keys(pixel);
         let keys = &mut keys[..m.max(k)];
         if keys.len() > k {
             keys.select_nth_unstable(k - 1);
