@@ -367,9 +367,8 @@ pub(super) fn bench(a: BenchArgs) -> Result<()> {
         })?;
         let runs = runs.into_inner();
         let median = |f: fn(&crate::guide::gdc::GdcStats) -> f64| {
-            let mut v: Vec<f64> = runs.iter().map(f).collect();
-            v.sort_by(f64::total_cmp);
-            v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+            crate::evaluate::stats::median(&runs.iter().map(f).collect::<Vec<_>>())
+                .unwrap_or(f64::NAN)
         };
         if let (Some(st), Some(row)) = (runs.last(), table.rows.last_mut()) {
             row[0] = format!(
