@@ -16,17 +16,17 @@
 //!    overshoots; α is shrunk until no weight is negative ([`reconstruction_weights`]), so each point is a
 //!    convex combination of its neighbours. Measured on the sample (`docs/BENCHMARKS.md`): raw
 //!    15 % Avg 0.542 → 0.518 px, 32 exact scan lines 1.298 → 1.211 px, half the CG iterations.
-//!    Stored as f32 (CG reads them in f64).
+//!    Stored as f32, as are CG's products and vectors (its iterate and sums excepted; [`pcg`]).
 //! 4. The correction (Eq. 9): Z' = argmin ‖(I − W)Z'‖² with the hint points fixed, by
-//!    Jacobi-preconditioned conjugate gradient on the normal equations, starting from D; with a
-//!    leash λ₀ Σ (Z' − D)² over the points without a hint (`--gdc-leash`, default 0.001; 0 is
-//!    Eq. 9 as published). Why: Eq. 9 spreads a hint's correction to every point the graph
-//!    connects, and the graph is built on D. A hint where D is wrong (a fattened edge, an
-//!    occlusion) sits in the graph among the neighbours D gave it — the wrong surface — and
-//!    drags them along: with 32 exact scan lines on the sample, 78 % of the pixels GDC made
-//!    wrong by > 3 px lie within 3 px of a GT depth edge, 1–7 rows from the nearest line, and
-//!    had moved 8 px on average from a D that was right (0.48 px). The leash lets a correction
-//!    fade with graph distance from its hints.
+//!    Jacobi-preconditioned conjugate gradient on the normal equations (mixed f32 / f64),
+//!    starting from D; with a leash λ₀ Σ (Z' − D)² over the points without a hint
+//!    (`--gdc-leash`, default 0.001; 0 is Eq. 9 as published). Why: Eq. 9 spreads a hint's
+//!    correction to every point the graph connects, and the graph is built on D. A hint where
+//!    D is wrong (a fattened edge, an occlusion) sits in the graph among the neighbours D gave
+//!    it — the wrong surface — and drags them along: with 32 exact scan lines on the sample,
+//!    78 % of the pixels GDC made wrong by > 3 px lie within 3 px of a GT depth edge, 1–7 rows
+//!    from the nearest line, and had moved 8 px on average from a D that was right (0.48 px).
+//!    The leash lets a correction fade with graph distance from its hints.
 //!
 //! S³-GDC (Eq. 10) writes every node as y = C'·G_exp + (1 − C')·Z' with C' = 1 at raw points,
 //! C at expanded points and 0 elsewhere, and minimises ‖(I − W)y‖² over Z'. Taken literally y is
@@ -319,15 +319,16 @@ impl Graph {
     /// out = Aᵀ·A·x. Rows go in blocks of [`Graph::block`]; the even blocks run in parallel,
     /// then the odd ones, each scattering into its own part of `out` (blocks two apart reach
     /// disjoint ranges). Every out_j sums its terms in the same order on every run and for any
-    /// number of threads.
-    fn at_a(&self, x: &[f64], out: &mut [f64]) {
+    /// number of threads. f32 throughout: CG's vectors are f32 (see [`pcg`]).
+    fn at_a(&self, x: &[f32], out: &mut [f32]) {
+        let k = self.k;
         out.par_iter_mut().for_each(|o| *o = 0.0);
         let blocks = self.n.div_ceil(self.block);
         let half = self.block / 2;
         for parity in 0..2 {
             // The scatter range of each block of this parity, carved out of `out` in order.
-            let mut parts: Vec<(usize, &mut [f64], usize)> = Vec::new();
-            let mut rest: &mut [f64] = out;
+            let mut parts: Vec<(usize, &mut [f32], usize)> = Vec::new();
+            let mut rest: &mut [f32] = out;
             let mut offset = 0usize;
             for b in (parity..blocks).step_by(2) {
                 let start = b * self.block;
@@ -340,18 +341,19 @@ impl Graph {
                 parts.push((b, mine, lo));
             }
             parts.into_par_iter().for_each(|(b, mine, lo)| {
-                for i in b * self.block..((b + 1) * self.block).min(self.n) {
-                    let r = i * self.k..(i + 1) * self.k;
-                    let (cols, wts) = (&self.cols[r.clone()], &self.weights[r]);
-                    let t = x[i]
-                        - cols
-                            .iter()
-                            .zip(wts)
-                            .map(|(&j, &v)| v as f64 * x[j as usize])
-                            .sum::<f64>();
+                let rows = b * self.block..((b + 1) * self.block).min(self.n);
+                let entries = rows.start * k..rows.end * k;
+                let cols = self.cols[entries.clone()].chunks_exact(k);
+                let wts = self.weights[entries].chunks_exact(k);
+                for (i, (cols, wts)) in rows.zip(cols.zip(wts)) {
+                    let mut wx = 0.0f32;
+                    for (&j, &v) in cols.iter().zip(wts) {
+                        wx += v * x[j as usize];
+                    }
+                    let t = x[i] - wx;
                     mine[i - lo] += t;
                     for (&j, &v) in cols.iter().zip(wts) {
-                        mine[j as usize - lo] -= v as f64 * t;
+                        mine[j as usize - lo] -= v * t;
                     }
                 }
             });
@@ -372,9 +374,9 @@ impl Graph {
 /// nodes, Λ the soft terms' weights.
 struct Normal<'a> {
     a: &'a Graph,
-    s: &'a [f64],
+    s: &'a [f32],
     /// The soft terms' weights λ (added as λ·x; 0 elsewhere).
-    lambda: &'a [f64],
+    lambda: &'a [f32],
 }
 
 /// Elements per chunk of the parallel vector operations: partial sums are taken per chunk and
@@ -384,17 +386,17 @@ const CHUNK: usize = 8192;
 impl Normal<'_> {
     /// out = S·Aᵀ·A·S·x + Λ·x for an `x` that is 0 at the fixed nodes (where S is 0, so S·x = x;
     /// CG keeps its iterates and directions so); returns x·out.
-    fn apply(&self, x: &[f64], out: &mut [f64]) -> f64 {
+    fn apply(&self, x: &[f32], out: &mut [f32]) -> f64 {
         self.a.at_a(x, out);
         let parts: Vec<f64> = out
             .par_chunks_mut(CHUNK)
             .zip(x.par_chunks(CHUNK))
             .zip(self.s.par_chunks(CHUNK).zip(self.lambda.par_chunks(CHUNK)))
             .map(|((o, x), (s, l))| {
-                let mut xo = 0.0;
+                let mut xo = 0.0f64;
                 for i in 0..o.len() {
                     o[i] = o[i] * s[i] + l[i] * x[i];
-                    xo += x[i] * o[i];
+                    xo += x[i] as f64 * o[i] as f64;
                 }
                 xo
             })
@@ -404,14 +406,15 @@ impl Normal<'_> {
 }
 
 /// A Jacobi preconditioner for [`Normal`]: 1 / (diag(Aᵀ·A) + λ) at the free nodes, 1 at the
-/// fixed ones; f32, as it only steers CG (its precision does not reach the solution).
-fn jacobi(a: &Graph, s: &[f64], lambda: &[f64]) -> Vec<f32> {
+/// fixed ones.
+fn jacobi(a: &Graph, s: &[f32], lambda: &[f32]) -> Vec<f32> {
     a.diag_at_a()
         .into_iter()
         .zip(s.iter().zip(lambda))
         .map(|(d, (&s, &l))| {
-            if s > 0.0 && d + l > 0.0 {
-                (1.0 / (d + l)) as f32
+            let d = d + l as f64;
+            if s > 0.0 && d > 0.0 {
+                (1.0 / d) as f32
             } else {
                 1.0
             }
@@ -419,13 +422,13 @@ fn jacobi(a: &Graph, s: &[f64], lambda: &[f64]) -> Vec<f32> {
         .collect()
 }
 
-/// a·b in parallel, summed in a fixed order (fixed chunks, then in sequence), so that a
-/// correction gives the same result on every run.
-fn dot(a: &[f64], b: &[f64]) -> f64 {
+/// a·b in parallel, accumulated in f64 and summed in a fixed order (fixed chunks, then in
+/// sequence), so that a correction gives the same result on every run.
+fn dot(a: &[f32], b: &[f32]) -> f64 {
     let parts: Vec<f64> = a
         .par_chunks(CHUNK)
         .zip(b.par_chunks(CHUNK))
-        .map(|(x, y)| x.iter().zip(y).map(|(x, y)| x * y).sum())
+        .map(|(x, y)| x.iter().zip(y).map(|(&x, &y)| x as f64 * y as f64).sum())
         .collect();
     parts.iter().sum()
 }
@@ -433,6 +436,12 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// Preconditioned conjugate gradient on `op` from `x` (0 at the fixed nodes, as `b` must be),
 /// until ‖b − op·x‖ ≤ tol·‖b‖ or `max_iters`; returns (iterations, relative residual,
 /// converged).
+///
+/// Mixed precision: the iterate `x` is f64; the residual, the directions and the products are
+/// f32, with every dot product accumulated in f64. The products are bound by the graph's
+/// gathers and scatters, and f32 vectors halve what they and the vector passes move (the
+/// product alone: 2.7 against 3.4 ms on a 370 k-node graph, docs/BENCHMARKS.md "GDC"); f32's
+/// 6e-8 relative rounding lies far below any tolerance CG is run to (5e-4 by default).
 ///
 /// Written here rather than taken from faer: faer's `conjugate_gradient` is a block method for
 /// several right-hand sides whose per-iteration dense k×k products (gemm packing, its thread
@@ -442,7 +451,7 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 fn pcg(
     op: &Normal,
     precond: &[f32],
-    b: &[f64],
+    b: &[f32],
     x: &mut [f64],
     tol: f64,
     max_iters: usize,
@@ -452,13 +461,15 @@ fn pcg(
     if b_norm == 0.0 {
         return (0, 0.0, true);
     }
-    let mut q = vec![0.0; n];
-    op.apply(x, &mut q);
-    let mut r: Vec<f64> = b.par_iter().zip(q.par_iter()).map(|(b, q)| b - q).collect();
-    let mut p: Vec<f64> = r
+    let mut q = vec![0.0f32; n];
+    let x0: Vec<f32> = x.par_iter().map(|&v| v as f32).collect();
+    op.apply(&x0, &mut q);
+    drop(x0);
+    let mut r: Vec<f32> = b.par_iter().zip(q.par_iter()).map(|(b, q)| b - q).collect();
+    let mut p: Vec<f32> = r
         .par_iter()
         .zip(precond.par_iter())
-        .map(|(r, &m)| r * m as f64)
+        .map(|(r, m)| r * m)
         .collect();
     let mut rz = dot(&r, &p);
     let mut rel = dot(&r, &r).sqrt() / b_norm;
@@ -479,12 +490,13 @@ fn pcg(
             .zip(p.par_chunks(CHUNK).zip(q.par_chunks(CHUNK)))
             .zip(precond.par_chunks(CHUNK))
             .map(|(((xs, rs), (ps, qs)), ms)| {
-                let (mut rr, mut rzs) = (0.0, 0.0);
+                let (mut rr, mut rzs) = (0.0f64, 0.0f64);
                 for i in 0..xs.len() {
-                    xs[i] += alpha * ps[i];
-                    rs[i] -= alpha * qs[i];
-                    rr += rs[i] * rs[i];
-                    rzs += rs[i] * (rs[i] * ms[i] as f64);
+                    xs[i] += alpha * ps[i] as f64;
+                    let ri = (rs[i] as f64 - alpha * qs[i] as f64) as f32;
+                    rs[i] = ri;
+                    rr += ri as f64 * ri as f64;
+                    rzs += ri as f64 * (ri * ms[i]) as f64;
                 }
                 (rr, rzs)
             })
@@ -493,12 +505,12 @@ fn pcg(
             .iter()
             .fold((0.0, 0.0), |(a, b), &(c, d)| (a + c, b + d));
         rel = rr.sqrt() / b_norm;
-        let beta = rz_new / rz;
+        let beta = (rz_new / rz) as f32;
         rz = rz_new;
         // p = M·r + β·p.
         p.par_iter_mut()
             .zip(r.par_iter().zip(precond.par_iter()))
-            .for_each(|(p, (r, &m))| *p = r * m as f64 + beta * *p);
+            .for_each(|(p, (r, m))| *p = r * m + beta * *p);
     }
     (max_iters, rel, rel <= tol)
 }
@@ -610,8 +622,8 @@ pub fn correct(
     // Rows of W: the k neighbours and their weights; every row has k entries, so the rows are
     // written in place, in parallel.
     let mut col_idx = vec![0u32; n * k];
-    // The weights are stored as f32 (CG's products read them in f64): half the memory and the
-    // memory traffic of each product, far below the CG tolerance in precision.
+    // The weights are stored as f32: half the memory and the memory traffic of each product,
+    // far below the CG tolerance in precision.
     let mut vals = vec![0.0f32; n * k];
     let short = std::sync::atomic::AtomicBool::new(false);
     col_idx
@@ -665,13 +677,13 @@ pub fn correct(
     // Eq. 9 with anchors and Eq. 10's expanded points as soft anchors (module docs): minimise
     // ‖A·y‖² + Σ λ_i (y_i − G_i)², λ = C / (1 − C), over every node but the fixed ones; with
     // no expanded point it is plain GDC.
-    let mask: Vec<f64> = s
+    let mask: Vec<f32> = s
         .par_iter()
         .map(|&v| if v > 0.0 { 1.0 } else { 0.0 })
         .collect();
-    let fixed: Vec<f64> = (0..n)
+    let fixed: Vec<f32> = (0..n)
         .into_par_iter()
-        .map(|i| if s[i] > 0.0 { 0.0 } else { f[i] })
+        .map(|i| if s[i] > 0.0 { 0.0 } else { f[i] as f32 })
         .collect();
     // λ and the target of each soft term: an expanded point's G (λ = C / (1 − C)); a point
     // with no hint its own D (λ = the leash).
@@ -688,17 +700,19 @@ pub fn correct(
             }
         })
         .unzip();
+    let mut ataf = vec![0.0f32; n];
+    graph.at_a(&fixed, &mut ataf);
+    let rhs: Vec<f32> = (0..n)
+        .into_par_iter()
+        .map(|i| (-(mask[i] * ataf[i]) as f64 + lambda[i] * target[i]) as f32)
+        .collect();
+    drop((ataf, target));
+    let lambda: Vec<f32> = lambda.into_par_iter().map(|l| l as f32).collect();
     let op = Normal {
         a: &graph,
         s: &mask,
         lambda: &lambda,
     };
-    let mut ataf = vec![0.0; n];
-    graph.at_a(&fixed, &mut ataf);
-    let rhs: Vec<f64> = (0..n)
-        .into_par_iter()
-        .map(|i| -mask[i] * ataf[i] + lambda[i] * target[i])
-        .collect();
     // Start from D, and at expanded points from the Eq. 3 blend C·G + (1 − C)·D.
     let mut x: Vec<f64> = (0..n)
         .into_par_iter()
@@ -712,7 +726,7 @@ pub fn correct(
     stats.solve_ms = t1.elapsed().as_secs_f64() * 1e3;
 
     for (node, &i) in pixels.iter().enumerate() {
-        let y = fixed[node] + mask[node] * x[node];
+        let y = fixed[node] as f64 + mask[node] as f64 * x[node];
         out.data[i] = if y.is_finite() && y > 0.0 {
             y as f32
         } else {
@@ -971,11 +985,12 @@ mod tests {
             }
             let g = Graph::new(n, k, cols.clone(), wts.clone());
             assert_eq!(g.n.div_ceil(g.block) > 2, !far, "blocks: {}", g.block);
-            let x: Vec<f64> = (0..n).map(|_| (next() % 1000) as f64 / 100.0).collect();
-            let mut ax = x.clone();
+            let x: Vec<f32> = (0..n).map(|_| (next() % 1000) as f32 / 100.0).collect();
+            // The reference in f64.
+            let mut ax: Vec<f64> = x.iter().map(|&v| v as f64).collect();
             for i in 0..n {
                 for s in 0..k {
-                    ax[i] -= wts[i * k + s] as f64 * x[cols[i * k + s] as usize];
+                    ax[i] -= wts[i * k + s] as f64 * x[cols[i * k + s] as usize] as f64;
                 }
             }
             let mut plain = ax.clone();
@@ -989,7 +1004,7 @@ mod tests {
                     .num_threads(threads)
                     .build()
                     .expect("thread pool");
-                let mut out = vec![0.0; n];
+                let mut out = vec![0.0f32; n];
                 pool.install(|| g.at_a(&x, &mut out));
                 out
             };
@@ -998,9 +1013,10 @@ mod tests {
             let worst = one
                 .iter()
                 .zip(&plain)
-                .map(|(a, b)| (a - b).abs() / b.abs().max(1.0))
+                .map(|(&a, b)| (a as f64 - b).abs() / b.abs().max(1.0))
                 .fold(0.0f64, f64::max);
-            assert!(worst < 1e-12, "far {far}: {worst}");
+            // f32 sums of ~2k + 1 terms of size ≤ 10: a few units of f32's last place.
+            assert!(worst < 1e-5, "far {far}: {worst}");
         }
     }
 
