@@ -595,13 +595,19 @@ pub fn correct(
             [q[0] as f32, q[1] as f32, q[2] as f32]
         })
         .collect();
-    // Every pixel's 3D point (NaN where it is no node) and node index (u32::MAX: none), on the
-    // image grid, for the image-window neighbour search.
-    let mut grid_pts = vec![[f32::NAN; 3]; w * h];
+    // Every pixel's 3D point (x, y and z planes; NaN where it is no node) and node index
+    // (u32::MAX: none), on the image grid, for the image-window neighbour search.
+    let mut planes = [
+        vec![f32::NAN; w * h],
+        vec![f32::NAN; w * h],
+        vec![f32::NAN; w * h],
+    ];
     let mut node_of = vec![u32::MAX; w * h];
     for (node, &i) in pixels.iter().enumerate() {
         node_of[i] = node as u32;
-        grid_pts[i] = pts[node];
+        for (plane, &c) in planes.iter_mut().zip(&pts[node]) {
+            plane[i] = c;
+        }
     }
     // The global k-d tree, built only if some node's window holds fewer than k nodes.
     let tree: std::sync::OnceLock<ImmutableKdTree<f32, 3>> = std::sync::OnceLock::new();
@@ -610,7 +616,7 @@ pub fn correct(
         w,
         h,
         node_of: &node_of,
-        pts: &grid_pts,
+        xyz: [&planes[0], &planes[1], &planes[2]],
     };
 
     if n * (k + 1) >= u32::MAX as usize || w * h >= u32::MAX as usize {
@@ -626,41 +632,67 @@ pub fn correct(
     // far below the CG tolerance in precision.
     let mut vals = vec![0.0f32; n * k];
     let short = std::sync::atomic::AtomicBool::new(false);
+    // Nodes go in runs of LANES: a run of consecutive pixels on one row, their windows inside
+    // the image, is searched at once where the CPU has AVX2 ([`Grid::nearest_lanes`]); any
+    // other node alone.
+    let lanes = grid.lanes(k);
     col_idx
-        .par_chunks_mut(k)
-        .zip(vals.par_chunks_mut(k))
+        .par_chunks_mut(LANES * k)
+        .zip(vals.par_chunks_mut(LANES * k))
         .enumerate()
-        .for_each(|(i, (cols, vs))| {
+        .for_each(|(run, (cols, vs))| {
             // Per node: fixed-size buffers on the stack (k ≤ 64), no allocation.
-            let mut idx = [0u32; MAX_K];
-            if !grid.nearest(pixels[i], k, &mut idx) {
-                let tree = tree.get_or_init(|| ImmutableKdTree::new_from_slice(&pts));
-                let nn = tree.nearest_n::<SquaredEuclidean>(&pts[i], qty);
-                let mut found: Vec<u32> = nn.iter().map(|m| m.item as u32).collect();
-                // Self is excluded; where duplicates hide it, the farthest neighbour goes.
-                match found.iter().position(|&j| j as usize == i) {
-                    Some(pos) => {
-                        found.remove(pos);
-                    }
-                    None => {
-                        found.pop();
-                    }
+            let first = run * LANES;
+            let nodes = first..first + cols.len() / k;
+            let mut idx = [[0u32; MAX_K]; LANES];
+            let found = match lanes {
+                Some(search) if grid.is_run(&pixels[nodes.clone()]) => {
+                    search(&grid, pixels[first], &mut idx)
                 }
-                if found.len() < k {
-                    short.store(true, std::sync::atomic::Ordering::Relaxed);
-                    return;
+                _ => {
+                    let mut found = [false; LANES];
+                    for ((f, out), &pixel) in
+                        found.iter_mut().zip(&mut idx).zip(&pixels[nodes.clone()])
+                    {
+                        *f = grid.nearest(pixel, k, out);
+                    }
+                    found
                 }
-                idx[..k].copy_from_slice(&found[..k]);
-            }
-            let mut zn = [0.0f64; MAX_K];
-            for (zj, &j) in zn.iter_mut().zip(&idx[..k]) {
-                *zj = z[j as usize];
-            }
-            let mut wts = [0.0f64; MAX_K];
-            reconstruction_weights(z[i], &zn[..k], p.ridge, &mut wts[..k]);
-            cols.copy_from_slice(&idx[..k]);
-            for (v, &wj) in vs.iter_mut().zip(&wts[..k]) {
-                *v = wj as f32;
+            };
+            for (((i, idx), found), (cols, vs)) in nodes
+                .zip(&mut idx)
+                .zip(found)
+                .zip(cols.chunks_exact_mut(k).zip(vs.chunks_exact_mut(k)))
+            {
+                if !found {
+                    let tree = tree.get_or_init(|| ImmutableKdTree::new_from_slice(&pts));
+                    let nn = tree.nearest_n::<SquaredEuclidean>(&pts[i], qty);
+                    let mut found: Vec<u32> = nn.iter().map(|m| m.item as u32).collect();
+                    // Self is excluded; where duplicates hide it, the farthest neighbour goes.
+                    match found.iter().position(|&j| j as usize == i) {
+                        Some(pos) => {
+                            found.remove(pos);
+                        }
+                        None => {
+                            found.pop();
+                        }
+                    }
+                    if found.len() < k {
+                        short.store(true, std::sync::atomic::Ordering::Relaxed);
+                        return;
+                    }
+                    idx[..k].copy_from_slice(&found[..k]);
+                }
+                let mut zn = [0.0f64; MAX_K];
+                for (zj, &j) in zn.iter_mut().zip(&idx[..k]) {
+                    *zj = z[j as usize];
+                }
+                let mut wts = [0.0f64; MAX_K];
+                reconstruction_weights(z[i], &zn[..k], p.ridge, &mut wts[..k]);
+                cols.copy_from_slice(&idx[..k]);
+                for (v, &wj) in vs.iter_mut().zip(&wts[..k]) {
+                    *v = wj as f32;
+                }
             }
         });
     if short.load(std::sync::atomic::Ordering::Relaxed) {
@@ -752,9 +784,22 @@ struct Grid<'a> {
     h: usize,
     /// Node of every pixel (u32::MAX: none).
     node_of: &'a [u32],
-    /// 3D point of every pixel (NaN where it is no node).
-    pts: &'a [[f32; 3]],
+    /// The x, y and z planes of every pixel's 3D point (NaN where it is no node).
+    xyz: [&'a [f32]; 3],
 }
+
+/// The squared distance of `p` from `q`: the one formula of both window searches, so that they
+/// see the same bits.
+#[inline(always)]
+fn squared_distance(q: &[f32; 3], p: [f32; 3]) -> f32 {
+    (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)
+}
+
+/// Nodes per run of [`Grid::nearest_lanes`]: four 64-bit keys fill an AVX2 register.
+const LANES: usize = 4;
+
+/// A search of [`LANES`] nodes at once ([`Grid::lanes`]).
+type LaneSearch = fn(&Grid, usize, &mut [[u32; MAX_K]; LANES]) -> [bool; LANES];
 
 impl Grid<'_> {
     /// The k nodes nearest in 3D to the node at `pixel` among the nodes in an 11 × 7 image
@@ -783,12 +828,11 @@ impl Grid<'_> {
         let mut m = 0;
         let (rx, ry) = WINDOW;
         let (x, y) = (pixel % self.w, pixel / self.w);
-        let q = self.pts[pixel];
+        let q = self.xyz.map(|c| c[pixel]);
         let (x0, x1) = (x.saturating_sub(rx), (x + rx + 1).min(self.w));
         for yy in y.saturating_sub(ry)..(y + ry + 1).min(self.h) {
-            let start = yy * self.w + x0;
-            for (j, o) in (start..).zip(&self.pts[start..yy * self.w + x1]) {
-                let d = (o[0] - q[0]).powi(2) + (o[1] - q[1]).powi(2) + (o[2] - q[2]).powi(2);
+            for j in yy * self.w + x0..yy * self.w + x1 {
+                let d = self.distance(&q, j);
                 keys[m] = if d.is_nan() || j == pixel {
                     u64::MAX
                 } else {
@@ -816,6 +860,116 @@ impl Grid<'_> {
             }
         }
         self.write_nodes(&best, out)
+    }
+
+    /// The squared distance of pixel `j`'s point from `q` (NaN where `j` is no node).
+    #[inline(always)]
+    fn distance(&self, q: &[f32; 3], j: usize) -> f32 {
+        squared_distance(q, self.xyz.map(|c| c[j]))
+    }
+
+    /// The search of [`LANES`] nodes at once for this k on this CPU, if there is one: k = 10
+    /// with AVX2. Elsewhere the lanes would compile to scalar code no faster than one node at a
+    /// time.
+    fn lanes(&self, k: usize) -> Option<LaneSearch> {
+        #[cfg(target_arch = "x86_64")]
+        if k == 10 && crate::stereo::kernels::has_avx2() {
+            return Some(|grid, pixel, out| {
+                // SAFETY: chosen only where `has_avx2()` found the CPU supports AVX2.
+                let best = unsafe { grid.nearest_lanes_avx2(pixel) };
+                grid.write_lanes(&best, out)
+            });
+        }
+        let _ = k;
+        None
+    }
+
+    /// True when `pixels` are [`LANES`] consecutive pixels of one row whose windows all lie
+    /// inside the image.
+    fn is_run(&self, pixels: &[usize]) -> bool {
+        let (rx, ry) = WINDOW;
+        let (Some(&first), Some(&last)) = (pixels.first(), pixels.last()) else {
+            return false;
+        };
+        let (x, y) = (first % self.w, first / self.w);
+        pixels.len() == LANES
+            && last == first + LANES - 1
+            && x >= rx
+            && x + LANES - 1 + rx < self.w
+            && y >= ry
+            && y + ry < self.h
+    }
+
+    /// [`Grid::nearest_chain`] for the [`LANES`] pixels `pixel..pixel + LANES` of a run
+    /// ([`Grid::is_run`]) at once: the same keys (as i64: every node's key is below 2⁶³,
+    /// i64::MAX stands for u64::MAX) through the same chain, lane beside lane, so that the
+    /// compiler turns each step into vector instructions across the lanes. The node itself,
+    /// the window's centre, is left out. Measured: the window keys and chain of the sample's
+    /// 370 k nodes in 29 against 73 ms (docs/BENCHMARKS.md "GDC").
+    #[inline(always)]
+    fn nearest_lanes<const K: usize>(&self, pixel: usize) -> [[i64; LANES]; K] {
+        let (rx, ry) = WINDOW;
+        let mut q = [[0.0f32; 3]; LANES];
+        for (l, q) in q.iter_mut().enumerate() {
+            *q = self.xyz.map(|c| c[pixel + l]);
+        }
+        let mut best = [[i64::MAX; LANES]; K];
+        for yy in pixel / self.w - ry..=pixel / self.w + ry {
+            let row = yy * self.w + pixel % self.w - rx;
+            for j in row..=row + 2 * rx {
+                if j == pixel {
+                    continue;
+                }
+                let [xs, ys, zs] = self.xyz.map(|c| &c[j..j + LANES]);
+                let mut key = [0i64; LANES];
+                for (l, key) in key.iter_mut().enumerate() {
+                    let d = squared_distance(&q[l], [xs[l], ys[l], zs[l]]);
+                    *key = if d.is_nan() {
+                        i64::MAX
+                    } else {
+                        ((d.to_bits() as i64) << 32) | (j + l) as i64
+                    };
+                }
+                for b in best.iter_mut() {
+                    for (b, key) in b.iter_mut().zip(key.iter_mut()) {
+                        let lo = (*b).min(*key);
+                        *key = (*b).max(*key);
+                        *b = lo;
+                    }
+                }
+            }
+        }
+        best
+    }
+
+    /// [`Grid::nearest_lanes`] compiled with AVX2.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn nearest_lanes_avx2(&self, pixel: usize) -> [[i64; LANES]; 10] {
+        self.nearest_lanes::<10>(pixel)
+    }
+
+    /// Each lane of [`Grid::nearest_lanes`]' result as [`Grid::write_nodes`] writes one node.
+    fn write_lanes<const K: usize>(
+        &self,
+        best: &[[i64; LANES]; K],
+        out: &mut [[u32; MAX_K]; LANES],
+    ) -> [bool; LANES] {
+        let mut found = [false; LANES];
+        for (l, (found, out)) in found.iter_mut().zip(out).enumerate() {
+            let keys: [u64; K] = best.map(|b| {
+                if b[l] == i64::MAX {
+                    u64::MAX
+                } else {
+                    b[l] as u64
+                }
+            });
+            *found = self.write_nodes(&keys, out);
+        }
+        found
     }
 
     /// [`Grid::nearest`] for any k: every key of the window, the k smallest selected, then
@@ -908,7 +1062,8 @@ mod tests {
     fn window_chain_equals_window_selection() {
         // A 37 × 23 grid: depths on a few levels (many equal distances, so ties matter),
         // pixels with no node, and every border; the chain for k = 10 and the selection must
-        // agree on every pixel, and the selection must be the k smallest (distance, pixel).
+        // agree on every pixel, and the selection must be the k smallest (distance, pixel);
+        // the lanes must give each run's chains.
         let (w, h) = (37usize, 23usize);
         let mut next = lcg(99);
         let mut pts = vec![[f32::NAN; 3]; w * h];
@@ -923,12 +1078,47 @@ mod tests {
             node_of[i] = node;
             node += 1;
         }
+        let planes: [Vec<f32>; 3] = [0, 1, 2].map(|c| pts.iter().map(|p| p[c]).collect());
         let grid = Grid {
             w,
             h,
             node_of: &node_of,
-            pts: &pts,
+            xyz: [&planes[0], &planes[1], &planes[2]],
         };
+        // The lanes, plain and (where the CPU has it) with AVX2, against the chain node by
+        // node, on every run of 4 pixels whose windows lie inside the grid (holes included).
+        let mut runs = 0;
+        for first in 0..w * h - LANES {
+            let run: Vec<usize> = (first..first + LANES).collect();
+            if !grid.is_run(&run) {
+                continue;
+            }
+            let mut want = [[0u32; MAX_K]; LANES];
+            let mut want_found = [false; LANES];
+            for l in 0..LANES {
+                want_found[l] = grid.nearest_chain::<10>(first + l, &mut want[l]);
+            }
+            let mut got = [[0u32; MAX_K]; LANES];
+            let found = grid.write_lanes(&grid.nearest_lanes::<10>(first), &mut got);
+            assert_eq!(found, want_found, "run at {first}");
+            if let Some(search) = grid.lanes(10) {
+                let mut fast = [[0u32; MAX_K]; LANES];
+                assert_eq!(
+                    search(&grid, first, &mut fast),
+                    want_found,
+                    "run at {first}"
+                );
+                assert_eq!(
+                    fast.map(|o| o[..10].to_vec()),
+                    got.map(|o| o[..10].to_vec())
+                );
+            }
+            for l in (0..LANES).filter(|&l| found[l]) {
+                assert_eq!(got[l][..10], want[l][..10], "run at {first}, lane {l}");
+            }
+            runs += 1;
+        }
+        assert!(runs > 300, "only {runs} runs");
         let mut checked = 0;
         for pixel in (0..w * h).filter(|&i| node_of[i] != u32::MAX) {
             let (mut a, mut b) = ([0u32; MAX_K], [0u32; MAX_K]);
