@@ -205,3 +205,22 @@ fn the_streamed_matcher_equals_the_full_volume_on_the_sample() {
         "{msg}"
     );
 }
+
+/// The plan for a full-size Middlebury 2014 pair (2964×2000) under the default budget: 240 and
+/// 960 disparities (the issue's `--scale 4 --max-disp 240`) stream within it; 1 200 are refused,
+/// naming the size.
+#[test]
+fn full_size_pairs_stream_within_the_default_budget() {
+    use superdense::stereo::Plan;
+    let p = StereoParams::default();
+    for ndisp in [240, 960] {
+        assert!(
+            matches!(p.plan(2964, 2000, ndisp), Ok(Plan::Streamed { .. })),
+            "{ndisp} disparities: {:?}",
+            p.plan(2964, 2000, ndisp)
+        );
+    }
+    let refused = p.plan(2964, 2000, 1200).expect_err("over the budget");
+    let msg = refused.to_string();
+    assert!(msg.contains("2964x2000") && msg.contains("1200"), "{msg}");
+}

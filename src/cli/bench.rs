@@ -302,7 +302,7 @@ pub(super) fn bench(a: BenchArgs) -> Result<()> {
             },
         )?;
         // The same matcher streamed (what a pair over --mem-budget gets): same disparities.
-        let block_rows = stereo::stream::block_rows(scene.height());
+        let block_rows = stereo::stream::block_rows(scene.height(), sp.paths);
         time(
             &format!("stereo streamed matcher (census rows, blocks of {block_rows} rows)"),
             nd,

@@ -642,6 +642,24 @@ impl S3ModelRecord {
     }
 }
 
+/// The confidence patches of the chosen points, in their order.
+enum Patches {
+    /// Each point's, shared with the cache.
+    Shared(Vec<Arc<[f32]>>),
+    /// One run's, P² values (the second field) per point, too many for the cache.
+    Flat(Vec<f32>, usize),
+}
+
+impl Patches {
+    /// The patch of the `k`-th chosen point.
+    fn get(&self, k: usize) -> Option<&[f32]> {
+        match self {
+            Patches::Shared(v) => v.get(k).map(|c| &c[..]),
+            Patches::Flat(v, pp) => v.get(k * pp..(k + 1) * pp),
+        }
+    }
+}
+
 /// The S³ expander.
 pub struct S3Expander {
     pub model: Arc<S3Model>,
@@ -672,7 +690,7 @@ impl S3Expander {
         image: &RgbImage,
         signal: &SparseSignal,
         chosen: &[usize],
-    ) -> Result<Vec<Arc<[f32]>>> {
+    ) -> Result<Patches> {
         let (img, sig) = signal_digest(image, signal);
         let key = (self.model.digest, img, sig, self.patch);
         let cached: HashMap<usize, Arc<[f32]>> = cache()
@@ -696,11 +714,21 @@ impl S3Expander {
             self.params.batch,
             &self.control,
         )?;
+        if (cached.len() + missing.len()) * pp > CACHE_VALUES {
+            // Too many for the cache: the network's patches as they came (every chosen point
+            // missed, as nothing this large is ever cached), not copied a second time into
+            // the cache's per-point form — at full size (2964×2000, 890 k points) that copy
+            // was another 0.9 GB.
+            if missing.len() == chosen.len() {
+                return Ok(Patches::Flat(conf, pp));
+            }
+        }
         let mut all = cached;
         for (k, &i) in missing.iter().enumerate() {
             all.insert(i, Arc::from(&conf[k * pp..(k + 1) * pp]));
         }
-        let out = chosen.iter().filter_map(|i| all.get(i).cloned()).collect();
+        drop(conf);
+        let out = Patches::Shared(chosen.iter().filter_map(|i| all.get(i).cloned()).collect());
         if let Ok(mut c) = cache().lock() {
             c.retain(|e| e.key != key);
             c.insert(0, CacheEntry { key, patches: all });
@@ -734,11 +762,13 @@ impl Expander for S3Expander {
         let chunk = chosen.len().div_ceil(workers).max(1);
         let acc = chosen
             .par_chunks(chunk)
-            .zip(patches.par_chunks(chunk))
-            .map(|(idx, conf)| {
+            .enumerate()
+            .map(|(part, idx)| {
                 let mut acc = Accumulator::new(w, h);
-                for (&i, c) in idx.iter().zip(conf) {
-                    add_patch(&mut acc, &signal.points[i], c, p);
+                for (k, &i) in (part * chunk..).zip(idx) {
+                    if let Some(c) = patches.get(k) {
+                        add_patch(&mut acc, &signal.points[i], c, p);
+                    }
                 }
                 acc
             })
@@ -765,7 +795,11 @@ impl Expander for S3Expander {
             })
             .collect();
         let patches = self.patches(image, signal, &near)?;
-        let by_point: HashMap<usize, &Arc<[f32]>> = near.iter().copied().zip(&patches).collect();
+        let by_point: HashMap<usize, &[f32]> = near
+            .iter()
+            .enumerate()
+            .filter_map(|(k, &i)| Some((i, patches.get(k)?)))
+            .collect();
         let p = self.patch;
         Ok(explain_patches(self.name(), signal, near.iter().copied(), (x, y), reach, |k, pt, s| {
             if let Some(c) = by_point.get(&k) {

@@ -80,11 +80,11 @@ pub enum Plan {
 const FULL_BYTES_PER_CELL: u64 = 8;
 
 /// Bytes per pixel the rest of a run holds beside the matcher (images, the maps of the base, the
-/// signal, an expansion and a guided run): a margin of 2.5× over what was measured on the
-/// full-size sample (2964×2000, streamed, `/usr/bin/time`) — `run --expansion adhoc --guidance
-/// gsm` peaked at 851 MiB, of which this module's estimate of the streamed matcher is 481 MiB,
-/// ~62 bytes a pixel beside it (docs/BENCHMARKS.md).
-const PIXEL_BYTES: u64 = 160;
+/// signal, an expansion and a guided run): 1.6× the most measured on the full-size sample
+/// (2964×2000, 960 disparities, streamed, `/usr/bin/time`, every guidance with ad-hoc) —
+/// `run --expansion adhoc --guidance gsm` peaked 69 bytes a pixel above this module's estimate
+/// of the streamed matcher (docs/BENCHMARKS.md, "Bounded memory").
+const PIXEL_BYTES: u64 = 112;
 
 const MIB: u64 = 1 << 20;
 
@@ -98,7 +98,7 @@ impl StereoParams {
         if full <= budget {
             return Ok(Plan::Full);
         }
-        let block_rows = stream::block_rows(h);
+        let block_rows = stream::block_rows(h, self.paths);
         let streamed = stream::bytes(w, h, ndisp, self.paths, 2, block_rows)
             + cost::CensusCost::bytes(w, h, self.cost) as u64
             + pixels * PIXEL_BYTES;

@@ -2,8 +2,8 @@
 //! instead of the `W·H·D` volume.
 //!
 //! SGM's vertical and diagonal paths cross the whole image, so a strip cannot be aggregated on
-//! its own without changing the result. Instead the rows are cut into blocks of about √H rows
-//! and two passes are made:
+//! its own without changing the result. Instead the rows are cut into blocks of about √(1.5 H)
+//! rows ([`block_rows`]) and two passes are made:
 //!
 //! 1. the bottom-up sweep runs once over the image (its vertical and diagonal paths only) and
 //!    keeps its line buffers at every block boundary — a checkpoint is `W × 3 × (D + 3)` values;
@@ -19,35 +19,41 @@
 
 use std::ops::Range;
 
-use rayon::prelude::*;
-
 use super::disparity::{wta_block, WtaRow};
 use super::rows::CostRows;
 use super::sgm::{path_offsets, Lines, Sweep};
 use super::StereoParams;
 use crate::Map;
 
-/// The block height: about √H rows balances the checkpoints (H / B of them) against the
-/// block buffers (B rows each).
-pub fn block_rows(h: usize) -> usize {
-    ((h as f64).sqrt().ceil() as usize).clamp(1, h.max(1))
+/// The block height that holds the least: the checkpoints take H / B line states of
+/// [`Lines::bytes`] each, the two partial sums of a block 4·W·D bytes per row, so
+/// B = √(H · k / 2) for the k vertical and diagonal paths of a sweep (3 with 8 paths).
+pub fn block_rows(h: usize, paths: u8) -> usize {
+    let k = path_offsets(paths).len() as f64;
+    ((h as f64 * k / 2.0).sqrt().ceil() as usize).clamp(1, h.max(1))
 }
 
 /// Bytes the streamed aggregation of a `w × h × n` volume of `cost_bytes`-byte costs holds at
-/// once, with `block` rows a block: the checkpoints, the block's costs and two partial sums,
-/// the two sweeps' line buffers.
+/// once, with `block` rows a block: the checkpoints, the block's two partial sums, the two
+/// sweeps' line buffers, four cost rows.
 pub fn bytes(w: usize, h: usize, n: usize, paths: u8, cost_bytes: usize, block: usize) -> u64 {
     let k = path_offsets(paths).len();
     let blocks = h.div_ceil(block.max(1));
     let lines = Lines::bytes(w, k, n) as u64;
-    let block_bytes = (block * w * n * (cost_bytes + 4)) as u64;
-    blocks as u64 * lines + 4 * lines + block_bytes
+    let block_bytes = (block * w * n * 4) as u64;
+    let rows = (4 * w * n * cost_bytes) as u64;
+    blocks as u64 * lines + 4 * lines + block_bytes + rows
 }
 
 /// Aggregates `src` over all of `params.paths` paths, handing each block of rows to `consumer`
 /// with its two partial sums (bottom-up with right-to-left, top-down with left-to-right;
 /// `rows × w × n` each, wrapping `u16` like the full-volume halves). Blocks come in order from
 /// the top. `gray` is the reference image's intensity.
+///
+/// Each sweep computes its cost rows as it goes, one row at a time, instead of holding a block
+/// of them: the rows' costs are computed three times (once in pass 1, once per sweep in pass
+/// 2) against twice, and a block's costs (a third of its bytes with GSM's 16-bit costs) are
+/// never held.
 pub fn aggregate_blocks<R>(
     src: &R,
     gray: &[u8],
@@ -65,64 +71,65 @@ pub fn aggregate_blocks<R>(
     let row_len = w * n;
     let blocks = h.div_ceil(block);
     let span = |b: usize| b * block..((b + 1) * block).min(h);
-    let mut costs: Vec<R::T> = vec![R::T::default(); block * row_len];
-    let fill = |costs: &mut [R::T], rows: Range<usize>| {
-        costs
-            .par_chunks_mut(row_len)
-            .zip(rows)
-            .for_each(|(c, y)| src.fill_row(y, c));
-    };
+    let cost_row = || vec![R::T::default(); row_len];
 
-    // Pass 1: the bottom-up sweep's state entering each block from below.
+    // Pass 1: the bottom-up sweep's state entering each block from below, over the rows of
+    // blocks 1.. from the bottom; each row's costs are computed while the row below it is
+    // swept.
     let mut checkpoints: Vec<Option<Lines>> = vec![None; blocks];
     {
         let mut up = Sweep::new(gray, w, n, params, false);
         let mut scratch = vec![0u16; row_len];
-        for b in (0..blocks).rev() {
-            checkpoints[b] = Some(up.state.clone());
-            if b == 0 {
-                break;
-            }
-            let rows = span(b);
-            fill(&mut costs, rows.clone());
-            for (i, y) in rows.enumerate().rev() {
-                up.row(
-                    y,
-                    &costs[i * row_len..(i + 1) * row_len],
-                    &mut scratch,
-                    true,
-                    false,
-                );
-            }
+        let (mut cur, mut next) = (cost_row(), cost_row());
+        let first = block.min(h);
+        if first < h {
+            src.fill_row(h - 1, &mut cur);
         }
+        for y in (first..h).rev() {
+            if y == h - 1 || (y + 1) % block == 0 {
+                checkpoints[y / block] = Some(up.state.clone());
+            }
+            rayon::join(
+                || {
+                    if y > first {
+                        src.fill_row(y - 1, &mut next);
+                    }
+                },
+                || up.row(y, &cur, &mut scratch, true, false),
+            );
+            std::mem::swap(&mut cur, &mut next);
+        }
+        checkpoints[0] = Some(up.state.clone());
     }
 
-    // Pass 2: block by block from the top, both sweeps over the block.
+    // Pass 2: block by block from the top, both sweeps over the block, each computing its
+    // own cost rows.
     let mut down = Sweep::new(gray, w, n, params, true);
     let mut up = Sweep::new(gray, w, n, params, false);
+    let (mut up_costs, mut down_costs) = (cost_row(), cost_row());
     let mut sum_up = vec![0u16; block * row_len];
     let mut sum_down = vec![0u16; block * row_len];
     for (b, checkpoint) in checkpoints.iter_mut().enumerate() {
         let rows = span(b);
         let m = rows.len();
-        fill(&mut costs, rows.clone());
         if let Some(state) = checkpoint.take() {
             up.state = state;
         }
-        let cs = &costs[..m * row_len];
         let (su, sd) = (&mut sum_up[..m * row_len], &mut sum_down[..m * row_len]);
         let y0 = rows.start;
         rayon::join(
             || {
                 for i in (0..m).rev() {
+                    src.fill_row(y0 + i, &mut up_costs);
                     let r = i * row_len..(i + 1) * row_len;
-                    up.row(y0 + i, &cs[r.clone()], &mut su[r], true, true);
+                    up.row(y0 + i, &up_costs, &mut su[r], true, true);
                 }
             },
             || {
                 for i in 0..m {
+                    src.fill_row(y0 + i, &mut down_costs);
                     let r = i * row_len..(i + 1) * row_len;
-                    down.row(y0 + i, &cs[r.clone()], &mut sd[r], true, true);
+                    down.row(y0 + i, &down_costs, &mut sd[r], true, true);
                 }
             },
         );
@@ -252,7 +259,7 @@ mod tests {
 
     #[test]
     fn memory_grows_with_the_square_root_of_the_height() {
-        let at = |h: usize| bytes(1000, h, 128, 8, 2, block_rows(h)) as f64;
+        let at = |h: usize| bytes(1000, h, 128, 8, 2, block_rows(h, 8)) as f64;
         // 16× the rows: about 4× the memory, far from 16×.
         let ratio = at(4000) / at(250);
         assert!((3.0..6.0).contains(&ratio), "{ratio}");
