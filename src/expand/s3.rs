@@ -717,8 +717,8 @@ impl S3Expander {
         if (cached.len() + missing.len()) * pp > CACHE_VALUES {
             // Too many for the cache: the network's patches as they came (every chosen point
             // missed, as nothing this large is ever cached), not copied a second time into
-            // the cache's per-point form — at full size (2964×2000, 890 k points) that copy
-            // was another 0.9 GB.
+            // the cache's per-point form — at full size (2964×2000, 823 k points) that copy
+            // was another 0.8 GB.
             if missing.len() == chosen.len() {
                 return Ok(Patches::Flat(conf, pp));
             }
