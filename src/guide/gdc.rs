@@ -635,7 +635,7 @@ pub fn correct(
     // Nodes go in runs of LANES: a run of consecutive pixels on one row, their windows inside
     // the image, is searched at once where the CPU has AVX2 ([`Grid::nearest_lanes`]); any
     // other node alone.
-    let lanes = grid.lanes(k);
+    let lanes = Grid::lanes(k);
     col_idx
         .par_chunks_mut(LANES * k)
         .zip(vals.par_chunks_mut(LANES * k))
@@ -832,7 +832,7 @@ impl Grid<'_> {
         let (x0, x1) = (x.saturating_sub(rx), (x + rx + 1).min(self.w));
         for yy in y.saturating_sub(ry)..(y + ry + 1).min(self.h) {
             for j in yy * self.w + x0..yy * self.w + x1 {
-                let d = self.distance(&q, j);
+                let d = squared_distance(&q, self.xyz.map(|c| c[j]));
                 keys[m] = if d.is_nan() || j == pixel {
                     u64::MAX
                 } else {
@@ -862,16 +862,10 @@ impl Grid<'_> {
         self.write_nodes(&best, out)
     }
 
-    /// The squared distance of pixel `j`'s point from `q` (NaN where `j` is no node).
-    #[inline(always)]
-    fn distance(&self, q: &[f32; 3], j: usize) -> f32 {
-        squared_distance(q, self.xyz.map(|c| c[j]))
-    }
-
     /// The search of [`LANES`] nodes at once for this k on this CPU, if there is one: k = 10
     /// with AVX2. Elsewhere the lanes would compile to scalar code no faster than one node at a
     /// time.
-    fn lanes(&self, k: usize) -> Option<LaneSearch> {
+    fn lanes(k: usize) -> Option<LaneSearch> {
         #[cfg(target_arch = "x86_64")]
         if k == 10 && crate::stereo::kernels::has_avx2() {
             return Some(|grid, pixel, out| {
@@ -1101,7 +1095,7 @@ mod tests {
             let mut got = [[0u32; MAX_K]; LANES];
             let found = grid.write_lanes(&grid.nearest_lanes::<10>(first), &mut got);
             assert_eq!(found, want_found, "run at {first}");
-            if let Some(search) = grid.lanes(10) {
+            if let Some(search) = Grid::lanes(10) {
                 let mut fast = [[0u32; MAX_K]; LANES];
                 assert_eq!(
                     search(&grid, first, &mut fast),
