@@ -714,14 +714,12 @@ impl S3Expander {
             self.params.batch,
             &self.control,
         )?;
-        if (cached.len() + missing.len()) * pp > CACHE_VALUES {
-            // Too many for the cache: the network's patches as they came (every chosen point
-            // missed, as nothing this large is ever cached), not copied a second time into
+        if (cached.len() + missing.len()) * pp > CACHE_VALUES && missing.len() == chosen.len() {
+            // Too many for the cache (and every chosen point missed, as nothing this large is
+            // ever cached): the network's patches as they came, not copied a second time into
             // the cache's per-point form — at full size (2964×2000, 823 k points) that copy
             // was another 0.8 GB.
-            if missing.len() == chosen.len() {
-                return Ok(Patches::Flat(conf, pp));
-            }
+            return Ok(Patches::Flat(conf, pp));
         }
         let mut all = cached;
         for (k, &i) in missing.iter().enumerate() {

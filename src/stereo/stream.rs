@@ -81,7 +81,8 @@ pub fn aggregate_blocks<R>(
         let mut up = Sweep::new(gray, w, n, params, false);
         let mut scratch = vec![0u16; row_len];
         let (mut cur, mut next) = (cost_row(), cost_row());
-        let first = block.min(h);
+        // `block` ≤ h: the first row of block 1, or h when there is one block.
+        let first = block;
         if first < h {
             src.fill_row(h - 1, &mut cur);
         }
