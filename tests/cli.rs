@@ -1326,6 +1326,46 @@ fn bench_times_s3_at_every_requested_batch_and_refuses_batch_0() {
     );
 }
 
+/// `bench --what stereo` keeps to --mem-budget: over it, only the streamed matcher is timed
+/// (with a note saying why) and the process stays far below the whole volume; within it, the
+/// whole-volume rows are there too.
+#[test]
+fn bench_keeps_to_the_memory_budget() {
+    let o = ok(&[
+        "bench",
+        "--what",
+        "stereo",
+        "--repeat",
+        "1",
+        "--mem-budget",
+        "100M",
+    ]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    let rows = |t: &str, what: &str| t.lines().filter(|l| l.contains(what)).count();
+    assert_eq!(rows(&text, "| stereo streamed matcher"), 1, "{text}");
+    assert_eq!(rows(&text, "| stereo full matcher"), 0, "{text}");
+    assert_eq!(rows(&text, "| stereo SGM aggregation"), 0, "{text}");
+    assert!(
+        text.contains("whole-volume stereo rows skipped") && text.contains("--mem-budget 100 MiB"),
+        "{text}"
+    );
+    // The process's own peak (Linux), within the budget it was given.
+    if let Some(line) = text.lines().find(|l| l.starts_with("peak resident memory")) {
+        let mib: f64 = line
+            .trim_end_matches(" MiB")
+            .rsplit(' ')
+            .next()
+            .and_then(|v| v.parse().ok())
+            .expect("peak MiB");
+        assert!(mib <= 100.0, "{text}");
+    }
+    let o = ok(&["bench", "--what", "stereo", "--repeat", "1"]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(rows(&text, "| stereo full matcher"), 1, "{text}");
+    assert_eq!(rows(&text, "| stereo streamed matcher"), 1, "{text}");
+    assert!(!text.contains("skipped"), "{text}");
+}
+
 /// A pair that does not fit the memory budget even streamed is refused before anything is
 /// written (exit 2, naming the flag and the size); a budget below the whole volume but above the
 /// streamed matcher's runs and reports the same base D.

@@ -267,6 +267,16 @@ fn onnxruntime_agrees_with_tract_on_the_shipped_models() {
     }
 }
 
+/// An expansion's G_exp and C, bit for bit.
+fn bits(e: &superdense::expand::Expansion) -> Vec<(u32, u32)> {
+    e.value
+        .data
+        .iter()
+        .zip(&e.confidence.data)
+        .map(|(v, c)| (v.to_bits(), c.to_bits()))
+        .collect()
+}
+
 /// The patch cache changes nothing: a run answered from it, and a run at a higher sample rate
 /// that reuses the patches of a lower one, equal a cold run bit for bit; the lower rate's
 /// points are a subset of the higher one's (the seeded shuffle).
@@ -287,14 +297,6 @@ fn cached_patches_give_the_cold_run_exactly() {
             .expand(&img, &signal)
             .unwrap()
     };
-    let bits = |e: &superdense::expand::Expansion| -> Vec<(u32, u32)> {
-        e.value
-            .data
-            .iter()
-            .zip(&e.confidence.data)
-            .map(|(v, c)| (v.to_bits(), c.to_bits()))
-            .collect()
-    };
     s3::clear_cache();
     let half_cold = run(0.5);
     let half_cached = run(0.5);
@@ -311,6 +313,37 @@ fn cached_patches_give_the_cold_run_exactly() {
         "a lower rate's points are among a higher one's"
     );
     assert!(a.windows(2).all(|w| w[0] < w[1]) && b.iter().all(|&i| i < 1000));
+}
+
+/// A point set too large to hold has each network call's patches merged as they come (no
+/// patch kept): the expansion is the held path's bit for bit, for the built-in points model
+/// (contract 2) and a U-Net (contract 1).
+#[test]
+fn streamed_patches_give_the_held_expansion_exactly() {
+    use superdense::expand::s3::{self, S3Expander, S3Params};
+    use superdense::expand::Expander;
+    let (img, signal) = scene();
+    for model in [
+        None,
+        Some(Path::new("assets/models/s3-b4.onnx").to_path_buf()),
+    ] {
+        let p = S3Params {
+            sample_rate: Some(1.0),
+            model: model.clone(),
+            ..S3Params::default()
+        };
+        let held = S3Expander::new(&p).unwrap();
+        let mut streamed = S3Expander::new(&p).unwrap();
+        streamed.stream_above = 0;
+        s3::clear_cache();
+        let a = held.expand(&img, &signal).unwrap();
+        s3::clear_cache();
+        let b = streamed.expand(&img, &signal).unwrap();
+        assert_eq!(a.patches, b.patches, "{model:?}");
+        assert!(a.patches == signal.points.len(), "{model:?}");
+        assert_eq!(bits(&a), bits(&b), "{model:?}");
+        assert!(a.confidence.data.iter().any(|&c| c > 0.0), "{model:?}");
+    }
 }
 
 fn points_spec() -> InputSpec {

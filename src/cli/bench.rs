@@ -259,6 +259,7 @@ pub(super) fn bench(a: BenchArgs) -> Result<()> {
             )?;
         }
     }
+    let mut notes = Vec::new();
     if matches!(a.what, BenchWhat::All | BenchWhat::Stereo) {
         let sp = a.stereo.params().unwrap_or_default();
         sp.validate()?;
@@ -270,37 +271,56 @@ pub(super) fn bench(a: BenchArgs) -> Result<()> {
             .ok_or_else(|| crate::Error::input("--max-disp", "needed for the stereo benchmark"))?
             as usize;
         stereo::check_pair(&scene.left, right, ndisp)?;
+        // The whole-volume rows only where `run` would hold the whole volume: bench keeps to
+        // --mem-budget like every other command.
+        let plan = sp.plan(scene.width(), scene.height(), ndisp)?;
         let nd = ndisp.to_string();
-        time(
-            &format!(
-                "stereo matching cost ({:?} {}x{})",
-                sp.cost, sp.census_w, sp.census_h
-            ),
-            nd.clone(),
-            &|| {
-                std::hint::black_box(stereo::cost::matching_cost(&scene.left, right, ndisp, &sp));
-                Ok(())
-            },
-        )?;
-        let cv = stereo::cost::matching_cost(&scene.left, right, ndisp, &sp);
         let gray = stereo::gray(&scene.left);
-        time(
-            &format!("stereo SGM aggregation ({} paths)", sp.paths),
-            nd.clone(),
-            &|| {
-                std::hint::black_box(stereo::sgm::aggregate(&cv, &gray, &sp));
-                Ok(())
-            },
-        )?;
-        drop(cv);
-        time(
-            "stereo full matcher (cost + SGM + WTA + LR + fill)",
-            nd.clone(),
-            &|| {
-                std::hint::black_box(stereo::match_pair(&scene.left, right, ndisp, &sp)?);
-                Ok(())
-            },
-        )?;
+        if plan == stereo::Plan::Full {
+            time(
+                &format!(
+                    "stereo matching cost ({:?} {}x{})",
+                    sp.cost, sp.census_w, sp.census_h
+                ),
+                nd.clone(),
+                &|| {
+                    std::hint::black_box(stereo::cost::matching_cost(
+                        &scene.left,
+                        right,
+                        ndisp,
+                        &sp,
+                    ));
+                    Ok(())
+                },
+            )?;
+            let cv = stereo::cost::matching_cost(&scene.left, right, ndisp, &sp);
+            time(
+                &format!("stereo SGM aggregation ({} paths)", sp.paths),
+                nd.clone(),
+                &|| {
+                    std::hint::black_box(stereo::sgm::aggregate(&cv, &gray, &sp));
+                    Ok(())
+                },
+            )?;
+            drop(cv);
+            time(
+                "stereo full matcher (cost + SGM + WTA + LR + fill)",
+                nd.clone(),
+                &|| {
+                    std::hint::black_box(stereo::match_pair(&scene.left, right, ndisp, &sp)?);
+                    Ok(())
+                },
+            )?;
+        } else {
+            stereo::volume::pool::clear();
+            notes.push(format!(
+                "whole-volume stereo rows skipped: a {}x{} pair with {ndisp} disparities is \
+                 over --mem-budget {} MiB (raise it to time them)",
+                scene.width(),
+                scene.height(),
+                sp.mem_budget_mib
+            ));
+        }
         // The same matcher streamed (what a pair over --mem-budget gets): same disparities.
         let block_rows = stereo::stream::block_rows(scene.height(), sp.paths);
         time(
@@ -384,6 +404,9 @@ pub(super) fn bench(a: BenchArgs) -> Result<()> {
         }
     }
     println!("{}", table.markdown());
+    for note in notes {
+        println!("{note}");
+    }
     if matches!(a.what, BenchWhat::All | BenchWhat::S3) {
         println!("{}", bench_s3(&a, &scene, &signal, repeat)?.markdown());
         println!("{}", bench_s3_expand(&a, &ev, &signal, repeat)?.markdown());

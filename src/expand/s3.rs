@@ -6,7 +6,8 @@
 //! Inference runs on tract: one optimised plan per (batch, P), shared by the rayon workers, each
 //! with its own state, so both cores work. Predicted patches are cached per (model, image,
 //! signal, P) and point: changing the sample rate, or coming back to a setting, reruns the
-//! network only for points not seen yet.
+//! network only for points not seen yet. A point set whose patches would not fit the cache
+//! holds none: each network call's patches are merged as they come (`S3Model::predict_runs`).
 
 use std::collections::HashMap;
 use std::hash::{Hash, Hasher};
@@ -320,70 +321,80 @@ impl S3Model {
         batch: usize,
         ctl: &Control,
     ) -> Result<Vec<f32>> {
-        let lookup = SparseLookup::new(signal);
-        if self.points.is_some() {
-            return self.predict_points(image, signal, &lookup, centres, patch, batch, ctl);
-        }
-        let plan = self.plan(batch, patch)?;
-        let spec = &self.info.spec;
-        let c = spec.channels.len();
         let pp = patch * patch;
-        let path = Path::new(&self.name);
         let mut out = vec![0f32; centres.len() * pp];
-        out.par_chunks_mut(batch * pp)
-            .zip(centres.par_chunks(batch))
-            .map_init(
-                || (plan.spawn(), vec![0f32; batch * c * pp]),
-                |(state, input), (dst, pts)| -> Result<()> {
-                    if ctl.cancelled() {
-                        return Err(Error::Cancelled);
-                    }
-                    let state = state
-                        .as_mut()
-                        .map_err(|e| Error::format(path, format!("tract: {e:#}")))?;
-                    input.fill(0.0);
-                    extract_patches(spec, patch, image, &lookup, pts, &mut input[..pts.len() * c * pp]);
-                    let t = Tensor::from_shape(&[batch, c, patch, patch], input)
-                        .map_err(|e| Error::internal("S³ inference (tract)", format!("{e:#}")))?;
-                    let res = state
-                        .run(tvec!(t.into_tvalue()))
-                        .map_err(|e| Error::format(path, format!("inference failed: {e:#}")))?;
-                    copy_confidence(path, &res[0], batch, patch, dst)?;
-                    ctl.advance(pts.len());
-                    Ok(())
-                },
-            )
-            .collect::<Result<Vec<()>>>()?;
+        let len = run_len(centres.len(), rayon::current_num_threads());
+        let runs: Vec<&mut [f32]> = out.chunks_mut(len * pp).collect();
+        self.predict_runs(image, signal, centres, patch, batch, ctl, runs, |dst, k, conf| {
+            dst[k * pp..k * pp + conf.len()].copy_from_slice(conf)
+        })?;
         Ok(out)
     }
 
-    /// Contract 2: the encoder once over the whole image, then the head on batches of points
-    /// (at least [`POINTS_MIN_BATCH`]; the last one padded), in parallel.
+    /// The network over `centres` cut into `states.len()` runs of [`run_len`] points, one
+    /// thread each: every call's patches (P² values a point, in order) go to `add` with the
+    /// run's state and the index in the run of the call's first point, and are then dropped,
+    /// so that memory does not grow with the number of points. Returns the states in order.
     #[allow(clippy::too_many_arguments)]
-    fn predict_points(
+    pub fn predict_runs<A: Send>(
         &self,
         image: &RgbImage,
         signal: &SparseSignal,
-        lookup: &SparseLookup,
         centres: &[SparsePoint],
         patch: usize,
         batch: usize,
         ctl: &Control,
-    ) -> Result<Vec<f32>> {
-        let pp = patch * patch;
+        states: Vec<A>,
+        add: impl Fn(&mut A, usize, &[f32]) + Sync,
+    ) -> Result<Vec<A>> {
         if centres.is_empty() {
-            return Ok(Vec::new());
+            return Ok(states);
         }
+        let len = run_len(centres.len(), states.len());
+        let lookup = SparseLookup::new(signal);
+        let pp = patch * patch;
+        let path = Path::new(&self.name);
+        let tract_err = |e: TractError| Error::format(path, format!("inference failed: {e:#}"));
+        let tensor = |shape: &[usize], data: &[f32]| {
+            Tensor::from_shape(shape, data)
+                .map_err(|e| Error::internal("S³ inference (tract)", format!("{e:#}")))
+        };
+        let spec = &self.info.spec;
+        let c = spec.channels.len();
+        let runs = centres.par_chunks(len).zip(states.into_par_iter());
+        if self.points.is_none() {
+            // Contract 1: the network on each batch of P × P crops.
+            let plan = self.plan(batch, patch)?;
+            return runs
+                .map(|(pts, mut st)| -> Result<A> {
+                    let mut state = plan
+                        .spawn()
+                        .map_err(|e| Error::format(path, format!("tract: {e:#}")))?;
+                    let (mut input, mut conf) = (vec![0f32; batch * c * pp], vec![0f32; batch * pp]);
+                    for (b, pts) in pts.chunks(batch).enumerate() {
+                        if ctl.cancelled() {
+                            return Err(Error::Cancelled);
+                        }
+                        input.fill(0.0);
+                        extract_patches(spec, patch, image, &lookup, pts, &mut input[..pts.len() * c * pp]);
+                        let t = tensor(&[batch, c, patch, patch], &input)?;
+                        let res = state.run(tvec!(t.into_tvalue())).map_err(tract_err)?;
+                        let conf = &mut conf[..pts.len() * pp];
+                        copy_confidence(path, &res[0], batch, patch, conf)?;
+                        add(&mut st, b * batch, conf);
+                        ctl.advance(pts.len());
+                    }
+                    Ok(st)
+                })
+                .collect();
+        }
+        // Contract 2: the encoder once over the whole image, then the head on batches of points
+        // (at least POINTS_MIN_BATCH; the last one padded).
         let batch = batch.max(POINTS_MIN_BATCH).min(centres.len());
         let (w, h) = (image.width() as usize, image.height() as usize);
         let enc = self.encoder_plan(w, h)?;
-        let path = Path::new(&self.name);
-        let spec = &self.info.spec;
-        let input = image_input(spec, image, signal, lookup, Rect { x0: 0, y0: 0, w, h });
-        let tract_err = |e: TractError| Error::format(path, format!("inference failed: {e:#}"));
-        let img = Tensor::from_shape(&[1, spec.channels.len(), h, w], &input)
-            .map_err(|e| Error::internal("S³ inference (tract)", format!("{e:#}")))?
-            .into_tvalue();
+        let input = image_input(spec, image, signal, &lookup, Rect { x0: 0, y0: 0, w, h });
+        let img = tensor(&[1, c, h, w], &input)?.into_tvalue();
         let features = enc.run(tvec!(img.clone())).map_err(tract_err)?;
         // The head's inputs by name: the encoder's outputs (the feature tensors, in the order
         // the metadata lists them), the image, and each batch's points.
@@ -404,41 +415,42 @@ impl S3Model {
             .iter()
             .map(|o| head.model().node(o.node).name.clone())
             .collect();
-        let mut out = vec![0f32; centres.len() * pp];
-        out.par_chunks_mut(batch * pp)
-            .zip(centres.par_chunks(batch))
-            .map_init(
-                || head.spawn(),
-                |state, (dst, pts)| -> Result<()> {
-                    if ctl.cancelled() {
-                        return Err(Error::Cancelled);
-                    }
-                    let state = state
-                        .as_mut()
-                        .map_err(|e| Error::format(path, format!("tract: {e:#}")))?;
-                    let mut xyv = vec![0f32; batch * 3];
-                    for (k, q) in pts.iter().chain(std::iter::repeat(&pts[0])).take(batch).enumerate() {
-                        xyv[3 * k..3 * k + 3].copy_from_slice(&[q.x as f32, q.y as f32, q.value]);
-                    }
-                    let points = Tensor::from_shape(&[batch, 3], &xyv)
-                        .map_err(|e| Error::internal("S³ inference (tract)", format!("{e:#}")))?
-                        .into_tvalue();
-                    let args = head_inputs
-                        .iter()
-                        .map(|n| match n.as_str() {
-                            "points" => Ok(points.clone()),
-                            _ => inputs.get(n).map_err(tract_err),
-                        })
-                        .collect::<Result<TVec<TValue>>>()?;
-                    let res = state.run(args).map_err(tract_err)?;
-                    copy_confidence(path, &res[0], batch, patch, dst)?;
-                    ctl.advance(pts.len());
-                    Ok(())
-                },
-            )
-            .collect::<Result<Vec<()>>>()?;
-        Ok(out)
+        runs.map(|(pts, mut st)| -> Result<A> {
+            let mut state = head
+                .spawn()
+                .map_err(|e| Error::format(path, format!("tract: {e:#}")))?;
+            let (mut xyv, mut conf) = (vec![0f32; batch * 3], vec![0f32; batch * pp]);
+            for (b, pts) in pts.chunks(batch).enumerate() {
+                if ctl.cancelled() {
+                    return Err(Error::Cancelled);
+                }
+                for (k, q) in pts.iter().chain(std::iter::repeat(&pts[0])).take(batch).enumerate() {
+                    xyv[3 * k..3 * k + 3].copy_from_slice(&[q.x as f32, q.y as f32, q.value]);
+                }
+                let points = tensor(&[batch, 3], &xyv)?.into_tvalue();
+                let args = head_inputs
+                    .iter()
+                    .map(|n| match n.as_str() {
+                        "points" => Ok(points.clone()),
+                        _ => inputs.get(n).map_err(tract_err),
+                    })
+                    .collect::<Result<TVec<TValue>>>()?;
+                let res = state.run(args).map_err(tract_err)?;
+                let conf = &mut conf[..pts.len() * pp];
+                copy_confidence(path, &res[0], batch, patch, conf)?;
+                add(&mut st, b * batch, conf);
+                ctl.advance(pts.len());
+            }
+            Ok(st)
+        })
+        .collect()
     }
+}
+
+/// Points a run of [`S3Model::predict_runs`] (and of the expansion's merge) takes, for `n`
+/// points in `runs` runs.
+pub fn run_len(n: usize, runs: usize) -> usize {
+    n.div_ceil(runs.max(1)).max(1)
 }
 
 /// Copies a network call's `confidence` output ([batch, 1, P, P], the last batch padded) into
@@ -469,7 +481,7 @@ struct CacheEntry {
 }
 
 /// At most this many cached confidence values (4 B each): 256 MiB.
-const CACHE_VALUES: usize = 64 << 20;
+pub const CACHE_VALUES: usize = 64 << 20;
 
 fn cache() -> &'static Mutex<Vec<CacheEntry>> {
     static CACHE: OnceLock<Mutex<Vec<CacheEntry>>> = OnceLock::new();
@@ -642,21 +654,13 @@ impl S3ModelRecord {
     }
 }
 
-/// The confidence patches of the chosen points, in their order.
-enum Patches {
-    /// Each point's, shared with the cache.
-    Shared(Vec<Arc<[f32]>>),
-    /// One run's, P² values (the second field) per point, too many for the cache.
-    Flat(Vec<f32>, usize),
-}
+/// The confidence patches of the chosen points, in their order, each shared with the cache.
+struct Patches(Vec<Arc<[f32]>>);
 
 impl Patches {
     /// The patch of the `k`-th chosen point.
     fn get(&self, k: usize) -> Option<&[f32]> {
-        match self {
-            Patches::Shared(v) => v.get(k).map(|c| &c[..]),
-            Patches::Flat(v, pp) => v.get(k * pp..(k + 1) * pp),
-        }
+        self.0.get(k).map(|c| &c[..])
     }
 }
 
@@ -668,6 +672,9 @@ pub struct S3Expander {
     pub sample_rate: f32,
     pub params: S3Params,
     pub control: Control,
+    /// Above this many confidence values (chosen points × P²) the patches are merged as the
+    /// network gives them instead of being held and cached ([`CACHE_VALUES`]).
+    pub stream_above: usize,
 }
 
 impl S3Expander {
@@ -681,6 +688,7 @@ impl S3Expander {
             patch,
             params: params.clone(),
             control: Control::default(),
+            stream_above: CACHE_VALUES,
         })
     }
 
@@ -714,19 +722,12 @@ impl S3Expander {
             self.params.batch,
             &self.control,
         )?;
-        if (cached.len() + missing.len()) * pp > CACHE_VALUES && missing.len() == chosen.len() {
-            // Too many for the cache (and every chosen point missed, as nothing this large is
-            // ever cached): the network's patches as they came, not copied a second time into
-            // the cache's per-point form — at full size (2964×2000, 823 k points) that copy
-            // was another 0.8 GB.
-            return Ok(Patches::Flat(conf, pp));
-        }
         let mut all = cached;
         for (k, &i) in missing.iter().enumerate() {
             all.insert(i, Arc::from(&conf[k * pp..(k + 1) * pp]));
         }
         drop(conf);
-        let out = Patches::Shared(chosen.iter().filter_map(|i| all.get(i).cloned()).collect());
+        let out = Patches(chosen.iter().filter_map(|i| all.get(i).cloned()).collect());
         if let Ok(mut c) = cache().lock() {
             c.retain(|e| e.key != key);
             c.insert(0, CacheEntry { key, patches: all });
@@ -753,24 +754,56 @@ impl Expander for S3Expander {
             self.sample_rate,
             self.params.seed,
         );
-        let patches = self.patches(image, signal, &chosen)?;
         let (w, h) = (signal.width, signal.height);
         let p = self.patch;
-        let workers = rayon::current_num_threads().max(1);
-        let chunk = chosen.len().div_ceil(workers).max(1);
+        // One run of points per thread, each merged into its own accumulator in order, then the
+        // accumulators in order: the same sums whether the patches were held or streamed.
+        let len = run_len(chosen.len(), rayon::current_num_threads());
+        let runs = chosen.len().div_ceil(len);
+        if chosen.len() * p * p > self.stream_above {
+            // Too many to hold (at full size, 823 k points would be 0.8 GB of patches): each
+            // network call's patches are merged as they come, and the cache is left alone.
+            self.control.set_total(chosen.len());
+            let centres: Vec<SparsePoint> = chosen.iter().map(|&i| signal.points[i]).collect();
+            let states = (0..runs).map(|r| (Accumulator::new(w, h), r * len)).collect();
+            let accs = self.model.predict_runs(
+                image,
+                signal,
+                &centres,
+                p,
+                self.params.batch,
+                &self.control,
+                states,
+                |(acc, start), k, conf| {
+                    for (q, c) in centres[*start + k..].iter().zip(conf.chunks_exact(p * p)) {
+                        add_patch(acc, q, c, p);
+                    }
+                },
+            )?;
+            let acc = accs
+                .into_iter()
+                .map(|(acc, _)| acc)
+                .reduce(Accumulator::merge)
+                .unwrap_or_else(|| Accumulator::new(w, h));
+            return Ok(acc.finish(signal, chosen.len()));
+        }
+        let patches = self.patches(image, signal, &chosen)?;
         let acc = chosen
-            .par_chunks(chunk)
+            .par_chunks(len)
             .enumerate()
             .map(|(part, idx)| {
                 let mut acc = Accumulator::new(w, h);
-                for (k, &i) in (part * chunk..).zip(idx) {
+                for (k, &i) in (part * len..).zip(idx) {
                     if let Some(c) = patches.get(k) {
                         add_patch(&mut acc, &signal.points[i], c, p);
                     }
                 }
                 acc
             })
-            .reduce_with(Accumulator::merge)
+            .collect::<Vec<_>>();
+        let acc = acc
+            .into_iter()
+            .reduce(Accumulator::merge)
             .unwrap_or_else(|| Accumulator::new(w, h));
         Ok(acc.finish(signal, chosen.len()))
     }

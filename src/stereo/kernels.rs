@@ -18,6 +18,42 @@ pub trait Cost: Copy + Default + Send + Sync + Into<u16> + 'static {}
 impl Cost for u8 {}
 impl Cost for u16 {}
 
+/// Disparities per vector chunk of the path recurrence: 16 `u16` fill an AVX2 register.
+///
+/// Left to itself the compiler vectorises the recurrence 64 disparities a step and finishes the
+/// rest one at a time, with a mispredicted branch each: at 240 disparities 48 of them went that
+/// way and took most of the matcher's time (a 1482×1000 pair: 1.8 s at 120 disparities, 0.24 s
+/// at 128). Where the count is not a multiple of 64 the recurrence runs over chunks of this
+/// fixed length instead, each vectorised whole; a count that is not a multiple of [`LANES`] ends
+/// with one chunk that overlaps the one before (those lanes are computed again, to the same
+/// values, and not added twice).
+const LANES: usize = 16;
+
+/// One chunk of [`step_impl`]: `L` for the disparities of `cost`, from the predecessor's
+/// `L'(d − 1)`, `L'(d)` and `L'(d + 1)` (`left`, `mid`, `right`), into `cur`; of those, the
+/// first `done` were added into `sum` by the chunk before. Folds each `L` into `low`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn step_chunk<T: Cost, const ASSIGN: bool>(
+    cost: &[T; LANES],
+    [left, mid, right]: [&[u16; LANES]; 3],
+    cur: &mut [u16; LANES],
+    sum: &mut [u16; LANES],
+    (p1, jump, prev_min): (u16, u16, u16),
+    done: usize,
+    low: &mut [u16; LANES],
+) {
+    for i in 0..LANES {
+        let near = left[i].min(right[i]).saturating_add(p1);
+        let best = mid[i].min(near).min(jump);
+        let v = cost[i].into().wrapping_add(best.wrapping_sub(prev_min));
+        cur[i] = v;
+        let add = if i >= done { v } else { 0 };
+        sum[i] = if ASSIGN { v } else { sum[i].wrapping_add(add) };
+        low[i] = low[i].min(v);
+    }
+}
+
 /// One SGM step along a path for one pixel:
 /// `L(d) = C(d) + min(L'(d), L'(d±1) + P1, min L' + P2) − min L'`, where `prev` and `cur` are
 /// padded by one sentinel on each side. Adds `L` into `sum` (or, with `ASSIGN`, stores it there)
@@ -33,18 +69,47 @@ fn step_impl<T: Cost, const ASSIGN: bool>(
     prev_min: u16,
 ) -> u16 {
     let n = cost.len();
-    let (prev, cur, sum) = (&prev[..n + 2], &mut cur[..n + 2], &mut sum[..n]);
+    let (prev, cur, sum) = (&prev[..n + 2], &mut cur[1..n + 1], &mut sum[..n]);
     let jump = prev_min.saturating_add(p2);
+    // The bulk, a multiple of 64 disparities (or all of a count below LANES), in the
+    // compiler's own vector loop, which so never reaches its one-at-a-time rest.
+    let bulk = if n < LANES { n } else { n - n % (4 * LANES) };
     let mut m = u16::MAX;
-    for i in 0..n {
-        let near = prev[i].min(prev[i + 2]).saturating_add(p1);
-        let best = prev[i + 1].min(near).min(jump);
-        let v = cost[i].into().wrapping_add(best.wrapping_sub(prev_min));
-        cur[i + 1] = v;
-        sum[i] = if ASSIGN { v } else { sum[i].wrapping_add(v) };
-        m = m.min(v);
+    {
+        let (cost, prev) = (&cost[..bulk], &prev[..bulk + 2]);
+        let (cur, sum) = (&mut cur[..bulk], &mut sum[..bulk]);
+        for i in 0..bulk {
+            let near = prev[i].min(prev[i + 2]).saturating_add(p1);
+            let best = prev[i + 1].min(near).min(jump);
+            let v = cost[i].into().wrapping_add(best.wrapping_sub(prev_min));
+            cur[i] = v;
+            sum[i] = if ASSIGN { v } else { sum[i].wrapping_add(v) };
+            m = m.min(v);
+        }
     }
-    m
+    if bulk == n {
+        return m;
+    }
+    // The rest in chunks of LANES, the last one overlapping the one before.
+    let k = (p1, jump, prev_min);
+    let mut low = [m; LANES];
+    let mut at = bulk;
+    while at < n {
+        let from = at.min(n - LANES);
+        let shifted = |o: usize| prev[from + o..].first_chunk::<LANES>();
+        let (c, u, s) = (
+            cost[from..].first_chunk::<LANES>(),
+            cur[from..].first_chunk_mut::<LANES>(),
+            sum[from..].first_chunk_mut::<LANES>(),
+        );
+        if let (Some(c), Some(l), Some(md), Some(r), Some(u), Some(s)) =
+            (c, shifted(0), shifted(1), shifted(2), u, s)
+        {
+            step_chunk::<T, ASSIGN>(c, [l, md, r], u, s, k, at - from, &mut low);
+        }
+        at = from + LANES;
+    }
+    low.into_iter().fold(u16::MAX, u16::min)
 }
 
 /// The start of a path: `L(d) = C(d)`.
@@ -232,6 +297,64 @@ mod tests {
 #[cfg(test)]
 mod simd_tests {
     use super::*;
+
+    #[test]
+    fn chunked_steps_equal_the_plain_recurrence_for_every_count() {
+        // Every disparity count through the chunked and the whole-loop paths, both builds, both
+        // cost types, adding and assigning.
+        fn plain(cost: &[u16], prev: &[u16], sum: &mut [u16], assign: bool) -> (Vec<u16>, u16) {
+            let (p1, p2, pm) = (7u16, 90u16, 11u16);
+            let mut cur = vec![0u16; cost.len()];
+            for d in 0..cost.len() {
+                let near = prev[d].min(prev[d + 2]).saturating_add(p1);
+                let v = cost[d] + prev[d + 1].min(near).min(pm + p2) - pm;
+                cur[d] = v;
+                sum[d] = if assign { v } else { sum[d].wrapping_add(v) };
+            }
+            let m = cur.iter().copied().min().unwrap_or(u16::MAX);
+            (cur, m)
+        }
+        for n in (1..=80).chain([120, 127, 128, 129, 200, 240, 256]) {
+            let cost8: Vec<u8> = (0..n).map(|d| (d * 37 % 101) as u8).collect();
+            let cost16: Vec<u16> = cost8.iter().map(|&c| c as u16 * 3).collect();
+            let mut prev: Vec<u16> = (0..n + 2).map(|d| (d * 53 % 211) as u16 + 11).collect();
+            prev[0] = u16::MAX / 2;
+            prev[n + 1] = u16::MAX / 2;
+            let sum0: Vec<u16> = (0..n).map(|d| (d * 13) as u16).collect();
+            for avx2 in [false, has_avx2()] {
+                for assign in [false, true] {
+                    for wide in [false, true] {
+                        let c16 = if wide {
+                            cost16.clone()
+                        } else {
+                            cost8.iter().map(|&c| c as u16).collect()
+                        };
+                        let mut want_sum = sum0.clone();
+                        let (want, want_m) = plain(&c16, &prev, &mut want_sum, assign);
+                        let (mut cur, mut sum) = (vec![0u16; n + 2], sum0.clone());
+                        let m = match (wide, assign) {
+                            (true, true) => step::<u16, true>(
+                                avx2, &cost16, &prev, &mut cur, &mut sum, 7, 90, 11,
+                            ),
+                            (true, false) => step::<u16, false>(
+                                avx2, &cost16, &prev, &mut cur, &mut sum, 7, 90, 11,
+                            ),
+                            (false, true) => {
+                                step::<u8, true>(avx2, &cost8, &prev, &mut cur, &mut sum, 7, 90, 11)
+                            }
+                            (false, false) => step::<u8, false>(
+                                avx2, &cost8, &prev, &mut cur, &mut sum, 7, 90, 11,
+                            ),
+                        };
+                        let case = format!("n {n}, avx2 {avx2}, assign {assign}, u16 {wide}");
+                        assert_eq!(&cur[1..n + 1], &want[..], "{case}");
+                        assert_eq!(sum, want_sum, "{case}");
+                        assert_eq!(m, want_m, "{case}");
+                    }
+                }
+            }
+        }
+    }
 
     #[test]
     fn every_hamming_level_agrees() {

@@ -181,41 +181,94 @@ impl<'a> Sweep<'a> {
         assign: bool,
         horizontal: bool,
     ) {
+        self.vertical(y, crow, Some(&mut *srow), assign, 1);
+        if horizontal {
+            self.horizontal(y, crow, srow);
+        }
+    }
+
+    /// [`Sweep::row`] for its line state only: no horizontal path, no sums kept (each pixel's
+    /// go to a scratch curve that stays in the core's cache), the pixels cut into `parts` runs
+    /// that the thread pool shares (the vertical and diagonal paths read only the row before).
+    pub fn row_state<T: Cost>(&mut self, y: usize, crow: &[T], parts: usize) {
+        self.vertical(y, crow, None, false, parts);
+    }
+
+    /// The vertical and diagonal paths of row `y` into the next line state (and into `srow`,
+    /// if given, else a scratch curve per run), the pixels cut into `parts` runs the pool shares.
+    fn vertical<T: Cost>(
+        &mut self,
+        y: usize,
+        crow: &[T],
+        srow: Option<&mut [u16]>,
+        assign: bool,
+        parts: usize,
+    ) {
         let (w, n, k) = (self.w, self.n, self.dxs.len());
         let (p1, avx2, pad) = (self.p1, self.avx2, n + 2);
         let g = &self.gray[y * w..(y + 1) * w];
         let py = self.state.last;
         let (prev, prev_min) = (&self.state.l, &self.state.min);
-        let (cur, cur_min) = (&mut self.cur.l, &mut self.cur.min);
-        for x in 0..w {
-            let c = &crow[x * n..(x + 1) * n];
-            let s = &mut srow[x * n..(x + 1) * n];
-            for (j, &dx) in self.dxs.iter().enumerate() {
-                let o = (x * k + j) * pad;
-                let line = &mut cur[o..o + pad];
-                let px = x as isize - dx;
-                let first_path = assign && j == 0;
-                cur_min[x * k + j] = match py {
-                    Some(py) if px >= 0 && px < w as isize => {
-                        let px = px as usize;
-                        let p2x = self.p2t[g[x].abs_diff(self.gray[py * w + px]) as usize];
-                        let (po, pm) = ((px * k + j) * pad, prev_min[px * k + j]);
-                        if first_path {
-                            step::<T, true>(avx2, c, &prev[po..po + pad], line, s, p1, p2x, pm)
-                        } else {
-                            step::<T, false>(avx2, c, &prev[po..po + pad], line, s, p1, p2x, pm)
-                        }
-                    }
-                    _ if first_path => start::<T, true>(c, line, s),
-                    _ => start::<T, false>(c, line, s),
+        let (dxs, p2t, gray) = (self.dxs, &self.p2t, self.gray);
+        // The vertical and diagonal paths of the pixels from `x0`, into their slices of the
+        // new line state, its minima and the sums (or a scratch curve).
+        let run =
+            |x0: usize, cur: &mut [u16], cur_min: &mut [u16], mut srow: Option<&mut [u16]>| {
+                let mut scratch = if srow.is_none() {
+                    vec![0u16; n]
+                } else {
+                    Vec::new()
                 };
+                for i in 0..cur_min.len() / k.max(1) {
+                    let x = x0 + i;
+                    let c = &crow[x * n..(x + 1) * n];
+                    let s = match srow.as_deref_mut() {
+                        Some(r) => &mut r[i * n..(i + 1) * n],
+                        None => &mut scratch[..],
+                    };
+                    for (j, &dx) in dxs.iter().enumerate() {
+                        let o = (i * k + j) * pad;
+                        let line = &mut cur[o..o + pad];
+                        let px = x as isize - dx;
+                        let first_path = assign && j == 0;
+                        cur_min[i * k + j] = match py {
+                            Some(py) if px >= 0 && px < w as isize => {
+                                let px = px as usize;
+                                let p2x = p2t[g[x].abs_diff(gray[py * w + px]) as usize];
+                                let (po, pm) = ((px * k + j) * pad, prev_min[px * k + j]);
+                                let pl = &prev[po..po + pad];
+                                if first_path {
+                                    step::<T, true>(avx2, c, pl, line, s, p1, p2x, pm)
+                                } else {
+                                    step::<T, false>(avx2, c, pl, line, s, p1, p2x, pm)
+                                }
+                            }
+                            _ if first_path => start::<T, true>(c, line, s),
+                            _ => start::<T, false>(c, line, s),
+                        };
+                    }
+                }
+            };
+        let (cur, cur_min) = (&mut self.cur.l, &mut self.cur.min);
+        match srow {
+            Some(srow) => run(0, cur, cur_min, Some(&mut srow[..w * n])),
+            None => {
+                let run_px = w.div_ceil(parts.max(1)).max(1);
+                cur.par_chunks_mut(run_px * k * pad)
+                    .zip(cur_min.par_chunks_mut(run_px * k))
+                    .enumerate()
+                    .for_each(|(r, (cur, cur_min))| run(r * run_px, cur, cur_min, None));
             }
         }
         self.cur.last = Some(y);
         std::mem::swap(&mut self.state, &mut self.cur);
-        if !horizontal {
-            return;
-        }
+    }
+
+    /// The horizontal path along row `y` (left to right top-down, else right to left), added
+    /// into `srow`.
+    fn horizontal<T: Cost>(&mut self, y: usize, crow: &[T], srow: &mut [u16]) {
+        let (w, n, p1, avx2) = (self.w, self.n, self.p1, self.avx2);
+        let g = &self.gray[y * w..(y + 1) * w];
         let xs: Box<dyn Iterator<Item = usize>> = if self.down {
             Box::new(0..w)
         } else {

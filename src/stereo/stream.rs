@@ -33,6 +33,11 @@ pub fn block_rows(h: usize, paths: u8) -> usize {
     ((h as f64 * k / 2.0).sqrt().ceil() as usize).clamp(1, h.max(1))
 }
 
+/// Runs of pixels each row of pass 1 is cut into, so that both threads share its sweep while
+/// one of them also computes the next row's costs (one sweep with a cost row beside it left a
+/// thread idle for about half of pass 1).
+const PASS1_RUNS: usize = 4;
+
 /// Bytes the streamed aggregation of a `w × h × n` volume of `cost_bytes`-byte costs holds at
 /// once, with `block` rows a block: the checkpoints, the block's two partial sums, the two
 /// sweeps' line buffers, four cost rows.
@@ -79,7 +84,6 @@ pub fn aggregate_blocks<R>(
     let mut checkpoints: Vec<Option<Lines>> = vec![None; blocks];
     {
         let mut up = Sweep::new(gray, w, n, params, false);
-        let mut scratch = vec![0u16; row_len];
         let (mut cur, mut next) = (cost_row(), cost_row());
         // `block` ≤ h: the first row of block 1, or h when there is one block.
         let first = block;
@@ -96,7 +100,7 @@ pub fn aggregate_blocks<R>(
                         src.fill_row(y - 1, &mut next);
                     }
                 },
-                || up.row(y, &cur, &mut scratch, true, false),
+                || up.row_state(y, &cur, PASS1_RUNS),
             );
             std::mem::swap(&mut cur, &mut next);
         }
