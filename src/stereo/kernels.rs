@@ -23,10 +23,10 @@ impl Cost for u16 {}
 /// Left to itself the compiler vectorises the recurrence 64 disparities a step and finishes the
 /// rest one at a time, with a mispredicted branch each: at 240 disparities 48 of them went that
 /// way and took most of the matcher's time (a 1482×1000 pair: 1.8 s at 120 disparities, 0.24 s
-/// at 128). Where the count is not a multiple of 64 the recurrence runs over chunks of this
-/// fixed length instead, each vectorised whole; a count that is not a multiple of [`LANES`] ends
-/// with one chunk that overlaps the one before (those lanes are computed again, to the same
-/// values, and not added twice).
+/// at 128). So that loop now covers only the largest multiple of 64, and the rest runs over
+/// chunks of this fixed length, each vectorised whole; a rest that is not a multiple of
+/// [`LANES`] ends with one chunk that overlaps the one before (those lanes are computed again,
+/// to the same values, and not added twice).
 const LANES: usize = 16;
 
 /// One chunk of [`step_impl`]: `L` for the disparities of `cost`, from the predecessor's
