@@ -131,6 +131,15 @@ impl Lines {
     }
 }
 
+/// Where [`Sweep::vertical`] puts the paths' costs.
+enum Target<'s> {
+    /// Added into the row's sums (with `assign`, the first path overwrites them).
+    Sums { row: &'s mut [u16], assign: bool },
+    /// Nowhere (each pixel's go to a scratch curve): the line state only, the pixels cut into
+    /// `parts` runs that the thread pool shares (the paths read only the row before).
+    StateOnly { parts: usize },
+}
+
 /// One sweep direction over rows given one at a time, in order (top-down when `down`), from
 /// any [`Lines`] state: the full-volume aggregation and the streamed one run the same steps.
 pub struct Sweep<'a> {
@@ -181,7 +190,14 @@ impl<'a> Sweep<'a> {
         assign: bool,
         horizontal: bool,
     ) {
-        self.vertical(y, crow, Some(&mut *srow), assign, 1);
+        self.vertical(
+            y,
+            crow,
+            Target::Sums {
+                row: &mut *srow,
+                assign,
+            },
+        );
         if horizontal {
             self.horizontal(y, crow, srow);
         }
@@ -191,25 +207,19 @@ impl<'a> Sweep<'a> {
     /// go to a scratch curve that stays in the core's cache), the pixels cut into `parts` runs
     /// that the thread pool shares (the vertical and diagonal paths read only the row before).
     pub fn row_state<T: Cost>(&mut self, y: usize, crow: &[T], parts: usize) {
-        self.vertical(y, crow, None, false, parts);
+        self.vertical(y, crow, Target::StateOnly { parts });
     }
 
-    /// The vertical and diagonal paths of row `y` into the next line state (and into `srow`,
-    /// if given, else a scratch curve per run), the pixels cut into `parts` runs the pool shares.
-    fn vertical<T: Cost>(
-        &mut self,
-        y: usize,
-        crow: &[T],
-        srow: Option<&mut [u16]>,
-        assign: bool,
-        parts: usize,
-    ) {
+    /// The vertical and diagonal paths of row `y` into the next line state, and their costs
+    /// `into` the row's sums or nowhere.
+    fn vertical<T: Cost>(&mut self, y: usize, crow: &[T], into: Target<'_>) {
         let (w, n, k) = (self.w, self.n, self.dxs.len());
         let (p1, avx2, pad) = (self.p1, self.avx2, n + 2);
         let g = &self.gray[y * w..(y + 1) * w];
         let py = self.state.last;
         let (prev, prev_min) = (&self.state.l, &self.state.min);
         let (dxs, p2t, gray) = (self.dxs, &self.p2t, self.gray);
+        let assign = matches!(into, Target::Sums { assign: true, .. });
         // The vertical and diagonal paths of the pixels from `x0`, into their slices of the
         // new line state, its minima and the sums (or a scratch curve).
         let run =
@@ -250,9 +260,9 @@ impl<'a> Sweep<'a> {
                 }
             };
         let (cur, cur_min) = (&mut self.cur.l, &mut self.cur.min);
-        match srow {
-            Some(srow) => run(0, cur, cur_min, Some(&mut srow[..w * n])),
-            None => {
+        match into {
+            Target::Sums { row, .. } => run(0, cur, cur_min, Some(&mut row[..w * n])),
+            Target::StateOnly { parts } => {
                 let run_px = w.div_ceil(parts.max(1)).max(1);
                 cur.par_chunks_mut(run_px * k * pad)
                     .zip(cur_min.par_chunks_mut(run_px * k))
