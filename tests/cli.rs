@@ -1439,10 +1439,10 @@ fn a_write_that_fails_midway_exits_1_and_leaves_nothing() {
     assert!(left.is_empty(), "left behind: {left:?}\n{err}");
 }
 
-/// GDC with exact hints (32 scan lines of the sample's GT): its Avg does not rise over the
-/// matcher's (it did before the leash: 1.206 → 1.211 px; 1.111 with it), and the hint pixels
-/// keep their exact values (the error summed over all pixels equals the sum away from the
-/// hints). Its bad-3 still rises (5.54 → 5.80 %): docs/BENCHMARKS.md.
+/// GDC with exact hints (32 scan lines of the sample's GT): neither its Avg nor its bad-3
+/// rises over the matcher's (before the leash 1.206 → 1.211 px; with it 1.111 px but bad-3
+/// 5.54 → 5.80 %; with the relocation of far hints 1.072 px / 5.41 %), and the hint pixels keep
+/// their exact values (the error summed over all pixels equals the sum away from the hints).
 #[test]
 fn gdc_with_exact_scan_lines_does_not_raise_the_error() {
     let d = tempfile::tempdir().unwrap();
@@ -1463,6 +1463,11 @@ fn gdc_with_exact_scan_lines_does_not_raise_the_error() {
     let m = &j["runs"][0]["metrics"];
     let avg = m["all"]["avg"].as_f64().unwrap();
     assert!(avg < base, "GDC Avg {avg} over the matcher's {base}");
+    let base3 = j["base"]["metrics"]["all"]["bad3"].as_f64().unwrap();
+    let bad3 = m["all"]["bad3"].as_f64().unwrap();
+    assert!(bad3 < base3, "GDC bad-3 {bad3} over the matcher's {base3}");
+    let relocated = j["runs"][0]["gdc"]["relocated"].as_u64().unwrap();
+    assert!(relocated > 0, "no hint relocated");
     let sum = |r: &str| m[r]["avg"].as_f64().unwrap() * m[r]["count"].as_f64().unwrap();
     assert!(m["all"]["count"].as_u64() > m["noguide"]["count"].as_u64());
     let at_hints = sum("all") - sum("noguide");

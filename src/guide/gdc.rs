@@ -27,6 +27,16 @@
 //!    78 % of the pixels GDC made wrong by > 3 px lie within 3 px of a GT depth edge, 1–7 rows
 //!    from the nearest line, and had moved 8 px on average from a D that was right (0.48 px).
 //!    The leash lets a correction fade with graph distance from its hints.
+//! 5. The drag itself is cut where the hints say so (`--gdc-relocate`, default 0.2): an anchor
+//!    whose hint is more than that fraction of D away from D, while most of the ten or so
+//!    anchors nearest to it in the image (within 32 px) agree with D, enters the graph at its
+//!    hint depth — its neighbours are found and its weights fitted there, on the surface it lies
+//!    on — so it no longer pulls the points of the surface D gave it. Where most nearby anchors
+//!    disagree with D, D is what is wrong there (an occluded or mismatched region), and the
+//!    anchor stays at D so that its correction spreads. Relocating every far anchor regardless
+//!    cost Avg wherever hints are dense (sample, 15 %: 0.515 → 0.803 px at 0.25), because its
+//!    wrong-D neighbours then keep their error; with the vote, the sample's 32 exact scan lines
+//!    give 1.072 px / 5.41 % against the base's 1.206 / 5.54 (1.111 / 5.80 without relocation).
 //!
 //! S³-GDC (Eq. 10) writes every node as y = C'·G_exp + (1 − C')·Z' with C' = 1 at raw points,
 //! C at expanded points and 0 elsewhere, and minimises ‖(I − W)y‖² over Z'. Taken literally y is
@@ -149,6 +159,13 @@ pub struct GdcParams {
     #[serde(default = "default_leash")]
     #[arg(id = "gdc_leash", long = "gdc-leash", default_value_t = DEFAULT_LEASH)]
     pub leash: f64,
+    /// GDC: an anchor whose hint differs from D by more than this fraction of D, where most of
+    /// the ten or so anchors nearest to it in the image agree with D, enters the graph at its
+    /// hint depth (its neighbours found and its weights fitted there) instead of among the
+    /// points of the surface D wrongly gave it. 0: every anchor at D (Eq. 9 as published).
+    #[serde(default = "default_relocate")]
+    #[arg(id = "gdc_relocate", long = "gdc-relocate", default_value_t = DEFAULT_RELOCATE)]
+    pub relocate: f32,
 }
 
 /// See [`GdcParams::leash`]. Chosen on the training scenes only (Middlebury 2001–2003, 4
@@ -159,6 +176,17 @@ pub const DEFAULT_LEASH: f64 = 0.001;
 
 fn default_leash() -> f64 {
     DEFAULT_LEASH
+}
+
+/// See [`GdcParams::relocate`]. Chosen on the training scenes only (the same 16 cases as the
+/// leash; grid 0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5;
+/// `bench/results/gdc_relocate_grid.txt`): the value with the lowest mean ratio of GDC's bad-3 to the base's (0.790 against 0.801 with
+/// none); its mean Avg ratio is within 0.001 of the lowest (0.15's), and it raises neither Avg
+/// nor bad-3 over the base, nor bad-3 over no relocation, in any of the 16.
+pub const DEFAULT_RELOCATE: f32 = 0.2;
+
+fn default_relocate() -> f32 {
+    DEFAULT_RELOCATE
 }
 
 impl Default for GdcParams {
@@ -172,6 +200,7 @@ impl Default for GdcParams {
             max_depth: 80.0,
             gate: 2.0,
             leash: DEFAULT_LEASH,
+            relocate: DEFAULT_RELOCATE,
         }
     }
 }
@@ -208,6 +237,9 @@ impl Params for GdcParams {
         if !(self.leash >= 0.0 && self.leash.is_finite()) {
             return Err(Error::param("gdc_leash", "must be a number ≥ 0"));
         }
+        if !(self.relocate >= 0.0 && self.relocate.is_finite()) {
+            return Err(Error::param("gdc_relocate", "must be a number ≥ 0"));
+        }
         Ok(())
     }
 }
@@ -225,6 +257,8 @@ pub struct GdcStats {
     pub soft: usize,
     /// Hints dropped by the gate.
     pub gated: usize,
+    /// Anchors that entered the graph at their hint depth ([`GdcParams::relocate`]).
+    pub relocated: usize,
     pub cg_iterations: usize,
     pub cg_rel_residual: f64,
     /// False where CG stopped at the iteration cap.
@@ -587,9 +621,38 @@ pub fn correct(
         }
     }
     let z: Vec<f64> = pixels.iter().map(|&i| base.data[i] as f64).collect();
+    // The depth each node enters the graph with: D, or an anchor's hint where the hint is far
+    // from D and most of the anchors nearest to it in the image agree with D
+    // ([`GdcParams::relocate`], [`anchors_agree`]).
+    let far = |node: usize| {
+        p.relocate > 0.0
+            && s[node] == 0.0
+            && (f[node] - z[node]).abs() > p.relocate as f64 * z[node]
+    };
+    // Per pixel: +1 an anchor that agrees with D, −1 one far from it, 0 no anchor.
+    let mut vote = vec![0i8; w * h];
+    for (node, &i) in pixels.iter().enumerate() {
+        if s[node] == 0.0 {
+            vote[i] = if far(node) { -1 } else { 1 };
+        }
+    }
+    let zg: Vec<f64> = (0..n)
+        .map(|node| {
+            if !far(node) {
+                return z[node];
+            }
+            if anchors_agree(&vote, w, h, pixels[node]) {
+                stats.relocated += 1;
+                f[node]
+            } else {
+                z[node]
+            }
+        })
+        .collect();
+    drop(vote);
     let pts: Vec<[f32; 3]> = pixels
         .iter()
-        .zip(&z)
+        .zip(&zg)
         .map(|(&i, &zi)| {
             let q = back_project(calib, (i % w) as f64, (i / w) as f64, zi);
             [q[0] as f32, q[1] as f32, q[2] as f32]
@@ -685,10 +748,10 @@ pub fn correct(
                 }
                 let mut zn = [0.0f64; MAX_K];
                 for (zj, &j) in zn.iter_mut().zip(&idx[..k]) {
-                    *zj = z[j as usize];
+                    *zj = zg[j as usize];
                 }
                 let mut wts = [0.0f64; MAX_K];
-                reconstruction_weights(z[i], &zn[..k], p.ridge, &mut wts[..k]);
+                reconstruction_weights(zg[i], &zn[..k], p.ridge, &mut wts[..k]);
                 cols.copy_from_slice(&idx[..k]);
                 for (v, &wj) in vs.iter_mut().zip(&wts[..k]) {
                     *v = wj as f32;
@@ -767,6 +830,40 @@ pub fn correct(
     }
     write_hints(&mut out, hints, raw);
     Ok((out, stats))
+}
+
+/// How many anchors nearest in the image vote on whether D is right around a far anchor.
+const VOTERS: usize = 10;
+
+/// How far (pixels, Chebyshev) the vote looks for them.
+const VOTE_RADIUS: usize = 32;
+
+/// Whether more of the [`VOTERS`] other anchors nearest to `pixel` in the image (rings of
+/// growing Chebyshev radius, whole rings, up to [`VOTE_RADIUS`]) agree with D (+1 in `vote`)
+/// than are far from it (−1).
+fn anchors_agree(vote: &[i8], w: usize, h: usize, pixel: usize) -> bool {
+    let (x, y) = ((pixel % w) as isize, (pixel / w) as isize);
+    let at = |xx: isize, yy: isize| -> i8 {
+        if xx >= 0 && yy >= 0 && (xx as usize) < w && (yy as usize) < h {
+            vote[yy as usize * w + xx as usize]
+        } else {
+            0
+        }
+    };
+    let (mut seen, mut sum) = (0usize, 0i32);
+    for r in 1..=VOTE_RADIUS as isize {
+        let ring = (-r..=r)
+            .flat_map(|d| [at(x + d, y - r), at(x + d, y + r)])
+            .chain((1 - r..r).flat_map(|d| [at(x - r, y + d), at(x + r, y + d)]));
+        for v in ring.filter(|&v| v != 0) {
+            seen += 1;
+            sum += v as i32;
+        }
+        if seen >= VOTERS {
+            break;
+        }
+    }
+    sum > 0
 }
 
 /// Half-width and half-height of the image window searched for a node's neighbours.
@@ -1287,6 +1384,87 @@ mod tests {
             far_strong.abs() < 0.01,
             "a strong leash keeps far points at D: {far_strong}"
         );
+    }
+
+    /// A fattened edge: a plane at 3 m (x < 16) before one at 4 m, D fattening the near one to
+    /// x < 19, exact hints on row 2. The three hints in the fattened part are 4 m, far from D.
+    /// At D they sit among the near plane's points and drag them back; relocated (most hints
+    /// around them agree with D) they leave it alone. Where most hints disagree with D (every
+    /// hint 0.5 m nearer than D), none is relocated and the correction spreads as in Eq. 9.
+    #[test]
+    fn far_hints_among_agreeing_ones_enter_the_graph_at_their_depth() {
+        let (w, h) = (32, 24);
+        let truth = Map::from_values(
+            w,
+            h,
+            (0..w * h)
+                .map(|i| if i % w < 16 { 3.0 } else { 4.0 })
+                .collect(),
+        );
+        let base = Map::from_values(
+            w,
+            h,
+            (0..w * h)
+                .map(|i| if i % w < 19 { 3.0 } else { 4.0 })
+                .collect(),
+        );
+        let mut hint = Map::invalid(w, h);
+        let mut raw = vec![false; w * h];
+        for x in 0..w {
+            hint.data[2 * w + x] = truth.data[2 * w + x];
+            raw[2 * w + x] = true;
+        }
+        let conf = Map::filled(w, h, 0.0);
+        let hints = Hints {
+            depth: &hint,
+            confidence: &conf,
+        };
+        let run = |relocate: f32, hints: &Hints| {
+            let p = GdcParams {
+                relocate,
+                ..GdcParams::default()
+            };
+            correct(&base, hints, &raw, &calib(), &p).expect("gdc")
+        };
+        // Mean error on the near plane's pixels next to the edge, rows 3–12.
+        let near_err = |m: &Map| -> f64 {
+            let px: Vec<usize> = (3..13)
+                .flat_map(|y| (10..16).map(move |x| y * w + x))
+                .collect();
+            px.iter()
+                .map(|&i| (m.data[i] - truth.data[i]).abs() as f64)
+                .sum::<f64>()
+                / px.len() as f64
+        };
+        let (plain, s0) = run(0.0, &hints);
+        let (moved, s1) = run(0.2, &hints);
+        assert_eq!((s0.relocated, s1.relocated), (0, 3));
+        assert!(
+            near_err(&plain) > 0.05,
+            "at D the far hints drag the near plane: {}",
+            near_err(&plain)
+        );
+        assert!(
+            near_err(&moved) < 0.25 * near_err(&plain),
+            "relocated: {} against {}",
+            near_err(&moved),
+            near_err(&plain)
+        );
+        // Every hint 0.5 m nearer than D: most disagree, none moves, the plane follows them.
+        let near = base.map_valid(|z| z - 0.5);
+        let mut all = Map::invalid(w, h);
+        for x in 0..w {
+            all.data[2 * w + x] = near.data[2 * w + x];
+        }
+        let hints = Hints {
+            depth: &all,
+            confidence: &conf,
+        };
+        let (out, s) = run(0.1, &hints);
+        assert_eq!(s.relocated, 0);
+        assert_eq!(out.data, run(0.0, &hints).0.data);
+        let shift = base.get(8, 4) - out.get(8, 4);
+        assert!(shift > 0.1, "the correction spreads: {shift}");
     }
 
     /// Points with C' close to 1 barely move; C' = 0 leaves plain GDC.
