@@ -18,7 +18,8 @@ use crate::guide::gsm::{GsmParams, StereoState};
 use crate::guide::{self, GuidanceId, GuideConfig, Input, Offers};
 use crate::metrics::confidence::{analyse, Truth};
 use crate::metrics::{
-    evaluate_regions, improved_percent, ConfidenceAnalysis, RegionMetrics, RegionParams, Regions,
+    evaluate_regions, improved_percent, ConfidenceAnalysis, CoverageCurve, RegionMetrics,
+    RegionParams, Regions,
 };
 use crate::scene::geometry::{calib_3d, depth_of, disparity_to_repr, repr_to_disparity};
 use crate::scene::{formats, Representation, Scene};
@@ -175,6 +176,11 @@ pub struct RunRecord {
     /// distance to the GT edge (`metrics::confidence`); `null` without GT.
     #[serde(default)]
     pub confidence_analysis: Option<ConfidenceAnalysis>,
+    /// Guidance `none` only: the metrics (over every valid-GT pixel) of the expansion's most
+    /// confident pixels at every 2 % of coverage up to its own (`metrics::coverage`), for
+    /// comparisons at matched coverage (`eval --region matched`); `null` without GT.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub coverage_curve: Option<CoverageCurve>,
     /// % of pixels whose error against the GT dropped by more than n versus the base D
     /// (keys ">2", ">1", ">0.5", ">0", in the scene's unit); `null` without base or GT, or for
     /// guidance `none`.
@@ -555,6 +561,20 @@ impl Evaluator {
         Some(analyse(&e.value, &e.confidence, &truth))
     }
 
+    /// The coverage curve of `value` with the expansion's C over every valid-GT pixel.
+    fn coverage_curve(&self, value: &Map, e: &Expansion) -> Option<CoverageCurve> {
+        let (gt, regions) = (self.scene.gt.as_ref()?, self.regions.as_ref()?);
+        crate::metrics::coverage::curve(
+            value,
+            &e.confidence,
+            &self.signal.mask(),
+            gt,
+            &regions.all,
+            self.scene.representation,
+            self.scene.calib.as_ref(),
+        )
+    }
+
     /// What made G_exp and C at pixel (x, y) for method `kind` (the contribution inspector),
     /// with the GT at the pixel when the scene has one.
     pub fn explain(
@@ -754,6 +774,9 @@ impl Evaluator {
             metrics: self.metrics(&output),
             expanded: self.expanded_stats(&expansion),
             confidence_analysis: self.confidence_analysis(&expansion),
+            coverage_curve: (guidance == guide::none::ID)
+                .then(|| self.coverage_curve(&output, &expansion))
+                .flatten(),
             improved_vs_base,
             stats,
             timings_ms: Timings {

@@ -403,3 +403,56 @@ fn rgbd_frames_take_a_base_estimate_from_base_dir() {
     let md = std::fs::read_to_string(d.path().join("e2/summary.md")).unwrap();
     assert!(md.contains("image_2.pfm"), "{md}");
 }
+
+/// `--region matched`: under guidance `none` every expansion is read at the coverage of the
+/// one covering least (ad-hoc here; `none`, the bare points, does not count), over its most
+/// confident pixels. Ad-hoc itself keeps its plain metrics there; nearest, read on its most
+/// confident share only, comes out below its own plain Avg.
+#[test]
+fn matched_coverage_reads_every_expansion_at_the_least_coverage() {
+    let d = tempfile::tempdir().unwrap();
+    let m = manifest(d.path(), &[0.3, 0.4], false);
+    let csv = |region: &str| {
+        let out = d.path().join(region);
+        ok(&[
+            "eval",
+            s(&m),
+            "--out",
+            s(&out),
+            "--expansions",
+            "none,nearest,adhoc",
+            "--guidance",
+            "none",
+            "--seeds",
+            "0",
+            "--region",
+            region,
+        ]);
+        std::fs::read_to_string(out.join("summary.csv")).unwrap()
+    };
+    let (all, matched) = (csv("all"), csv("matched"));
+    let get = |text: &str, region: &str, e: &str, metric: &str| -> f64 {
+        let key = format!(",{region},none,{e},{metric},2,");
+        let line = text
+            .lines()
+            .find(|l| l.contains(&key))
+            .unwrap_or_else(|| panic!("{key}\n{text}"));
+        line.split(',').nth(7).unwrap().parse().unwrap()
+    };
+    let own = get(&all, "all", "adhoc", "coverage");
+    assert!(own > 0.2 && own < 0.99, "ad-hoc's coverage {own}");
+    for e in ["nearest", "adhoc"] {
+        let q = get(&matched, "matched", e, "coverage");
+        assert!((q - own).abs() < 1e-6, "{e} read at {q}, not {own}");
+    }
+    let adhoc = (
+        get(&all, "all", "adhoc", "avg"),
+        get(&matched, "matched", "adhoc", "avg"),
+    );
+    assert!((adhoc.0 - adhoc.1).abs() < 1e-6, "ad-hoc {adhoc:?}");
+    let nearest = (
+        get(&all, "all", "nearest", "avg"),
+        get(&matched, "matched", "nearest", "avg"),
+    );
+    assert!(nearest.1 < nearest.0, "nearest {nearest:?}");
+}

@@ -322,7 +322,10 @@ pub(super) fn bench(a: BenchArgs) -> Result<()> {
             ));
         }
         // The same matcher streamed (what a pair over --mem-budget gets): same disparities.
-        let block_rows = stereo::stream::block_rows(scene.height(), sp.paths);
+        let block_rows = std::env::var("SD_BLOCK")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| stereo::stream::block_rows(scene.height(), sp.paths));
         time(
             &format!("stereo streamed matcher (census rows, blocks of {block_rows} rows)"),
             nd,

@@ -12,7 +12,7 @@ use crate::guide::{self, GuidanceId};
 use crate::metrics::{MetricSet, RegionMetrics};
 
 use super::stats;
-use super::FrameResult;
+use super::{FrameResult, SeedRun};
 
 /// The region a summary is computed over.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
@@ -24,6 +24,10 @@ pub enum Region {
     Edges,
     /// Pixels without a sparse point.
     Noguide,
+    /// Under guidance `none`: every valid-GT pixel, each expansion read at the coverage of the
+    /// expansion that covers least on that frame and seed (its most confident pixels, as many
+    /// as that one covers; `metrics::coverage`); other guidances and the base as `all`.
+    Matched,
 }
 
 impl Region {
@@ -32,15 +36,37 @@ impl Region {
             Region::All => "all",
             Region::Edges => "edges",
             Region::Noguide => "noguide",
+            Region::Matched => "matched",
         }
     }
     fn of(self, m: &RegionMetrics) -> &MetricSet {
         match self {
-            Region::All => &m.all,
+            Region::All | Region::Matched => &m.all,
             Region::Edges => &m.edges,
             Region::Noguide => &m.noguide,
         }
     }
+
+    /// `run`'s metrics in this region: under [`Region::Matched`] with a coverage curve, the
+    /// curve read at the frame and seed's matched coverage.
+    fn metrics_of(self, f: &FrameResult, run: &SeedRun) -> Option<MetricSet> {
+        let curve = run.run.coverage_curve.as_ref();
+        match (self, curve) {
+            (Region::Matched, Some(c)) => c.at(matched_coverage(f, run.seed)?),
+            _ => Some(self.of(run.run.metrics.as_ref()?).clone()),
+        }
+    }
+}
+
+/// The coverage that [`Region::Matched`] reads every expansion at on frame `f` and `seed`: the
+/// least own coverage among the expansions (other than `none`, which only holds the sparse
+/// points) that have a coverage curve.
+pub fn matched_coverage(f: &FrameResult, seed: u64) -> Option<f64> {
+    f.runs
+        .iter()
+        .filter(|r| r.seed == seed && r.run.expansion != expand::none::ID)
+        .filter_map(|r| r.run.coverage_curve.as_ref()?.own())
+        .min_by(f64::total_cmp)
 }
 
 /// A metric a summary reports.
@@ -165,7 +191,7 @@ impl Method {
                 .runs
                 .iter()
                 .filter(|s| s.run.guidance == g && Some(s.run.expansion) == self.expansion)
-                .filter_map(|s| Some((s.seed, (metric.get)(region.of(s.run.metrics.as_ref()?))?)))
+                .filter_map(|s| Some((s.seed, (metric.get)(&region.metrics_of(f, s)?)?)))
                 .collect(),
         }
     }

@@ -7,6 +7,7 @@
 //! what cannot be computed is `null`.
 
 pub mod confidence;
+pub mod coverage;
 pub mod improved;
 pub mod regions;
 
@@ -16,6 +17,7 @@ use crate::scene::{Calib, Representation};
 use crate::Map;
 
 pub use confidence::ConfidenceAnalysis;
+pub use coverage::CoverageCurve;
 pub use improved::improved_percent;
 pub use regions::{RegionParams, Regions};
 
@@ -85,83 +87,151 @@ pub fn evaluate(
             pairs.push((pred.data[i] as f64, gt.data[i] as f64));
         }
     }
-    let mut m = MetricSet {
-        count: pairs.len(),
-        coverage: pairs.len() as f64 / region.max(1) as f64,
-        ..Default::default()
-    };
-    if pairs.is_empty() {
-        return m;
+    evaluate_pairs(&pairs, region, repr, calib)
+}
+
+/// The metrics of `(prediction, GT)` pairs out of a region of `region` valid-GT pixels.
+pub fn evaluate_pairs(
+    pairs: &[(f64, f64)],
+    region: usize,
+    repr: Representation,
+    calib: Option<&Calib>,
+) -> MetricSet {
+    let terms = Terms::new(pairs, repr, calib);
+    let mut sums = Sums::default();
+    for &(p, g) in pairs {
+        terms.add(&mut sums, p, g);
     }
-    // Disparity metrics.
-    // Disparity metrics need disparity, or depth and a stereo calibration. A single estimate
-    // that has no disparity (depth ≤ 0) is left out rather than voiding the metrics.
-    let stereo = calib.is_some_and(|c| c.has_stereo());
-    let disp: Option<Vec<(f64, f64)>> = (repr == Representation::Disparity || stereo).then(|| {
-        pairs
-            .iter()
-            .filter_map(|&(p, g)| {
-                Some((to_disparity(p, repr, calib)?, to_disparity(g, repr, calib)?))
-            })
-            .collect()
-    });
-    if let Some(d) = disp.filter(|d| !d.is_empty()) {
-        let n = d.len() as f64;
-        let err: Vec<f64> = d.iter().map(|(p, g)| (p - g).abs()).collect();
-        let pct = |t: f64| Some(100.0 * err.iter().filter(|&&e| e > t).count() as f64 / n);
-        m.avg = Some(err.iter().sum::<f64>() / n);
-        m.bad1 = pct(1.0);
-        m.bad2 = pct(2.0);
-        m.bad3 = pct(3.0);
-        m.bad4 = pct(4.0);
-        m.bad5 = pct(5.0);
-        m.d1 = Some(
-            100.0
-                * d.iter()
-                    .filter(|(p, g)| (p - g).abs() > 3.0 && (p - g).abs() > 0.05 * g.abs())
-                    .count() as f64
-                / n,
-        );
+    terms.finish(&sums, region)
+}
+
+/// How each pair adds to the metrics: which kinds apply, and the depth clamp.
+pub(crate) struct Terms<'a> {
+    repr: Representation,
+    calib: Option<&'a Calib>,
+    /// Disparity metrics need disparity, or depth and a stereo calibration.
+    disparity: bool,
+    /// Depth metrics need depth, or disparity and a stereo calibration.
+    depth: bool,
+    /// Predicted depth is clamped to [½·min, 2·max] of the GT depth of `pairs`, so that a
+    /// disparity at or below -doffs does not make an infinite depth.
+    lo: f64,
+    hi: f64,
+}
+
+/// Running sums of every metric's per-pixel terms (so a metric set can be read after any
+/// prefix of an order of the pixels, [`coverage`]).
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Sums {
+    count: usize,
+    /// Pairs with a disparity, their summed error, and the counts over 1…5 px and KITTI's D1.
+    disparity: usize,
+    error: f64,
+    bad: [usize; 5],
+    d1: usize,
+    /// Pairs whose GT has no depth (the depth metrics are then `null`).
+    no_depth: usize,
+    sq: f64,
+    abs: f64,
+    rel: f64,
+    sq_rel: f64,
+    inv_sq: f64,
+    delta: [usize; 3],
+}
+
+impl<'a> Terms<'a> {
+    pub(crate) fn new(
+        pairs: &[(f64, f64)],
+        repr: Representation,
+        calib: Option<&'a Calib>,
+    ) -> Self {
+        let stereo = calib.is_some_and(|c| c.has_stereo());
+        let depth = repr == Representation::Depth || stereo;
+        let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+        if depth {
+            for z in pairs.iter().filter_map(|&(_, g)| to_depth(g, repr, calib)) {
+                lo = lo.min(z);
+                hi = hi.max(z);
+            }
+        }
+        Terms {
+            repr,
+            calib,
+            disparity: repr == Representation::Disparity || stereo,
+            depth,
+            lo: lo * 0.5,
+            hi: hi * 2.0,
+        }
     }
-    // Depth metrics (predicted depth clamped to [½·min, 2·max] of the evaluated GT depth, so a
-    // disparity at or below -doffs does not make an infinite depth).
-    let gt_depth: Option<Vec<f64>> = (repr == Representation::Depth || stereo)
-        .then(|| {
-            pairs
-                .iter()
-                .map(|&(_, g)| to_depth(g, repr, calib))
-                .collect::<Option<Vec<f64>>>()
-        })
-        .flatten();
-    if let Some(gz) = gt_depth {
-        let lo = gz.iter().copied().fold(f64::INFINITY, f64::min) * 0.5;
-        let hi = gz.iter().copied().fold(0.0, f64::max) * 2.0;
-        let pz: Vec<f64> = pairs
-            .iter()
-            .map(|&(p, _)| match repr {
-                Representation::Depth => p.clamp(lo, hi),
-                Representation::Disparity => to_depth(p, repr, calib).unwrap_or(hi).clamp(lo, hi),
-            })
-            .collect();
-        let n = gz.len() as f64;
-        let mean = |f: &dyn Fn(f64, f64) -> f64| {
-            pz.iter().zip(&gz).map(|(&p, &g)| f(p, g)).sum::<f64>() / n
+
+    /// Adds one pair's terms. A single estimate that has no disparity (depth ≤ 0) is left out
+    /// of the disparity metrics rather than voiding them.
+    pub(crate) fn add(&self, s: &mut Sums, p: f64, g: f64) {
+        let (repr, calib) = (self.repr, self.calib);
+        s.count += 1;
+        if self.disparity {
+            if let (Some(pd), Some(gd)) =
+                (to_disparity(p, repr, calib), to_disparity(g, repr, calib))
+            {
+                let e = (pd - gd).abs();
+                s.disparity += 1;
+                s.error += e;
+                for (t, b) in s.bad.iter_mut().enumerate() {
+                    *b += (e > (t + 1) as f64) as usize;
+                }
+                s.d1 += (e > 3.0 && e > 0.05 * gd.abs()) as usize;
+            }
+        }
+        if self.depth {
+            let Some(gz) = to_depth(g, repr, calib) else {
+                s.no_depth += 1;
+                return;
+            };
+            let pz = match repr {
+                Representation::Depth => p.clamp(self.lo, self.hi),
+                Representation::Disparity => to_depth(p, repr, calib)
+                    .unwrap_or(self.hi)
+                    .clamp(self.lo, self.hi),
+            };
+            s.sq += (pz - gz).powi(2);
+            s.abs += (pz - gz).abs();
+            s.rel += (pz - gz).abs() / gz;
+            s.sq_rel += (pz - gz).powi(2) / gz;
+            s.inv_sq += (1000.0 / pz - 1000.0 / gz).powi(2);
+            for (k, d) in s.delta.iter_mut().enumerate() {
+                *d += ((pz / gz).max(gz / pz) < 1.25f64.powi(k as i32 + 1)) as usize;
+            }
+        }
+    }
+
+    /// The metric set of what `s` summed, out of `region` valid-GT pixels.
+    pub(crate) fn finish(&self, s: &Sums, region: usize) -> MetricSet {
+        let mut m = MetricSet {
+            count: s.count,
+            coverage: s.count as f64 / region.max(1) as f64,
+            ..Default::default()
         };
-        m.rmse = Some(mean(&|p, g| (p - g).powi(2)).sqrt());
-        m.mae = Some(mean(&|p, g| (p - g).abs()));
-        m.abs_rel = Some(mean(&|p, g| (p - g).abs() / g));
-        m.sq_rel = Some(mean(&|p, g| (p - g).powi(2) / g));
-        m.irmse = Some(mean(&|p, g| (1000.0 / p - 1000.0 / g).powi(2)).sqrt());
-        let delta = |k: i32| {
-            Some(mean(&|p, g| {
-                ((p / g).max(g / p) < 1.25f64.powi(k)) as u8 as f64
-            }))
-        };
-        m.delta1 = delta(1);
-        m.delta2 = delta(2);
-        m.delta3 = delta(3);
+        if s.count == 0 {
+            return m;
+        }
+        if self.disparity && s.disparity > 0 {
+            let n = s.disparity as f64;
+            let pct = |c: usize| Some(100.0 * c as f64 / n);
+            m.avg = Some(s.error / n);
+            [m.bad1, m.bad2, m.bad3, m.bad4, m.bad5] = s.bad.map(pct);
+            m.d1 = pct(s.d1);
+        }
+        if self.depth && s.no_depth == 0 {
+            let n = s.count as f64;
+            m.rmse = Some((s.sq / n).sqrt());
+            m.mae = Some(s.abs / n);
+            m.abs_rel = Some(s.rel / n);
+            m.sq_rel = Some(s.sq_rel / n);
+            m.irmse = Some((s.inv_sq / n).sqrt());
+            [m.delta1, m.delta2, m.delta3] = s.delta.map(|d| Some(d as f64 / n));
+        }
+        m
     }
-    m
 }
 
 /// Evaluates every region.
