@@ -10,6 +10,7 @@
 //! `eval --region matched` reads each curve at the coverage of the expansion that covers
 //! least on that frame and seed ([`CoverageCurve::at`]).
 
+use rayon::slice::ParallelSliceMut;
 use serde::{Deserialize, Serialize};
 
 use super::{MetricSet, Sums, Terms};
@@ -49,44 +50,43 @@ pub fn curve(
     repr: Representation,
     calib: Option<&Calib>,
 ) -> Option<CoverageCurve> {
-    let valid: Vec<usize> = (0..gt.len())
-        .filter(|&i| region[i] && !gt.data[i].is_nan())
-        .collect();
-    if valid.is_empty() {
+    let valid = |i: usize| region[i] && !gt.data[i].is_nan();
+    let n = (0..gt.len()).filter(|&i| valid(i)).count();
+    if n == 0 {
         return None;
     }
-    // Sort key: sparse points first, then C descending (NaN C last), then the scramble.
-    let mut covered: Vec<(bool, f32, u64, usize)> = valid
-        .iter()
-        .copied()
-        .filter(|&i| !value.data[i].is_nan())
-        .map(|i| {
-            let c = confidence.data[i];
-            (
-                !source[i],
-                if c.is_nan() { f32::INFINITY } else { -c },
-                scramble(i),
-                i,
-            )
-        })
+    // One sort key per covered pixel (12 bytes with its index): sparse points first, then C
+    // descending (NaN C last), then the scramble.
+    let key = |i: usize| {
+        let c = confidence.data[i];
+        // C's bits in an order that sorts descending: positive floats compare as their bits.
+        let c_desc = if c.is_nan() {
+            u32::MAX
+        } else {
+            let b = c.to_bits();
+            let ascending = if b >> 31 == 1 { !b } else { b | 1 << 31 };
+            !ascending
+        };
+        ((!source[i]) as u64) << 63 | (c_desc as u64) << 31 | scramble(i) >> 33
+    };
+    let mut covered: Vec<(u64, u32)> = (0..gt.len())
+        .filter(|&i| valid(i) && !value.data[i].is_nan())
+        .map(|i| (key(i), i as u32))
         .collect();
-    covered.sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2)));
-    let pairs: Vec<(f64, f64)> = covered
-        .iter()
-        .map(|&(.., i)| (value.data[i] as f64, gt.data[i] as f64))
-        .collect();
-    let n = valid.len();
+    covered.par_sort_unstable();
+    let pair = |&(_, i): &(u64, u32)| (value.data[i as usize] as f64, gt.data[i as usize] as f64);
     // One pass in priority order, the metrics read at every STEP of coverage and at the end.
     // The depth clamp's bounds are those of all the covered pixels (the plain metrics' at
     // the last point).
-    let terms = Terms::new(&pairs, repr, calib);
+    let terms = Terms::new(covered.iter().map(|c| pair(c).1), repr, calib);
     let mut sums = Sums::default();
     let mut metrics = Vec::new();
     let mut next = 1usize;
-    for (done, &(p, g)) in pairs.iter().enumerate() {
+    for (done, c) in covered.iter().enumerate() {
+        let (p, g) = pair(c);
         terms.add(&mut sums, p, g);
         let at = done + 1;
-        if at < pairs.len() && at as f64 >= (next as f64 * STEP * n as f64).round() {
+        if at < covered.len() && at as f64 >= (next as f64 * STEP * n as f64).round() {
             metrics.push(terms.finish(&sums, n));
             while (next as f64 * STEP * n as f64).round() <= at as f64 {
                 next += 1;

@@ -97,7 +97,7 @@ pub fn evaluate_pairs(
     repr: Representation,
     calib: Option<&Calib>,
 ) -> MetricSet {
-    let terms = Terms::new(pairs, repr, calib);
+    let terms = Terms::new(pairs.iter().map(|p| p.1), repr, calib);
     let mut sums = Sums::default();
     for &(p, g) in pairs {
         terms.add(&mut sums, p, g);
@@ -140,8 +140,9 @@ pub(crate) struct Sums {
 }
 
 impl<'a> Terms<'a> {
+    /// The terms for pairs whose GT values are `gt`.
     pub(crate) fn new(
-        pairs: &[(f64, f64)],
+        gt: impl Iterator<Item = f64>,
         repr: Representation,
         calib: Option<&'a Calib>,
     ) -> Self {
@@ -149,7 +150,7 @@ impl<'a> Terms<'a> {
         let depth = repr == Representation::Depth || stereo;
         let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
         if depth {
-            for z in pairs.iter().filter_map(|&(_, g)| to_depth(g, repr, calib)) {
+            for z in gt.filter_map(|g| to_depth(g, repr, calib)) {
                 lo = lo.min(z);
                 hi = hi.max(z);
             }
