@@ -476,3 +476,60 @@ fn points_models_that_break_the_contract_are_refused() {
     });
     assert!(err(&channels).contains("[1, 3, H, W]"));
 }
+
+/// The confidence floor (`--s3-min-c`): pixels whose C is below it are left unexpanded, the
+/// others keep their value and C exactly, the sparse points stay; the inspector says "below the
+/// floor" where the floor took a pixel, and otherwise gives the map's values.
+#[test]
+fn the_confidence_floor_leaves_low_c_pixels_unexpanded() {
+    use superdense::expand::explain::Rule;
+    use superdense::expand::s3::{S3Expander, S3Params};
+    use superdense::expand::Expander;
+    let (img, signal) = scene();
+    let with = |min_confidence: f32| {
+        S3Expander::new(&S3Params {
+            min_confidence,
+            ..S3Params::default()
+        })
+        .unwrap()
+    };
+    let (none, floored) = (with(0.0), with(0.6));
+    let (a, b) = (
+        none.expand(&img, &signal).unwrap(),
+        floored.expand(&img, &signal).unwrap(),
+    );
+    let source = signal.mask();
+    let (mut kept, mut dropped) = (0, 0);
+    for i in 0..a.value.data.len() {
+        let (c, v) = (a.confidence.data[i], a.value.data[i]);
+        if source[i] || c >= 0.6 {
+            assert_eq!(
+                (b.value.data[i].to_bits(), b.confidence.data[i]),
+                (v.to_bits(), c),
+                "pixel {i}"
+            );
+            kept += 1;
+        } else if c > 0.0 {
+            assert!(
+                b.value.data[i].is_nan() && b.confidence.data[i] == 0.0,
+                "pixel {i}"
+            );
+            dropped += 1;
+        }
+    }
+    assert!(kept > 60 && dropped > 0, "kept {kept}, dropped {dropped}");
+    for y in 0..signal.height {
+        for x in 0..signal.width {
+            let e = floored.explain(&img, &signal, x, y).unwrap();
+            let i = y * signal.width + x;
+            let below = !source[i] && a.confidence.data[i] > 0.0 && a.confidence.data[i] < 0.6;
+            assert_eq!(e.rule == Rule::BelowFloor, below, "({x}, {y})");
+            assert_eq!(e.confidence, b.confidence.data[i], "({x}, {y})");
+        }
+    }
+    let p = S3Params {
+        min_confidence: 1.5,
+        ..S3Params::default()
+    };
+    assert!(S3Expander::new(&p).is_err(), "a floor above 1 is refused");
+}

@@ -158,6 +158,9 @@ pub fn window(ctx: &egui::Context, st: &AppState, thumbs: &mut Thumbs, out: &mut
                         Rule::Nearest => "the nearest point's value (no merging)",
                         Rule::Source => "a sparse point: its own value, C = 1",
                         Rule::Empty => "no patch covers this pixel",
+                        Rule::BelowFloor => {
+                            "Eq. 1 over the covering patches, C below the floor (--s3-min-c): left unexpanded"
+                        }
                     };
                     ui.label(rule);
                     ui.label(format!(

@@ -24,6 +24,9 @@ pub enum Rule {
     Source,
     /// Nothing covers the pixel.
     Empty,
+    /// Eq. 1 over the covering patches gave a C (Eq. 2) below the method's floor
+    /// (`--s3-min-c`): the pixel is left unexpanded.
+    BelowFloor,
 }
 
 /// One point whose patch covers the pixel.

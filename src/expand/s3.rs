@@ -20,7 +20,7 @@ use serde::{Deserialize, Serialize};
 use tract_onnx::prelude::*;
 
 use super::aggregate::{Accumulator, PatchSink};
-use super::explain::{explain_patches, Explanation};
+use super::explain::{explain_patches, Explanation, Rule};
 use super::{
     check_sizes, Common, Expander, Expansion, ExpansionId, Method, MethodInfo, MethodParams,
 };
@@ -81,9 +81,26 @@ pub struct S3Params {
     /// time per patch grows with the batch once its im2col buffers outgrow the cache.
     #[arg(id = "s3_batch", long = "s3-batch", default_value_t = 16)]
     pub batch: usize,
+    /// S³: expanded pixels whose C (Eq. 2) is below this are left unexpanded (G_exp NaN,
+    /// C 0); the sparse points stay. 0: every expanded pixel (the paper's S³).
+    #[serde(default = "default_min_confidence")]
+    #[arg(id = "s3_min_c", long = "s3-min-c", default_value_t = DEFAULT_MIN_CONFIDENCE)]
+    pub min_confidence: f32,
     /// Seed of the sample-rate draw.
     #[arg(skip)]
     pub seed: u64,
+}
+
+/// See [`S3Params::min_confidence`]. Chosen on the training scenes only (Middlebury 2001–2003,
+/// seed 0, uniform 15 % and 2 % and `lines:32`, under output guidance, GSM and GDC: 36 cases;
+/// grid 0, 0.3, 0.5, 0.6, 0.7, 0.8; `bench/results/s3_min_c_training.txt`): the value with the
+/// lowest mean ratio of Avg to that with no floor (0.978; bad-3 0.932). S³'s low-C pixels steer
+/// GSM's Eq. 7 as firmly as confident ones (h = 10): the floor mostly helps GSM (2 %: 0.446 →
+/// 0.415 px), leaves output guidance and GDC within ±0.002 px.
+pub const DEFAULT_MIN_CONFIDENCE: f32 = 0.6;
+
+fn default_min_confidence() -> f32 {
+    DEFAULT_MIN_CONFIDENCE
 }
 
 impl Default for S3Params {
@@ -93,6 +110,7 @@ impl Default for S3Params {
             sample_rate: None,
             patch: None,
             batch: 16,
+            min_confidence: DEFAULT_MIN_CONFIDENCE,
             seed: 0,
         }
     }
@@ -104,6 +122,12 @@ impl MethodParams for S3Params {
             return Err(Error::param(
                 "sample_rate",
                 format!("must be in (0, 1], got {r}"),
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.min_confidence) {
+            return Err(Error::param(
+                "s3_min_c",
+                format!("must be in [0, 1], got {}", self.min_confidence),
             ));
         }
         if self.batch == 0 || self.batch > MAX_BATCH {
@@ -742,6 +766,23 @@ impl S3Expander {
     }
 }
 
+impl S3Expander {
+    /// [`S3Params::min_confidence`] applied to an expansion.
+    fn floor(&self, mut e: Expansion, signal: &SparseSignal) -> Expansion {
+        let tau = self.params.min_confidence;
+        if tau > 0.0 {
+            let source = signal.mask();
+            for ((v, c), &raw) in e.value.data.iter_mut().zip(&mut e.confidence.data).zip(&source) {
+                if !raw && *c < tau {
+                    *v = f32::NAN;
+                    *c = 0.0;
+                }
+            }
+        }
+        e
+    }
+}
+
 impl Expander for S3Expander {
     fn name(&self) -> &'static str {
         ID.as_str()
@@ -785,7 +826,7 @@ impl Expander for S3Expander {
                 .map(|(acc, _)| acc)
                 .reduce(Accumulator::merge)
                 .unwrap_or_else(|| Accumulator::new(w, h));
-            return Ok(acc.finish(signal, chosen.len()));
+            return Ok(self.floor(acc.finish(signal, chosen.len()), signal));
         }
         let patches = self.patches(image, signal, &chosen)?;
         let acc = chosen
@@ -805,7 +846,7 @@ impl Expander for S3Expander {
             .into_iter()
             .reduce(Accumulator::merge)
             .unwrap_or_else(|| Accumulator::new(w, h));
-        Ok(acc.finish(signal, chosen.len()))
+        Ok(self.floor(acc.finish(signal, chosen.len()), signal))
     }
 
     fn explain(&self, image: &RgbImage, signal: &SparseSignal, x: usize, y: usize) -> Result<Explanation> {
@@ -832,10 +873,15 @@ impl Expander for S3Expander {
             .filter_map(|(k, &i)| Some((i, patches.get(k)?)))
             .collect();
         let p = self.patch;
-        Ok(explain_patches(self.name(), signal, near.iter().copied(), (x, y), reach, |k, pt, s| {
+        let mut e = explain_patches(self.name(), signal, near.iter().copied(), (x, y), reach, |k, pt, s| {
             if let Some(c) = by_point.get(&k) {
                 add_patch(s, pt, c, p);
             }
-        }))
+        });
+        if e.rule == Rule::Eq1 && e.confidence < self.params.min_confidence {
+            e.rule = Rule::BelowFloor;
+            (e.value, e.confidence, e.error) = (None, 0.0, None);
+        }
+        Ok(e)
     }
 }

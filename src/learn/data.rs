@@ -281,9 +281,12 @@ pub fn held_out_table(own: &[OwnScene], model: Option<PathBuf>) -> Result<Vec<Ve
     let nn = make_expander(nearest::ID, &cfg)?;
     let ah = make_expander(adhoc::ID, &cfg)?;
     let s3 = |sample_rate: Option<f32>| {
+        // Every expanded pixel (no floor): the held-out points are compared at the coverage
+        // the fits were recorded at (docs/TRAINING.md, recipe 5).
         S3Expander::new(&S3Params {
             model: model.clone(),
             sample_rate,
+            min_confidence: 0.0,
             ..Default::default()
         })
     };
