@@ -500,8 +500,7 @@ fn the_confidence_floor_leaves_low_c_pixels_unexpanded() {
     );
     let source = signal.mask();
     let (mut kept, mut dropped) = (0, 0);
-    for i in 0..a.value.data.len() {
-        let (c, v) = (a.confidence.data[i], a.value.data[i]);
+    for (i, (&v, &c)) in a.value.data.iter().zip(&a.confidence.data).enumerate() {
         if source[i] || c >= 0.6 {
             assert_eq!(
                 (b.value.data[i].to_bits(), b.confidence.data[i]),
