@@ -178,7 +178,8 @@ pub struct RunRecord {
     pub confidence_analysis: Option<ConfidenceAnalysis>,
     /// Guidance `none` only: the metrics (over every valid-GT pixel) of the expansion's most
     /// confident pixels at every 2 % of coverage up to its own (`metrics::coverage`), for
-    /// comparisons at matched coverage (`eval --region matched`); `null` without GT.
+    /// comparisons at matched coverage (`eval --region matched`); absent for the other
+    /// guidances and without GT.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub coverage_curve: Option<CoverageCurve>,
     /// % of pixels whose error against the GT dropped by more than n versus the base D

@@ -26,7 +26,8 @@ pub enum Region {
     Noguide,
     /// Under guidance `none`: every valid-GT pixel, each expansion read at the coverage of the
     /// expansion that covers least on that frame and seed (its most confident pixels, as many
-    /// as that one covers; `metrics::coverage`); other guidances and the base as `all`.
+    /// as that one covers; `metrics::coverage`); other guidances and the base as `all`. A
+    /// guidance-none run stored without a coverage curve has no value here.
     Matched,
 }
 
@@ -53,6 +54,9 @@ impl Region {
         let curve = run.run.coverage_curve.as_ref();
         match (self, curve) {
             (Region::Matched, Some(c)) => c.at(matched_coverage(f, run.seed)?),
+            // A guidance-none run recorded without a curve (an older store): no matched value,
+            // rather than its plain one under the matched label.
+            (Region::Matched, None) if run.run.guidance == guide::none::ID => None,
             _ => Some(self.of(run.run.metrics.as_ref()?).clone()),
         }
     }

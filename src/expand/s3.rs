@@ -764,9 +764,7 @@ impl S3Expander {
         }
         Ok(out)
     }
-}
 
-impl S3Expander {
     /// [`S3Params::min_confidence`] applied to an expansion.
     fn floor(&self, mut e: Expansion, signal: &SparseSignal) -> Expansion {
         let tau = self.params.min_confidence;
