@@ -960,3 +960,41 @@ fn the_in_window_file_browser_opens_a_folder_a_map_a_model_and_saves_a_table() {
     let table = std::fs::read_to_string(d.path().join("metrics.md")).expect("metrics.md saved");
     assert!(table.contains("Avg"), "{table}");
 }
+
+/// S³'s C floor in the app: with the default floor the S³ column leaves its least confident
+/// pixels out; at 0 it covers every pixel again (the paper's S³), from the same cached patches.
+#[test]
+fn the_s3_confidence_floor_changes_its_coverage() {
+    let mut h = harness();
+    wait(&mut h, "the first result", |a: &App| a.state().has_result());
+    let mut s = h.state().state().settings.clone();
+    s.expansion = s3::ID;
+    s.guidance = superdense::guide::none::ID;
+    h.state_mut().apply(Command::Settings(Box::new(s.clone())));
+    let none = superdense::guide::none::ID;
+    let s3_run = |a: &App| {
+        a.state()
+            .run_of(s3::ID)
+            .is_some_and(|r| r.record.guidance == none)
+    };
+    wait(&mut h, "the S³ result", s3_run);
+    // The run of the current settings (the table lists every cached run).
+    let coverage = |a: &App| {
+        let r = a.state().run_of(s3::ID)?;
+        (r.record.guidance == none).then(|| Some(r.record.metrics.as_ref()?.all.coverage))?
+    };
+    let floored = coverage(h.state()).unwrap();
+    let mut p: S3Params = s.params.get(s3::ID).unwrap();
+    assert_eq!(p.min_confidence, s3::DEFAULT_MIN_CONFIDENCE);
+    p.min_confidence = 0.0;
+    s.params.set(s3::ID, &p);
+    h.state_mut().apply(Command::Settings(Box::new(s)));
+    wait(&mut h, "S³ without the floor", |a| {
+        s3_run(a) && coverage(a).is_some_and(|c| c != floored)
+    });
+    let all = coverage(h.state()).unwrap();
+    assert!(
+        floored < all && all > 0.99,
+        "coverage {floored} with the floor, {all} without"
+    );
+}

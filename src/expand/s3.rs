@@ -610,6 +610,11 @@ impl Method for S3Method {
         if ui.add(slider).changed() {
             p.patch = Some(patch);
         }
+        ui.add(Slider::new(&mut p.min_confidence, 0.0..=1.0).text("C floor"))
+            .on_hover_text(
+                "merged pixels whose C is below this are left unexpanded \
+                 (--s3-min-c; 0: the paper's S³, every pixel)",
+            );
         ui.horizontal(|ui| {
             let name = p.model.as_ref().map_or(BUILTIN_LABEL.to_string(), |m| {
                 m.file_name()
