@@ -2,11 +2,12 @@
 //! valid GT, so that expansions covering different shares compare on as many pixels each.
 //!
 //! Under guidance `none` each expansion is scored only where it gives a value: ad-hoc's
-//! windows cover 35–93 % of the pixels, nearest and S³ all of them, so their plain metrics do
-//! not compare. A [`CoverageCurve`] orders the covered valid-GT pixels by priority — the sparse
-//! points first, then C descending, ties in a fixed pseudo-random order (the expectation of a
-//! random order, as the sparsification curves remove ties in proportion) — and evaluates the
-//! first ones at every [`STEP`] of coverage up to the expansion's own, which ends the curve.
+//! windows cover 35–99 % of the pixels, nearest and S³ nearly all of them, so their plain
+//! metrics do not compare. A [`CoverageCurve`] orders the covered valid-GT pixels by priority
+//! — the sparse points first, then C descending, ties in a fixed pseudo-random order (the
+//! expectation of a random order, as the sparsification curves remove ties in proportion) —
+//! and evaluates the first ones at every [`STEP`] of coverage up to the expansion's own, which
+//! ends the curve.
 //! `eval --region matched` reads each curve at the coverage of the expansion that covers
 //! least on that frame and seed ([`CoverageCurve::at`]).
 
