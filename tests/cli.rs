@@ -1393,8 +1393,8 @@ fn a_pair_over_the_memory_budget_is_refused_and_a_tight_one_streams() {
     );
     let full = d.path().join("full");
     let streamed = d.path().join("streamed");
-    ok(&["run", "--expansion", "none", "--out", s(&full)]);
-    ok(&[
+    let whole = ok(&["run", "--expansion", "none", "--out", s(&full)]);
+    let tight = ok(&[
         "run",
         "--expansion",
         "none",
@@ -1406,6 +1406,34 @@ fn a_pair_over_the_memory_budget_is_refused_and_a_tight_one_streams() {
     let base = |p: &Path| json(p)["base"]["metrics"]["all"].clone();
     assert_eq!(base(&full), base(&streamed));
     assert!(base(&full)["avg"].as_f64().is_some());
+    // The streamed run says so, and names the one-pass path set; the whole-volume run does not.
+    let said = |o: &std::process::Output| String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(
+        said(&tight).contains("the matcher streams") && said(&tight).contains("--paths 5"),
+        "{}",
+        said(&tight)
+    );
+    assert!(!said(&whole).contains("streams"), "{}", said(&whole));
+    // With 5 paths it streams too, with its own base D.
+    let five = d.path().join("five");
+    let o = ok(&[
+        "run",
+        "--expansion",
+        "none",
+        "--mem-budget",
+        "100M",
+        "--paths",
+        "5",
+        "--out",
+        s(&five),
+    ]);
+    assert!(said(&o).contains("the matcher streams") && !said(&o).contains("--paths 5"));
+    assert_ne!(base(&five), base(&full));
+    expect_bad_input(
+        &["run", "--paths", "6", "--out", s(&out)],
+        &out,
+        "4, 5 or 8",
+    );
 }
 
 /// A write that fails midway (the file-size limit reached while writing: EFBIG, the signal that

@@ -195,6 +195,36 @@ fn the_streamed_matcher_equals_the_full_volume_on_the_sample() {
         assert!(va.agg_curve == vb.agg_curve && va.curve == vb.curve);
     }
 
+    // 5 paths (one pass from the top when streamed): the same equality, and not the 8 paths' D.
+    let five = |mib: u64| PipelineConfig {
+        stereo: Some(StereoParams {
+            mem_budget_mib: mib,
+            paths: 5,
+            ..Default::default()
+        }),
+        ..Default::default()
+    };
+    let (fa, fb) = (five(2048), five(100));
+    assert!(matches!(
+        stereo_plan(&scene, &fb).unwrap(),
+        Some(Plan::Streamed { .. })
+    ));
+    let a5 = Evaluator::new(scene.clone(), signal.clone(), &fa).unwrap();
+    let b5 = Evaluator::new(scene.clone(), signal.clone(), &fb).unwrap();
+    let base5 = bits(a5.base().unwrap());
+    assert_eq!(base5, bits(b5.base().unwrap()), "base D, 5 paths");
+    assert_ne!(base5, base, "5 paths are not 8");
+    let e = ExpandConfig::default();
+    let (ra, rb) = (
+        a5.run(adhoc::ID, guide::gsm::ID, &e).unwrap(),
+        b5.run(adhoc::ID, guide::gsm::ID, &e).unwrap(),
+    );
+    assert_eq!(
+        bits(&ra.output),
+        bits(&rb.output),
+        "ad-hoc under GSM, 5 paths"
+    );
+
     let e = Evaluator::new(scene.clone(), signal, &config(10))
         .err()
         .expect("refused");
@@ -208,7 +238,7 @@ fn the_streamed_matcher_equals_the_full_volume_on_the_sample() {
 
 /// The plan for a full-size Middlebury 2014 pair (2964×2000) under the default budget: 240 and
 /// 960 disparities (the issue's `--scale 4 --max-disp 240`) stream within it; 1 200 are refused,
-/// naming the size.
+/// naming the size, unless with 5 paths (no checkpoints to hold).
 #[test]
 fn full_size_pairs_stream_within_the_default_budget() {
     use superdense::stereo::Plan;
@@ -223,4 +253,12 @@ fn full_size_pairs_stream_within_the_default_budget() {
     let refused = p.plan(2964, 2000, 1200).expect_err("over the budget");
     let msg = refused.to_string();
     assert!(msg.contains("2964x2000") && msg.contains("1200"), "{msg}");
+    let five = StereoParams {
+        paths: 5,
+        ..Default::default()
+    };
+    assert!(matches!(
+        five.plan(2964, 2000, 1200),
+        Ok(Plan::Streamed { .. })
+    ));
 }

@@ -376,7 +376,8 @@ pub struct StereoArgs {
     /// Matching cost.
     #[arg(long, value_enum, default_value_t = StereoParams::default().cost)]
     pub cost: CostKind,
-    /// SGM aggregation paths: 4 or 8.
+    /// SGM aggregation paths: 4, 5 or 8. 5 is OpenCV StereoSGBM's set (left, right and the three
+    /// from above): a pair too large for the whole volume then streams in one pass.
     #[arg(long, default_value_t = StereoParams::default().paths)]
     pub paths: u8,
     /// SGM penalty for ±1 px disparity changes (cost units, 0–255 scale).
@@ -863,6 +864,20 @@ fn evaluator(
     config: &PipelineConfig,
 ) -> Result<Evaluator> {
     config.validate()?;
+    if let (Some(stereo::Plan::Streamed { block_rows }), Some(sp)) =
+        (crate::pipeline::stereo_plan(scene, config)?, &config.stereo)
+    {
+        eprintln!(
+            "the whole cost volume is over --mem-budget {} MiB: the matcher streams in blocks of \
+             {block_rows} rows (the same disparities, more time){}",
+            sp.mem_budget_mib,
+            if sp.paths == 5 {
+                ""
+            } else {
+                "; --paths 5 (SGBM's path set) streams in one pass"
+            }
+        );
+    }
     let bar = spinner("stereo matching");
     let ev = Evaluator::new(scene.clone(), signal.clone(), config);
     bar.finish_and_clear();

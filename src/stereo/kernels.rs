@@ -162,10 +162,163 @@ pub fn step<T: Cost, const ASSIGN: bool>(
     step_impl::<T, ASSIGN>(cost, prev, cur, sum, p1, p2, prev_min)
 }
 
-/// Starts a path at a pixel (no predecessor).
-#[inline]
-pub fn start<T: Cost, const ASSIGN: bool>(cost: &[T], cur: &mut [u16], sum: &mut [u16]) -> u16 {
-    start_impl::<T, ASSIGN>(cost, cur, sum)
+/// One row of a sweep's vertical and diagonal paths (`sgm::Sweep`), as [`vertical_run`] reads
+/// it: the row's costs (`w × n`), the predecessor offsets, the intensities, and the line state
+/// after the row before (`None` at a sweep's first row), laid out `[x][path][n + 2]` with its
+/// minima `[x][path]`.
+pub struct VerticalRow<'a, T> {
+    pub costs: &'a [T],
+    pub n: usize,
+    pub dxs: &'a [isize],
+    pub gray: &'a [u8],
+    /// The row before: its intensities, line state and minima.
+    pub prev: Option<(&'a [u8], &'a [u16], &'a [u16])>,
+    pub p1: u16,
+    /// P2 by |ΔI| between a pixel and its predecessor.
+    pub p2t: &'a [u16; 256],
+    /// The first path overwrites the sums instead of adding into them.
+    pub assign: bool,
+}
+
+#[inline(always)]
+fn vertical_impl<T: Cost>(
+    r: &VerticalRow<'_, T>,
+    x0: usize,
+    cur: &mut [u16],
+    cur_min: &mut [u16],
+    sums: &mut [u16],
+    stride: usize,
+) {
+    let (n, k, w) = (r.n, r.dxs.len(), r.gray.len());
+    let pad = n + 2;
+    if k == 0 {
+        return;
+    }
+    for i in 0..cur_min.len() / k {
+        let x = x0 + i;
+        let c = &r.costs[x * n..(x + 1) * n];
+        let s = &mut sums[i * stride..i * stride + n];
+        for (j, &dx) in r.dxs.iter().enumerate() {
+            let line = &mut cur[(i * k + j) * pad..(i * k + j + 1) * pad];
+            let px = x as isize - dx;
+            let first = r.assign && j == 0;
+            cur_min[i * k + j] = match r.prev {
+                Some((pg, prev, prev_min)) if px >= 0 && (px as usize) < w => {
+                    let px = px as usize;
+                    let p2 = r.p2t[r.gray[x].abs_diff(pg[px]) as usize];
+                    let (pl, pm) = (&prev[(px * k + j) * pad..], prev_min[px * k + j]);
+                    if first {
+                        step_impl::<T, true>(c, pl, line, s, r.p1, p2, pm)
+                    } else {
+                        step_impl::<T, false>(c, pl, line, s, r.p1, p2, pm)
+                    }
+                }
+                _ if first => start_impl::<T, true>(c, line, s),
+                _ => start_impl::<T, false>(c, line, s),
+            };
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn vertical_avx2<T: Cost>(
+    r: &VerticalRow<'_, T>,
+    x0: usize,
+    cur: &mut [u16],
+    cur_min: &mut [u16],
+    sums: &mut [u16],
+    stride: usize,
+) {
+    vertical_impl(r, x0, cur, cur_min, sums, stride)
+}
+
+/// The vertical and diagonal paths of the pixels from `x0` of row `r` (as many as `cur_min`
+/// has slots for), into their slices `cur` and `cur_min` of the next line state, and into
+/// `sums`: pixel i's at `i · stride` (`stride` 0: one scratch curve for all). One call per run
+/// of pixels, so that the steps inline into one loop (a call per step cost about a third of
+/// the step's own time at 128 disparities).
+pub fn vertical_run<T: Cost>(
+    avx2: bool,
+    r: &VerticalRow<'_, T>,
+    x0: usize,
+    cur: &mut [u16],
+    cur_min: &mut [u16],
+    sums: &mut [u16],
+    stride: usize,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        // SAFETY: `avx2` is only true when `has_avx2()` confirmed the CPU supports it.
+        return unsafe { vertical_avx2(r, x0, cur, cur_min, sums, stride) };
+    }
+    let _ = avx2;
+    vertical_impl(r, x0, cur, cur_min, sums, stride)
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn horizontal_impl<T: Cost>(
+    costs: &[T],
+    n: usize,
+    gray: &[u8],
+    left_to_right: bool,
+    (p1, p2t): (u16, &[u16; 256]),
+    (prev, cur): (&mut Vec<u16>, &mut Vec<u16>),
+    sums: &mut [u16],
+) {
+    let w = gray.len();
+    let mut m = 0u16;
+    for i in 0..w {
+        let x = if left_to_right { i } else { w - 1 - i };
+        let c = &costs[x * n..(x + 1) * n];
+        let s = &mut sums[x * n..(x + 1) * n];
+        m = if i == 0 {
+            start_impl::<T, false>(c, cur, s)
+        } else {
+            let px = if left_to_right { x - 1 } else { x + 1 };
+            let p2 = p2t[gray[x].abs_diff(gray[px]) as usize];
+            step_impl::<T, false>(c, prev, cur, s, p1, p2, m)
+        };
+        std::mem::swap(prev, cur);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn horizontal_avx2<T: Cost>(
+    costs: &[T],
+    n: usize,
+    gray: &[u8],
+    left_to_right: bool,
+    p: (u16, &[u16; 256]),
+    lines: (&mut Vec<u16>, &mut Vec<u16>),
+    sums: &mut [u16],
+) {
+    horizontal_impl(costs, n, gray, left_to_right, p, lines, sums)
+}
+
+/// The horizontal path along a row of `gray.len()` pixels (`n` disparities), added into `sums`;
+/// `lines` are two padded curves of `n + 2` to swap between.
+#[allow(clippy::too_many_arguments)]
+pub fn horizontal<T: Cost>(
+    avx2: bool,
+    costs: &[T],
+    n: usize,
+    gray: &[u8],
+    left_to_right: bool,
+    p: (u16, &[u16; 256]),
+    lines: (&mut Vec<u16>, &mut Vec<u16>),
+    sums: &mut [u16],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        // SAFETY: `avx2` is only true when `has_avx2()` confirmed the CPU supports it.
+        return unsafe { horizontal_avx2(costs, n, gray, left_to_right, p, lines, sums) };
+    }
+    let _ = avx2;
+    horizontal_impl(costs, n, gray, left_to_right, p, lines, sums)
 }
 
 /// Hamming distances of one left descriptor against a run of right descriptors (the right row

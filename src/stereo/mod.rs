@@ -1,5 +1,5 @@
 //! The built-in stereo matcher: census (or AD-census) matching cost → semi-global aggregation
-//! (4 or 8 paths, P2 adapted to the image gradient) → winner-takes-all with sub-pixel
+//! (4, 5 or 8 paths, P2 adapted to the image gradient) → winner-takes-all with sub-pixel
 //! refinement and a uniqueness test → left–right consistency → speckle removal → hole filling. The cost volume is stored compactly (u8
 //! raw, u16 guided and aggregated) and every stage runs in parallel (rayon).
 //!
@@ -31,7 +31,8 @@ pub struct StereoParams {
     pub census_w: usize,
     pub census_h: usize,
     pub cost: CostKind,
-    /// 4 or 8 aggregation paths.
+    /// 4, 5 or 8 aggregation paths (5: OpenCV StereoSGBM's single-pass set, left, right and the
+    /// three from above, which the streamed matcher runs in one pass; see `sgm::halves`).
     pub paths: u8,
     /// Penalty for a ±1 disparity change between neighbours (cost units, 0–255 scale).
     pub p1: u16,
@@ -154,10 +155,10 @@ impl StereoParams {
                 ),
             ));
         }
-        if self.paths != 4 && self.paths != 8 {
+        if ![4, 5, 8].contains(&self.paths) {
             return Err(Error::param(
                 "paths",
-                format!("must be 4 or 8, got {}", self.paths),
+                format!("must be 4, 5 or 8, got {}", self.paths),
             ));
         }
         if self.p1 == 0 || self.p2 < self.p1 || self.p2 > 2000 {

@@ -1,13 +1,15 @@
-//! Semi-global aggregation (Hirschmüller 2008) over 4 or 8 paths.
+//! Semi-global aggregation (Hirschmüller 2008) over 4, 5 or 8 paths.
 //!
-//! Two threads: one sweeps the rows top to bottom (vertical and diagonal paths with line buffers,
-//! plus left-to-right along each row), the other bottom to top (plus right-to-left), each into
-//! its own sum; the sums are added at the end. The sum of
-//! all paths is a `u16` volume: with costs ≤ 255·(guidance height) and P2 ≤ 2000 it cannot overflow.
+//! Two threads, each running one [`Half`] of the paths into its own sum; the sums are added at
+//! the end. With 4 or 8 paths one sweeps the rows top to bottom (vertical and diagonal paths
+//! with line buffers, plus left-to-right along each row), the other bottom to top (plus
+//! right-to-left). With 5 (OpenCV StereoSGBM's single-pass set: left, right and the three from
+//! above) both sweep top to bottom, so a streamed run needs no second pass. The sum of all paths
+//! is a `u16` volume: with costs ≤ 255·(guidance height) and P2 ≤ 2000 it cannot overflow.
 
 use rayon::prelude::*;
 
-use super::kernels::{has_avx2, start, step, Cost};
+use super::kernels::{has_avx2, horizontal, vertical_run, Cost, VerticalRow};
 use super::volume::pool;
 use super::{StereoParams, Volume};
 
@@ -45,57 +47,46 @@ pub fn sum_halves([mut sum, other]: [Volume<u16>; 2]) -> Volume<u16> {
     sum
 }
 
-/// The aggregation as two partial sums whose total is the SGM volume: the top-down sweep with
-/// the left-to-right path, and the bottom-up sweep with the right-to-left path, computed on two
-/// threads at once. The winner-takes-all adds them on the fly, which saves a pass over memory.
+/// The aggregation as two partial sums whose total is the SGM volume, one per [`Half`] (with 4
+/// or 8 paths the top-down sweep with the left-to-right path, and the bottom-up sweep with the
+/// right-to-left path), computed on two threads at once. The winner-takes-all adds them on the fly, which saves a pass over memory.
 pub fn aggregate_halves<T: Cost>(
     cv: &Volume<T>,
     gray: &[u8],
     params: &StereoParams,
 ) -> [Volume<u16>; 2] {
     let (w, h, n) = (cv.width, cv.height, cv.ndisp);
-    // Predecessor offsets dx of the vertical (and, with 8 paths, diagonal) paths: the
-    // predecessor of (x, y) is (x − dx, y ∓ 1).
-    let dxs = path_offsets(params.paths);
     // Both sums are overwritten by the first path of each sweep, so recycled buffers need no
-    // clearing.
-    // Each half sums dxs.len() + 1 paths, each carrying the cost volume's offset once.
-    let offset = cv.offset * (dxs.len() as u32 + 1);
-    let mut sum = Volume {
+    // clearing. Each half's paths carry the cost volume's offset once each.
+    let [a, b] = halves(params.paths);
+    let part = |half: &Half| Volume {
         width: w,
         height: h,
         ndisp: n,
-        offset,
+        offset: cv.offset * half.paths(),
         data: pool::take(w * h * n),
     };
-    let mut other = Volume {
-        width: w,
-        height: h,
-        ndisp: n,
-        offset,
-        data: pool::take(w * h * n),
-    };
+    let (mut sum, mut other) = (part(&a), part(&b));
     rayon::join(
-        || sweep(cv, gray, &mut sum, params, true),
-        || sweep(cv, gray, &mut other, params, false),
+        || sweep(cv, gray, &mut sum, params, a),
+        || sweep(cv, gray, &mut other, params, b),
     );
     [sum, other]
 }
 
-/// One sweep over the rows (top-down when `down`, else bottom-up) accumulating the vertical and
-/// diagonal paths with line buffers, plus the horizontal path along each row (left-to-right when
-/// `down`, else right-to-left).
+/// One sweep over the rows in `half`'s order accumulating its vertical and diagonal paths with
+/// line buffers, plus its horizontal path along each row.
 fn sweep<T: Cost>(
     cv: &Volume<T>,
     gray: &[u8],
     sum: &mut Volume<u16>,
     params: &StereoParams,
-    down: bool,
+    half: Half,
 ) {
     let (w, h, n) = (cv.width, cv.height, cv.ndisp);
-    let mut s = Sweep::new(gray, w, n, params, down);
+    let mut s = Sweep::new(gray, w, n, params, half);
     for i in 0..h {
-        let y = if down { i } else { h - 1 - i };
+        let y = if half.down { i } else { h - 1 - i };
         s.row(
             y,
             cv.row(y),
@@ -140,14 +131,65 @@ enum Target<'s> {
     StateOnly { parts: usize },
 }
 
-/// One sweep direction over rows given one at a time, in order (top-down when `down`), from
+/// One of the aggregation's two sweeps: the order of its rows, the predecessor offsets dx of its
+/// vertical and diagonal paths (the predecessor of (x, y) is (x − dx, y ∓ 1)), and the
+/// direction of its horizontal path.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Half {
+    /// Rows top to bottom.
+    pub down: bool,
+    pub dxs: &'static [isize],
+    pub left_to_right: bool,
+}
+
+impl Half {
+    /// How many paths the half sums: its vertical and diagonal ones and its horizontal one.
+    pub fn paths(&self) -> u32 {
+        self.dxs.len() as u32 + 1
+    }
+
+    /// True for a bottom-up sweep with vertical or diagonal paths: its line state runs against
+    /// the rows' order, which the streamed matcher has to checkpoint.
+    pub fn needs_checkpoints(&self) -> bool {
+        !self.down && !self.dxs.is_empty()
+    }
+}
+
+/// The two halves of `paths` (4, 5 or 8; a validated [`StereoParams`] has one of them).
+///
+/// 4 and 8 split into a top-down sweep with the left-to-right path and a bottom-up one with the
+/// right-to-left path. 5 is OpenCV StereoSGBM's single-pass set: both halves sweep top-down,
+/// one with the vertical and top-left paths and left-to-right, the other with the top-right
+/// path and right-to-left (3 and 2 paths: the thread with 2 also computes the streamed
+/// matcher's cost rows).
+pub fn halves(paths: u8) -> [Half; 2] {
+    let (down, up): (&'static [isize], &'static [isize]) = match paths {
+        8 => (&[0, 1, -1], &[0, 1, -1]),
+        5 => (&[0, 1], &[-1]),
+        _ => (&[0], &[0]),
+    };
+    [
+        Half {
+            down: true,
+            dxs: down,
+            left_to_right: true,
+        },
+        Half {
+            down: paths == 5,
+            dxs: up,
+            left_to_right: false,
+        },
+    ]
+}
+
+/// One sweep over rows given one at a time, in its [`Half`]'s order, from
 /// any [`Lines`] state: the full-volume aggregation and the streamed one run the same steps.
 pub struct Sweep<'a> {
     gray: &'a [u8],
     w: usize,
     n: usize,
     dxs: &'static [isize],
-    down: bool,
+    left_to_right: bool,
     p1: u16,
     p2t: [u16; 256],
     avx2: bool,
@@ -158,17 +200,17 @@ pub struct Sweep<'a> {
 }
 
 impl<'a> Sweep<'a> {
-    /// A sweep over a `w`-pixel-wide, `n`-disparity volume with `params`' paths and penalties,
-    /// from no predecessor.
-    pub fn new(gray: &'a [u8], w: usize, n: usize, params: &StereoParams, down: bool) -> Self {
-        let dxs = path_offsets(params.paths);
+    /// A sweep over a `w`-pixel-wide, `n`-disparity volume with `half`'s paths and `params`'
+    /// penalties, from no predecessor.
+    pub fn new(gray: &'a [u8], w: usize, n: usize, params: &StereoParams, half: Half) -> Self {
+        let dxs = half.dxs;
         let k = dxs.len();
         Sweep {
             gray,
             w,
             n,
             dxs,
-            down,
+            left_to_right: half.left_to_right,
             p1: params.p1,
             p2t: p2_table(params.p1, params.p2),
             avx2: has_avx2(),
@@ -214,107 +256,59 @@ impl<'a> Sweep<'a> {
     /// `into` the row's sums or nowhere.
     fn vertical<T: Cost>(&mut self, y: usize, crow: &[T], into: Target<'_>) {
         let (w, n, k) = (self.w, self.n, self.dxs.len());
-        let (p1, avx2, pad) = (self.p1, self.avx2, n + 2);
-        let g = &self.gray[y * w..(y + 1) * w];
-        let py = self.state.last;
-        let (prev, prev_min) = (&self.state.l, &self.state.min);
-        let (dxs, p2t, gray) = (self.dxs, &self.p2t, self.gray);
-        let assign = matches!(into, Target::Sums { assign: true, .. });
-        // The vertical and diagonal paths of the pixels from `x0`, into their slices of the
-        // new line state, its minima and the sums (or a scratch curve).
-        let run =
-            |x0: usize, cur: &mut [u16], cur_min: &mut [u16], mut srow: Option<&mut [u16]>| {
-                let mut scratch = if srow.is_none() {
-                    vec![0u16; n]
-                } else {
-                    Vec::new()
-                };
-                for i in 0..cur_min.len() / k.max(1) {
-                    let x = x0 + i;
-                    let c = &crow[x * n..(x + 1) * n];
-                    let s = match srow.as_deref_mut() {
-                        Some(r) => &mut r[i * n..(i + 1) * n],
-                        None => &mut scratch[..],
-                    };
-                    for (j, &dx) in dxs.iter().enumerate() {
-                        let o = (i * k + j) * pad;
-                        let line = &mut cur[o..o + pad];
-                        let px = x as isize - dx;
-                        let first_path = assign && j == 0;
-                        cur_min[i * k + j] = match py {
-                            Some(py) if px >= 0 && px < w as isize => {
-                                let px = px as usize;
-                                let p2x = p2t[g[x].abs_diff(gray[py * w + px]) as usize];
-                                let (po, pm) = ((px * k + j) * pad, prev_min[px * k + j]);
-                                let pl = &prev[po..po + pad];
-                                if first_path {
-                                    step::<T, true>(avx2, c, pl, line, s, p1, p2x, pm)
-                                } else {
-                                    step::<T, false>(avx2, c, pl, line, s, p1, p2x, pm)
-                                }
-                            }
-                            _ if first_path => start::<T, true>(c, line, s),
-                            _ => start::<T, false>(c, line, s),
-                        };
-                    }
-                }
-            };
+        let pad = n + 2;
+        let row = VerticalRow {
+            costs: crow,
+            n,
+            dxs: self.dxs,
+            gray: &self.gray[y * w..(y + 1) * w],
+            prev: self.state.last.map(|py| {
+                (
+                    &self.gray[py * w..(py + 1) * w],
+                    &self.state.l[..],
+                    &self.state.min[..],
+                )
+            }),
+            p1: self.p1,
+            p2t: &self.p2t,
+            assign: matches!(into, Target::Sums { assign: true, .. }),
+        };
+        let avx2 = self.avx2;
         let (cur, cur_min) = (&mut self.cur.l, &mut self.cur.min);
         match into {
-            Target::Sums { row, .. } => run(0, cur, cur_min, Some(&mut row[..w * n])),
+            Target::Sums { row: sums, .. } => {
+                vertical_run(avx2, &row, 0, cur, cur_min, &mut sums[..w * n], n)
+            }
+            // No vertical path: no state to carry.
+            Target::StateOnly { .. } if k == 0 => {}
             Target::StateOnly { parts } => {
                 let run_px = w.div_ceil(parts.max(1)).max(1);
                 cur.par_chunks_mut(run_px * k * pad)
                     .zip(cur_min.par_chunks_mut(run_px * k))
                     .enumerate()
-                    .for_each(|(r, (cur, cur_min))| run(r * run_px, cur, cur_min, None));
+                    .for_each(|(r, (cur, cur_min))| {
+                        let mut scratch = vec![0u16; n];
+                        vertical_run(avx2, &row, r * run_px, cur, cur_min, &mut scratch, 0)
+                    });
             }
         }
         self.cur.last = Some(y);
         std::mem::swap(&mut self.state, &mut self.cur);
     }
 
-    /// The horizontal path along row `y` (left to right top-down, else right to left), added
-    /// into `srow`.
+    /// The horizontal path along row `y` (in the half's direction), added into `srow`.
     fn horizontal<T: Cost>(&mut self, y: usize, crow: &[T], srow: &mut [u16]) {
-        let (w, n, p1, avx2) = (self.w, self.n, self.p1, self.avx2);
-        let g = &self.gray[y * w..(y + 1) * w];
-        let xs: Box<dyn Iterator<Item = usize>> = if self.down {
-            Box::new(0..w)
-        } else {
-            Box::new((0..w).rev())
-        };
-        let mut m = 0u16;
-        let mut last: Option<usize> = None;
-        for x in xs {
-            let c = &crow[x * n..(x + 1) * n];
-            let s = &mut srow[x * n..(x + 1) * n];
-            m = match last {
-                None => start::<T, false>(c, &mut self.hcur, s),
-                Some(px) => step::<T, false>(
-                    avx2,
-                    c,
-                    &self.hprev,
-                    &mut self.hcur,
-                    s,
-                    p1,
-                    self.p2t[g[x].abs_diff(g[px]) as usize],
-                    m,
-                ),
-            };
-            std::mem::swap(&mut self.hprev, &mut self.hcur);
-            last = Some(x);
-        }
-    }
-}
-
-/// The predecessor offsets dx of the vertical (and, with 8 paths, diagonal) paths: the
-/// predecessor of (x, y) is (x − dx, y ∓ 1).
-pub fn path_offsets(paths: u8) -> &'static [isize] {
-    if paths == 8 {
-        &[0, 1, -1]
-    } else {
-        &[0]
+        let w = self.w;
+        horizontal(
+            self.avx2,
+            crow,
+            self.n,
+            &self.gray[y * w..(y + 1) * w],
+            self.left_to_right,
+            (self.p1, &self.p2t),
+            (&mut self.hprev, &mut self.hcur),
+            srow,
+        );
     }
 }
 
@@ -393,7 +387,7 @@ mod tests {
             data,
         };
         let gray: Vec<u8> = (0..w * h).map(|i| ((i * 37) % 200) as u8).collect();
-        for paths in [4u8, 8] {
+        for paths in [4u8, 5, 8] {
             let p = StereoParams {
                 paths,
                 p1: 5,
@@ -401,10 +395,22 @@ mod tests {
                 ..Default::default()
             };
             let got = aggregate(&cv, &gray, &p);
-            let mut dirs = vec![(1, 0), (-1, 0), (0, 1), (0, -1)];
-            if paths == 8 {
-                dirs.extend([(1, 1), (-1, 1), (1, -1), (-1, -1)]);
-            }
+            // (dx, dy): the predecessor of (x, y) is (x − dx, y − dy).
+            let dirs = match paths {
+                4 => vec![(1, 0), (-1, 0), (0, 1), (0, -1)],
+                // Left, right and the three from above.
+                5 => vec![(1, 0), (-1, 0), (0, 1), (1, 1), (-1, 1)],
+                _ => vec![
+                    (1, 0),
+                    (-1, 0),
+                    (0, 1),
+                    (0, -1),
+                    (1, 1),
+                    (-1, 1),
+                    (1, -1),
+                    (-1, -1),
+                ],
+            };
             let mut want = vec![0u32; w * h * n];
             for (dx, dy) in dirs {
                 for (a, b) in want.iter_mut().zip(path_reference(&cv, &gray, &p, dx, dy)) {

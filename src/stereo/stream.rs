@@ -12,6 +12,10 @@
 //!    previous block (with the left-to-right path), each into its own block of partial sums;
 //!    the block's rows are then handed on (winner-takes-all, or a slice).
 //!
+//! With 5 paths (OpenCV StereoSGBM's set, every path from the left, the right or above; see
+//! [`super::sgm::halves`]) no path runs against the rows' order: there is no pass 1, and one
+//! pass from the top computes each cost row once for both sweeps. Its memory grows with `W·D`.
+//!
 //! Every path sees exactly the costs and predecessors it sees in the full-volume sweeps, so the
 //! partial sums — and the disparities — are bit for bit those of [`super::sgm::aggregate_halves`]
 //! (tested below). Costs come row by row from a [`CostRows`] source (the census descriptors, or
@@ -21,16 +25,36 @@ use std::ops::Range;
 
 use super::disparity::{wta_block, WtaRow};
 use super::rows::CostRows;
-use super::sgm::{path_offsets, Lines, Sweep};
+use super::sgm::{halves, Half, Lines, Sweep};
 use super::StereoParams;
 use crate::Map;
 
+/// Rows a block has when no sweep is checkpointed (5 paths): the block's sums are all it
+/// holds, and its rows share the winner-takes-all's threads.
+const UNCHECKPOINTED_BLOCK: usize = 8;
+
+/// The vertical and diagonal paths of the sweep whose line state is checkpointed (0 with 5
+/// paths, where none is).
+fn checkpointed_paths(paths: u8) -> usize {
+    halves(paths)
+        .iter()
+        .filter(|h| h.needs_checkpoints())
+        .map(|h| h.dxs.len())
+        .sum()
+}
+
 /// The block height that holds the least: the checkpoints take H / B line states of
 /// [`Lines::bytes`] each, the two partial sums of a block 4·W·D bytes per row, so
-/// B = √(H · k / 2) for the k vertical and diagonal paths of a sweep (3 with 8 paths).
+/// B = √(H · k / 2) for the k vertical and diagonal paths of the checkpointed sweep (3 with 8
+/// paths). With none checkpointed, [`UNCHECKPOINTED_BLOCK`] rows.
 pub fn block_rows(h: usize, paths: u8) -> usize {
-    let k = path_offsets(paths).len() as f64;
-    ((h as f64 * k / 2.0).sqrt().ceil() as usize).clamp(1, h.max(1))
+    let k = checkpointed_paths(paths);
+    let rows = if k == 0 {
+        UNCHECKPOINTED_BLOCK
+    } else {
+        (h as f64 * k as f64 / 2.0).sqrt().ceil() as usize
+    };
+    rows.clamp(1, h.max(1))
 }
 
 /// Runs of pixels each row of pass 1 is cut into, so that both threads share its sweep while
@@ -42,29 +66,36 @@ const PASS1_RUNS: usize = 4;
 /// once, with `block` rows a block: the checkpoints, the block's two partial sums, the two
 /// sweeps' line buffers, four cost rows.
 pub fn bytes(w: usize, h: usize, n: usize, paths: u8, cost_bytes: usize, block: usize) -> u64 {
-    let k = path_offsets(paths).len();
-    let blocks = h.div_ceil(block.max(1));
-    let lines = Lines::bytes(w, k, n) as u64;
+    let k = checkpointed_paths(paths);
+    let checkpoints = if k == 0 {
+        0
+    } else {
+        h.div_ceil(block.max(1)) as u64 * Lines::bytes(w, k, n) as u64
+    };
+    let lines: u64 = halves(paths)
+        .iter()
+        .map(|half| 2 * Lines::bytes(w, half.dxs.len(), n) as u64)
+        .sum();
     let block_bytes = (block * w * n * 4) as u64;
     let rows = (4 * w * n * cost_bytes) as u64;
-    blocks as u64 * lines + 4 * lines + block_bytes + rows
+    checkpoints + lines + block_bytes + rows
 }
 
 /// Aggregates `src` over all of `params.paths` paths, handing each block of rows to `consumer`
-/// with its two partial sums (bottom-up with right-to-left, top-down with left-to-right;
-/// `rows × w × n` each, wrapping `u16` like the full-volume halves). Blocks come in order from
-/// the top. `gray` is the reference image's intensity.
+/// with its two partial sums, one per [`Half`] in [`halves`]' order (`rows × w × n` each,
+/// wrapping `u16` like the full-volume halves). Blocks come in order from the top. `gray` is
+/// the reference image's intensity.
 ///
-/// Each sweep computes its cost rows as it goes, one row at a time, instead of holding a block
-/// of them: the rows' costs are computed three times (once in pass 1, once per sweep in pass
-/// 2) against twice, and a block's costs (a third of its bytes with GSM's 16-bit costs) are
-/// never held.
+/// With a bottom-up half each sweep computes its cost rows as it goes, one row at a time,
+/// instead of holding a block of them: the rows' costs are computed three times (once in pass
+/// 1, once per sweep in pass 2) against twice, and a block's costs (a third of its bytes with
+/// GSM's 16-bit costs) are never held. With two top-down halves both read one cost row.
 pub fn aggregate_blocks<R>(
     src: &R,
     gray: &[u8],
     params: &StereoParams,
     block: usize,
-    mut consumer: impl FnMut(Range<usize>, &[u16], &[u16]),
+    consumer: impl FnMut(Range<usize>, &[u16], &[u16]),
 ) where
     R: CostRows + ?Sized,
 {
@@ -72,7 +103,77 @@ pub fn aggregate_blocks<R>(
     if w == 0 || h == 0 || n == 0 {
         return;
     }
+    let [first, second] = halves(params.paths);
     let block = block.clamp(1, h);
+    if second.down {
+        one_pass(src, gray, params, block, [first, second], consumer);
+    } else {
+        two_passes(src, gray, params, block, [first, second], consumer);
+    }
+}
+
+/// [`aggregate_blocks`] for two top-down halves: one pass from the top, each cost row computed
+/// once (beside the second half's sweep of the row above) and read by both sweeps.
+fn one_pass<R>(
+    src: &R,
+    gray: &[u8],
+    params: &StereoParams,
+    block: usize,
+    [a, b]: [Half; 2],
+    mut consumer: impl FnMut(Range<usize>, &[u16], &[u16]),
+) where
+    R: CostRows + ?Sized,
+{
+    let (w, h, n) = src.dims();
+    let row_len = w * n;
+    let mut sa = Sweep::new(gray, w, n, params, a);
+    let mut sb = Sweep::new(gray, w, n, params, b);
+    let (mut cur, mut next) = (
+        vec![R::T::default(); row_len],
+        vec![R::T::default(); row_len],
+    );
+    src.fill_row(0, &mut cur);
+    let mut sum_a = vec![0u16; block * row_len];
+    let mut sum_b = vec![0u16; block * row_len];
+    for y0 in (0..h).step_by(block) {
+        let rows = y0..(y0 + block).min(h);
+        let m = rows.len();
+        let (ra, rb) = (&mut sum_a[..m * row_len], &mut sum_b[..m * row_len]);
+        for (i, (ra, rb)) in ra
+            .chunks_exact_mut(row_len)
+            .zip(rb.chunks_exact_mut(row_len))
+            .enumerate()
+        {
+            let y = y0 + i;
+            let (cur_row, next_row) = (&cur, &mut next);
+            rayon::join(
+                || sa.row(y, cur_row, ra, true, true),
+                || {
+                    sb.row(y, cur_row, rb, true, true);
+                    if y + 1 < h {
+                        src.fill_row(y + 1, next_row);
+                    }
+                },
+            );
+            std::mem::swap(&mut cur, &mut next);
+        }
+        consumer(rows, ra, rb);
+    }
+}
+
+/// [`aggregate_blocks`] for a top-down half `a` and a bottom-up one `b`: pass 1 checkpoints
+/// `b`'s line state, pass 2 runs both over each block.
+fn two_passes<R>(
+    src: &R,
+    gray: &[u8],
+    params: &StereoParams,
+    block: usize,
+    [a, b]: [Half; 2],
+    mut consumer: impl FnMut(Range<usize>, &[u16], &[u16]),
+) where
+    R: CostRows + ?Sized,
+{
+    let (w, h, n) = src.dims();
     let row_len = w * n;
     let blocks = h.div_ceil(block);
     let span = |b: usize| b * block..((b + 1) * block).min(h);
@@ -83,7 +184,7 @@ pub fn aggregate_blocks<R>(
     // swept.
     let mut checkpoints: Vec<Option<Lines>> = vec![None; blocks];
     {
-        let mut up = Sweep::new(gray, w, n, params, false);
+        let mut up = Sweep::new(gray, w, n, params, b);
         let (mut cur, mut next) = (cost_row(), cost_row());
         // `block` ≤ h: the first row of block 1, or h when there is one block.
         let first = block;
@@ -109,8 +210,8 @@ pub fn aggregate_blocks<R>(
 
     // Pass 2: block by block from the top, both sweeps over the block, each computing its
     // own cost rows.
-    let mut down = Sweep::new(gray, w, n, params, true);
-    let mut up = Sweep::new(gray, w, n, params, false);
+    let mut down = Sweep::new(gray, w, n, params, a);
+    let mut up = Sweep::new(gray, w, n, params, b);
     let (mut up_costs, mut down_costs) = (cost_row(), cost_row());
     let mut sum_up = vec![0u16; block * row_len];
     let mut sum_down = vec![0u16; block * row_len];
@@ -138,7 +239,7 @@ pub fn aggregate_blocks<R>(
                 }
             },
         );
-        consumer(rows, su, sd);
+        consumer(rows, sd, su);
     }
 }
 
@@ -158,8 +259,9 @@ where
     let (w, h, n) = src.dims();
     let mut left = Map::invalid(w, h);
     let mut right = Map::invalid(w, h);
-    // Each half sums dxs.len() + 1 paths, each carrying the source's offset once.
-    let offset = 2 * src.offset() * (path_offsets(params.paths).len() as u32 + 1);
+    // Every path carries the source's offset once.
+    let paths: u32 = halves(params.paths).iter().map(Half::paths).sum();
+    let offset = src.offset() * paths;
     let args = WtaRow {
         w,
         n,
@@ -168,11 +270,11 @@ where
         offset,
         right_reference,
     };
-    aggregate_blocks(src, gray, params, block, |rows, up, down| {
+    aggregate_blocks(src, gray, params, block, |rows, a, b| {
         let px = rows.start * w..rows.end * w;
         wta_block(
             &args,
-            &[down, up],
+            &[a, b],
             &mut left.data[px.clone()],
             &mut right.data[px],
         );
@@ -193,10 +295,10 @@ where
 {
     let (w, _, n) = src.dims();
     let mut out = vec![0u16; w * n];
-    aggregate_blocks(src, gray, params, block, |rows, up, down| {
+    aggregate_blocks(src, gray, params, block, |rows, first, second| {
         if rows.contains(&y) {
             let r = (y - rows.start) * w * n..(y - rows.start + 1) * w * n;
-            for ((o, &a), &b) in out.iter_mut().zip(&up[r.clone()]).zip(&down[r]) {
+            for ((o, &a), &b) in out.iter_mut().zip(&first[r.clone()]).zip(&second[r]) {
                 *o = a.wrapping_add(b);
             }
         }
@@ -227,7 +329,7 @@ mod tests {
         let (w, h, n) = (17usize, 23usize, 9usize);
         let cv = volume(w, h, n, 3);
         let gray: Vec<u8> = (0..w * h).map(|i| ((i * 37) % 200) as u8).collect();
-        for paths in [4u8, 8] {
+        for paths in [4u8, 5, 8] {
             let p = StereoParams {
                 paths,
                 p1: 5,
@@ -239,10 +341,10 @@ mod tests {
             for block in [1, 2, 5, 7, 23, 40] {
                 let mut total = vec![0u16; w * h * n];
                 let mut seen = Vec::new();
-                aggregate_blocks(&cv, &gray, &p, block, |rows, up, down| {
+                aggregate_blocks(&cv, &gray, &p, block, |rows, a, b| {
                     seen.push(rows.clone());
                     let o = rows.start * w * n;
-                    for (i, (&a, &b)) in up.iter().zip(down).enumerate() {
+                    for (i, (&a, &b)) in a.iter().zip(b).enumerate() {
                         total[o + i] = a.wrapping_add(b);
                     }
                 });
