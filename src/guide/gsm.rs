@@ -109,11 +109,54 @@ impl Params for GsmParams {
     }
 }
 
+/// Below this exponent `f32::exp` gives exactly 0 (e^−104 is under half the smallest
+/// subnormal, 2^−150; `tests::exp_is_zero_below_the_cutoff`).
+const EXP_ZERO_BELOW: f32 = -104.0;
+
 impl GsmParams {
     #[inline]
     fn gauss(&self, d: f32, hint: f32) -> f32 {
         let t = d - hint;
         self.height * (-(t * t) / (2.0 * self.width * self.width)).exp()
+    }
+
+    /// `f[d] = map(h·G(d − hint))` for every disparity d. Only the disparities within the
+    /// Gaussian's reach are computed: beyond it the exponent is below [`EXP_ZERO_BELOW`], so
+    /// G is exactly 0 there and `map(0)` is the value the full loop would give (at 240
+    /// disparities most of them; the exponentials, many in libm's slow underflow path, took
+    /// over a third of a streamed GSM run).
+    #[inline]
+    fn gauss_curve(&self, hint: f32, f: &mut [f32], map: impl Fn(f32) -> f32) {
+        // |t| beyond this gives −t²/2w² < −104 whatever the rounding (2 px of margin).
+        let reach = (-2.0 * EXP_ZERO_BELOW as f64).sqrt() * self.width as f64 + 2.0;
+        let n = f.len();
+        let (h, lo, hi) = (hint as f64, 0.0, n as f64);
+        let from = (h - reach).floor().clamp(lo, hi) as usize;
+        let to = ((h + reach).ceil() + 1.0).clamp(lo, hi) as usize;
+        let zero = map(0.0);
+        let (from, to) = (from.min(n), to.clamp(from.min(n), n));
+        f[..from].fill(zero);
+        f[to..].fill(zero);
+        for (d, v) in f.iter_mut().enumerate().take(to).skip(from) {
+            *v = map(self.gauss(d as f32, hint));
+        }
+    }
+}
+
+/// `x.round()` (half away from zero) for |x| < 2³¹ without libm's `roundf`, which `f32::round`
+/// calls on the baseline target (9 % of a streamed GSM run): the truncation through `i32` is
+/// exact there, and so are `x − t` and `t ± 1`. NaN gives 0 and ±∞ saturate, which map to the
+/// same `u16` as `f32::round` does (`tests::rounding_equals_f32_round`).
+#[inline(always)]
+fn round_half_away(x: f32) -> f32 {
+    let t = x as i32 as f32;
+    let r = x - t;
+    if r >= 0.5 {
+        t + 1.0
+    } else if r <= -0.5 {
+        t - 1.0
+    } else {
+        t
     }
 }
 
@@ -179,14 +222,14 @@ where
             let (o, r) = (&mut orow[x * n..(x + 1) * n], &rrow[x * n..(x + 1) * n]);
             if !(self.factor)(y * w + x, &mut f) {
                 for (o, &r) in o.iter_mut().zip(r) {
-                    *o = (r as f32 + offset).round() as u16;
+                    *o = round_half_away(r as f32 + offset) as u16;
                 }
                 continue;
             }
-            for d in 0..n {
-                let c = r[d] as f32;
+            for ((o, &r), &f) in o.iter_mut().zip(r).zip(&f) {
+                let c = r as f32;
                 let sim = MAX_COST as f32 - c;
-                o[d] = (c - (f[d] - 1.0) * sim + offset).round().max(0.0) as u16;
+                *o = round_half_away(c - (f - 1.0) * sim + offset).max(0.0) as u16;
             }
         }
     }
@@ -207,9 +250,7 @@ fn gsm_factor(hints: Map, params: GsmParams) -> impl Fn(usize, &mut [f32]) -> bo
         if g.is_nan() {
             return false;
         }
-        for (d, v) in f.iter_mut().enumerate() {
-            *v = params.gauss(d as f32, g);
-        }
+        params.gauss_curve(g, f, |v| v);
         true
     }
 }
@@ -229,12 +270,10 @@ fn s3_factor(
         if (c <= 0.0 || g.is_nan()) && s == 1.0 {
             return false;
         }
-        for (d, v) in f.iter_mut().enumerate() {
-            *v = if c > 0.0 && !g.is_nan() {
-                c * params.gauss(d as f32, g) + s
-            } else {
-                s
-            };
+        if c > 0.0 && !g.is_nan() {
+            params.gauss_curve(g, f, |v| c * v + s);
+        } else {
+            f.fill(s);
         }
         true
     }
@@ -304,6 +343,98 @@ pub fn warp_to_right(hints: &Map, confidence: &Map) -> (Map, Map) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn exp_is_zero_below_the_cutoff() {
+        let mut x = EXP_ZERO_BELOW;
+        while x > -400.0 {
+            assert_eq!(x.exp().to_bits(), 0, "{x}");
+            x = f32::from_bits(x.to_bits() + 997);
+        }
+        assert_eq!(f32::NEG_INFINITY.exp(), 0.0);
+    }
+
+    #[test]
+    fn rounding_equals_f32_round() {
+        let as_u16 = |v: f32| v.max(0.0) as u16;
+        let mut values: Vec<f32> = vec![
+            0.5,
+            -0.5,
+            1.5,
+            2.5,
+            0.499_999_97,
+            -0.499_999_97,
+            8_388_607.5,
+            16_777_216.0,
+            1e9,
+            -1e9,
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            0.0,
+            -0.0,
+        ];
+        // Every bit pattern step through ±70 000 (the guided costs' range and beyond).
+        let mut bits = 0u32;
+        while bits < 0x4790_0000 {
+            let v = f32::from_bits(bits);
+            values.extend([v, -v]);
+            bits += 4093;
+        }
+        for v in values {
+            let (a, b) = (round_half_away(v), v.round());
+            assert!(
+                a.to_bits() == b.to_bits()
+                    || (v.is_nan() && a == 0.0)
+                    || (a == 0.0 && b == 0.0)
+                    || v.is_infinite(),
+                "{v}: {a} against {b}"
+            );
+            assert_eq!(as_u16(a), as_u16(b), "{v}");
+            assert_eq!(a as u16, b as u16, "{v}");
+        }
+    }
+
+    /// The curve computed within the Gaussian's reach only equals the curve over every
+    /// disparity, bit for bit.
+    #[test]
+    fn the_gaussian_curve_equals_the_full_loop() {
+        for width in [0.05f32, 0.3, 1.0, 2.5, 40.0] {
+            let p = GsmParams {
+                width,
+                ..Default::default()
+            };
+            for n in [1usize, 7, 64, 240] {
+                let mut f = vec![0.0f32; n];
+                for hint in [
+                    -1e30f32,
+                    -30.0,
+                    -0.2,
+                    0.0,
+                    3.3,
+                    17.75,
+                    63.5,
+                    200.01,
+                    239.9,
+                    1e30,
+                    f32::INFINITY,
+                ] {
+                    for (c, s) in [(1.0f32, 0.0f32), (0.37, 0.63), (0.9, 0.25)] {
+                        let map = |v: f32| c * v + s;
+                        p.gauss_curve(hint, &mut f, map);
+                        for (d, &v) in f.iter().enumerate() {
+                            let want = map(p.gauss(d as f32, hint));
+                            assert_eq!(
+                                v.to_bits(),
+                                want.to_bits(),
+                                "w {width} n {n} hint {hint} d {d}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
 
     fn raw() -> Volume<u8> {
         let (w, h, n) = (7, 5, 12);
