@@ -61,15 +61,21 @@ pub fn wta_block(a: &WtaRow, parts: &[&[u16]], left: &mut [f32], right: &mut [f3
                 .iter()
                 .map(|p| &p[y * w * n..(y + 1) * w * n])
                 .collect();
-            #[cfg(target_arch = "x86_64")]
-            if avx2 {
-                // SAFETY: `avx2` is only true when `has_avx2()` confirmed the CPU supports it.
-                unsafe { wta_row_avx2(a, &rows, lrow, rrow) };
-                return;
-            }
-            let _ = avx2;
-            wta_row(a, &rows, lrow, rrow);
+            wta_one_row(avx2, a, &rows, lrow, rrow);
         });
+}
+
+/// [`wta`] of one row: `rows` are the partial sums' rows (`w × n` each), `lrow` and `rrow` its
+/// output; `avx2` from [`has_avx2`].
+pub fn wta_one_row(avx2: bool, a: &WtaRow, rows: &[&[u16]], lrow: &mut [f32], rrow: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        // SAFETY: `avx2` is only true when `has_avx2()` confirmed the CPU supports it.
+        unsafe { wta_row_avx2(a, rows, lrow, rrow) };
+        return;
+    }
+    let _ = avx2;
+    wta_row(a, rows, lrow, rrow);
 }
 
 /// What [`wta`] does to each row (see there).

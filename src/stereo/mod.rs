@@ -76,9 +76,9 @@ pub enum Plan {
 }
 
 /// Bytes of the largest moment of the full-volume matcher, per disparity cell: under GSM the
-/// kept raw volume (1), the guided volume (2), the two partial sums (2 × 2) and the right view's
-/// raw volume (1).
-const FULL_BYTES_PER_CELL: u64 = 8;
+/// kept raw volume (1), the guided volume (2), the one partial sum the winner-takes-all holds
+/// (2, `sgm::aggregate_wta_crossing`) and the right view's raw volume (1).
+const FULL_BYTES_PER_CELL: u64 = 6;
 
 /// Bytes per pixel the rest of a run holds beside the matcher (images, the maps of the base, the
 /// signal, an expansion and a guided run): 1.6× the most measured on the full-size sample
@@ -273,17 +273,17 @@ pub fn aggregate_wta<T: kernels::Cost>(
     uniqueness: u8,
     right_reference: bool,
 ) -> (Map, Map) {
-    let halves = sgm::aggregate_halves(cv, gray, params);
-    let views = disparity::wta(
-        &[&halves[0], &halves[1]],
-        params.subpixel,
+    // Every path carries the volume's offset once.
+    let paths: u32 = sgm::halves(params.paths).iter().map(sgm::Half::paths).sum();
+    let args = disparity::WtaRow {
+        w: cv.width,
+        n: cv.ndisp,
+        subpixel: params.subpixel,
         uniqueness,
+        offset: cv.offset * paths,
         right_reference,
-    );
-    for h in halves {
-        volume::pool::give(h.data);
-    }
-    views
+    };
+    sgm::aggregate_wta_crossing(cv, gray, params, &args)
 }
 
 /// The unguided matcher on a raw cost volume already computed.

@@ -7,11 +7,15 @@
 //! above) both sweep top to bottom, so a streamed run needs no second pass. The sum of all paths
 //! is a `u16` volume: with costs ≤ 255·(guidance height) and P2 ≤ 2000 it cannot overflow.
 
+use std::sync::{Mutex, PoisonError};
+
 use rayon::prelude::*;
 
+use super::disparity::{wta_one_row, WtaRow};
 use super::kernels::{has_avx2, horizontal, vertical_run, Cost, VerticalRow};
 use super::volume::pool;
 use super::{StereoParams, Volume};
+use crate::Map;
 
 const SENTINEL: u16 = u16::MAX / 2;
 
@@ -72,6 +76,71 @@ pub fn aggregate_halves<T: Cost>(
         || sweep(cv, gray, &mut other, params, b),
     );
     [sum, other]
+}
+
+/// [`aggregate_halves`] and the winner-takes-all of their total in one go, holding one partial
+/// sum instead of two: the two sweeps run towards each other, the first to reach a row keeps
+/// its sums there, the second sweeps the row into a scratch row (still in the cache) and takes
+/// the row's winner from both at once. Past the crossing every row is the second thread's, so
+/// both threads share the winner-takes-all. Same maps as [`super::disparity::wta`] on the two
+/// halves (`args.offset` must be the sum of both halves' offsets); a third less memory traffic
+/// and one `W × H × D` buffer less.
+pub fn aggregate_wta_crossing<T: Cost>(
+    cv: &Volume<T>,
+    gray: &[u8],
+    params: &StereoParams,
+    args: &WtaRow,
+) -> (Map, Map) {
+    let (w, h, n) = (cv.width, cv.height, cv.ndisp);
+    let row_len = w * n;
+    if row_len == 0 || h == 0 {
+        return (Map::invalid(w, h), Map::invalid(w, h));
+    }
+    let mut held = pool::take(h * row_len);
+    // Each row's sums with whether the first sweep to reach it is done with them; a sweep holds
+    // the row's lock while it writes or reads them.
+    let rows: Vec<Mutex<(bool, &mut [u16])>> = held
+        .chunks_mut(row_len)
+        .map(|r| Mutex::new((false, r)))
+        .collect();
+    let avx2 = has_avx2();
+    let run = |half: Half| {
+        let mut s = Sweep::new(gray, w, n, params, half);
+        let mut scratch = vec![0u16; row_len];
+        let (mut left, mut right) = (Map::invalid(w, h), Map::invalid(w, h));
+        let mut taken = vec![false; h];
+        for i in 0..h {
+            let y = if half.down { i } else { h - 1 - i };
+            let mut row = rows[y].lock().unwrap_or_else(PoisonError::into_inner);
+            let (first_done, sums) = &mut *row;
+            if !*first_done {
+                s.row(y, cv.row(y), sums, true, true);
+                *first_done = true;
+            } else {
+                s.row(y, cv.row(y), &mut scratch, true, true);
+                let px = y * w..(y + 1) * w;
+                wta_one_row(
+                    avx2,
+                    args,
+                    &[sums, &scratch],
+                    &mut left.data[px.clone()],
+                    &mut right.data[px],
+                );
+                taken[y] = true;
+            }
+        }
+        (left, right, taken)
+    };
+    let [a, b] = halves(params.paths);
+    let ((mut left, mut right, by_a), (lb, rb, _)) = rayon::join(|| run(a), || run(b));
+    for (y, _) in by_a.iter().enumerate().filter(|(_, &t)| !t) {
+        let px = y * w..(y + 1) * w;
+        left.data[px.clone()].copy_from_slice(&lb.data[px.clone()]);
+        right.data[px.clone()].copy_from_slice(&rb.data[px]);
+    }
+    drop(rows);
+    pool::give(held);
+    (left, right)
 }
 
 /// One sweep over the rows in `half`'s order accumulating its vertical and diagonal paths with
@@ -371,6 +440,50 @@ mod tests {
             }
         }
         l
+    }
+
+    /// The crossing sweeps give the winner-takes-all of the two halves bit for bit, for every
+    /// path set, both references, with and without the uniqueness test.
+    #[test]
+    fn crossing_sweeps_equal_the_winner_of_both_halves() {
+        use crate::stereo::disparity::{wta, WtaRow};
+        for (w, h, n) in [(13usize, 9usize, 6usize), (5, 1, 3), (8, 2, 70)] {
+            let data: Vec<u16> = (0..w * h * n)
+                .map(|i| ((i * 7919 + i / 5 * 31) % 97) as u16 + 3)
+                .collect();
+            let cv = Volume {
+                width: w,
+                height: h,
+                ndisp: n,
+                offset: 3,
+                data,
+            };
+            let gray: Vec<u8> = (0..w * h).map(|i| ((i * 37) % 200) as u8).collect();
+            for paths in [4u8, 5, 8] {
+                let p = StereoParams {
+                    paths,
+                    p1: 5,
+                    p2: 40,
+                    ..Default::default()
+                };
+                let [a, b] = aggregate_halves(&cv, &gray, &p);
+                for (uniqueness, right_reference) in [(0u8, false), (10, false), (10, true)] {
+                    let want = wta(&[&a, &b], true, uniqueness, right_reference);
+                    let args = WtaRow {
+                        w,
+                        n,
+                        subpixel: true,
+                        uniqueness,
+                        offset: a.offset + b.offset,
+                        right_reference,
+                    };
+                    let got = aggregate_wta_crossing(&cv, &gray, &p, &args);
+                    let bits = |m: &Map| m.data.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+                    assert_eq!(bits(&got.0), bits(&want.0), "{paths} paths, {w}x{h}x{n}");
+                    assert_eq!(bits(&got.1), bits(&want.1), "{paths} paths, {w}x{h}x{n}");
+                }
+            }
+        }
     }
 
     #[test]
