@@ -442,30 +442,42 @@ mod tests {
         l
     }
 
+    /// A `w × h × n` volume with costs `cost(i)` carrying `offset`, and a grey image.
+    fn scene<T>(
+        w: usize,
+        h: usize,
+        n: usize,
+        cost: impl Fn(usize) -> T,
+        offset: u32,
+    ) -> (Volume<T>, Vec<u8>) {
+        let cv = Volume {
+            width: w,
+            height: h,
+            ndisp: n,
+            offset,
+            data: (0..w * h * n).map(cost).collect(),
+        };
+        (cv, (0..w * h).map(|i| ((i * 37) % 200) as u8).collect())
+    }
+
+    fn params(paths: u8) -> StereoParams {
+        StereoParams {
+            paths,
+            p1: 5,
+            p2: 40,
+            ..Default::default()
+        }
+    }
+
     /// The crossing sweeps give the winner-takes-all of the two halves bit for bit, for every
     /// path set, both references, with and without the uniqueness test.
     #[test]
     fn crossing_sweeps_equal_the_winner_of_both_halves() {
         use crate::stereo::disparity::{wta, WtaRow};
         for (w, h, n) in [(13usize, 9usize, 6usize), (5, 1, 3), (8, 2, 70)] {
-            let data: Vec<u16> = (0..w * h * n)
-                .map(|i| ((i * 7919 + i / 5 * 31) % 97) as u16 + 3)
-                .collect();
-            let cv = Volume {
-                width: w,
-                height: h,
-                ndisp: n,
-                offset: 3,
-                data,
-            };
-            let gray: Vec<u8> = (0..w * h).map(|i| ((i * 37) % 200) as u8).collect();
+            let (cv, gray) = scene(w, h, n, |i| ((i * 7919 + i / 5 * 31) % 97) as u16 + 3, 3);
             for paths in [4u8, 5, 8] {
-                let p = StereoParams {
-                    paths,
-                    p1: 5,
-                    p2: 40,
-                    ..Default::default()
-                };
+                let p = params(paths);
                 let [a, b] = aggregate_halves(&cv, &gray, &p);
                 for (uniqueness, right_reference) in [(0u8, false), (10, false), (10, true)] {
                     let want = wta(&[&a, &b], true, uniqueness, right_reference);
@@ -489,24 +501,9 @@ mod tests {
     #[test]
     fn sweeps_equal_the_brute_force_sum_of_paths() {
         let (w, h, n) = (13usize, 9usize, 6usize);
-        let data: Vec<u8> = (0..w * h * n)
-            .map(|i| ((i * 7919 + i / 5 * 31) % 97) as u8)
-            .collect();
-        let cv = Volume {
-            width: w,
-            height: h,
-            ndisp: n,
-            offset: 0,
-            data,
-        };
-        let gray: Vec<u8> = (0..w * h).map(|i| ((i * 37) % 200) as u8).collect();
+        let (cv, gray) = scene(w, h, n, |i| ((i * 7919 + i / 5 * 31) % 97) as u8, 0);
         for paths in [4u8, 5, 8] {
-            let p = StereoParams {
-                paths,
-                p1: 5,
-                p2: 40,
-                ..Default::default()
-            };
+            let p = params(paths);
             let got = aggregate(&cv, &gray, &p);
             // (dx, dy): the predecessor of (x, y) is (x − dx, y − dy).
             let dirs = match paths {
