@@ -273,14 +273,12 @@ pub fn aggregate_wta<T: kernels::Cost>(
     uniqueness: u8,
     right_reference: bool,
 ) -> (Map, Map) {
-    // Every path carries the volume's offset once.
-    let paths: u32 = sgm::halves(params.paths).iter().map(sgm::Half::paths).sum();
     let args = disparity::WtaRow {
         w: cv.width,
         n: cv.ndisp,
         subpixel: params.subpixel,
         uniqueness,
-        offset: cv.offset * paths,
+        offset: sgm::total_offset(cv.offset, params.paths),
         right_reference,
     };
     sgm::aggregate_wta_crossing(cv, gray, params, &args)

@@ -53,7 +53,8 @@ pub fn sum_halves([mut sum, other]: [Volume<u16>; 2]) -> Volume<u16> {
 
 /// The aggregation as two partial sums whose total is the SGM volume, one per [`Half`] (with 4
 /// or 8 paths the top-down sweep with the left-to-right path, and the bottom-up sweep with the
-/// right-to-left path), computed on two threads at once. The winner-takes-all adds them on the fly, which saves a pass over memory.
+/// right-to-left path), computed on two threads at once. The winner-takes-all adds them on the
+/// fly, which saves a pass over memory.
 pub fn aggregate_halves<T: Cost>(
     cv: &Volume<T>,
     gray: &[u8],
@@ -83,7 +84,7 @@ pub fn aggregate_halves<T: Cost>(
 /// its sums there, the second sweeps the row into a scratch row (still in the cache) and takes
 /// the row's winner from both at once. Past the crossing every row is the second thread's, so
 /// both threads share the winner-takes-all. Same maps as [`super::disparity::wta`] on the two
-/// halves (`args.offset` must be the sum of both halves' offsets); a third less memory traffic
+/// halves (`args.offset` must be [`total_offset`]); a third less memory traffic
 /// and one `W × H × D` buffer less.
 pub fn aggregate_wta_crossing<T: Cost>(
     cv: &Volume<T>,
@@ -222,6 +223,12 @@ impl Half {
     pub fn needs_checkpoints(&self) -> bool {
         !self.down && !self.dxs.is_empty()
     }
+}
+
+/// The constant the sum of all `paths` carries when each cost carries `cost_offset`: every path
+/// carries it once.
+pub fn total_offset(cost_offset: u32, paths: u8) -> u32 {
+    cost_offset * halves(paths).iter().map(Half::paths).sum::<u32>()
 }
 
 /// The two halves of `paths` (4, 5 or 8; a validated [`StereoParams`] has one of them).
@@ -479,6 +486,7 @@ mod tests {
             for paths in [4u8, 5, 8] {
                 let p = params(paths);
                 let [a, b] = aggregate_halves(&cv, &gray, &p);
+                assert_eq!(total_offset(cv.offset, paths), a.offset + b.offset);
                 for (uniqueness, right_reference) in [(0u8, false), (10, false), (10, true)] {
                     let want = wta(&[&a, &b], true, uniqueness, right_reference);
                     let args = WtaRow {

@@ -25,7 +25,7 @@ use std::ops::Range;
 
 use super::disparity::{wta_block, WtaRow};
 use super::rows::CostRows;
-use super::sgm::{halves, Half, Lines, Sweep};
+use super::sgm::{halves, total_offset, Half, Lines, Sweep};
 use super::StereoParams;
 use crate::Map;
 
@@ -259,15 +259,12 @@ where
     let (w, h, n) = src.dims();
     let mut left = Map::invalid(w, h);
     let mut right = Map::invalid(w, h);
-    // Every path carries the source's offset once.
-    let paths: u32 = halves(params.paths).iter().map(Half::paths).sum();
-    let offset = src.offset() * paths;
     let args = WtaRow {
         w,
         n,
         subpixel: params.subpixel,
         uniqueness,
-        offset,
+        offset: total_offset(src.offset(), params.paths),
         right_reference,
     };
     aggregate_blocks(src, gray, params, block, |rows, a, b| {
