@@ -1000,23 +1000,106 @@ fn train_writes_a_model_that_run_loads() {
     assert!(left.is_empty(), "left behind: {left:?}");
 }
 
-/// The points model (contract 2) through the user's doors: `train --arch enchead` writes it,
-/// bit for bit again for the same command, `run` expands every point with it, `--init` trains
-/// it further, and a patch-only channel is refused by flag.
+/// The points models (contract 2) through the user's doors: `train --arch enchead` (and
+/// `enchead-rel`, with the nearer-point term) writes one, bit for bit again for the same
+/// command, `run` expands every point with it, `--init` trains it further, and a patch-only
+/// channel is refused by flag.
 #[cfg(feature = "train")]
 #[test]
 fn train_writes_a_points_model_that_run_expands_at_rate_one() {
     use superdense::model::meta;
-    let d = tempfile::tempdir().unwrap();
-    let train = |out: &Path, extra: &[&str]| {
-        let mut args = vec![
-            "train",
-            "--arch",
-            "enchead",
+    for (arch, name, channels) in [
+        ("enchead", "enchead-k4", "r,g,b,nearest_value"),
+        (
+            "enchead-rel",
+            "enchead-k4-rel",
+            "r,g,b,nearest_value,nearest_distance",
+        ),
+    ] {
+        let d = tempfile::tempdir().unwrap();
+        let train = |out: &Path, extra: &[&str]| {
+            let mut args = vec![
+                "train",
+                "--arch",
+                arch,
+                "--out",
+                s(out),
+                "--steps",
+                "8",
+                "--scenes",
+                "2",
+                "--size",
+                "96x64",
+                "--max-disp",
+                "16",
+                "--max-patches",
+                "16",
+                "--val-scenes",
+                "1",
+            ];
+            args.extend_from_slice(extra);
+            ok(&args)
+        };
+        let model = d.path().join("pts.onnx");
+        train(&model, &[]);
+        let again = d.path().join("again.onnx");
+        train(&again, &[]);
+        // The same weights bit for bit (the files differ only in the recorded --out).
+        let weights = |p: &Path| -> Vec<(String, Vec<u8>)> {
+            let bytes = std::fs::read(p).unwrap();
+            let proto = superdense::model::onnx::decode(p, &bytes).unwrap();
+            let g = proto.graph.unwrap();
+            g.initializer
+                .iter()
+                .map(|t| (t.name.clone(), t.raw_data.clone()))
+                .collect()
+        };
+        let (w1, w2) = (weights(&model), weights(&again));
+        assert!(w1.iter().any(|(n, _)| n == "head.scalars"));
+        assert!(
+            w1 == w2,
+            "two runs of the same command trained different weights"
+        );
+        let info = model_record(&model);
+        assert_eq!(
+            info.prop(meta::CONTRACT),
+            Some(superdense::model::CONTRACT_POINTS)
+        );
+        assert_eq!(info.prop(meta::ARCH), Some(name));
+        assert_eq!(info.prop(meta::CHANNELS), Some(channels));
+        let out = d.path().join("r");
+        ok(&[
+            "run",
+            "--expansion",
+            "s3",
+            "--model",
+            s(&model),
+            "--sample-rate",
+            "1",
+            "--guidance",
+            "none",
+            "--no-stereo",
+            "--scale",
+            "0.25",
             "--out",
-            s(out),
+            s(&out),
+        ]);
+        let j = json(&out);
+        assert_eq!(j["runs"][0]["expansion"], "s3");
+        let e = &j["runs"][0]["expanded"];
+        let sparse = j["sparse"]["density"].as_f64().unwrap();
+        assert!(e["density"].as_f64().unwrap() >= 5.0 * sparse, "{e}");
+        assert!(e["patches"].as_u64().unwrap() > 1000, "{e}");
+        // Fine-tuning starts from the file's weights and keeps its network.
+        let tuned = d.path().join("tuned.onnx");
+        ok(&[
+            "train",
+            "--init",
+            s(&model),
+            "--out",
+            s(&tuned),
             "--steps",
-            "8",
+            "4",
             "--scenes",
             "2",
             "--size",
@@ -1027,84 +1110,12 @@ fn train_writes_a_points_model_that_run_expands_at_rate_one() {
             "16",
             "--val-scenes",
             "1",
-        ];
-        args.extend_from_slice(extra);
-        ok(&args)
-    };
-    let model = d.path().join("pts.onnx");
-    train(&model, &[]);
-    let again = d.path().join("again.onnx");
-    train(&again, &[]);
-    // The same weights bit for bit (the files differ only in the recorded --out).
-    let weights = |p: &Path| -> Vec<(String, Vec<u8>)> {
-        let bytes = std::fs::read(p).unwrap();
-        let proto = superdense::model::onnx::decode(p, &bytes).unwrap();
-        let g = proto.graph.unwrap();
-        g.initializer
-            .iter()
-            .map(|t| (t.name.clone(), t.raw_data.clone()))
-            .collect()
-    };
-    let (w1, w2) = (weights(&model), weights(&again));
-    assert!(w1.iter().any(|(n, _)| n == "head.scalars"));
-    assert!(
-        w1 == w2,
-        "two runs of the same command trained different weights"
-    );
-    let info = model_record(&model);
-    assert_eq!(
-        info.prop(meta::CONTRACT),
-        Some(superdense::model::CONTRACT_POINTS)
-    );
-    assert_eq!(info.prop(meta::ARCH), Some("enchead-k4"));
-    assert_eq!(info.prop(meta::CHANNELS), Some("r,g,b,nearest_value"));
-    let out = d.path().join("r");
-    ok(&[
-        "run",
-        "--expansion",
-        "s3",
-        "--model",
-        s(&model),
-        "--sample-rate",
-        "1",
-        "--guidance",
-        "none",
-        "--no-stereo",
-        "--scale",
-        "0.25",
-        "--out",
-        s(&out),
-    ]);
-    let j = json(&out);
-    assert_eq!(j["runs"][0]["expansion"], "s3");
-    let e = &j["runs"][0]["expanded"];
-    let sparse = j["sparse"]["density"].as_f64().unwrap();
-    assert!(e["density"].as_f64().unwrap() >= 5.0 * sparse, "{e}");
-    assert!(e["patches"].as_u64().unwrap() > 1000, "{e}");
-    // Fine-tuning starts from the file's weights and keeps its network.
-    let tuned = d.path().join("tuned.onnx");
-    ok(&[
-        "train",
-        "--init",
-        s(&model),
-        "--out",
-        s(&tuned),
-        "--steps",
-        "4",
-        "--scenes",
-        "2",
-        "--size",
-        "96x64",
-        "--max-disp",
-        "16",
-        "--max-patches",
-        "16",
-        "--val-scenes",
-        "1",
-    ]);
-    let t = model_record(&tuned);
-    assert_eq!(t.prop(meta::ARCH), Some("enchead-k4"));
-    assert!(t.prop(meta::FINE_TUNED_FROM).unwrap().ends_with("pts.onnx"));
+        ]);
+        let t = model_record(&tuned);
+        assert_eq!(t.prop(meta::ARCH), Some(name));
+        assert!(t.prop(meta::FINE_TUNED_FROM).unwrap().ends_with("pts.onnx"));
+    }
+    let d = tempfile::tempdir().unwrap();
     let o = run(&[
         "train",
         "--arch",
@@ -1299,7 +1310,7 @@ fn bench_times_s3_at_every_requested_batch_and_refuses_batch_0() {
     // The end-to-end expansion: one row per (model, rate), every chosen point expanded.
     let expand: Vec<Vec<&str>> = text
         .lines()
-        .filter(|l| l.starts_with("| built-in s3-pts |"))
+        .filter(|l| l.starts_with(&format!("| {} |", superdense::expand::s3::BUILTIN_LABEL)))
         .map(|l| l.split('|').map(str::trim).collect())
         .collect();
     assert_eq!(expand.len(), 1, "{text}");
@@ -1309,7 +1320,7 @@ fn bench_times_s3_at_every_requested_batch_and_refuses_batch_0() {
     // One row per (model, batch): the built-in model at 4 and at 32 patches per call.
     let rows: Vec<Vec<&str>> = text
         .lines()
-        .filter(|l| l.starts_with("| built-in s3-pts ("))
+        .filter(|l| l.starts_with(&format!("| {} (", superdense::expand::s3::BUILTIN_LABEL)))
         .map(|l| l.split('|').map(str::trim).collect())
         .collect();
     assert_eq!(rows.len(), 2, "{text}");

@@ -14,6 +14,7 @@ use superdense::learn::train::{forward_values, init_net, weights_of};
 use superdense::model::onnx::decode;
 use superdense::model::{
     extract_patches, image_input, meta, InputSpec, Rect, SparseLookup, POINTS_CHANNELS,
+    POINTS_REL_CHANNELS,
 };
 use superdense::signal::{SparsePoint, SparseSignal};
 
@@ -346,22 +347,33 @@ fn streamed_patches_give_the_held_expansion_exactly() {
     }
 }
 
-fn points_spec() -> InputSpec {
+fn points_spec(relative: bool) -> InputSpec {
     InputSpec {
-        channels: POINTS_CHANNELS.to_vec(),
+        channels: if relative {
+            POINTS_REL_CHANNELS.to_vec()
+        } else {
+            POINTS_CHANNELS.to_vec()
+        },
         ..InputSpec::default()
     }
 }
 
 /// A points model (contract 2) with seeded weights and a head moved off its start, so every
-/// term of the head counts.
-fn random_points_model(k: usize, seed: u64, patch: usize) -> (PointsNet, Vec<u8>) {
-    let arch = EncHead { features: k };
+/// term of the head counts (with `relative`, the nearer-point term too).
+fn random_points_model(k: usize, seed: u64, patch: usize, relative: bool) -> (PointsNet, Vec<u8>) {
+    let arch = EncHead {
+        features: k,
+        relative,
+    };
     let net = PointsNet::seeded(arch, seed).expect("init");
     let mut w = net.weights().expect("weights");
-    w.insert("head.scalars".into(), (vec![4], vec![3.0, 0.7, -1.5, 1.0]));
+    let mut head = vec![3.0, 0.7, -1.5, 1.0];
+    if relative {
+        head.push(-2.5);
+    }
+    w.insert("head.scalars".into(), (vec![head.len()], head));
     let net = PointsNet::from_weights(arch, &w).expect("weights");
-    let bytes = points_model_bytes(&arch, &w, &points_spec(), patch, &[]).expect("onnx");
+    let bytes = points_model_bytes(&arch, &w, &points_spec(relative), patch, &[]).expect("onnx");
     (net, bytes)
 }
 
@@ -374,8 +386,8 @@ fn tract_runs_a_points_model_like_candle() {
     for (x, y) in [(0, 0), (39, 0), (0, 29), (39, 29)] {
         signal.points.push(SparsePoint { x, y, value: 12.0 });
     }
-    for (k, patch) in [(4, 16), (3, 8)] {
-        let (net, bytes) = random_points_model(k, 5, patch);
+    for (k, patch, relative) in [(4, 16, false), (3, 8, false), (4, 16, true), (3, 8, true)] {
+        let (net, bytes) = random_points_model(k, 5, patch, relative);
         let model = S3Model::from_bytes(Path::new("mem.onnx"), "mem".into(), &bytes).expect("load");
         assert!(model.takes_points());
         let centres = &signal.points[signal.points.len() - 30..];
@@ -383,7 +395,7 @@ fn tract_runs_a_points_model_like_candle() {
             .predict(&img, &signal, centres, patch, 7, &Control::default())
             .expect("predict");
         let want = net
-            .values(&points_spec(), patch, &img, &signal, centres)
+            .values(&points_spec(relative), patch, &img, &signal, centres)
             .expect("candle");
         assert_eq!(got.len(), want.len());
         let max = got
@@ -391,7 +403,10 @@ fn tract_runs_a_points_model_like_candle() {
             .zip(&want)
             .map(|(a, b)| (a - b).abs())
             .fold(0.0f32, f32::max);
-        assert!(max < 1e-4, "k {k} P {patch}: max |tract − candle| = {max}");
+        assert!(
+            max < 1e-4,
+            "k {k} P {patch} rel {relative}: max |tract − candle| = {max}"
+        );
         let spread =
             want.iter().fold(0f32, |m, v| m.max(*v)) - want.iter().fold(1f32, |m, v| m.min(*v));
         assert!(
@@ -407,42 +422,46 @@ fn onnxruntime_agrees_with_candle_on_a_points_model() {
     let Some(python) = ort_python() else {
         return;
     };
-    let dir = tempfile::tempdir().expect("tmp");
-    let patch = 16;
-    let (net, bytes) = random_points_model(4, 9, patch);
-    let model_path = dir.path().join("m.onnx");
-    std::fs::write(&model_path, &bytes).expect("write");
-    let (img, signal) = scene();
-    let spec = points_spec();
-    let centres = &signal.points[..25];
-    let want = net
-        .values(&spec, patch, &img, &signal, centres)
-        .expect("candle");
-    let (w, h) = (img.width() as usize, img.height() as usize);
-    let image = image_input(
-        &spec,
-        &img,
-        &signal,
-        &SparseLookup::new(&signal),
-        Rect { x0: 0, y0: 0, w, h },
-    );
-    let x = ndarray::Array4::from_shape_vec((1, spec.channels.len(), h, w), image).expect("shape");
-    ndarray_npy::write_npy(dir.path().join("x.npy"), &x).expect("npy");
-    let pts: Vec<f32> = centres
-        .iter()
-        .flat_map(|p| [p.x as f32, p.y as f32, p.value])
-        .collect();
-    let pts = ndarray::Array2::from_shape_vec((centres.len(), 3), pts).expect("shape");
-    ndarray_npy::write_npy(dir.path().join("points.npy"), &pts).expect("npy");
-    let y = ndarray::Array4::from_shape_vec((centres.len(), 1, patch, patch), want).expect("shape");
-    ndarray_npy::write_npy(dir.path().join("y.npy"), &y).expect("npy");
-    onnx_parity(&python, &model_path, dir.path());
+    for relative in [false, true] {
+        let dir = tempfile::tempdir().expect("tmp");
+        let patch = 16;
+        let (net, bytes) = random_points_model(4, 9, patch, relative);
+        let model_path = dir.path().join("m.onnx");
+        std::fs::write(&model_path, &bytes).expect("write");
+        let (img, signal) = scene();
+        let spec = points_spec(relative);
+        let centres = &signal.points[..25];
+        let want = net
+            .values(&spec, patch, &img, &signal, centres)
+            .expect("candle");
+        let (w, h) = (img.width() as usize, img.height() as usize);
+        let image = image_input(
+            &spec,
+            &img,
+            &signal,
+            &SparseLookup::new(&signal),
+            Rect { x0: 0, y0: 0, w, h },
+        );
+        let x =
+            ndarray::Array4::from_shape_vec((1, spec.channels.len(), h, w), image).expect("shape");
+        ndarray_npy::write_npy(dir.path().join("x.npy"), &x).expect("npy");
+        let pts: Vec<f32> = centres
+            .iter()
+            .flat_map(|p| [p.x as f32, p.y as f32, p.value])
+            .collect();
+        let pts = ndarray::Array2::from_shape_vec((centres.len(), 3), pts).expect("shape");
+        ndarray_npy::write_npy(dir.path().join("points.npy"), &pts).expect("npy");
+        let y =
+            ndarray::Array4::from_shape_vec((centres.len(), 1, patch, patch), want).expect("shape");
+        ndarray_npy::write_npy(dir.path().join("y.npy"), &y).expect("npy");
+        onnx_parity(&python, &model_path, dir.path());
+    }
 }
 
 /// Contract 2 models that break it are refused, naming the file and the reason.
 #[test]
 fn points_models_that_break_the_contract_are_refused() {
-    let (_, bytes) = random_points_model(4, 1, 16);
+    let (_, bytes) = random_points_model(4, 1, 16, false);
     let p = Path::new("bad2.onnx");
     let err = |b: &[u8]| match S3Model::from_bytes(p, "bad".into(), b) {
         Ok(_) => panic!("accepted a bad model"),

@@ -113,8 +113,10 @@ pub struct TrainArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// The network: `unet2`, the patch U-Net (contract 1), or `enchead`, the points model
-    /// (contract 2: an encoder once per image and a light per-point head, for sample rate 1).
-    #[arg(long, default_value = "unet2", value_parser = ["unet2", "enchead"])]
+    /// (contract 2: an encoder once per image and a light per-point head, for sample rate 1),
+    /// or `enchead-rel`, the points model whose head also weighs a patch down where another
+    /// point is nearer than its centre (channel nearest_distance).
+    #[arg(long, default_value = "unet2", value_parser = ["unet2", "enchead", "enchead-rel"])]
     pub arch: String,
     /// Channels at full resolution (4: the built-in default model; 8 and 16: the larger ones);
     /// with `--arch enchead`, the encoder's feature channels k.
@@ -215,7 +217,8 @@ pub struct TrainArgs {
     /// The network's input channels, comma-separated: r, g, b, gray, sparse_logratio,
     /// sparse_mask, radius, color_distance (the model file lists them; S³ builds what it says).
     /// Default: r,g,b,sparse_logratio,sparse_mask,radius; with `--arch enchead`
-    /// r,g,b,nearest_value (the only set it reads).
+    /// r,g,b,nearest_value (the only set it reads), with `enchead-rel`
+    /// r,g,b,nearest_value,nearest_distance.
     #[arg(long, value_delimiter = ',')]
     pub channels: Vec<String>,
 }

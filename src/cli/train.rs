@@ -26,9 +26,13 @@ pub(super) fn train(a: TrainArgs) -> Result<()> {
     let start = match &cfg.init {
         Some(Init::Builtin) => "the built-in model".to_string(),
         Some(Init::File(p)) => p.display().to_string(),
-        None if a.arch == "enchead" => format!(
+        None if a.arch.starts_with("enchead") => format!(
             "{} (P = {})",
-            crate::learn::arch::EncHead { features: a.base }.name(),
+            crate::learn::arch::EncHead {
+                features: a.base,
+                relative: a.arch == "enchead-rel"
+            }
+            .name(),
             a.patch
         ),
         None => format!(
@@ -97,12 +101,17 @@ pub(super) fn config_of(
 ) -> crate::Result<crate::learn::train::TrainConfig> {
     use crate::learn::arch::Arch;
     use crate::learn::train::{Init, TrainConfig};
-    let points = a.arch == "enchead";
+    let points = a.arch.starts_with("enchead");
+    let relative = a.arch == "enchead-rel";
     let default_channels: Vec<String> = if points {
-        crate::model::POINTS_CHANNELS
-            .iter()
-            .map(|c| c.name().to_string())
-            .collect()
+        crate::learn::arch::EncHead {
+            features: a.base,
+            relative,
+        }
+        .channels()
+        .iter()
+        .map(|c| c.name().to_string())
+        .collect()
     } else {
         ["r", "g", "b", "sparse_logratio", "sparse_mask", "radius"]
             .map(String::from)
@@ -136,6 +145,7 @@ pub(super) fn config_of(
     Ok(TrainConfig {
         channels,
         points,
+        relative,
         arch: Arch {
             base: a.base,
             in_channels: 0,

@@ -37,7 +37,7 @@ use crate::{Error, Result};
 /// docs/TRAINING.md): the one place that names it.
 macro_rules! builtin_stem {
     () => {
-        "s3-pts"
+        "s3-pts-rel"
     };
 }
 

@@ -84,6 +84,9 @@ impl Arch {
 /// T(q) = [F(q), α·ln|n(q)|]   n: the value of q's nearest sparse point (channel nearest_value)
 /// per point c, patch pixel p, and m, the pixel halfway from c to p:
 ///   C_k(p) = σ(b + w_r·radius(p) − ‖T(p) − T(c)‖₁ − β·‖T(m) − T(c)‖₁),   α, β ≥ 0
+/// with the nearer-point term (`-rel`, channel nearest_distance: δ(p), the distance from p to
+/// its nearest sparse point, which is 0 ≤ δ(p) ≤ |p − c| since c is one):
+///   … + w_n·(|p − c| − δ(p)) / (P/2)
 /// ```
 /// Every conv has padding 1, `enc0`/`enc1` a ReLU. The head is a learned bilateral weight:
 /// colour features learnt by the encoder, the depth of the nearest point as the range term,
@@ -94,24 +97,57 @@ impl Arch {
 /// matter (Eq. 1's output keeps every point's own value there), so the head reads no sparse
 /// mask. (A hidden layer of 8 over these distances made tract's head ~2.5× slower, measured:
 /// its thin matrix products run far below the machine's peak.)
+///
+/// The nearer-point term weighs a patch down at pixels where another point lies nearer than
+/// its centre, by how much nearer. It is 0 at pixels whose nearest point is the centre, so the
+/// confidence of Eq. 2 (the max over patches) keeps the nearest patch's, while Eq. 1's
+/// interpolation leans towards the nearest points: where points are dense, a patch no longer
+/// averages its value over the 16×16 pixels around it (on the validation frames at 15 % that
+/// blur put S³'s G_exp behind the nearest-point fill; `docs/TRAINING.md`, recipe 7).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct EncHead {
     /// Feature channels of the encoder.
     pub features: usize,
+    /// Whether the head has the nearer-point term (and reads channel `nearest_distance`).
+    pub relative: bool,
 }
 
 /// The encoder's receptive radius in pixels (three 3×3 convolutions).
 pub const ENCODER_RADIUS: usize = 3;
 
 impl EncHead {
-    /// The metadata name, e.g. `enchead-k6`.
+    /// The metadata name, e.g. `enchead-k6`, or `enchead-k4-rel` with the nearer-point term.
     pub fn name(&self) -> String {
-        format!("enchead-k{}", self.features)
+        let rel = if self.relative { "-rel" } else { "" };
+        format!("enchead-k{}{rel}", self.features)
     }
 
     pub fn parse(s: &str) -> Option<EncHead> {
-        let features = s.strip_prefix("enchead-k")?.parse().ok()?;
-        (features > 0).then_some(EncHead { features })
+        let rest = s.strip_prefix("enchead-k")?;
+        let (k, relative) = match rest.strip_suffix("-rel") {
+            Some(k) => (k, true),
+            None => (rest, false),
+        };
+        let features = k.parse().ok()?;
+        (features > 0).then_some(EncHead { features, relative })
+    }
+
+    /// The channels of its `image` input, in order.
+    pub fn channels(&self) -> &'static [crate::model::Channel] {
+        if self.relative {
+            &crate::model::POINTS_REL_CHANNELS
+        } else {
+            &crate::model::POINTS_CHANNELS
+        }
+    }
+
+    /// The head's scalars: α, β, w_r, b, and w_n with the nearer-point term.
+    pub fn head_scalars(&self) -> usize {
+        if self.relative {
+            5
+        } else {
+            4
+        }
     }
 
     /// The encoder's convolutions (OIHW weights `<name>.weight`, `<name>.bias`).
@@ -126,7 +162,8 @@ impl EncHead {
         [c("enc0", k, 3), c("enc1", k, k), c("enc2", k, k)]
     }
 
-    /// Every parameter tensor: name and shape. The head is `head.scalars` = [α, β, w_r, b].
+    /// Every parameter tensor: name and shape. The head is `head.scalars` = [α, β, w_r, b]
+    /// (and w_n).
     pub fn tensors(&self) -> Vec<(String, Vec<usize>)> {
         let mut t = Vec::new();
         for c in self.convs() {
@@ -136,7 +173,7 @@ impl EncHead {
             ));
             t.push((format!("{}.bias", c.name), vec![c.out_ch]));
         }
-        t.push(("head.scalars".into(), vec![4]));
+        t.push(("head.scalars".into(), vec![self.head_scalars()]));
         t
     }
 
@@ -195,8 +232,20 @@ mod tests {
 
     #[test]
     fn points_model_names_round_trip_and_offsets_halve_toward_the_centre() {
-        let e = EncHead { features: 8 };
+        let e = EncHead {
+            features: 8,
+            relative: false,
+        };
         assert_eq!(EncHead::parse(&e.name()), Some(e));
+        let r = EncHead {
+            features: 4,
+            relative: true,
+        };
+        assert_eq!(r.name(), "enchead-k4-rel");
+        assert_eq!(EncHead::parse(&r.name()), Some(r));
+        assert_eq!(EncHead::parse("enchead-k4-re"), None);
+        assert_eq!(r.parameters(), 112 + 2 * 148 + 5);
+        assert_eq!(r.channels().len(), 5);
         assert_eq!(EncHead::parse("enchead-k0"), None);
         assert_eq!(EncHead::parse("unet2-b4"), None);
         // enc0 8·3·9 + 8, enc1 and enc2 8·8·9 + 8, head 4.

@@ -255,13 +255,17 @@ pub fn points_model_bytes(
     patch: usize,
     record: &[(&str, String)],
 ) -> Result<Vec<u8>> {
-    if spec.channels != crate::model::POINTS_CHANNELS {
+    if spec.channels != arch.channels() {
         return Err(Error::input(
             "model weights",
             format!(
                 "{} reads the channels {}, not {}",
                 arch.name(),
-                crate::model::POINTS_CHANNELS.map(|c| c.name()).join(","),
+                arch.channels()
+                    .iter()
+                    .map(|c| c.name())
+                    .collect::<Vec<_>>()
+                    .join(","),
                 spec.channel_list()
             ),
         ));
@@ -275,12 +279,17 @@ pub fn points_model_bytes(
     // `read_weights` reads back; the nodes use these forms of it.)
     let scalars = &weights["head.scalars"].1;
     let (alpha, beta, w_r, b) = (scalars[0], scalars[1], scalars[2], scalars[3]);
+    // The nearer-point term w_n·(|p − c| − δ(p))/(P/2): its |p − c| part joins w_r's, and
+    // −w_n/(P/2) multiplies δ(p).
+    let w_n = if arch.relative { scalars[4] } else { 0.0 };
+    let rel = usize::from(arch.relative);
     init.push(tensor("head.alpha", &[], &[alpha]));
     init.push(tensor("head.beta", &[], &[beta]));
-    // b + w_r · radius, one value per patch pixel, laid out [P², 1].
+    init.push(tensor("head.delta", &[], &[-w_n / half as f32]));
+    // b + (w_r + w_n) · radius, one value per patch pixel, laid out [P², 1].
     let radius_bias: Vec<f32> = off
         .iter()
-        .map(|o| b + w_r * ((o[0] * o[0] + o[1] * o[1]) as f32).sqrt() / half as f32)
+        .map(|o| b + (w_r + w_n) * ((o[0] * o[0] + o[1] * o[1]) as f32).sqrt() / half as f32)
         .collect();
     init.push(tensor("head.radius_bias", &[pp, 1], &radius_bias));
     // Row offsets of the patch pixels and the halfway pixels, laid out [P², 1].
@@ -296,9 +305,10 @@ pub fn points_model_bytes(
         ("i.2", vec![2]),
         ("i.3", vec![3]),
         ("i.4", vec![4]),
+        ("i.5", vec![5]),
         ("pad", vec![0, 0, h, h, 0, 0, h, h]),
         ("shape.flat", vec![0, 0, -1]),
-        ("shape.table", vec![-1, k as i64 + 1]),
+        ("shape.table", vec![-1, (k + 1 + rel) as i64]),
         ("shape.row", vec![1, -1]),
         ("shape.pn", vec![pp as i64, -1]),
         ("shape.out", vec![-1, 1, patch as i64, patch as i64]),
@@ -308,7 +318,14 @@ pub fn points_model_bytes(
     init.push(tensor_i32("half", &[], &[half as i32]));
     init.push(tensor_i32("side", &[], &[patch as i32]));
     init.push(tensor("eps", &[], &[1e-6]));
-    init.push(tensor("ones", &[k + 1, 1], &vec![1.0; k + 1]));
+    // The L1 sums over [F, α·ln|n|]; δ is the table's last column (with the nearer-point
+    // term), which `last` picks.
+    let mut ones = vec![1.0; k + 1];
+    ones.resize(k + 1 + rel, 0.0);
+    init.push(tensor("ones", &[k + 1 + rel, 1], &ones));
+    let mut last = vec![0.0; k + rel];
+    last.push(1.0);
+    init.push(tensor("last", &[k + 1 + rel, 1], &last));
 
     let mut nodes: Vec<pb::NodeProto> = Vec::new();
     let mut op = |op: &str, name: &str, inputs: &[&str], attrs: Vec<pb::AttributeProto>| {
@@ -350,12 +367,12 @@ pub fn points_model_bytes(
     op("Max", "n.pos", &["n.abs", "eps"], vec![]);
     op("Log", "n.ln", &["n.pos"], vec![]);
     op("Mul", "n.scaled", &["n.ln", "head.alpha"], vec![]);
-    op(
-        "Concat",
-        "t.cat",
-        &[&x, "n.scaled"],
-        vec![attr_int("axis", 1)],
-    );
+    let mut cat = vec![x.as_str(), "n.scaled"];
+    if arch.relative {
+        op("Slice", "ndist", &["image", "i.4", "i.5", "i.1"], vec![]);
+        cat.push("ndist");
+    }
+    op("Concat", "t.cat", &cat, vec![attr_int("axis", 1)]);
     op(
         "Pad",
         "t.pad",
@@ -436,7 +453,16 @@ pub fn points_model_bytes(
     op("Add", "a", &["a.p", "a.m.beta"], vec![]);
     op("MatMul", "l1", &["a", "ones"], vec![]);
     op("Reshape", "l1.pn", &["l1", "shape.pn"], vec![]);
-    op("Sub", "logit", &["head.radius_bias", "l1.pn"], vec![]);
+    if arch.relative {
+        // |δ(p) − δ(c)| = δ(p): the centre is a sparse point.
+        op("MatMul", "dn", &["a.p", "last"], vec![]);
+        op("Reshape", "dn.pn", &["dn", "shape.pn"], vec![]);
+        op("Mul", "dn.w", &["dn.pn", "head.delta"], vec![]);
+        op("Sub", "logit.0", &["head.radius_bias", "l1.pn"], vec![]);
+        op("Add", "logit", &["logit.0", "dn.w"], vec![]);
+    } else {
+        op("Sub", "logit", &["head.radius_bias", "l1.pn"], vec![]);
+    }
     op("Sigmoid", "head.c", &["logit"], vec![]);
     op(
         "Transpose",
@@ -574,7 +600,7 @@ pub fn read_weights(
         Error::format(
             path,
             format!(
-                "{} is missing or not a network this project trains (unet2-bN, enchead-kN)",
+                "{} is missing or not a network this project trains (unet2-bN, enchead-kN, enchead-kN-rel)",
                 meta::ARCH
             ),
         )

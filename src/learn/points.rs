@@ -14,7 +14,7 @@ use crate::signal::{SparsePoint, SparseSignal};
 use crate::{Error, Result};
 
 /// The head's scalars as trained: θ_α, θ_β (α = softplus θ_α, β = softplus θ_β, so both stay
-/// ≥ 0), w_r, b.
+/// ≥ 0), w_r, b, and w_n with the nearer-point term.
 pub struct PointsNet {
     pub arch: EncHead,
     convs: Vec<ConvLayer>,
@@ -22,8 +22,9 @@ pub struct PointsNet {
 }
 
 /// The start of the head: α = 10 (the logratio scale of the patch models), β = 1,
-/// w_r = −1, b = 2.
-const HEAD_INIT: [f32; 4] = [10.0, 1.0, -1.0, 2.0];
+/// w_r = −1, b = 2, and w_n = −1 (as w_r: a point 8 px nearer than the centre counts as the
+/// centre being 8 px further).
+const HEAD_INIT: [f32; 5] = [10.0, 1.0, -1.0, 2.0, -1.0];
 
 fn softplus_inv(v: f32) -> f32 {
     // ln(e^v − 1), written to stay finite for small and large v.
@@ -48,12 +49,14 @@ impl PointsNet {
             .map(|s| ConvLayer::seeded(s, &mut rng))
             .collect::<candle_core::Result<Vec<_>>>()
             .map_err(ce)?;
-        Self::with_head(arch, convs, HEAD_INIT)
+        Self::with_head(arch, convs, &HEAD_INIT[..arch.head_scalars()])
     }
 
-    fn with_head(arch: EncHead, convs: Vec<ConvLayer>, s: [f32; 4]) -> Result<PointsNet> {
-        let theta = [softplus_inv(s[0]), softplus_inv(s[1]), s[2], s[3]];
-        let t = Tensor::from_vec(theta.to_vec(), 4, &Device::Cpu).map_err(ce)?;
+    fn with_head(arch: EncHead, convs: Vec<ConvLayer>, s: &[f32]) -> Result<PointsNet> {
+        let mut theta = vec![softplus_inv(s[0]), softplus_inv(s[1])];
+        theta.extend_from_slice(&s[2..]);
+        let n = theta.len();
+        let t = Tensor::from_vec(theta, n, &Device::Cpu).map_err(ce)?;
         Ok(PointsNet {
             arch,
             convs,
@@ -64,12 +67,13 @@ impl PointsNet {
     /// A network holding `weights` (a model file's, or [`PointsNet::weights`]).
     pub fn from_weights(arch: EncHead, weights: &Weights) -> Result<PointsNet> {
         let convs = convs_from_weights(&arch.convs(), weights, &arch.name())?;
+        let n = arch.head_scalars();
         let s = match weights.get("head.scalars") {
-            Some((d, v)) if *d == vec![4] && v.len() == 4 => [v[0], v[1], v[2], v[3]],
+            Some((d, v)) if *d == vec![n] && v.len() == n => v.clone(),
             _ => {
                 return Err(Error::input(
                     "model weights",
-                    "head.scalars is missing or not [4]",
+                    format!("head.scalars is missing or not [{n}]"),
                 ))
             }
         };
@@ -82,7 +86,7 @@ impl PointsNet {
                 ),
             ));
         }
-        Self::with_head(arch, convs, s)
+        Self::with_head(arch, convs, &s)
     }
 
     pub fn vars(&self) -> Vec<Var> {
@@ -95,10 +99,14 @@ impl PointsNet {
         v
     }
 
-    /// The head's scalars as the model file holds them: α, β, w_r, b.
+    /// The head's scalars as the model file holds them: α, β, w_r, b (, w_n).
     fn scalars(&self) -> candle_core::Result<Tensor> {
         let t = self.head.as_tensor();
-        Tensor::cat(&[&softplus(&t.narrow(0, 0, 2)?)?, &t.narrow(0, 2, 2)?], 0)
+        let rest = self.arch.head_scalars() - 2;
+        Tensor::cat(
+            &[&softplus(&t.narrow(0, 0, 2)?)?, &t.narrow(0, 2, rest)?],
+            0,
+        )
     }
 
     /// The parameters as named ONNX tensors.
@@ -108,7 +116,7 @@ impl PointsNet {
             .scalars()
             .and_then(|s| s.to_vec1::<f32>())
             .map_err(ce)?;
-        w.insert("head.scalars".into(), (vec![4], s));
+        w.insert("head.scalars".into(), (vec![s.len()], s));
         Ok(w)
     }
 
@@ -154,6 +162,12 @@ impl PointsNet {
             .iter()
             .map(|v| v.abs().max(1e-6).ln())
             .collect();
+        // δ, the distance to the nearest point (channel 4 with the nearer-point term).
+        let delta = if self.arch.relative {
+            &input[4 * hw..5 * hw]
+        } else {
+            &[][..]
+        };
         let mut x = Tensor::from_vec(rgb, (1, rect.h, rect.w, 3), &dev)?;
         for (i, c) in self.convs.iter().enumerate() {
             x = c.forward(&x)?;
@@ -181,6 +195,7 @@ impl PointsNet {
             Vec::with_capacity(m),
             Vec::with_capacity(m),
         );
+        let mut nearer = Vec::with_capacity(if self.arch.relative { m } else { 0 });
         for c in centres {
             let (cx, cy) = (c.x as i64, c.y as i64);
             let rc = row(cx, cy);
@@ -193,7 +208,11 @@ impl PointsNet {
                 let lc = ln_n[rc as usize];
                 dn_p.push((ln_n[rp as usize] - lc).abs());
                 dn_m.push((ln_n[rm as usize] - lc).abs());
-                radius.push(((o[0] * o[0] + o[1] * o[1]) as f32).sqrt() / half);
+                let r = ((o[0] * o[0] + o[1] * o[1]) as f32).sqrt();
+                radius.push(r / half);
+                if let Some(d) = delta.get(rp as usize) {
+                    nearer.push((r - d) / half);
+                }
             }
         }
         let idx = |v: Vec<u32>| Tensor::from_vec(v, m, &dev);
@@ -207,8 +226,11 @@ impl PointsNet {
         let (alpha, beta, w_r, b) = (at(0)?, at(1)?, at(2)?, at(3)?);
         let l1p = (l1(ip)? + col(dn_p)?.broadcast_mul(&alpha)?)?;
         let l1m = (l1(im)? + col(dn_m)?.broadcast_mul(&alpha)?)?;
-        let logit = ((col(radius)?.broadcast_mul(&w_r)?.broadcast_add(&b)? - l1p)?
+        let mut logit = ((col(radius)?.broadcast_mul(&w_r)?.broadcast_add(&b)? - l1p)?
             - l1m.broadcast_mul(&beta)?)?;
+        if self.arch.relative {
+            logit = (logit + col(nearer)?.broadcast_mul(&at(4)?)?)?;
+        }
         candle_nn::ops::sigmoid(&logit)
     }
 
@@ -233,7 +255,10 @@ mod tests {
 
     #[test]
     fn the_head_scalars_round_trip_and_stay_non_negative() {
-        let arch = EncHead { features: 3 };
+        let arch = EncHead {
+            features: 3,
+            relative: false,
+        };
         let net = PointsNet::seeded(arch, 1).unwrap();
         let w = net.weights().unwrap();
         let s = &w["head.scalars"].1;
@@ -276,10 +301,17 @@ mod tests {
             source: "t".into(),
         };
         let spec = InputSpec {
-            channels: crate::model::POINTS_CHANNELS.to_vec(),
+            channels: crate::model::POINTS_REL_CHANNELS.to_vec(),
             ..InputSpec::default()
         };
-        let net = PointsNet::seeded(EncHead { features: 4 }, 3).unwrap();
+        let net = PointsNet::seeded(
+            EncHead {
+                features: 4,
+                relative: true,
+            },
+            3,
+        )
+        .unwrap();
         let patch = 8;
         let win = Rect {
             x0: 20,

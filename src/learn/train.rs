@@ -41,6 +41,8 @@ pub struct TrainConfig {
     /// Train the points model ([`super::arch::EncHead`], contract 2: an encoder over the whole
     /// image and a per-point head) instead of the patch U-Net.
     pub points: bool,
+    /// With `points`: the head's nearer-point term (`enchead-k…-rel`).
+    pub relative: bool,
     pub patch: usize,
     pub steps: usize,
     /// Stop early after this many minutes (the steps done are recorded).
@@ -119,6 +121,7 @@ impl TrainConfig {
                 in_channels: 0,
             },
             points: false,
+            relative: false,
             patch: 16,
             steps: FIT_STEPS,
             max_minutes: 30.0,
@@ -255,12 +258,17 @@ impl TrainConfig {
         if self.channels.is_empty() {
             return Err(Error::param("channels", "needs at least one channel"));
         }
-        if self.points && self.init.is_none() && self.channels != crate::model::POINTS_CHANNELS {
+        let want = super::arch::EncHead {
+            features: self.arch.base,
+            relative: self.relative,
+        }
+        .channels();
+        if self.points && self.init.is_none() && self.channels != want {
             return Err(Error::param(
                 "channels",
                 format!(
                     "the points model reads {} (got {})",
-                    crate::model::POINTS_CHANNELS.map(|c| c.name()).join(","),
+                    want.iter().map(|c| c.name()).collect::<Vec<_>>().join(","),
                     self.channels
                         .iter()
                         .map(|c| c.name())
@@ -273,7 +281,7 @@ impl TrainConfig {
             if let Some(c) = self
                 .channels
                 .iter()
-                .find(|c| **c == crate::model::Channel::NearestValue)
+                .find(|c| crate::model::points_only(**c))
             {
                 return Err(Error::param(
                     "channels",
@@ -1359,6 +1367,7 @@ pub fn train_on(
             let net = if cfg.points {
                 let arch = super::arch::EncHead {
                     features: cfg.arch.base,
+                    relative: cfg.relative,
                 };
                 Model::Points(super::points::PointsNet::seeded(arch, cfg.seed)?)
             } else {
@@ -1782,6 +1791,7 @@ mod tests {
     fn small_config() -> TrainConfig {
         TrainConfig {
             points: false,
+            relative: false,
             arch: Arch {
                 base: 4,
                 in_channels: 6,

@@ -97,13 +97,17 @@ pub enum Channel {
     /// The sparse value itself at sparse points, 0 elsewhere.
     SparseValue,
     /// At every pixel, the value of its nearest sparse point (Euclidean distance in pixels;
-    /// [`nearest_values`]): where the signal says the depth is, for a per-pixel head.
+    /// [`nearest_points`]): where the signal says the depth is, for a per-pixel head.
     NearestValue,
+    /// At every pixel, the distance in pixels to its nearest sparse point (the point
+    /// [`Channel::NearestValue`] reads): how much nearer than a patch's centre some other point
+    /// lies, for a head that weighs a patch down where another point is closer.
+    NearestDistance,
 }
 
 impl Channel {
     /// Every channel, in the order the contract lists them.
-    pub const ALL: [Channel; 10] = [
+    pub const ALL: [Channel; 11] = [
         Channel::R,
         Channel::G,
         Channel::B,
@@ -114,6 +118,7 @@ impl Channel {
         Channel::ColorDistance,
         Channel::SparseValue,
         Channel::NearestValue,
+        Channel::NearestDistance,
     ];
 
     pub fn name(self) -> &'static str {
@@ -128,6 +133,7 @@ impl Channel {
             Channel::ColorDistance => "color_distance",
             Channel::SparseValue => "sparse_value",
             Channel::NearestValue => "nearest_value",
+            Channel::NearestDistance => "nearest_distance",
         }
     }
     pub fn parse(s: &str) -> Option<Channel> {
@@ -144,8 +150,9 @@ impl Channel {
     }
 
     /// The per-image channel of `rgb` at a pixel whose sparse value is `v` (`NaN` = none) and
-    /// whose nearest point's value is `nearest`; `None` for a channel relative to a centre.
-    fn at_pixel(self, spec: &InputSpec, rgb: [f32; 3], v: f32, nearest: f32) -> Option<f32> {
+    /// whose nearest point's value and distance are `nearest`; `None` for a channel relative
+    /// to a centre.
+    fn at_pixel(self, spec: &InputSpec, rgb: [f32; 3], v: f32, nearest: [f32; 2]) -> Option<f32> {
         Some(match self {
             Channel::R => (rgb[0] / 255.0 - spec.rgb_mean[0]) / spec.rgb_std[0],
             Channel::G => (rgb[1] / 255.0 - spec.rgb_mean[1]) / spec.rgb_std[1],
@@ -168,7 +175,8 @@ impl Channel {
                     v
                 }
             }
-            Channel::NearestValue => nearest,
+            Channel::NearestValue => nearest[0],
+            Channel::NearestDistance => nearest[1],
             Channel::SparseLogratio | Channel::Radius | Channel::ColorDistance => return None,
         })
     }
@@ -177,6 +185,20 @@ impl Channel {
 /// The channels contract-2 models trained here read, in order.
 pub const POINTS_CHANNELS: [Channel; 4] =
     [Channel::R, Channel::G, Channel::B, Channel::NearestValue];
+
+/// The channels of the points model with the nearer-point term (`enchead-k…-rel`), in order.
+pub const POINTS_REL_CHANNELS: [Channel; 5] = [
+    Channel::R,
+    Channel::G,
+    Channel::B,
+    Channel::NearestValue,
+    Channel::NearestDistance,
+];
+
+/// Whether a channel is read only by the points models (a per-pixel head's input).
+pub fn points_only(c: Channel) -> bool {
+    matches!(c, Channel::NearestValue | Channel::NearestDistance)
+}
 
 /// A pixel rectangle `[x0, x0 + w) × [y0, y0 + h)` of an image.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -187,13 +209,13 @@ pub struct Rect {
     pub h: usize,
 }
 
-/// The value of each pixel's nearest point of `signal` over `rect` (row-major; `NaN` without
-/// points): squared Euclidean distance in pixels, ties to the point listed first (kiddo's
-/// k-d tree; the same tree and order for training and inference).
-pub fn nearest_values(signal: &SparseSignal, rect: Rect) -> Vec<f32> {
+/// The value of each pixel's nearest point of `signal` over `rect` and its distance in pixels
+/// (row-major; `NaN` without points): squared Euclidean distance, ties to the point listed
+/// first (kiddo's k-d tree; the same tree and order for training and inference).
+pub fn nearest_points(signal: &SparseSignal, rect: Rect) -> Vec<[f32; 2]> {
     use kiddo::{ImmutableKdTree, SquaredEuclidean};
     use rayon::prelude::*;
-    let mut out = vec![f32::NAN; rect.w * rect.h];
+    let mut out = vec![[f32::NAN; 2]; rect.w * rect.h];
     if signal.points.is_empty() {
         return out;
     }
@@ -207,7 +229,7 @@ pub fn nearest_values(signal: &SparseSignal, rect: Rect) -> Vec<f32> {
         for (x, o) in row.iter_mut().enumerate() {
             let q = [(rect.x0 + x) as f32, (rect.y0 + y) as f32];
             let n = tree.nearest_one::<SquaredEuclidean>(&q);
-            *o = signal.points[n.item as usize].value;
+            *o = [signal.points[n.item as usize].value, n.distance.sqrt()];
         }
     });
     out
@@ -225,8 +247,8 @@ pub fn image_input(
 ) -> Vec<f32> {
     let (w, hw) = (image.width() as usize, rect.w * rect.h);
     let raw = image.as_raw();
-    let nearest = if spec.channels.contains(&Channel::NearestValue) {
-        nearest_values(signal, rect)
+    let nearest = if spec.channels.iter().any(|c| points_only(*c)) {
+        nearest_points(signal, rect)
     } else {
         Vec::new()
     };
@@ -240,7 +262,10 @@ pub fn image_input(
                 raw[3 * q + 2] as f32,
             ];
             let v = sparse.values[(rect.y0 + y) * sparse.width + rect.x0 + x];
-            let n = nearest.get(y * rect.w + x).copied().unwrap_or(f32::NAN);
+            let n = nearest
+                .get(y * rect.w + x)
+                .copied()
+                .unwrap_or([f32::NAN; 2]);
             for (ch, kind) in spec.channels.iter().enumerate() {
                 out[ch * hw + y * rect.w + x] = kind.at_pixel(spec, rgb, v, n).unwrap_or(0.0);
             }
@@ -366,7 +391,7 @@ pub fn extract_patches(
                 };
                 let o = i * patch + j;
                 for (ch, kind) in spec.channels.iter().enumerate() {
-                    if let Some(value) = kind.at_pixel(spec, rgb, v, f32::NAN) {
+                    if let Some(value) = kind.at_pixel(spec, rgb, v, [f32::NAN; 2]) {
                         base[ch * pp + o] = value;
                         continue;
                     }
