@@ -1008,12 +1008,13 @@ fn train_writes_a_model_that_run_loads() {
 #[test]
 fn train_writes_a_points_model_that_run_expands_at_rate_one() {
     use superdense::model::meta;
-    for (arch, name, channels) in [
-        ("enchead", "enchead-k4", "r,g,b,nearest_value"),
+    for (arch, name, channels, rate) in [
+        ("enchead", "enchead-k4", "r,g,b,nearest_value", None),
         (
             "enchead-rel",
             "enchead-k4-rel",
             "r,g,b,nearest_value,nearest_distance",
+            Some("1"),
         ),
     ] {
         let d = tempfile::tempdir().unwrap();
@@ -1040,10 +1041,12 @@ fn train_writes_a_points_model_that_run_expands_at_rate_one() {
             args.extend_from_slice(extra);
             ok(&args)
         };
+        // `--step-rate` expands every point of a step, as a points model runs.
+        let extra: Vec<&str> = rate.map(|r| vec!["--step-rate", r]).unwrap_or_default();
         let model = d.path().join("pts.onnx");
-        train(&model, &[]);
+        train(&model, &extra);
         let again = d.path().join("again.onnx");
-        train(&again, &[]);
+        train(&again, &extra);
         // The same weights bit for bit (the files differ only in the recorded --out).
         let weights = |p: &Path| -> Vec<(String, Vec<u8>)> {
             let bytes = std::fs::read(p).unwrap();
@@ -1067,6 +1070,9 @@ fn train_writes_a_points_model_that_run_expands_at_rate_one() {
         );
         assert_eq!(info.prop(meta::ARCH), Some(name));
         assert_eq!(info.prop(meta::CHANNELS), Some(channels));
+        let recipe = info.prop(meta::RECIPE).unwrap_or_default();
+        let want = format!("sample rate {},", rate.unwrap_or("U(0.1, 1.0)"));
+        assert!(recipe.contains(&want), "{recipe}");
         let out = d.path().join("r");
         ok(&[
             "run",

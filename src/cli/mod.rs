@@ -205,6 +205,10 @@ pub struct TrainArgs {
     /// Share of a self-supervised scene's points held out as targets on each step.
     #[arg(long, default_value_t = 0.2)]
     pub holdout: f32,
+    /// The share of each step's points that are expanded, in (0, 1]; default: drawn from
+    /// U(0.1, 1) every step. Points models run at 1, so `--step-rate 1` trains them as they run.
+    #[arg(long)]
+    pub step_rate: Option<f64>,
     /// Weight of the correctness term: binary cross-entropy of each patch pixel's confidence
     /// against whether the patch's value is within τ (1 px; depth 5 %) of the truth there.
     /// Default 0; with --self-supervised 1 from a patch model, 0 from a points model.

@@ -178,6 +178,7 @@ pub(super) fn config_of(
         real_share: a.real_share,
         self_supervised: a.self_supervised.clone(),
         holdout: a.holdout,
+        step_rate: a.step_rate,
         bce: match (a.bce, &init) {
             (Some(b), _) => b,
             (None, Some(i)) if !a.self_supervised.is_empty() => crate::learn::train::fit_bce(i),

@@ -97,6 +97,11 @@ pub struct TrainConfig {
     pub self_supervised: Vec<PathBuf>,
     /// Share of a self-supervised scene's points held out each step as the targets.
     pub holdout: f32,
+    /// The share of a step's points that are expanded; `None`: drawn from U(0.1, 1) each step
+    /// (U(0.1, 0.6) without the window), as recipes 1–7 do. A points model runs at 1, and at a
+    /// lower rate its channels (each pixel's nearest point, its distance) name points whose
+    /// patches the step does not have.
+    pub step_rate: Option<f64>,
     /// Weight of the correctness term: binary cross-entropy of each patch pixel's C_k against
     /// whether the patch's value is within τ of D* there (0: recipes 1–4).
     pub bce: f64,
@@ -150,6 +155,7 @@ impl TrainConfig {
             real_share: 0.5,
             self_supervised: Vec::new(),
             holdout: 0.2,
+            step_rate: None,
             bce,
             init: Some(init),
             channels: InputSpec::default().channels,
@@ -238,6 +244,14 @@ impl TrainConfig {
         }
         if !(0.0..=1.0).contains(&self.real_share) {
             return Err(Error::param("real_share", "must be in [0, 1]"));
+        }
+        if let Some(r) = self.step_rate {
+            if !(r > 0.0 && r <= 1.0) {
+                return Err(Error::param(
+                    "step_rate",
+                    format!("must be in (0, 1]: the share of a step's points expanded, got {r}"),
+                ));
+            }
         }
         if !(self.holdout > 0.0 && self.holdout < 1.0) {
             return Err(Error::param(
@@ -1456,10 +1470,10 @@ pub fn train_on(
             continue;
         }
         // The sample rate: a random fraction of the points is expanded, at most max_patches.
-        let rate: f64 = if cfg.window {
-            rng.random_range(0.1..1.0)
-        } else {
-            rng.random_range(0.1..0.6)
+        let rate: f64 = match cfg.step_rate {
+            Some(r) => r,
+            None if cfg.window => rng.random_range(0.1..1.0),
+            None => rng.random_range(0.1..0.6),
         };
         let region = cfg
             .window
@@ -1573,7 +1587,7 @@ pub fn train_on(
                 format!(
                     "superdense-train/{}: Adam lr {}{}, up to {} patches per step from one window of \
                      the scene sized to inference's patch overlap, loss inside the window, sample \
-                     rate U(0.1, 1.0), P = {}, {}{}",
+                     rate {}, P = {}, {}{}",
                     if cfg.bce > 0.0 || !cfg.real.is_empty() || !cfg.self_supervised.is_empty() {
                         5
                     } else if cfg.gsm_loss > 0.0 {
@@ -1586,6 +1600,7 @@ pub fn train_on(
                     cfg.lr,
                     if cfg.cosine { " with cosine decay to 0" } else { "" },
                     cfg.max_patches,
+                    cfg.step_rate.map_or("U(0.1, 1.0)".to_string(), |r| r.to_string()),
                     patch,
                     if cfg.init.is_some() { "weights of the fine-tuned model" } else { "seeded init" },
                     clipped
@@ -1824,6 +1839,7 @@ mod tests {
             real_share: 0.5,
             self_supervised: Vec::new(),
             holdout: 0.2,
+            step_rate: None,
             bce: 0.0,
             init: None,
             channels: InputSpec::default().channels,
@@ -1873,6 +1889,13 @@ mod tests {
                 "--holdout",
                 TrainConfig {
                     holdout: 1.0,
+                    ..small_config()
+                },
+            ),
+            (
+                "--step-rate",
+                TrainConfig {
+                    step_rate: Some(0.0),
                     ..small_config()
                 },
             ),
