@@ -26,11 +26,11 @@ pub(super) fn train(a: TrainArgs) -> Result<()> {
     let start = match &cfg.init {
         Some(Init::Builtin) => "the built-in model".to_string(),
         Some(Init::File(p)) => p.display().to_string(),
-        None if a.arch.starts_with("enchead") => format!(
+        None if cfg.points => format!(
             "{} (P = {})",
             crate::learn::arch::EncHead {
                 features: a.base,
-                relative: a.arch == "enchead-rel"
+                relative: cfg.relative
             }
             .name(),
             a.patch

@@ -285,7 +285,6 @@ pub fn points_model_bytes(
     let rel = usize::from(arch.relative);
     init.push(tensor("head.alpha", &[], &[alpha]));
     init.push(tensor("head.beta", &[], &[beta]));
-    init.push(tensor("head.delta", &[], &[-w_n / half as f32]));
     // b + (w_r + w_n) · radius, one value per patch pixel, laid out [P², 1].
     let radius_bias: Vec<f32> = off
         .iter()
@@ -305,7 +304,6 @@ pub fn points_model_bytes(
         ("i.2", vec![2]),
         ("i.3", vec![3]),
         ("i.4", vec![4]),
-        ("i.5", vec![5]),
         ("pad", vec![0, 0, h, h, 0, 0, h, h]),
         ("shape.flat", vec![0, 0, -1]),
         ("shape.table", vec![-1, (k + 1 + rel) as i64]),
@@ -318,14 +316,18 @@ pub fn points_model_bytes(
     init.push(tensor_i32("half", &[], &[half as i32]));
     init.push(tensor_i32("side", &[], &[patch as i32]));
     init.push(tensor("eps", &[], &[1e-6]));
-    // The L1 sums over [F, α·ln|n|]; δ is the table's last column (with the nearer-point
-    // term), which `last` picks.
+    // The L1 sums over [F, α·ln|n|]; with the nearer-point term δ is the table's last column,
+    // which `last` picks (the graph without it is recipe 6's, initializer for initializer).
     let mut ones = vec![1.0; k + 1];
     ones.resize(k + 1 + rel, 0.0);
     init.push(tensor("ones", &[k + 1 + rel, 1], &ones));
-    let mut last = vec![0.0; k + rel];
-    last.push(1.0);
-    init.push(tensor("last", &[k + 1 + rel, 1], &last));
+    if arch.relative {
+        let mut last = vec![0.0; k + 1];
+        last.push(1.0);
+        init.push(tensor("last", &[k + 2, 1], &last));
+        init.push(tensor("head.delta", &[], &[-w_n / half as f32]));
+        init.push(tensor_i64("i.5", &[1], &[5]));
+    }
 
     let mut nodes: Vec<pb::NodeProto> = Vec::new();
     let mut op = |op: &str, name: &str, inputs: &[&str], attrs: Vec<pb::AttributeProto>| {
