@@ -2,8 +2,8 @@
 usage: python3 bench/abridge.py OUT/table.md [GUIDANCE ...]  (default: every guidance)"""
 import sys
 
-KEEP = ["Expansion", "Guidance", "Coverage (%)", "Avg (px)", ">3 (%)", ">5 (%)", "Avg edges",
-        ">3 edges (%)", "ΔAvg vs nearest", "Improved >1 px (%)"]
+KEEP = ["Expansion", "Guidance", "Coverage (%)", "Avg (px)", "bad-3 (%)", "bad-5 (%)", "Avg edges",
+        "bad-3 edges (%)", "ΔAvg vs nearest (px)", "Improved >1 px (%)"]
 rows = [l.strip().strip("|").split("|") for l in open(sys.argv[1]) if l.startswith("|")]
 head = [c.strip() for c in rows[0]]
 idx = [head.index(k) for k in KEEP]

@@ -22,13 +22,16 @@ need_rerun_cli() {
   rerun="$tools/bin/rerun"
 }
 
-# onnx + onnxruntime (and numpy) from PyPI in the same venv, for the S³ model parity check;
-# sets $python.
+# onnx + onnxruntime (and numpy) from PyPI in the same venv, for the S³ model parity check, and
+# OpenCV for the IP-Basic peer (../shared/tools/ipbasic_peer.py); sets $python.
 need_onnxruntime() {
   local tools="${SUPERDENSE_TOOLS:-/var/tmp/superdense-tools}"
   [ -x "$tools/bin/python" ] || python3 -m venv "$tools"
   if ! "$tools/bin/python" -c "import onnxruntime, onnx, numpy" 2>/dev/null; then
     "$tools/bin/pip" install --quiet "onnxruntime==1.20.1" "onnx==1.17.0" "numpy<2.3"
+  fi
+  if ! "$tools/bin/python" -c "import cv2" 2>/dev/null; then
+    "$tools/bin/pip" install --quiet "opencv-python-headless==5.1.0.95"
   fi
   python="$tools/bin/python"
 }

@@ -10,9 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::control::Control;
 use crate::expand::explain::Explanation;
-use crate::expand::{
-    self, make_expander, make_expander_with, ExpandConfig, Expansion, ExpansionId,
-};
+use crate::expand::{self, make_expander_in, Domain, ExpandConfig, Expansion, ExpansionId};
 use crate::export;
 use crate::guide::gsm::{GsmParams, StereoState};
 use crate::guide::{self, GuidanceId, GuideConfig, Input, Offers};
@@ -129,6 +127,9 @@ pub struct SceneInfo {
     pub height: usize,
     pub representation: &'static str,
     pub unit: &'static str,
+    /// `representation`, typed (not written: the name above is).
+    #[serde(skip)]
+    pub repr: Representation,
     pub has_right: bool,
     pub has_gt: bool,
     pub has_calib: bool,
@@ -234,9 +235,10 @@ pub struct Report {
     pub eval_params: EvalParams,
     pub stereo_params: Option<StereoParams>,
     pub guide_params: GuideConfig,
-    /// The S³ model of the `s3` runs, with its training record (absent without `s3` runs).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub s3_model: Option<S3ModelRecord>,
+    /// What each method that ran records beyond its parameters, under its own key (S³:
+    /// `s3_model`, the model with its training record; absent without `s3` runs).
+    #[serde(flatten)]
+    pub provenance: BTreeMap<String, serde_json::Value>,
     pub runs: Vec<RunRecord>,
 }
 
@@ -498,6 +500,7 @@ impl Evaluator {
             height: s.height(),
             representation: s.representation.as_str(),
             unit: s.representation.unit(),
+            repr: s.representation,
             has_right: s.right.is_some(),
             has_gt: s.gt.is_some(),
             has_calib: s.calib.is_some(),
@@ -592,7 +595,8 @@ impl Evaluator {
                 format!("({x}, {y}) is outside the {w}x{h} image"),
             ));
         }
-        let e = make_expander(kind, params)?.explain(&self.scene.left, &self.signal, x, y)?;
+        let e = make_expander_in(kind, params, &Control::default(), &self.domain())?
+            .explain(&self.scene.left, &self.signal, x, y)?;
         let gt = self.scene.gt.as_ref().map(|g| g.get(x, y));
         Ok(e.with_gt(gt, self.scene.representation))
     }
@@ -637,6 +641,15 @@ impl Evaluator {
         }
     }
 
+    /// What the expansions know of the signal's values: the scene's representation and
+    /// calibration.
+    pub fn domain(&self) -> Domain {
+        Domain {
+            representation: self.scene.representation,
+            calib: self.scene.calib.clone(),
+        }
+    }
+
     /// Expands only (no guidance, no metrics).
     pub fn expand(&self, kind: ExpansionId, params: &ExpandConfig) -> Result<Expansion> {
         self.expand_with(kind, params, &Control::default())
@@ -650,7 +663,7 @@ impl Evaluator {
         control: &Control,
     ) -> Result<Expansion> {
         control.check()?;
-        make_expander_with(kind, params, control)?.expand(&self.scene.left, &self.signal)
+        make_expander_in(kind, params, control, &self.domain())?.expand(&self.scene.left, &self.signal)
     }
 
     /// One expansion under one guidance, evaluated.
@@ -813,16 +826,12 @@ impl Evaluator {
             eval_params: self.eval.clone(),
             stereo_params: self.stereo.as_ref().map(|s| s.params.clone()),
             guide_params: self.guide.clone(),
-            // Loaded (and cached) already by the runs that used it.
-            s3_model: runs
+            provenance: expand::all()
                 .iter()
-                .any(|r| r.expansion == expand::s3::ID)
-                .then(|| {
-                    let p: crate::expand::s3::S3Params = expand_params.get(expand::s3::ID).ok()?;
-                    crate::expand::s3::S3Model::load(p.model.as_deref()).ok()
-                })
-                .flatten()
-                .map(|m| S3ModelRecord::of(&m)),
+                .filter(|&&id| runs.iter().any(|r| r.expansion == id))
+                .filter_map(|&id| id.method().ok()?.provenance(&expand_params.raw(id)))
+                .map(|(k, v)| (k.to_string(), v))
+                .collect(),
             runs,
         }
     }

@@ -7,7 +7,9 @@ use std::collections::HashSet;
 use crate::expand::{self, ExpansionId};
 use crate::export::table::{cell, Table};
 use crate::guide::GuidanceId;
+use crate::metrics::table::{self, Metric};
 use crate::metrics::MetricSet;
+use crate::scene::Representation;
 use crate::pipeline::{BaseRecord, RunRecord};
 
 /// Which way a column is better.
@@ -69,6 +71,8 @@ pub struct Row {
 pub struct Column {
     pub name: String,
     pub better: Better,
+    /// Shown in the app's metrics panel (the export and the CLI's table have every column).
+    pub shown: bool,
 }
 
 /// A table of numbers and names.
@@ -78,55 +82,67 @@ pub struct ReportTable {
     pub rows: Vec<Row>,
 }
 
-fn metric_cells(m: Option<&MetricSet>) -> Vec<Cell> {
-    let n = |v: Option<f64>, d| Cell::num(v, d);
-    match m {
-        None => (0..9).map(|_| Cell::num(None, 0)).collect(),
-        Some(m) => vec![
-            n(Some(100.0 * m.coverage), 1),
-            n(m.avg, 3),
-            n(m.bad1, 2),
-            n(m.bad2, 2),
-            n(m.bad3, 2),
-            n(m.bad4, 2),
-            n(m.bad5, 2),
-            n(m.d1, 2),
-            n(m.rmse, 3),
-        ],
-    }
+fn metric_cells(m: Option<&MetricSet>, repr: Representation) -> Vec<Cell> {
+    let mut c = vec![Cell::num(m.map(|m| 100.0 * m.coverage), 1)];
+    c.extend(
+        table::all(repr)
+            .iter()
+            .map(|t| Cell::num(m.and_then(|m| (t.get)(m)), t.digits)),
+    );
+    c
+}
+
+/// The two edge-band columns of a representation: the primary metric and bad-3 (disparity) or
+/// RMSE (depth) over the `edges` region.
+fn edge_metrics(repr: Representation) -> [&'static Metric; 2] {
+    let all = table::all(repr);
+    let second = match repr {
+        Representation::Disparity => all.iter().find(|m| m.key == "bad3"),
+        Representation::Depth => all.iter().find(|m| m.key == "rmse"),
+    };
+    [&all[0], second.unwrap_or(&all[0])]
 }
 
 impl ReportTable {
-    /// The paper's Table 6 layout: a row per guidance × expansion with error columns over
-    /// `all`, the `edges` region, the comparison with `nearest` under the same guidance, the %
-    /// of pixels improved against the base, and the expanded signal's own statistics; the base
-    /// D first. `unit`: the scene's ("px" or "m").
-    pub fn comparison(base: Option<&BaseRecord>, runs: &[RunRecord], unit: &str) -> ReportTable {
+    /// The paper's Table 6 layout: a row per guidance × expansion with the representation's
+    /// metric columns ([`crate::metrics::table`]) over `all`, two over the `edges` region, the
+    /// primary metric against `nearest` under the same guidance, the % of pixels improved
+    /// against the base, and the expanded signal's own statistics; the base D first.
+    pub fn comparison(base: Option<&BaseRecord>, runs: &[RunRecord], repr: Representation) -> ReportTable {
         use Better::*;
-        let col = |name: String, better| Column { name, better };
-        let columns = vec![
-            col("Expansion".into(), Unranked),
-            col("Guidance".into(), Unranked),
-            col("Coverage (%)".into(), Unranked),
-            col(format!("Avg ({unit})"), Lower),
-            col(">1 (%)".into(), Lower),
-            col(">2 (%)".into(), Lower),
-            col(">3 (%)".into(), Lower),
-            col(">4 (%)".into(), Lower),
-            col(">5 (%)".into(), Lower),
-            col("D1 (%)".into(), Lower),
-            col("RMSE (m)".into(), Lower),
-            col("Avg edges".into(), Lower),
-            col(">3 edges (%)".into(), Lower),
-            col("ΔAvg vs nearest".into(), Lower),
-            col(format!("Improved >1 {unit} (%)"), Higher),
-            col("Expanded density (%)".into(), Unranked),
-            col("Conf. density (%)".into(), Unranked),
-            col(format!("Conf. err ({unit})"), Lower),
-            col(format!("Edge top-¼ err ({unit})"), Lower),
-            col("Expand ms".into(), Unranked),
-            col("Guide ms".into(), Unranked),
+        let unit = repr.unit();
+        let col = |name: String, better, shown| Column { name, better, shown };
+        let rank = |m: &Metric| if m.lower_is_better { Lower } else { Higher };
+        let primary = table::primary(repr);
+        let edges = edge_metrics(repr);
+        let mut columns = vec![
+            col("Expansion".into(), Unranked, true),
+            col("Guidance".into(), Unranked, true),
+            col("Coverage (%)".into(), Unranked, true),
         ];
+        columns.extend(table::all(repr).iter().map(|m| col(m.header(), rank(m), m.core)));
+        // "Avg edges" / "MAE edges" (the primary's unit is the first metric column's), then
+        // "bad-3 edges (%)" / "RMSE edges (mm)".
+        for (k, m) in edges.iter().enumerate() {
+            let name = match (k, m.unit) {
+                (0, _) | (_, "") => format!("{} edges", m.label),
+                (_, u) => format!("{} edges ({u})", m.label),
+            };
+            columns.push(col(name, rank(m), true));
+        }
+        columns.extend([
+            col(format!("Δ{} vs nearest ({})", primary.label, primary.unit), rank(primary), false),
+            col(format!("Improved >1 {unit} (%)"), Higher, false),
+            col("Expanded density (%)".into(), Unranked, false),
+            col("Conf. density (%)".into(), Unranked, false),
+            col(format!("Conf. err ({unit})"), Lower, false),
+            col(format!("Edge top-¼ err ({unit})"), Lower, false),
+            col("Expand ms".into(), Unranked, false),
+            col("Guide ms".into(), Unranked, false),
+        ]);
+        let edge_cells = |m: Option<&crate::metrics::RegionMetrics>| {
+            edges.map(|e| Cell::num(m.and_then(|m| (e.get)(&m.edges)), e.digits))
+        };
         let mut rows = Vec::new();
         if let Some(base) = base {
             let m = base.metrics.as_ref();
@@ -134,9 +150,8 @@ impl ReportTable {
                 Cell::Text(format!("base D ({})", base.source)),
                 Cell::Text("(no correction)".into()),
             ];
-            c.extend(metric_cells(m.map(|m| &m.all)));
-            c.push(Cell::num(m.and_then(|m| m.edges.avg), 3));
-            c.push(Cell::num(m.and_then(|m| m.edges.bad3), 2));
+            c.extend(metric_cells(m.map(|m| &m.all), repr));
+            c.extend(edge_cells(m));
             c.extend((0..7).map(|_| Cell::num(None, 0)));
             c.push(Cell::num(Some(base.time_ms), 1));
             rows.push(Row {
@@ -145,13 +160,13 @@ impl ReportTable {
                 cells: c,
             });
         }
-        let avg = |r: &RunRecord| r.metrics.as_ref().and_then(|m| m.all.avg);
+        let head = |r: &RunRecord| r.metrics.as_ref().and_then(|m| (primary.get)(&m.all));
         for run in runs {
             let nearest = runs
                 .iter()
                 .find(|r| r.expansion == expand::nearest::ID && r.guidance == run.guidance)
-                .and_then(avg);
-            let delta = match (avg(run), nearest) {
+                .and_then(head);
+            let delta = match (head(run), nearest) {
                 (Some(a), Some(n)) if run.expansion != expand::nearest::ID => Some(a - n),
                 _ => None,
             };
@@ -160,12 +175,11 @@ impl ReportTable {
                 Cell::Text(run.expansion.to_string()),
                 Cell::Text(run.guidance.to_string()),
             ];
-            c.extend(metric_cells(m.map(|m| &m.all)));
-            c.push(Cell::num(m.and_then(|m| m.edges.avg), 3));
-            c.push(Cell::num(m.and_then(|m| m.edges.bad3), 2));
+            c.extend(metric_cells(m.map(|m| &m.all), repr));
+            c.extend(edge_cells(m));
             c.push(Cell::Delta {
                 value: delta,
-                digits: 3,
+                digits: primary.digits,
             });
             let improved = run
                 .improved_vs_base
@@ -187,6 +201,26 @@ impl ReportTable {
         ReportTable { columns, rows }
     }
 
+    /// The columns the app's metrics panel shows.
+    pub fn shown(&self) -> ReportTable {
+        let keep: Vec<usize> = (0..self.columns.len()).filter(|&j| self.columns[j].shown).collect();
+        self.keep(&keep)
+    }
+
+    fn keep(&self, keep: &[usize]) -> ReportTable {
+        ReportTable {
+            columns: keep.iter().map(|&j| self.columns[j].clone()).collect(),
+            rows: self
+                .rows
+                .iter()
+                .map(|r| Row {
+                    cells: keep.iter().map(|&j| r.cells[j].clone()).collect(),
+                    ..r.clone()
+                })
+                .collect(),
+        }
+    }
+
     /// The table as text (Markdown, CSV, LaTeX).
     pub fn table(&self) -> Table {
         Table {
@@ -204,17 +238,7 @@ impl ReportTable {
         let keep: Vec<usize> = (0..self.columns.len())
             .filter(|&j| prefixes.iter().any(|p| self.columns[j].name.starts_with(p)))
             .collect();
-        ReportTable {
-            columns: keep.iter().map(|&j| self.columns[j].clone()).collect(),
-            rows: self
-                .rows
-                .iter()
-                .map(|r| Row {
-                    cells: keep.iter().map(|&j| r.cells[j].clone()).collect(),
-                    ..r.clone()
-                })
-                .collect(),
-        }
+        self.keep(&keep)
     }
 
     /// The column named `name`'s index.
@@ -288,14 +312,17 @@ mod tests {
                 Column {
                     name: "Expansion".into(),
                     better: Better::Unranked,
+                    shown: true,
                 },
                 Column {
                     name: "Avg".into(),
                     better: Better::Lower,
+                    shown: true,
                 },
                 Column {
                     name: "Improved".into(),
                     better: Better::Higher,
+                    shown: true,
                 },
             ],
             rows: vec![

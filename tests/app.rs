@@ -273,9 +273,13 @@ fn the_gsm_trust_threshold_reruns_gsm() {
     let gsm_avg = |a: &App| table_value(a, adhoc::ID, gsm::ID, "Avg (px)");
     let before = gsm_avg(h.state()).unwrap();
     assert_eq!(h.state().state().gsm_trust(), (0.0, Some(0.0)));
-    h.state_mut().apply(Command::GsmTrust(1.0));
+    let (draft, _) = h.state().state().guide_params(gsm::ID);
+    let mut p: superdense::guide::gsm::GsmParams = serde_json::from_value(draft).unwrap();
+    p.trust = 1.0;
+    h.state_mut()
+        .apply(Command::GuideDraft(gsm::ID, serde_json::to_value(p).unwrap()));
     h.run_steps(1);
-    h.get_by_label("apply trust").click();
+    h.get_by_label("apply GSM settings").click();
     wait(&mut h, "GSM under the other rule", |a| {
         a.state().gsm_trust().1 == Some(1.0)
             && a.state()

@@ -135,6 +135,86 @@ fn output_guidance_improves_a_biased_base() {
         .contains("\\begin{tabular}"));
 }
 
+/// A depth scene (the sample's GT turned into metres, no calibration): `table.md` has the
+/// depth-completion columns, and every one of their cells holds the number `metrics.json` has.
+#[test]
+fn a_depth_scene_table_has_the_depth_completion_columns() {
+    use ndarray::Array2;
+    let d = tempfile::tempdir().unwrap();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/sample");
+    let mut npz =
+        ndarray_npy::NpzReader::new(std::fs::File::open(root.join("motorcycle_disp.npz")).unwrap())
+            .unwrap();
+    let disp: Array2<f32> = npz.by_name("arr_0.npy").unwrap();
+    // The sample's calib: f 994.978 px, baseline 0.193001 m, doffs 31.086 px.
+    let depth = disp.mapv(|v| {
+        if v.is_finite() {
+            (994.978 * 0.193001 / (v as f64 + 31.086)) as f32
+        } else {
+            f32::NAN
+        }
+    });
+    let gt = d.path().join("depth.npy");
+    ndarray_npy::write_npy(&gt, &depth).unwrap();
+    let out = d.path().join("cmp");
+    ok(&[
+        "compare",
+        "--left",
+        s(&root.join("motorcycle_left.png")),
+        "--gt",
+        s(&gt),
+        "--gt-kind",
+        "depth",
+        "--sample",
+        "uniform:0.05",
+        "--no-stereo",
+        "--out",
+        s(&out),
+    ]);
+    let j = json(&out);
+    assert_eq!(j["scene"]["representation"], "depth");
+    let md = std::fs::read_to_string(out.join("table.md")).unwrap();
+    let rows: Vec<Vec<String>> = md
+        .lines()
+        .filter(|l| l.starts_with('|') && !l.starts_with("|--") && !l.starts_with("| --"))
+        .map(|l| l.trim_matches('|').split('|').map(|c| c.trim().to_string()).collect())
+        .collect();
+    let header = &rows[0];
+    let cols = [
+        ("MAE (mm)", "mae", 1000.0),
+        ("RMSE (mm)", "rmse", 1000.0),
+        ("iMAE (1/km)", "imae", 1.0),
+        ("iRMSE (1/km)", "irmse", 1.0),
+        ("AbsRel", "abs_rel", 1.0),
+        ("δ<1.25 (%)", "delta1", 100.0),
+    ];
+    for (name, _, _) in cols {
+        assert!(header.iter().any(|h| h == name), "no {name} in {header:?}");
+    }
+    assert!(!header.iter().any(|h| h.starts_with("Avg (") || h.starts_with("bad-")), "{header:?}");
+    let runs = j["runs"].as_array().unwrap();
+    assert_eq!(rows.len() - 1, runs.len(), "{md}");
+    for (row, run) in rows[1..].iter().zip(runs) {
+        for (name, key, scale) in cols {
+            let k = header.iter().position(|h| h == name).unwrap();
+            let cell = &row[k];
+            match run["metrics"]["all"][key].as_f64() {
+                Some(v) => {
+                    assert_ne!(cell, "–", "{name} of {}: metrics.json has {v}", run["expansion"]);
+                    let shown: f64 = cell.parse().unwrap();
+                    let digits = cell.split('.').nth(1).map_or(0, str::len) as i32;
+                    assert!(
+                        (shown - v * scale).abs() <= 0.51 * 10f64.powi(-digits),
+                        "{name}: table {shown} vs metrics.json {}",
+                        v * scale
+                    );
+                }
+                None => assert_eq!(cell, "–"),
+            }
+        }
+    }
+}
+
 #[test]
 fn compare_without_base_lists_every_expansion() {
     let d = tempfile::tempdir().unwrap();
@@ -156,9 +236,9 @@ fn compare_without_base_lists_every_expansion() {
         .iter()
         .map(|r| r["expansion"].as_str().unwrap())
         .collect();
-    assert_eq!(names, ["none", "nearest", "adhoc", "slic", "s3"]);
+    assert_eq!(names, ["none", "nearest", "adhoc", "slic", "s3", "ipbasic", "fbs"]);
     let csv = std::fs::read_to_string(out.join("table.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 6);
+    assert_eq!(csv.lines().count(), 8);
     // Each run carries its confidence analysis; the curves are drawn once per method.
     for r in j["runs"].as_array().unwrap() {
         let a = &r["confidence_analysis"];

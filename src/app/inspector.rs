@@ -161,8 +161,12 @@ pub fn window(ctx: &egui::Context, st: &AppState, thumbs: &mut Thumbs, out: &mut
                         Rule::BelowFloor => {
                             "Eq. 1 over the covering patches, C below the floor (--s3-min-c): left unexpanded"
                         }
+                        Rule::Filled => "the method's own stages (no patches)",
                     };
                     ui.label(rule);
+                    if let Some(stage) = &e.stage {
+                        ui.label(stage);
+                    }
                     ui.label(format!(
                         "Σ C_k·d_k = {:.3}, Σ C_k = {:.3}: G_exp {} {unit}, C {:.3}; GT {}, error {}",
                         e.weighted_sum,

@@ -9,7 +9,7 @@ use eframe::egui::{self, Color32, RichText};
 use super::dialogs::{Ask, Then};
 use super::grid::Grid;
 use super::plots;
-use super::state::{gsm_params, AppState, Command};
+use super::state::{AppState, Command};
 use super::view::colorbar_ui;
 use crate::expand;
 use crate::export::colormap;
@@ -240,33 +240,19 @@ fn method_ui(ui: &mut egui::Ui, st: &AppState, s: &mut super::Settings, out: &mu
                     .on_hover_text(g.guidance().map_or("", |x| x.info().help));
             }
         });
-    if s.guidance == crate::guide::gsm::ID {
-        if let Some(l) = st.loaded() {
-            let now = gsm_params(&l.spec.config).trust;
-            let (mut trust, _) = st.gsm_trust();
-            ui.horizontal(|ui| {
-                ui.add(
-                    egui::DragValue::new(&mut trust)
-                        .range(0.0..=1.0)
-                        .speed(0.01)
-                        .prefix("GSM trust C ≥ "),
-                )
-                .on_hover_text(
-                    "Guided pixels with C > 0 and C ≥ this whose guided disparity is within \
-                     1 px of their hint skip the left–right check (0: every guided pixel; \
-                     1: only the sparse points)",
-                );
-                if trust != st.gsm_trust().0 {
-                    out.push(Command::GsmTrust(trust));
-                }
-                if ui
-                    .add_enabled(trust != now, egui::Button::new("apply trust"))
-                    .on_hover_text("Re-runs GSM with this rule (reloads the scene)")
-                    .clicked()
-                {
-                    out.push(Command::ApplyGsmTrust);
-                }
-            });
+    if let (Some(_), Ok(g)) = (st.loaded(), s.guidance.guidance()) {
+        let id = s.guidance;
+        let (mut draft, now) = st.guide_params(id);
+        if g.controls(ui, &mut draft) {
+            out.push(Command::GuideDraft(id, draft.clone()));
+        }
+        if now.is_some_and(|now| now != draft)
+            && ui
+                .button(format!("apply {} settings", g.info().label))
+                .on_hover_text("Re-runs with these settings (rebuilds the scene's evaluator)")
+                .clicked()
+        {
+            out.push(Command::ApplyGuide(id));
         }
     }
     ui.checkbox(&mut s.columns, "compare methods in columns (C)");
@@ -546,23 +532,9 @@ fn readout_ui(ui: &mut egui::Ui, st: &AppState) {
     });
 }
 
-/// The columns of the comparison table the bottom panel shows (the export has all).
-const SHOWN_COLUMNS: [&str; 10] = [
-    "Expansion",
-    "Guidance",
-    "Coverage",
-    "Avg (",
-    ">1 (",
-    ">3 (",
-    "D1",
-    "RMSE",
-    "Avg edges",
-    ">3 edges",
-];
-
 fn metrics_ui(ui: &mut egui::Ui, st: &AppState) {
     ui.strong("metrics (computed runs; best of each guidance in green)");
-    let t = st.metrics_table().select(&SHOWN_COLUMNS);
+    let t = st.metrics_table().shown();
     let best = t.best();
     egui::ScrollArea::both()
         .id_salt("metrics")

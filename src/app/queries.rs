@@ -1,6 +1,7 @@
 //! What the panels, the exports and the tests read off the state: the readout, the metrics
 //! table, the grid's cells, pictures and figures (no egui type here either).
 
+use crate::scene::Representation;
 use std::path::Path;
 
 use image::RgbImage;
@@ -67,7 +68,7 @@ impl AppState {
         ReportTable::comparison(
             l.and_then(|l| l.base.as_ref().map(|(_, b)| b)),
             &records,
-            l.map_or("px", |l| l.info.unit),
+            l.map_or(Representation::Disparity, |l| l.scene.representation),
         )
     }
 

@@ -182,9 +182,10 @@ pub enum Command {
     /// The edge band's half-width, and re-evaluating with it.
     EdgeWidth(usize),
     ApplyEdgeWidth,
-    /// GSM's trust threshold, and re-running GSM with it.
-    GsmTrust(f32),
-    ApplyGsmTrust,
+    /// A guidance's parameters in the side panel's draft, and re-running with them (the
+    /// scene's evaluator is rebuilt).
+    GuideDraft(GuidanceId, serde_json::Value),
+    ApplyGuide(GuidanceId),
     /// Stops the running computation and the shown runs not computed yet.
     Cancel,
     /// Asks again for the shown runs that were cancelled or failed.

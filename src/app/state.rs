@@ -41,7 +41,8 @@ pub struct AppState {
     /// The edge-band half-width the side panel shows (applied by reloading).
     pub(super) edge_width: usize,
     /// GSM's consistency-check trust threshold the side panel shows (applied by reloading).
-    pub(super) gsm_trust: f32,
+    /// The side panel's draft of the guidances' parameters (applied by reloading).
+    pub(super) guide_draft: crate::guide::GuideConfig,
     pub(super) range: Option<(f32, f32)>,
     pub(super) hover: Option<(usize, usize)>,
     pub(super) slices: Option<Box<Slices>>,
@@ -123,7 +124,7 @@ impl AppState {
             worker,
             wake,
             edge_width: load.config.eval.regions.edge_width,
-            gsm_trust: gsm_params(&load.config).trust,
+            guide_draft: load.config.guide.clone(),
             load,
             loaded: None,
             error,
@@ -270,13 +271,22 @@ impl AppState {
         )
     }
 
+    /// A guidance's parameters: the side panel's draft, and the shown scene's.
+    pub fn guide_params(&self, id: GuidanceId) -> (serde_json::Value, Option<serde_json::Value>) {
+        (
+            self.guide_draft.raw(id),
+            self.loaded.as_ref().map(|l| l.spec.config.guide.raw(id)),
+        )
+    }
+
     /// GSM's trust threshold: the one the side panel holds, and the shown scene's.
     pub fn gsm_trust(&self) -> (f32, Option<f32>) {
+        let trust = |c: &crate::guide::GuideConfig| {
+            c.get::<GsmParams>(guide::gsm::ID).unwrap_or_default().trust
+        };
         (
-            self.gsm_trust,
-            self.loaded
-                .as_ref()
-                .map(|l| gsm_params(&l.spec.config).trust),
+            trust(&self.guide_draft),
+            self.loaded.as_ref().map(|l| trust(&l.spec.config.guide)),
         )
     }
 
@@ -437,14 +447,13 @@ impl AppState {
                 let w = self.edge_width;
                 self.reload_with(|l| l.config.eval.regions.edge_width = w);
             }
-            Command::GsmTrust(t) => self.gsm_trust = t.clamp(0.0, 1.0),
-            Command::ApplyGsmTrust => {
-                let t = self.gsm_trust;
-                self.reload_with(|l| {
-                    let mut p = gsm_params(&l.config);
-                    p.trust = t;
-                    l.config.guide.set(guide::gsm::ID, &p);
-                });
+            Command::GuideDraft(id, v) => self.guide_draft.0.set_raw(id, v),
+            Command::ApplyGuide(id) => {
+                let v = self.guide_draft.raw(id);
+                match id.guidance().and_then(|g| g.validate(&v)) {
+                    Ok(()) => self.reload_with(|l| l.config.guide.0.set_raw(id, v)),
+                    Err(e) => self.error = Some(format!("{id}: {e}")),
+                }
             }
             Command::Cancel => self.cancel(),
             Command::Retry => self.stopped.clear(),
@@ -1147,6 +1156,23 @@ mod tests {
         s.apply(Command::EdgeWidth(5));
         s.apply(Command::ApplyEdgeWidth);
         settle(&mut s, "the wider band", |s| s.edge_width().1 == Some(5));
+        // A guidance's own settings (GDC's k here, through the guidance registry's controls)
+        // re-run by reloading with them; a bad one is refused naming it, the scene kept.
+        let k = |v: serde_json::Value| v["k"].as_u64();
+        let (mut draft, _) = s.guide_params(guide::gdc::ID);
+        draft["k"] = 20.into();
+        s.apply(Command::GuideDraft(guide::gdc::ID, draft.clone()));
+        assert_eq!(k(s.guide_params(guide::gdc::ID).0), Some(20));
+        s.apply(Command::ApplyGuide(guide::gdc::ID));
+        settle(&mut s, "GDC with k 20", |s| {
+            s.guide_params(guide::gdc::ID).1.and_then(k) == Some(20)
+        });
+        draft["k"] = 0.into();
+        s.apply(Command::GuideDraft(guide::gdc::ID, draft));
+        s.apply(Command::ApplyGuide(guide::gdc::ID));
+        assert!(s.error().is_some_and(|e| e.contains("gdc")), "{:?}", s.error());
+        assert_eq!(s.guide_params(guide::gdc::ID).1.and_then(k), Some(20));
+        s.apply(Command::DismissError);
         // A bad setting is named by what it means, not by a CLI flag.
         let mut set = s.settings.clone();
         set.params.set(

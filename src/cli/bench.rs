@@ -235,6 +235,8 @@ pub(super) fn bench(a: BenchArgs) -> Result<()> {
     };
     let points = signal.points.len().to_string();
     if matches!(a.what, BenchWhat::All | BenchWhat::Expand) {
+        let timed = |id| a.expansions.is_empty() || a.expansions.contains(&id);
+        if timed(crate::expand::slic::ID) {
         let slic_params = params
             .get::<crate::expand::slic::SlicExpandParams>(crate::expand::slic::ID)?
             .slic();
@@ -247,7 +249,13 @@ pub(super) fn bench(a: BenchArgs) -> Result<()> {
                 Ok(())
             },
         )?;
-        for &kind in crate::expand::all() {
+        }
+        let kinds = if a.expansions.is_empty() {
+            crate::expand::all().to_vec()
+        } else {
+            a.expansions.clone()
+        };
+        for kind in kinds {
             time(
                 &format!("expand {}", kind.as_str()),
                 points.clone(),

@@ -655,6 +655,9 @@ pub struct BenchArgs {
     /// What to time.
     #[arg(long, value_enum, default_value_t = BenchWhat::All)]
     pub what: BenchWhat,
+    /// The expansions to time (default: every registered one).
+    #[arg(long, value_enum, value_delimiter = ',')]
+    pub expansions: Vec<ExpansionId>,
     #[command(flatten)]
     pub expand: ExpandArgs,
     #[command(flatten)]
@@ -824,10 +827,9 @@ fn gui(a: GuiArgs) -> Result<()> {
     let opts = gui_launch_options(&a);
     opts.load.config.validate()?;
     if opts.expand.is_some() {
-        let p: S3Params = a.expand.config.get(crate::expand::s3::ID)?;
-        if let Some(m) = &p.model {
-            // A bad file is refused here, naming it, rather than in the window.
-            crate::expand::s3::S3Model::load(Some(m))?;
+        // A bad file a method's flags name is refused here, naming it, rather than in the window.
+        for m in crate::expand::registry() {
+            m.preflight(&a.expand.config.raw(m.info().id))?;
         }
     }
     crate::app::launch(opts).map_err(|e| anyhow::anyhow!("cannot open the window: {e}"))
@@ -988,6 +990,6 @@ fn compare(a: CompareArgs) -> Result<()> {
 
 /// The paper's Table 6 layout of a report (one builder for the CLI and the app).
 pub fn comparison_table(report: &Report) -> Table {
-    crate::report::ReportTable::comparison(report.base.as_ref(), &report.runs, report.scene.unit)
+    crate::report::ReportTable::comparison(report.base.as_ref(), &report.runs, report.scene.repr)
         .table()
 }

@@ -73,99 +73,17 @@ pub fn matched_coverage(f: &FrameResult, seed: u64) -> Option<f64> {
         .min_by(f64::total_cmp)
 }
 
-/// A metric a summary reports.
-#[derive(Clone, Copy, Debug)]
-pub struct Metric {
-    pub key: &'static str,
-    pub label: &'static str,
-    pub lower_is_better: bool,
-    pub digits: usize,
-    pub get: fn(&MetricSet) -> Option<f64>,
-}
+pub use crate::metrics::table::{Metric, COVERAGE};
 
-/// The share of valid-GT pixels a method gives a value (under guidance `none` each expansion
-/// is scored on its own pixels, so its errors only compare together with this).
-const COVERAGE: Metric = Metric {
-    key: "coverage",
-    label: "coverage",
-    lower_is_better: false,
-    digits: 3,
-    get: |m| Some(m.coverage),
-};
-
-/// Disparity scenes: Avg (px), bad-1, bad-3, D1 (%), coverage. The first is the primary metric.
-pub const DISPARITY: [Metric; 5] = [
-    Metric {
-        key: "avg",
-        label: "Avg",
-        lower_is_better: true,
-        digits: 3,
-        get: |m| m.avg,
-    },
-    Metric {
-        key: "bad1",
-        label: "bad-1",
-        lower_is_better: true,
-        digits: 2,
-        get: |m| m.bad1,
-    },
-    Metric {
-        key: "bad3",
-        label: "bad-3",
-        lower_is_better: true,
-        digits: 2,
-        get: |m| m.bad3,
-    },
-    Metric {
-        key: "d1",
-        label: "D1",
-        lower_is_better: true,
-        digits: 2,
-        get: |m| m.d1,
-    },
-    COVERAGE,
-];
-
-/// Depth scenes: MAE, RMSE (m), AbsRel, δ1, coverage.
-pub const DEPTH: [Metric; 5] = [
-    Metric {
-        key: "mae",
-        label: "MAE",
-        lower_is_better: true,
-        digits: 4,
-        get: |m| m.mae,
-    },
-    Metric {
-        key: "rmse",
-        label: "RMSE",
-        lower_is_better: true,
-        digits: 4,
-        get: |m| m.rmse,
-    },
-    Metric {
-        key: "abs_rel",
-        label: "AbsRel",
-        lower_is_better: true,
-        digits: 4,
-        get: |m| m.abs_rel,
-    },
-    Metric {
-        key: "delta1",
-        label: "δ1",
-        lower_is_better: false,
-        digits: 4,
-        get: |m| m.delta1,
-    },
-    COVERAGE,
-];
-
-/// The metrics of a representation.
+/// The summaries' metrics of a representation (its core metrics and the coverage, from the one
+/// list of `metrics::table`).
 pub fn metrics_of(representation: &str) -> &'static [Metric] {
-    if representation == "depth" {
-        &DEPTH
+    let repr = if representation == crate::scene::Representation::Depth.as_str() {
+        crate::scene::Representation::Depth
     } else {
-        &DISPARITY
-    }
+        crate::scene::Representation::Disparity
+    };
+    crate::metrics::table::core(repr)
 }
 
 /// A row of a summary: a guidance × expansion, or the base estimate D (`expansion: None`).
@@ -494,8 +412,8 @@ pub fn summary_table(d: &DatasetView, rows: &[SummaryRow]) -> Table {
     let metrics = d.metrics();
     let mut header = vec!["Guidance".to_string(), "Expansion".into(), "Frames".into()];
     for m in metrics {
-        header.push(format!("{} mean [95 % CI]", m.label));
-        header.push(format!("{} median", m.label));
+        header.push(format!("{} mean [95 % CI]", m.header()));
+        header.push(format!("{} median", m.header()));
     }
     if let Some(p) = metrics.first() {
         header.push(format!("{} by seed (min–max)", p.label));
@@ -582,7 +500,7 @@ pub fn worst_table(d: &DatasetView, region: Region, n: usize) -> Table {
         header: vec![
             "Guidance".into(),
             "Expansion".into(),
-            format!("Worst frames by {} ({})", metric.label, d.unit),
+            format!("Worst frames by {}", metric.header()),
         ],
         rows: Vec::new(),
     };
@@ -687,7 +605,7 @@ pub fn paired_markdown(views: &[DatasetView], rows: &[PairedRow], region: Region
             "Frames".into(),
         ];
         for m in metrics {
-            head.push(format!("Δ{} (A − B) [95 % CI]", m.label));
+            head.push(format!("Δ{} (A − B) [95 % CI]", m.header()));
         }
         if let Some(p) = metrics.first() {
             head.push(format!("{}: A better / B better / tie", p.label));

@@ -27,6 +27,9 @@ pub enum Rule {
     /// Eq. 1 over the covering patches gave a C (Eq. 2) below the method's floor
     /// (`--s3-min-c`): the pixel is left unexpanded.
     BelowFloor,
+    /// The method's own stages made the value (IP-Basic's morphology, a solver): G_exp and C
+    /// are the run's; `stage` says which stage, `sources` the points that carried the value.
+    Filled,
 }
 
 /// One point whose patch covers the pixel.
@@ -85,6 +88,9 @@ pub struct Explanation {
     pub error: Option<f32>,
     /// Each source's C_k patch (same order as `sources`).
     pub patches: Vec<SourcePatch>,
+    /// The method's stage that made the value ([`Rule::Filled`]), in words.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stage: Option<String>,
 }
 
 impl Explanation {
@@ -269,7 +275,32 @@ where
         gt: None,
         error: None,
         patches,
+        stage: None,
     }
+}
+
+/// The explanation of a method that has no inspector of its own: its run's G_exp and C at the
+/// pixel, no sources (a sparse point on the pixel is named).
+pub fn explain_output(
+    expansion: &str,
+    signal: &SparseSignal,
+    run: &super::Expansion,
+    (x, y): (usize, usize),
+) -> Explanation {
+    let mut e = explain_single(expansion, signal, (x, y), None);
+    let i = y * run.value.width + x;
+    let (v, c) = (run.value.data[i], run.confidence.data[i]);
+    if !v.is_nan() {
+        e.rule = Rule::Filled;
+        e.value = Some(v);
+        e.confidence = c;
+        e.weighted_sum = c as f64 * v as f64;
+        e.weight_sum = c as f64;
+        e.stage = Some("the method's output (it has no inspector of its own)".into());
+    } else {
+        e.confidence = c;
+    }
+    e
 }
 
 /// The explanation of a method whose pixel takes one point's value (`nearest`), or nothing.

@@ -100,6 +100,30 @@ impl Common {
 
 pub use crate::registry::{NoParams, Params as MethodParams};
 
+/// What a method may know of the signal's values beyond the values: the scene's representation
+/// and its calibration (IP-Basic, defined on depth, turns disparity into depth with it). The
+/// evaluator passes the scene's; a method built without one sees depth without calibration.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Domain {
+    pub representation: crate::scene::Representation,
+    pub calib: Option<crate::scene::Calib>,
+}
+
+impl Domain {
+    pub fn depth() -> Domain {
+        Domain {
+            representation: crate::scene::Representation::Depth,
+            calib: None,
+        }
+    }
+    pub fn disparity(calib: Option<crate::scene::Calib>) -> Domain {
+        Domain {
+            representation: crate::scene::Representation::Disparity,
+            calib,
+        }
+    }
+}
+
 /// An expansion method.
 pub trait Method: Send + Sync + 'static {
     type Params: MethodParams;
@@ -112,6 +136,18 @@ pub trait Method: Send + Sync + 'static {
         params: &Self::Params,
         control: &Control,
     ) -> Result<Box<dyn Expander>>;
+    /// The expander for a scene whose values are in `domain`; a method that reads the domain
+    /// overrides this (the rest are built by [`Method::expander`]).
+    fn expander_in(
+        &self,
+        common: &Common,
+        params: &Self::Params,
+        control: &Control,
+        domain: &Domain,
+    ) -> Result<Box<dyn Expander>> {
+        let _ = domain;
+        self.expander(common, params, control)
+    }
     /// The app's controls for the parameters (below the shared L and falloff); `env` opens
     /// the app's file dialogs.
     #[cfg(feature = "gui")]
@@ -125,6 +161,18 @@ pub trait Method: Send + Sync + 'static {
     /// Does the method use the shared L and falloff?
     fn uses_common(&self) -> bool {
         true
+    }
+    /// Checks the files its parameters name (a model) before a door starts work with them, so
+    /// a bad file is refused naming it. Default: nothing to check.
+    fn preflight(&self, params: &Self::Params) -> Result<()> {
+        let _ = params;
+        Ok(())
+    }
+    /// What a report records of the method beyond its parameters, under a key of its own
+    /// (S³: `s3_model`, the model's training record). Default: nothing.
+    fn provenance(&self, params: &Self::Params) -> Option<(&'static str, serde_json::Value)> {
+        let _ = params;
+        None
     }
 }
 
@@ -148,11 +196,14 @@ pub trait DynMethod: Send + Sync {
     /// The method's parameters from parsed flags.
     fn params_from_args(&self, m: &clap::ArgMatches) -> Result<serde_json::Value, clap::Error>;
     fn validate(&self, params: &serde_json::Value) -> Result<()>;
+    fn preflight(&self, params: &serde_json::Value) -> Result<()>;
+    fn provenance(&self, params: &serde_json::Value) -> Option<(&'static str, serde_json::Value)>;
     fn expander(
         &self,
         common: &Common,
         params: &serde_json::Value,
         control: &Control,
+        domain: &Domain,
     ) -> Result<Box<dyn Expander>>;
     /// Draws the controls; true when a parameter changed.
     #[cfg(feature = "gui")]
@@ -185,18 +236,25 @@ impl<M: Method> DynMethod for M {
     fn validate(&self, params: &serde_json::Value) -> Result<()> {
         typed::<_, M::Params>(Method::info(self).id, params)?.validate()
     }
+    fn preflight(&self, params: &serde_json::Value) -> Result<()> {
+        Method::preflight(self, &typed::<_, M::Params>(Method::info(self).id, params)?)
+    }
+    fn provenance(&self, params: &serde_json::Value) -> Option<(&'static str, serde_json::Value)> {
+        Method::provenance(self, &typed::<_, M::Params>(Method::info(self).id, params).ok()?)
+    }
     fn expander(
         &self,
         common: &Common,
         params: &serde_json::Value,
         control: &Control,
+        domain: &Domain,
     ) -> Result<Box<dyn Expander>> {
         let p = typed::<_, M::Params>(Method::info(self).id, params)?;
         p.validate()?;
         if Method::uses_common(self) {
             common.validate()?;
         }
-        Method::expander(self, common, &p, control)
+        Method::expander_in(self, common, &p, control, domain)
     }
     #[cfg(feature = "gui")]
     fn controls(

@@ -12,7 +12,9 @@ pub mod method;
 use std::sync::LazyLock;
 
 use image::RgbImage;
-pub use method::{Common, ExpandArgs, ExpandConfig, ExpansionId, Method, MethodInfo, MethodParams};
+pub use method::{
+    Common, Domain, ExpandArgs, ExpandConfig, ExpansionId, Method, MethodInfo, MethodParams,
+};
 
 use crate::control::Control;
 use crate::signal::SparseSignal;
@@ -52,11 +54,9 @@ pub trait Expander: Send + Sync {
         x: usize,
         y: usize,
     ) -> Result<explain::Explanation> {
-        let _ = (image, signal, x, y);
-        Err(Error::param(
-            "expansion",
-            format!("{} has no contribution inspector", self.name()),
-        ))
+        // A method without an inspector of its own: its run's value and C at the pixel.
+        let e = self.expand(image, signal)?;
+        Ok(explain::explain_output(self.name(), signal, &e, (x, y)))
     }
 }
 
@@ -81,7 +81,10 @@ methods! {
     adhoc,
     slic,
     s3,
+    ipbasic,
+    fbs,
     #[cfg(test)] probe,
+    #[cfg(test)] walkthrough,
 }
 
 static REGISTRY: LazyLock<Vec<&'static dyn method::DynMethod>> = LazyLock::new(declared);
@@ -148,8 +151,19 @@ pub fn make_expander_with(
     config: &ExpandConfig,
     control: &Control,
 ) -> Result<Box<dyn Expander>> {
+    make_expander_in(id, config, control, &Domain::default())
+}
+
+/// The expander of method `id` for a scene whose values are in `domain` (what the evaluator
+/// calls: IP-Basic reads the representation and calibration).
+pub fn make_expander_in(
+    id: ExpansionId,
+    config: &ExpandConfig,
+    control: &Control,
+    domain: &Domain,
+) -> Result<Box<dyn Expander>> {
     id.method()?
-        .expander(&config.common, &config.raw(id), control)
+        .expander(&config.common, &config.raw(id), control, domain)
 }
 
 pub(crate) fn check_sizes(image: &RgbImage, signal: &SparseSignal) -> Result<()> {

@@ -1,9 +1,21 @@
-//! `nearest`: each pixel takes the value of its nearest point (Euclidean, a k-d tree from
-//! `kiddo`) when that point's (2L+1)² patch contains it; C falls with the distance.
-//! No image is used: the reference every image-guided expansion must beat.
+//! `nearest`: each pixel takes the value of its nearest point (Euclidean) when that point's
+//! (2L+1)² patch contains it; C falls with the distance. No image is used: the reference every
+//! image-guided expansion must beat.
+//!
+//! The nearest point of every pixel comes from an exact Euclidean distance transform with
+//! labels (Felzenszwalb & Huttenlocher, "Distance Transforms of Sampled Functions", 2012): a
+//! pass down and up every column finds each pixel's nearest point in that column, then a lower
+//! envelope of parabolas along every row picks the nearest column — linear time, rows in
+//! parallel, integer arithmetic throughout (no rounding can flip a comparison). Written here
+//! because no crate offers a labelled exact EDT on arbitrary point sets (imageproc's
+//! `euclidean_squared_distance_transform` returns distances without the labels).
+//!
+//! **Ties.** Among points at the same distance the one of the smallest column wins, then the
+//! one of the smallest row; of points on the same pixel, the last in the signal (as every run's
+//! finish puts it there). The inspector (`explain`) finds the same point by a direct search
+//! with the same rule, and a test compares the two at every pixel.
 
 use image::RgbImage;
-use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use rayon::prelude::*;
 
 use super::explain::{explain_single, Explanation};
@@ -45,25 +57,151 @@ impl Method for NearestMethod {
     }
 }
 
-impl Nearest {
-    fn tree(signal: &SparseSignal) -> ImmutableKdTree<f32, 2> {
-        let coords: Vec<[f32; 2]> = signal
-            .points
-            .iter()
-            .map(|p| [p.x as f32, p.y as f32])
-            .collect();
-        ImmutableKdTree::new_from_slice(&coords)
-    }
+/// No point (an empty label).
+const NONE: u32 = u32::MAX;
 
-    /// Pixel (x, y)'s point (its index) and C, when the nearest point lies within L.
-    fn pick(&self, tree: &ImmutableKdTree<f32, 2>, signal: &SparseSignal, x: usize, y: usize) -> Option<(usize, f32)> {
+/// Every pixel's nearest point (its index in `signal.points`; `NONE` when there are none),
+/// by the exact labelled EDT with the tie rule of the module's doc.
+pub fn nearest_labels(signal: &SparseSignal) -> Vec<u32> {
+    let (w, h) = (signal.width, signal.height);
+    let mut labels = vec![NONE; w * h];
+    if signal.points.is_empty() || w == 0 || h == 0 {
+        return labels;
+    }
+    // The point on each pixel (the last of several).
+    let mut at = vec![NONE; w * h];
+    for (k, p) in signal.points.iter().enumerate() {
+        at[p.y as usize * w + p.x as usize] = k as u32;
+    }
+    // Column pass, row by row (cache-friendly): the nearest point above (or on) each pixel,
+    // then below; the nearer wins, the upper one on a tie.
+    let mut col = vec![NONE; w * h];
+    let mut last = vec![NONE; w];
+    for y in 0..h {
+        for x in 0..w {
+            if at[y * w + x] != NONE {
+                last[x] = y as u32;
+            }
+            col[y * w + x] = last[x];
+        }
+    }
+    last.fill(NONE);
+    for y in (0..h).rev() {
+        for x in 0..w {
+            if at[y * w + x] != NONE {
+                last[x] = y as u32;
+            }
+            let below = last[x];
+            let above = col[y * w + x];
+            let pick = match (above, below) {
+                (NONE, b) => b,
+                (a, NONE) => a,
+                (a, b) => {
+                    if (b as usize - y) < (y - a as usize) {
+                        b
+                    } else {
+                        a
+                    }
+                }
+            };
+            col[y * w + x] = pick;
+        }
+    }
+    // Row pass: for pixel x, the column q minimising (x − q)² + g(q), g(q) the squared vertical
+    // distance to column q's nearest point (the lower envelope of parabolas).
+    labels
+        .par_chunks_mut(w)
+        .enumerate()
+        .for_each_init(
+            || (Vec::<usize>::with_capacity(w), Vec::<(i128, i128)>::with_capacity(w)),
+            |(v, z), (y, out)| {
+                let g = |q: usize| -> Option<i128> {
+                    let r = col[y * w + q];
+                    (r != NONE).then(|| {
+                        let d = r as i128 - y as i128;
+                        d * d
+                    })
+                };
+                let f = |q: usize, gq: i128| gq + (q * q) as i128;
+                v.clear();
+                z.clear();
+                // z[k]: where parabola v[k] starts to be the lowest, as a fraction (num, den > 0);
+                // z[0] = −∞ (den 0 marks it).
+                for q in 0..w {
+                    let Some(gq) = g(q) else { continue };
+                    loop {
+                        let Some(&p) = v.last() else {
+                            v.push(q);
+                            z.push((0, 0));
+                            break;
+                        };
+                        let gp = g(p).unwrap_or(0);
+                        // s = (f(q) − f(p)) / (2(q − p)).
+                        let (num, den) = (f(q, gq) - f(p, gp), 2 * (q as i128 - p as i128));
+                        let (zn, zd) = *z.last().unwrap_or(&(0, 0));
+                        // Pop p while s ≤ z[p] (p is lowest nowhere, or at one tied point).
+                        if zd != 0 && num * zd <= zn * den {
+                            v.pop();
+                            z.pop();
+                            continue;
+                        }
+                        v.push(q);
+                        z.push((num, den));
+                        break;
+                    }
+                }
+                if v.is_empty() {
+                    return;
+                }
+                let d2 = |q: usize, x: usize| {
+                    let dx = x as i128 - q as i128;
+                    dx * dx + g(q).unwrap_or(i128::MAX / 4)
+                };
+                let mut k = 0;
+                for (x, o) in out.iter_mut().enumerate() {
+                    // The next parabola takes over only where it is strictly lower: a tie keeps
+                    // the smaller column.
+                    while k + 1 < v.len() && d2(v[k + 1], x) < d2(v[k], x) {
+                        k += 1;
+                    }
+                    let q = v[k];
+                    let r = col[y * w + q] as usize;
+                    *o = at[r * w + q];
+                }
+            },
+        );
+    labels
+}
+
+/// Pixel (x, y)'s nearest point by a direct search with the same tie rule as
+/// [`nearest_labels`] (the inspector's, and the tests' reference).
+pub fn nearest_direct(signal: &SparseSignal, x: usize, y: usize) -> Option<usize> {
+    let mut best: Option<(u64, u32, u32, usize)> = None;
+    for (k, p) in signal.points.iter().enumerate() {
+        let dx = p.x as i64 - x as i64;
+        let dy = p.y as i64 - y as i64;
+        let key = ((dx * dx + dy * dy) as u64, p.x, p.y, k);
+        // Smaller distance, then column, then row; of one pixel's points, the last.
+        let better = match best {
+            None => true,
+            Some(b) => (key.0, key.1, key.2) < (b.0, b.1, b.2) || (key.0, key.1, key.2) == (b.0, b.1, b.2),
+        };
+        if better {
+            best = Some(key);
+        }
+    }
+    best.map(|b| b.3)
+}
+
+impl Nearest {
+    /// Pixel (x, y)'s C when its nearest point `k` lies within L (Chebyshev) of it.
+    fn accept(&self, signal: &SparseSignal, k: usize, x: usize, y: usize) -> Option<(usize, f32)> {
         let l = self.radius as f32;
-        let nn = tree.nearest_one::<SquaredEuclidean>(&[x as f32, y as f32]);
-        let k = nn.item as usize;
         let p = signal.points.get(k)?;
         let dx = (p.x as f32 - x as f32).abs();
         let dy = (p.y as f32 - y as f32).abs();
-        (dx <= l && dy <= l).then(|| (k, inverse_distance(nn.distance.sqrt(), self.falloff_px)))
+        let d = ((dx * dx + dy * dy) as f64).sqrt() as f32;
+        (dx <= l && dy <= l).then(|| (k, inverse_distance(d, self.falloff_px)))
     }
 }
 
@@ -74,24 +212,26 @@ impl Expander for Nearest {
     fn expand(&self, image: &RgbImage, signal: &SparseSignal) -> Result<Expansion> {
         check_sizes(image, signal)?;
         let (w, h) = (signal.width, signal.height);
-        let tree = Self::tree(signal);
+        let labels = nearest_labels(signal);
         let mut value = Map::invalid(w, h);
         let mut confidence = Map::filled(w, h, 0.0);
-        if !signal.points.is_empty() {
-            value
-                .data
-                .par_chunks_mut(w)
-                .zip(confidence.data.par_chunks_mut(w))
-                .enumerate()
-                .for_each(|(y, (vrow, crow))| {
-                    for x in 0..w {
-                        if let Some((k, c)) = self.pick(&tree, signal, x, y) {
-                            vrow[x] = signal.points[k].value;
-                            crow[x] = c;
-                        }
+        value
+            .data
+            .par_chunks_mut(w.max(1))
+            .zip(confidence.data.par_chunks_mut(w.max(1)))
+            .enumerate()
+            .for_each(|(y, (vrow, crow))| {
+                for x in 0..w {
+                    let k = labels[y * w + x];
+                    if k == NONE {
+                        continue;
                     }
-                });
-        }
+                    if let Some((k, c)) = self.accept(signal, k as usize, x, y) {
+                        vrow[x] = signal.points[k].value;
+                        crow[x] = c;
+                    }
+                }
+            });
         Ok(Expansion {
             value,
             confidence,
@@ -100,11 +240,7 @@ impl Expander for Nearest {
     }
     fn explain(&self, image: &RgbImage, signal: &SparseSignal, x: usize, y: usize) -> Result<Explanation> {
         check_sizes(image, signal)?;
-        let chosen = if signal.points.is_empty() {
-            None
-        } else {
-            self.pick(&Self::tree(signal), signal, x, y)
-        };
+        let chosen = nearest_direct(signal, x, y).and_then(|k| self.accept(signal, k, x, y));
         Ok(explain_single(self.name(), signal, (x, y), chosen))
     }
 }
@@ -146,5 +282,45 @@ mod tests {
         // Beyond L of every point: nothing.
         assert!(e.value.get(13, 1).is_nan());
         assert_eq!(e.confidence.get(13, 1), 0.0);
+    }
+
+    /// The labelled EDT finds, at every pixel, the point a direct search with the same tie
+    /// rule finds — random signals, with duplicates, ties (a lattice), empty rows and columns.
+    #[test]
+    fn the_distance_transform_equals_a_direct_search_at_every_pixel() {
+        use proptest::prelude::*;
+        let mut runner = proptest::test_runner::TestRunner::new(ProptestConfig {
+            cases: 96,
+            failure_persistence: None,
+            ..ProptestConfig::default()
+        });
+        let case = (1usize..40, 1usize..30, proptest::collection::vec((0u32..40, 0u32..30), 0..40), 0u32..4);
+        runner
+            .run(&case, |(w, h, pts, lattice)| {
+                let mut points: Vec<SparsePoint> = pts
+                    .iter()
+                    .map(|&(x, y)| SparsePoint { x: x % w as u32, y: y % h as u32, value: (x * 31 + y) as f32 })
+                    .collect();
+                if lattice > 0 {
+                    // Equidistant points everywhere.
+                    let step = 2 * lattice as usize;
+                    for y in (0..h).step_by(step) {
+                        for x in (0..w).step_by(step) {
+                            points.push(SparsePoint { x: x as u32, y: y as u32, value: 1.0 });
+                        }
+                    }
+                }
+                let s = SparseSignal { width: w, height: h, points, source: "t".into() };
+                let labels = nearest_labels(&s);
+                for y in 0..h {
+                    for x in 0..w {
+                        let got = labels[y * w + x];
+                        let want = nearest_direct(&s, x, y).map_or(NONE, |k| k as u32);
+                        prop_assert_eq!(got, want, "({}, {}) of {}x{}", x, y, w, h);
+                    }
+                }
+                Ok(())
+            })
+            .unwrap();
     }
 }

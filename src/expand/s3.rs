@@ -568,6 +568,20 @@ impl Method for S3Method {
     fn uses_common(&self) -> bool {
         false
     }
+    fn preflight(&self, p: &S3Params) -> Result<()> {
+        if let Some(m) = &p.model {
+            // A bad file is refused here, naming it, rather than in the window.
+            S3Model::load(Some(m))?;
+        }
+        Ok(())
+    }
+    fn provenance(&self, p: &S3Params) -> Option<(&'static str, serde_json::Value)> {
+        // Loaded (and cached) already by the runs that used it.
+        let m = S3Model::load(p.model.as_deref()).ok()?;
+        serde_json::to_value(S3ModelRecord::of(&m))
+            .ok()
+            .map(|v| ("s3_model", v))
+    }
     #[cfg(feature = "gui")]
     fn controls(
         &self,

@@ -100,6 +100,19 @@ impl Guidance for GdcGuidance {
         }
     }
     /// GDC on the base D, in depth, back in the scene's representation.
+    #[cfg(feature = "gui")]
+    fn controls(&self, ui: &mut eframe::egui::Ui, p: &mut GdcParams) {
+        use eframe::egui::Slider;
+        ui.add(Slider::new(&mut p.k, 1..=40).text("GDC k (neighbours)"));
+        ui.add(Slider::new(&mut p.gate, 0.0..=10.0).text("GDC gate"));
+        ui.add(Slider::new(&mut p.max_depth, 5.0..=200.0).text("GDC max depth (m)"));
+        ui.add(Slider::new(&mut p.relocate, 0.0..=1.0).text("GDC relocate"));
+        ui.add(
+            Slider::new(&mut p.leash, 0.0..=0.1)
+                .logarithmic(true)
+                .text("GDC leash"),
+        );
+    }
     fn apply(&self, input: &Input, p: &GdcParams) -> Result<Guided> {
         let what = "guidance gdc";
         let scene = input.scene;

@@ -546,6 +546,23 @@ impl Guidance for GsmGuidance {
             corrects_base: true,
         }
     }
+    #[cfg(feature = "gui")]
+    fn controls(&self, ui: &mut eframe::egui::Ui, p: &mut GsmParams) {
+        use eframe::egui::{DragValue, Slider};
+        ui.add(Slider::new(&mut p.height, 0.5..=40.0).text("GSM h (peak)"));
+        ui.add(Slider::new(&mut p.width, 0.25..=8.0).text("GSM w (px)"));
+        ui.add(
+            DragValue::new(&mut p.trust)
+                .range(0.0..=1.0)
+                .speed(0.01)
+                .prefix("GSM trust C ≥ "),
+        )
+        .on_hover_text(
+            "Guided pixels with C > 0 and C ≥ this whose guided disparity is within 1 px of \
+             their hint skip the left–right check (0: every guided pixel; 1: only the sparse \
+             points)",
+        );
+    }
     fn apply(&self, input: &Input, p: &GsmParams) -> Result<Guided> {
         let st = input
             .stereo

@@ -168,6 +168,10 @@ pub trait Guidance: Send + Sync + 'static {
     type Params: Params;
     fn info(&self) -> GuidanceInfo;
     fn apply(&self, input: &Input, params: &Self::Params) -> Result<Guided>;
+    /// The app's controls for the parameters (shown while the guidance is selected; the app
+    /// applies a change by rebuilding the scene's evaluator).
+    #[cfg(feature = "gui")]
+    fn controls(&self, _ui: &mut eframe::egui::Ui, _params: &mut Self::Params) {}
 }
 
 /// The object-safe face of every [`Guidance`].
@@ -178,6 +182,9 @@ pub trait DynGuidance: Send + Sync {
     fn params_from_args(&self, m: &clap::ArgMatches) -> Result<serde_json::Value, clap::Error>;
     fn validate(&self, params: &serde_json::Value) -> Result<()>;
     fn apply(&self, input: &Input, params: &serde_json::Value) -> Result<Guided>;
+    /// Draws the controls; true when a parameter changed.
+    #[cfg(feature = "gui")]
+    fn controls(&self, ui: &mut eframe::egui::Ui, params: &mut serde_json::Value) -> bool;
 }
 
 impl<G: Guidance> DynGuidance for G {
@@ -200,6 +207,20 @@ impl<G: Guidance> DynGuidance for G {
         let p = typed::<_, G::Params>(Guidance::info(self).id, params)?;
         p.validate()?;
         Guidance::apply(self, input, &p)
+    }
+    #[cfg(feature = "gui")]
+    fn controls(&self, ui: &mut eframe::egui::Ui, params: &mut serde_json::Value) -> bool {
+        let Ok(mut p) = typed::<_, G::Params>(Guidance::info(self).id, params) else {
+            *params = self.default_params();
+            return true;
+        };
+        let before = p.clone();
+        Guidance::controls(self, ui, &mut p);
+        let changed = p != before;
+        if changed {
+            *params = crate::registry::to_value(&p);
+        }
+        changed
     }
 }
 

@@ -136,6 +136,7 @@ impl CoverageCurve {
             abs_rel: mix(a.abs_rel, b.abs_rel),
             sq_rel: mix(a.sq_rel, b.sq_rel),
             irmse: mix(a.irmse, b.irmse),
+            imae: mix(a.imae, b.imae),
             delta1: mix(a.delta1, b.delta1),
             delta2: mix(a.delta2, b.delta2),
             delta3: mix(a.delta3, b.delta3),

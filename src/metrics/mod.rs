@@ -2,7 +2,7 @@
 //!
 //! Disparity (px): Avg (end-point error), bad-n = % of pixels with error > n (n = 1…5), KITTI D1 =
 //! % with error > 3 px *and* > 5 % of the true disparity. Depth (m): RMSE, MAE, AbsRel, SqRel,
-//! iRMSE (1/km), δ_k = fraction with max(z/z*, z*/z) < 1.25^k. Disparity metrics need disparity
+//! iRMSE and iMAE (1/km), δ_k = fraction with max(z/z*, z*/z) < 1.25^k. Disparity metrics need disparity
 //! (or depth plus a stereo calibration), depth metrics need depth (or disparity plus a calib);
 //! what cannot be computed is `null`.
 
@@ -10,6 +10,7 @@ pub mod confidence;
 pub mod coverage;
 pub mod improved;
 pub mod regions;
+pub mod table;
 
 use serde::{Deserialize, Serialize};
 
@@ -40,6 +41,9 @@ pub struct MetricSet {
     pub abs_rel: Option<f64>,
     pub sq_rel: Option<f64>,
     pub irmse: Option<f64>,
+    /// Mean |1/z − 1/z*| (1/km).
+    #[serde(default)]
+    pub imae: Option<f64>,
     pub delta1: Option<f64>,
     pub delta2: Option<f64>,
     pub delta3: Option<f64>,
@@ -136,6 +140,7 @@ pub(crate) struct Sums {
     rel: f64,
     sq_rel: f64,
     inv_sq: f64,
+    inv_abs: f64,
     delta: [usize; 3],
 }
 
@@ -199,6 +204,7 @@ impl<'a> Terms<'a> {
             s.rel += (pz - gz).abs() / gz;
             s.sq_rel += (pz - gz).powi(2) / gz;
             s.inv_sq += (1000.0 / pz - 1000.0 / gz).powi(2);
+            s.inv_abs += (1000.0 / pz - 1000.0 / gz).abs();
             for (k, d) in s.delta.iter_mut().enumerate() {
                 *d += ((pz / gz).max(gz / pz) < 1.25f64.powi(k as i32 + 1)) as usize;
             }
@@ -229,6 +235,7 @@ impl<'a> Terms<'a> {
             m.abs_rel = Some(s.rel / n);
             m.sq_rel = Some(s.sq_rel / n);
             m.irmse = Some((s.inv_sq / n).sqrt());
+            m.imae = Some(s.inv_abs / n);
             [m.delta1, m.delta2, m.delta3] = s.delta.map(|d| Some(d as f64 / n));
         }
         m
@@ -289,6 +296,7 @@ mod tests {
         assert_eq!(m.delta2, Some(1.0));
         let irmse = ((1000.0f64 / 4.0 - 200.0).powi(2) / 2.0).sqrt();
         assert!((m.irmse.unwrap() - irmse).abs() < 1e-9);
+        assert!((m.imae.unwrap() - 25.0).abs() < 1e-9, "|1000/4 − 200| / 2");
     }
 
     /// A depth scene (GT in metres, no calibration): depth metrics, and no disparity ones.

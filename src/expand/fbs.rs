@@ -1,0 +1,590 @@
+//! `fbs`: the Fast Bilateral Solver (Barron & Poole, "The Fast Bilateral Solver", ECCV 2016)
+//! completing the sparse points with the image as the guide.
+//!
+//! Every pixel is splatted into a bilateral grid over (x, y, Y, U, V) (the image in YUV, cells
+//! of σ_xy px and σ_luma / σ_chroma grey levels), where it is solved for
+//! `(λ·(D_m − D_n·B·D_n) + diag(S·c))·y = S·(c·t)`: t the points' values, c = 1 at the points
+//! and 0 elsewhere, B the grid's [1 2 1] blur along each of its five axes and D_n, D_m from its
+//! bistochastisation (10 iterations), as in the paper's reference code. The pixel's value is
+//! its cell's y (the solver's output, at the points too). The system is solved by conjugate
+//! gradients with the Jacobi preconditioner, matrix-free over the occupied cells' neighbour
+//! lists: a few dozen lines that need neither a sparse-matrix crate nor assembling the matrix
+//! (faer's and sprs' solvers would need it assembled, and add a large dependency for it).
+//!
+//! **Confidence.** The same system solved for a target of 1 at the points while every pixel
+//! also pulls its cell towards 0 with weight ε (`--fbs-prior`): C is the share of the pixel's
+//! value that the points give rather than that pull — near 1 where points are dense in the
+//! pixel's bilateral neighbourhood, falling where the value is carried far across the grid.
+//! Pixels whose C is below 10⁻³ (cells the solve does not reach) are left unexpanded.
+//!
+//! **Inspector.** The value at a pixel is a linear function of the points' values; the
+//! adjoint solve `A·z = e_v` (v the pixel's cell) gives every point's weight z_{v(k)} in it
+//! (they sum to 1, since a constant target is solved exactly). The inspector lists the points
+//! of the largest weight, their shares renormalised over those listed.
+
+use image::RgbImage;
+use rayon::prelude::*;
+use rustc_hash::FxHashMap;
+use serde::{Deserialize, Serialize};
+
+use super::explain::{explain_single, Explanation, Rule, Source};
+use super::{
+    check_sizes, Common, Expander, Expansion, ExpansionId, Method, MethodInfo, MethodParams,
+};
+use crate::control::Control;
+use crate::signal::SparseSignal;
+use crate::{Error, Map, Result};
+
+/// `fbs`'s id.
+pub const ID: ExpansionId = ExpansionId::declare("fbs");
+
+#[derive(clap::Args, Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct FbsParams {
+    /// FBS: the grid's spatial cell, σ_xy (px).
+    #[arg(id = "fbs_sigma_xy", long = "fbs-sigma-xy", default_value_t = 8.0)]
+    pub sigma_xy: f32,
+    /// FBS: the grid's luma cell, σ_luma (grey levels of Y, 0–255).
+    #[arg(id = "fbs_sigma_luma", long = "fbs-sigma-luma", default_value_t = 4.0)]
+    pub sigma_luma: f32,
+    /// FBS: the grid's chroma cell, σ_chroma (levels of U and V).
+    #[arg(
+        id = "fbs_sigma_chroma",
+        long = "fbs-sigma-chroma",
+        default_value_t = 4.0
+    )]
+    pub sigma_chroma: f32,
+    /// FBS: the smoothness weight λ.
+    #[arg(id = "fbs_lambda", long = "fbs-lambda", default_value_t = 128.0)]
+    pub lambda: f32,
+    /// FBS: conjugate-gradient iterations at most (each solve).
+    #[arg(id = "fbs_iterations", long = "fbs-iterations", default_value_t = 60)]
+    pub iterations: usize,
+    /// FBS: the confidence's pull towards 0 per pixel, ε (see the method's doc).
+    #[arg(id = "fbs_prior", long = "fbs-prior", default_value_t = 0.01)]
+    pub prior: f32,
+}
+
+impl Default for FbsParams {
+    fn default() -> Self {
+        FbsParams {
+            sigma_xy: 8.0,
+            sigma_luma: 4.0,
+            sigma_chroma: 4.0,
+            lambda: 128.0,
+            iterations: 60,
+            prior: 0.01,
+        }
+    }
+}
+
+impl MethodParams for FbsParams {
+    fn validate(&self) -> Result<()> {
+        let positive = |v: f32, id: &'static str, lo: f32| {
+            if v.is_finite() && v >= lo {
+                Ok(())
+            } else {
+                Err(Error::param(
+                    id,
+                    format!("must be a number ≥ {lo}, got {v}"),
+                ))
+            }
+        };
+        positive(self.sigma_xy, "fbs_sigma_xy", 1.0)?;
+        positive(self.sigma_luma, "fbs_sigma_luma", 0.5)?;
+        positive(self.sigma_chroma, "fbs_sigma_chroma", 0.5)?;
+        positive(self.lambda, "fbs_lambda", 1e-6)?;
+        positive(self.prior, "fbs_prior", 1e-9)?;
+        if !(1..=2000).contains(&self.iterations) {
+            return Err(Error::param(
+                "fbs_iterations",
+                format!("must be in 1..=2000, got {}", self.iterations),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// `fbs`'s declaration.
+pub struct FbsMethod;
+pub static METHOD: FbsMethod = FbsMethod;
+
+impl Method for FbsMethod {
+    type Params = FbsParams;
+    fn info(&self) -> MethodInfo {
+        MethodInfo {
+            id: ID,
+            label: "FBS",
+            help: "Fast Bilateral Solver (ECCV 2016): edge-aware completion guided by the image",
+            colour: [230, 90, 160],
+            key: Some('7'),
+            uses_image: true,
+        }
+    }
+    fn expander(&self, _: &Common, p: &FbsParams, _: &Control) -> Result<Box<dyn Expander>> {
+        Ok(Box::new(Fbs { params: p.clone() }))
+    }
+    fn uses_common(&self) -> bool {
+        false
+    }
+    #[cfg(feature = "gui")]
+    fn controls(
+        &self,
+        ui: &mut eframe::egui::Ui,
+        p: &mut FbsParams,
+        _: &mut dyn super::method::ControlEnv,
+    ) {
+        use eframe::egui::Slider;
+        ui.add(
+            Slider::new(&mut p.sigma_xy, 1.0..=64.0)
+                .logarithmic(true)
+                .text("σ_xy (px)"),
+        );
+        ui.add(
+            Slider::new(&mut p.sigma_luma, 0.5..=64.0)
+                .logarithmic(true)
+                .text("σ_luma"),
+        );
+        ui.add(
+            Slider::new(&mut p.sigma_chroma, 0.5..=64.0)
+                .logarithmic(true)
+                .text("σ_chroma"),
+        );
+        ui.add(
+            Slider::new(&mut p.lambda, 0.1..=4096.0)
+                .logarithmic(true)
+                .text("λ"),
+        );
+        ui.add(Slider::new(&mut p.iterations, 1..=500).text("CG iterations"));
+    }
+}
+
+struct Fbs {
+    params: FbsParams,
+}
+
+const NONE: u32 = u32::MAX;
+/// The grid's five axes.
+const DIM: usize = 5;
+
+/// The bilateral grid of one image: each pixel's cell, the cells' neighbours along every
+/// axis, and the bistochastisation's D_n and D_m.
+struct Grid {
+    cell_of: Vec<u32>,
+    cells: usize,
+    /// Per cell, the cell at −1 and +1 along each axis (`NONE` when unoccupied).
+    neighbours: Vec<[u32; 2 * DIM]>,
+    n: Vec<f64>,
+    m: Vec<f64>,
+}
+
+impl Grid {
+    fn new(image: &RgbImage, p: &FbsParams) -> Grid {
+        let w = image.width() as usize;
+        let px = image.as_raw();
+        let key = |i: usize| -> [i32; DIM] {
+            let (r, g, b) = (px[3 * i] as f32, px[3 * i + 1] as f32, px[3 * i + 2] as f32);
+            // The reference's YUV (JPEG's), chroma offset by 128.
+            let y = 0.299 * r + 0.587 * g + 0.114 * b;
+            let u = -0.168736 * r - 0.331264 * g + 0.5 * b + 128.0;
+            let v = 0.5 * r - 0.418688 * g - 0.081312 * b + 128.0;
+            [
+                ((i % w) as f32 / p.sigma_xy) as i32,
+                ((i / w) as f32 / p.sigma_xy) as i32,
+                (y / p.sigma_luma) as i32,
+                (u / p.sigma_chroma) as i32,
+                (v / p.sigma_chroma) as i32,
+            ]
+        };
+        let npx = px.len() / 3;
+        let keys: Vec<[i32; DIM]> = (0..npx).into_par_iter().map(key).collect();
+        let mut index: FxHashMap<[i32; DIM], u32> = FxHashMap::default();
+        let mut cell_keys: Vec<[i32; DIM]> = Vec::new();
+        let cell_of: Vec<u32> = keys
+            .iter()
+            .map(|k| {
+                *index.entry(*k).or_insert_with(|| {
+                    cell_keys.push(*k);
+                    (cell_keys.len() - 1) as u32
+                })
+            })
+            .collect();
+        let cells = cell_keys.len();
+        let neighbours: Vec<[u32; 2 * DIM]> = cell_keys
+            .par_iter()
+            .map(|k| {
+                let mut out = [NONE; 2 * DIM];
+                for d in 0..DIM {
+                    for (s, off) in [-1i32, 1].into_iter().enumerate() {
+                        let mut nk = *k;
+                        nk[d] += off;
+                        out[2 * d + s] = index.get(&nk).copied().unwrap_or(NONE);
+                    }
+                }
+                out
+            })
+            .collect();
+        let mut counts = vec![0f64; cells];
+        for &c in &cell_of {
+            counts[c as usize] += 1.0;
+        }
+        let mut g = Grid {
+            cell_of,
+            cells,
+            neighbours,
+            n: vec![1.0; cells],
+            m: vec![0.0; cells],
+        };
+        // Bistochastisation: n ← sqrt(n·m / B n), ten times; then m = n·B n.
+        let mut bn = vec![0f64; cells];
+        for _ in 0..10 {
+            g.blur(&g.n, &mut bn);
+            let n: Vec<f64> = (0..cells)
+                .into_par_iter()
+                .map(|i| (g.n[i] * counts[i] / bn[i]).sqrt())
+                .collect();
+            g.n = n;
+        }
+        g.blur(&g.n, &mut bn);
+        g.m = (0..cells).map(|i| g.n[i] * bn[i]).collect();
+        g
+    }
+
+    /// B x: 2·DIM·x plus every neighbour's x.
+    fn blur(&self, x: &[f64], out: &mut [f64]) {
+        out.par_iter_mut().enumerate().for_each(|(i, o)| {
+            let mut s = 2.0 * DIM as f64 * x[i];
+            for &j in &self.neighbours[i] {
+                if j != NONE {
+                    s += x[j as usize];
+                }
+            }
+            *o = s;
+        });
+    }
+
+    /// Splats per-pixel values into the cells (sums).
+    fn splat(&self, per_pixel: impl Fn(usize) -> f64) -> Vec<f64> {
+        let mut out = vec![0f64; self.cells];
+        for (i, &c) in self.cell_of.iter().enumerate() {
+            out[c as usize] += per_pixel(i);
+        }
+        out
+    }
+}
+
+/// The system `(λ·(D_m − D_n·B·D_n) + diag(data))·y = b`.
+struct System<'a> {
+    grid: &'a Grid,
+    lambda: f64,
+    data: Vec<f64>,
+}
+
+impl System<'_> {
+    fn apply(&self, y: &[f64], out: &mut [f64]) {
+        let g = self.grid;
+        out.par_iter_mut().enumerate().for_each(|(i, o)| {
+            let mut b = 2.0 * DIM as f64 * g.n[i] * y[i];
+            for &j in &g.neighbours[i] {
+                if j != NONE {
+                    b += g.n[j as usize] * y[j as usize];
+                }
+            }
+            *o = self.lambda * (g.m[i] * y[i] - g.n[i] * b) + self.data[i] * y[i];
+        });
+    }
+
+    fn diagonal(&self, i: usize) -> f64 {
+        let g = self.grid;
+        self.lambda * (g.m[i] - 2.0 * DIM as f64 * g.n[i] * g.n[i]) + self.data[i]
+    }
+
+    /// Preconditioned conjugate gradients from `y` (Jacobi; stops at `iterations` or a
+    /// residual below 10⁻⁶ of b's norm).
+    fn solve(&self, b: &[f64], y: &mut [f64], iterations: usize) {
+        let n = b.len();
+        let inv_diag: Vec<f64> = (0..n).map(|i| 1.0 / self.diagonal(i).max(1e-5)).collect();
+        let mut ay = vec![0f64; n];
+        self.apply(y, &mut ay);
+        let mut r: Vec<f64> = (0..n).map(|i| b[i] - ay[i]).collect();
+        let mut z: Vec<f64> = (0..n).map(|i| r[i] * inv_diag[i]).collect();
+        let mut p = z.clone();
+        let dot = |a: &[f64], b: &[f64]| a.par_iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+        let mut rz = dot(&r, &z);
+        let b_norm = dot(b, b).sqrt().max(1e-300);
+        let mut ap = vec![0f64; n];
+        for _ in 0..iterations {
+            if dot(&r, &r).sqrt() <= 1e-6 * b_norm {
+                break;
+            }
+            self.apply(&p, &mut ap);
+            let pap = dot(&p, &ap);
+            if !(pap > 0.0) {
+                break;
+            }
+            let alpha = rz / pap;
+            y.par_iter_mut().zip(&p).for_each(|(y, p)| *y += alpha * p);
+            r.par_iter_mut()
+                .zip(&ap)
+                .for_each(|(r, ap)| *r -= alpha * ap);
+            z.par_iter_mut()
+                .enumerate()
+                .for_each(|(i, z)| *z = r[i] * inv_diag[i]);
+            let rz_next = dot(&r, &z);
+            let beta = rz_next / rz;
+            rz = rz_next;
+            p.par_iter_mut()
+                .zip(&z)
+                .for_each(|(p, z)| *p = z + beta * *p);
+        }
+    }
+}
+
+/// A solve's result: the cells' values and confidences, and the grid with its data weights.
+struct Solved {
+    grid: Grid,
+    data: Vec<f64>,
+    values: Vec<f64>,
+    confidence: Vec<f64>,
+}
+
+impl Fbs {
+    fn solve(&self, image: &RgbImage, signal: &SparseSignal) -> Solved {
+        let p = &self.params;
+        let grid = Grid::new(image, p);
+        let w = signal.width;
+        // c and c·t per pixel (the last point on a pixel, as every run's finish).
+        let mut target = vec![f64::NAN; signal.width * signal.height];
+        for pt in &signal.points {
+            if pt.value.is_finite() {
+                target[pt.y as usize * w + pt.x as usize] = pt.value as f64;
+            }
+        }
+        let data = grid.splat(|i| if target[i].is_nan() { 0.0 } else { 1.0 });
+        let b = grid.splat(|i| if target[i].is_nan() { 0.0 } else { target[i] });
+        let system = System {
+            grid: &grid,
+            lambda: p.lambda as f64,
+            data: data.clone(),
+        };
+        // The reference's start: each cell's data mean; cells without data start at the
+        // mean of all the points (closer to the answer than 0).
+        let total: f64 = data.iter().sum();
+        let mean = if total > 0.0 {
+            b.iter().sum::<f64>() / total
+        } else {
+            0.0
+        };
+        let mut values: Vec<f64> = (0..grid.cells)
+            .map(|i| if data[i] > 0.0 { b[i] / data[i] } else { mean })
+            .collect();
+        if total > 0.0 {
+            system.solve(&b, &mut values, p.iterations);
+        }
+        let counts = grid.splat(|_| 1.0);
+        let conf_system = System {
+            grid: &grid,
+            lambda: p.lambda as f64,
+            data: (0..grid.cells)
+                .map(|i| data[i] + p.prior as f64 * counts[i])
+                .collect(),
+        };
+        let mut confidence: Vec<f64> = (0..grid.cells)
+            .map(|i| data[i] / conf_system.data[i])
+            .collect();
+        if total > 0.0 {
+            conf_system.solve(&data, &mut confidence, p.iterations);
+        }
+        drop(system);
+        drop(conf_system);
+        Solved {
+            grid,
+            data,
+            values,
+            confidence,
+        }
+    }
+
+    fn maps(&self, s: &Solved, signal: &SparseSignal) -> Expansion {
+        let (w, h) = (signal.width, signal.height);
+        let mut value = Map::invalid(w, h);
+        let mut confidence = Map::filled(w, h, 0.0);
+        for (i, &c) in s.grid.cell_of.iter().enumerate() {
+            let (v, conf) = (s.values[c as usize], s.confidence[c as usize]);
+            if conf >= 1e-3 && v.is_finite() {
+                value.data[i] = v as f32;
+                confidence.data[i] = conf.min(1.0) as f32;
+            }
+        }
+        Expansion {
+            value,
+            confidence,
+            patches: signal.points.len(),
+        }
+    }
+}
+
+/// How many sources the inspector lists.
+const LISTED: usize = 32;
+
+impl Expander for Fbs {
+    fn name(&self) -> &'static str {
+        ID.as_str()
+    }
+    fn expand(&self, image: &RgbImage, signal: &SparseSignal) -> Result<Expansion> {
+        check_sizes(image, signal)?;
+        let s = self.solve(image, signal);
+        Ok(self.maps(&s, signal))
+    }
+    fn explain(
+        &self,
+        image: &RgbImage,
+        signal: &SparseSignal,
+        x: usize,
+        y: usize,
+    ) -> Result<Explanation> {
+        check_sizes(image, signal)?;
+        let s = self.solve(image, signal);
+        let run = self.maps(&s, signal);
+        let i = y * signal.width + x;
+        let mut e = explain_single(self.name(), signal, (x, y), None);
+        e.confidence = run.confidence.data[i];
+        let v = run.value.data[i];
+        if v.is_nan() {
+            return Ok(e);
+        }
+        // The adjoint: z = A⁻¹ e_v, every point's weight z at its own cell.
+        let system = System {
+            grid: &s.grid,
+            lambda: self.params.lambda as f64,
+            data: s.data.clone(),
+        };
+        let cell = s.grid.cell_of[i] as usize;
+        let mut unit = vec![0f64; s.grid.cells];
+        unit[cell] = 1.0;
+        let mut z = vec![0f64; s.grid.cells];
+        system.solve(&unit, &mut z, self.params.iterations);
+        let w = signal.width;
+        let mut weights: Vec<(usize, f64)> = signal
+            .points
+            .iter()
+            .enumerate()
+            .map(|(k, p)| {
+                (
+                    k,
+                    z[s.grid.cell_of[p.y as usize * w + p.x as usize] as usize].max(0.0),
+                )
+            })
+            .filter(|&(_, q)| q > 0.0)
+            .collect();
+        let weight_sum: f64 = weights.iter().map(|w| w.1).sum();
+        let weighted_sum: f64 = weights
+            .iter()
+            .map(|&(k, q)| q * signal.points[k].value as f64)
+            .sum();
+        weights.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
+        weights.truncate(LISTED);
+        let listed: f64 = weights.iter().map(|w| w.1).sum();
+        e.sources = weights
+            .iter()
+            .map(|&(k, q)| {
+                let p = signal.points[k];
+                Source {
+                    index: k,
+                    x: p.x,
+                    y: p.y,
+                    value: p.value,
+                    confidence: q as f32,
+                    share: q / listed,
+                    same_surface: None,
+                }
+            })
+            .collect();
+        e.rule = Rule::Filled;
+        e.value = Some(v);
+        e.weighted_sum = weighted_sum;
+        e.weight_sum = weight_sum;
+        e.stage = Some(format!(
+            "the bilateral solve: G_exp = Σ z_k·d_k / Σ z_k over every point (Σ z_k = {weight_sum:.4}); \
+             the {} points of the largest weight z_k are listed, shares among them",
+            e.sources.len()
+        ));
+        Ok(e)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::signal::SparsePoint;
+
+    /// Two colour halves, a point column in each: each half takes its own side's value, and
+    /// the adjoint's weights sum to 1 and rebuild the value.
+    #[test]
+    fn completes_within_each_colour_region_and_the_weights_rebuild_the_value() {
+        let (w, h) = (48u32, 32u32);
+        let image = RgbImage::from_fn(w, h, |x, _| {
+            if x < 24 {
+                image::Rgb([200, 40, 40])
+            } else {
+                image::Rgb([30, 60, 220])
+            }
+        });
+        let mut points = Vec::new();
+        for y in (0..h).step_by(4) {
+            points.push(SparsePoint {
+                x: 4,
+                y,
+                value: 10.0,
+            });
+            points.push(SparsePoint {
+                x: 40,
+                y,
+                value: 30.0,
+            });
+        }
+        let s = SparseSignal {
+            width: w as usize,
+            height: h as usize,
+            points,
+            source: "t".into(),
+        };
+        let f = Fbs {
+            params: FbsParams::default(),
+        };
+        let e = f.expand(&image, &s).unwrap();
+        let (left, right) = (e.value.get(20, 10), e.value.get(28, 10));
+        assert!((left - 10.0).abs() < 0.2, "left half {left}");
+        assert!((right - 30.0).abs() < 0.2, "right half {right}");
+        let c = e.confidence.get(20, 10);
+        assert!(c > 0.0 && c <= 1.0, "{c}");
+        let x = f.explain(&image, &s, 20, 10).unwrap();
+        assert!((x.weight_sum - 1.0).abs() < 1e-3, "Σ z = {}", x.weight_sum);
+        assert!(((x.weighted_sum / x.weight_sum) as f32 - left).abs() < 1e-2);
+        assert!(
+            x.sources.iter().all(|s| s.value == 10.0),
+            "the largest weights are the left's"
+        );
+    }
+
+    #[test]
+    fn bad_parameters_are_refused_by_name() {
+        for p in [
+            FbsParams {
+                sigma_xy: 0.0,
+                ..Default::default()
+            },
+            FbsParams {
+                lambda: f32::NAN,
+                ..Default::default()
+            },
+            FbsParams {
+                iterations: 0,
+                ..Default::default()
+            },
+        ] {
+            let e = p.validate().unwrap_err().to_string();
+            assert!(e.starts_with("fbs_"), "{e}");
+        }
+    }
+}
