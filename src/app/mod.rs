@@ -61,6 +61,8 @@ pub struct LaunchOptions {
     pub colours: Colours,
     /// Start in compare mode (methods in columns).
     pub columns: bool,
+    /// The methods of the columns (`None`: the last session's).
+    pub column_methods: Option<Vec<ExpansionId>>,
     /// Export the grid as a figure here once the results show, then quit.
     pub figure: Option<PathBuf>,
     /// Start with this expansion, guidance and expansion settings (each `None`: the last
@@ -85,6 +87,7 @@ impl LaunchOptions {
             bench: None,
             colours: Colours::Auto,
             columns: false,
+            column_methods: None,
             figure: None,
             expansion: None,
             guidance: None,
@@ -101,6 +104,9 @@ impl LaunchOptions {
         let mut s = stored.map(Settings::sanitized).unwrap_or_default();
         if self.columns {
             s.columns = true;
+        }
+        if let Some(m) = &self.column_methods {
+            s.column_methods = m.clone();
         }
         if let Some(e) = self.expansion {
             s.expansion = e;

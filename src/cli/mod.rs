@@ -257,6 +257,10 @@ pub struct GuiArgs {
     /// Show the methods in columns (ad-hoc | SLIC | S³) from the start.
     #[arg(long)]
     pub columns: bool,
+    /// The methods of the columns, comma-separated (default: the last session's; first run
+    /// ad-hoc, SLIC, S³).
+    #[arg(long, value_enum, value_delimiter = ',')]
+    pub column_methods: Vec<ExpansionId>,
     /// Once the results show, export the grid as a titled figure (.png or .svg), then quit.
     #[arg(long)]
     pub figure: Option<PathBuf>,
@@ -812,6 +816,7 @@ pub fn gui_launch_options(a: &GuiArgs) -> crate::app::LaunchOptions {
         bench: a.bench_frames.map(|n| (n, a.bench_out.clone())),
         colours: a.colours,
         columns: a.columns,
+        column_methods: (!a.column_methods.is_empty()).then(|| a.column_methods.clone()),
         figure: a.figure.clone(),
         expansion: a.expansion,
         guidance: a.guidance,

@@ -24,7 +24,10 @@ fn a_registered_method_is_a_cli_choice_with_its_flags() {
         .iter()
         .map(|v| v.get_name().to_string())
         .collect();
-    assert_eq!(choices, ["none", "nearest", "adhoc", "slic", "s3", "probe"]);
+    assert_eq!(
+        choices,
+        ["none", "nearest", "adhoc", "slic", "s3", "ipbasic", "fbs", "probe", "mine"]
+    );
     let Some(Command::Run(a)) = parse(&[
         "run",
         "--expansion",
@@ -111,7 +114,7 @@ fn every_gui_flag_is_carried_into_the_app() {
                 &o.screenshot,
                 &o.bench,
                 o.colours,
-                o.columns,
+                (o.columns, &o.column_methods),
                 &o.figure,
                 o.expansion,
                 o.guidance,

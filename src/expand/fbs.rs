@@ -5,7 +5,13 @@
 //! of σ_xy px and σ_luma / σ_chroma grey levels), where it is solved for
 //! `(λ·(D_m − D_n·B·D_n) + diag(S·c))·y = S·(c·t)`: t the points' values, c = 1 at the points
 //! and 0 elsewhere, B the grid's [1 2 1] blur along each of its five axes and D_n, D_m from its
-//! bistochastisation (10 iterations), as in the paper's reference code. The pixel's value is
+//! bistochastisation (10 iterations), as in the paper's reference code. The reference's λ = 128
+//! is for a dense target (every pixel a value); with sparse points the data term is ~50× weaker
+//! per cell and that λ smooths across the whole grid, so the default is 0.5, chosen on training
+//! frames only (Middlebury cones and KITTI completed-depth mono 000002 at 2 %: Avg 0.70 → 0.30
+//! px, MAE 2.97 → 1.07 m from λ = 128; smaller λ lowered the error further but cut the coverage).
+//! Cells without data start at their pixels' nearest points' mean (the reference starts them
+//! at 0, which sparse points leave far from the answer). The pixel's value is
 //! its cell's y (the solver's output, at the points too). The system is solved by conjugate
 //! gradients with the Jacobi preconditioner, matrix-free over the occupied cells' neighbour
 //! lists: a few dozen lines that need neither a sparse-matrix crate nor assembling the matrix
@@ -54,8 +60,9 @@ pub struct FbsParams {
         default_value_t = 4.0
     )]
     pub sigma_chroma: f32,
-    /// FBS: the smoothness weight λ.
-    #[arg(id = "fbs_lambda", long = "fbs-lambda", default_value_t = 128.0)]
+    /// FBS: the smoothness weight λ (0.5, chosen on training frames; the reference's 128 is
+    /// for dense targets and over-smooths sparse points).
+    #[arg(id = "fbs_lambda", long = "fbs-lambda", default_value_t = 0.5)]
     pub lambda: f32,
     /// FBS: conjugate-gradient iterations at most (each solve).
     #[arg(id = "fbs_iterations", long = "fbs-iterations", default_value_t = 60)]
@@ -71,7 +78,7 @@ impl Default for FbsParams {
             sigma_xy: 8.0,
             sigma_luma: 4.0,
             sigma_chroma: 4.0,
-            lambda: 128.0,
+            lambda: 0.5,
             iterations: 60,
             prior: 0.01,
         }
@@ -367,21 +374,30 @@ impl Fbs {
             lambda: p.lambda as f64,
             data: data.clone(),
         };
-        // The reference's start: each cell's data mean; cells without data start at the
-        // mean of all the points (closer to the answer than 0).
+        // The start: each cell's data mean (the reference's), and for a cell without data the
+        // mean of its pixels' nearest points (the reference starts those at 0, which sparse
+        // points leave far from the answer for many iterations).
         let total: f64 = data.iter().sum();
-        let mean = if total > 0.0 {
-            b.iter().sum::<f64>() / total
-        } else {
-            0.0
-        };
+        let nearest = super::nearest::nearest_labels(signal);
+        let fill = grid.splat(|i| {
+            signal
+                .points
+                .get(nearest[i] as usize)
+                .map_or(0.0, |p| p.value as f64)
+        });
+        let counts = grid.splat(|_| 1.0);
         let mut values: Vec<f64> = (0..grid.cells)
-            .map(|i| if data[i] > 0.0 { b[i] / data[i] } else { mean })
+            .map(|i| {
+                if data[i] > 0.0 {
+                    b[i] / data[i]
+                } else {
+                    fill[i] / counts[i]
+                }
+            })
             .collect();
         if total > 0.0 {
             system.solve(&b, &mut values, p.iterations);
         }
-        let counts = grid.splat(|_| 1.0);
         let conf_system = System {
             grid: &grid,
             lambda: p.lambda as f64,

@@ -246,136 +246,234 @@ impl Stage {
     }
 }
 
-/// A working map: values in the fill's domain (inverted depth, or disparity) and the index of
-/// the point each value came from.
-#[derive(Clone)]
-struct Plane {
-    w: usize,
-    h: usize,
-    v: Vec<f32>,
-    l: Vec<u32>,
+/// A pixel of a working map: its value in the fill's domain (inverted depth, or disparity)
+/// and, on the inspector's path, the point the value came from. A run fills plain `f32`s (the
+/// min / max of the median network vectorise); the inspector replays the same stages on
+/// [`Tracked`] pixels, so both give the same values.
+trait Px: Copy + Send + Sync + 'static {
+    /// Carries points and stages (the inspector's path).
+    const TRACK: bool;
+    fn v(self) -> f32;
+    fn label(self) -> u32;
+    fn make(v: f32, label: u32) -> Self;
+    /// (lower, higher) by value; on a tie the order stays.
+    fn sort2(a: Self, b: Self) -> (Self, Self);
 }
 
-impl Plane {
-    fn zeros(w: usize, h: usize) -> Plane {
+impl Px for f32 {
+    const TRACK: bool = false;
+    #[inline(always)]
+    fn v(self) -> f32 {
+        self
+    }
+    #[inline(always)]
+    fn label(self) -> u32 {
+        NONE
+    }
+    #[inline(always)]
+    fn make(v: f32, _: u32) -> f32 {
+        v
+    }
+    #[inline(always)]
+    fn sort2(a: f32, b: f32) -> (f32, f32) {
+        (a.min(b), a.max(b))
+    }
+}
+
+/// A value and the index of the point it came from.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Tracked {
+    v: f32,
+    l: u32,
+}
+
+impl Px for Tracked {
+    const TRACK: bool = true;
+    fn v(self) -> f32 {
+        self.v
+    }
+    fn label(self) -> u32 {
+        self.l
+    }
+    fn make(v: f32, l: u32) -> Tracked {
+        Tracked { v, l }
+    }
+    fn sort2(a: Tracked, b: Tracked) -> (Tracked, Tracked) {
+        if b.v < a.v {
+            (b, a)
+        } else {
+            (a, b)
+        }
+    }
+}
+
+/// A working map.
+#[derive(Clone)]
+struct Plane<P: Px> {
+    w: usize,
+    h: usize,
+    d: Vec<P>,
+}
+
+impl<P: Px> Plane<P> {
+    fn empty(w: usize, h: usize) -> Plane<P> {
         Plane {
             w,
             h,
-            v: vec![0.0; w * h],
-            l: vec![NONE; w * h],
+            d: vec![P::make(0.0, NONE); w * h],
         }
     }
 }
 
-/// Offsets (dy, dx) of an n × n structuring element, row-major.
-fn kernel(shape: Shape, n: usize) -> Vec<(isize, isize)> {
-    let r = (n / 2) as isize;
-    let mut out = Vec::new();
-    for dy in -r..=r {
-        for dx in -r..=r {
-            let keep = match shape {
-                Shape::Full => true,
-                Shape::Cross => dx == 0 || dy == 0,
-                Shape::Diamond => dx.abs() + dy.abs() <= r,
-            };
-            if keep {
-                out.push((dy, dx));
-            }
-        }
+#[inline(always)]
+fn better<P: Px, const MAX: bool>(q: P, best: P) -> bool {
+    if MAX {
+        q.v() > best.v()
+    } else {
+        q.v() < best.v()
     }
-    out
 }
 
-/// Dilation (`max`) or erosion over the element's offsets that fall inside the image (OpenCV's
-/// default border for both: pixels outside are ignored). The value's point comes along.
-fn morph(p: &Plane, offs: &[(isize, isize)], max: bool) -> Plane {
+/// Max (`MAX`) or min over a line of 2r + 1 pixels along a row (`H`) or a column, the pixels
+/// outside the image ignored (OpenCV's default border for dilation and erosion); the centre
+/// wins ties, so a value's point comes along.
+fn line<P: Px, const H: bool, const MAX: bool>(p: &Plane<P>, r: usize) -> Plane<P> {
     let (w, h) = (p.w, p.h);
-    let mut out = Plane::zeros(w, h);
-    out.v
-        .par_chunks_mut(w)
-        .zip(out.l.par_chunks_mut(w))
-        .enumerate()
-        .for_each(|(y, (vr, lr))| {
-            for x in 0..w {
-                let i = y * w + x;
-                let (mut best, mut lab) = (p.v[i], p.l[i]);
-                for &(dy, dx) in offs {
-                    let (yy, xx) = (y as isize + dy, x as isize + dx);
-                    if yy < 0 || xx < 0 || yy >= h as isize || xx >= w as isize {
-                        continue;
-                    }
-                    let j = yy as usize * w + xx as usize;
-                    let v = p.v[j];
-                    if (max && v > best) || (!max && v < best) {
-                        best = v;
-                        lab = p.l[j];
+    let mut out = p.d.clone();
+    out.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
+        if H {
+            let src = &p.d[y * w..(y + 1) * w];
+            for (x, o) in row.iter_mut().enumerate() {
+                for &q in &src[x.saturating_sub(r)..(x + r + 1).min(w)] {
+                    if better::<P, MAX>(q, *o) {
+                        *o = q;
                     }
                 }
-                vr[x] = best;
-                lr[x] = lab;
             }
-        });
-    out
+        } else {
+            for k in y.saturating_sub(r)..(y + r + 1).min(h) {
+                if k == y {
+                    continue;
+                }
+                for (o, &q) in row.iter_mut().zip(&p.d[k * w..(k + 1) * w]) {
+                    if better::<P, MAX>(q, *o) {
+                        *o = q;
+                    }
+                }
+            }
+        }
+    });
+    Plane { w, h, d: out }
 }
 
-/// Dilation or erosion by the full n × n square, as a row pass then a column pass (the same
-/// max, in O(n) per pixel instead of O(n²)).
-fn morph_square(p: &Plane, n: usize, max: bool) -> Plane {
-    let r = (n / 2) as isize;
-    let row: Vec<(isize, isize)> = (-r..=r).map(|dx| (0, dx)).collect();
-    let col: Vec<(isize, isize)> = (-r..=r).map(|dy| (dy, 0)).collect();
-    morph(&morph(p, &row, max), &col, max)
+/// The larger (`MAX`) of two maps pixel by pixel (the first on a tie).
+fn pick<P: Px, const MAX: bool>(mut a: Plane<P>, b: &Plane<P>) -> Plane<P> {
+    a.d.par_iter_mut().zip(&b.d).for_each(|(x, &y)| {
+        if better::<P, MAX>(y, *x) {
+            *x = y;
+        }
+    });
+    a
 }
 
-fn dilate_square(p: &Plane, n: usize) -> Plane {
-    morph_square(p, n, true)
+/// Dilation (`MAX`) or erosion by an n × n element: the square as a row then a column pass,
+/// the cross as the larger of the two lines, the diamond as n / 2 dilations by the 3-cross
+/// (its Minkowski sum; inside a rectangle each offset is reached without leaving it).
+fn morph<P: Px, const MAX: bool>(p: &Plane<P>, shape: Shape, n: usize) -> Plane<P> {
+    let r = n / 2;
+    match shape {
+        Shape::Full => line::<P, false, MAX>(&line::<P, true, MAX>(p, r), r),
+        Shape::Cross => pick::<P, MAX>(line::<P, true, MAX>(p, r), &line::<P, false, MAX>(p, r)),
+        Shape::Diamond => {
+            let mut d = p.clone();
+            for _ in 0..r {
+                d = pick::<P, MAX>(line::<P, true, MAX>(&d, 1), &line::<P, false, MAX>(&d, 1));
+            }
+            d
+        }
+    }
+}
+
+fn dilate<P: Px>(p: &Plane<P>, shape: Shape, n: usize) -> Plane<P> {
+    morph::<P, true>(p, shape, n)
+}
+
+/// The 5×5 closing (dilation, then erosion).
+fn close5<P: Px>(p: &Plane<P>) -> Plane<P> {
+    morph::<P, false>(&dilate(p, Shape::Full, 5), Shape::Full, 5)
 }
 
 /// Sets `d` to `grown` where `pick(i)`.
-fn take_where(d: &mut Plane, grown: &Plane, pick: impl Fn(usize) -> bool + Sync) {
-    d.v.par_iter_mut()
-        .zip(d.l.par_iter_mut())
-        .enumerate()
-        .for_each(|(i, (v, l))| {
-            if pick(i) {
-                *v = grown.v[i];
-                *l = grown.l[i];
-            }
-        });
+fn take_where<P: Px>(d: &mut Plane<P>, grown: &Plane<P>, pick: impl Fn(usize) -> bool + Sync) {
+    d.d.par_iter_mut().enumerate().for_each(|(i, v)| {
+        if pick(i) {
+            *v = grown.d[i];
+        }
+    });
 }
 
-/// The 5×5 median with replicated borders (OpenCV's `medianBlur`, ksize 5), the median's point
-/// coming along (among equal values the centre's own, else the one of the lowest index).
-fn median5(p: &Plane) -> Plane {
+/// A selection network for the median of 25 (Paeth's, 99 compare-exchanges; its correctness
+/// on every input is checked exhaustively by the 0-1 principle in the tests): after it, wire
+/// 12 holds the median.
+const MEDIAN25: [(u8, u8); 99] = [
+    (0, 1), (3, 4), (2, 4), (2, 3), (6, 7), (5, 7), (5, 6), (9, 10), (8, 10), (8, 9), (12, 13),
+    (11, 13), (11, 12), (15, 16), (14, 16), (14, 15), (18, 19), (17, 19), (17, 18), (21, 22),
+    (20, 22), (20, 21), (23, 24), (2, 5), (3, 6), (0, 6), (0, 3), (4, 7), (1, 7), (1, 4),
+    (11, 14), (8, 14), (8, 11), (12, 15), (9, 15), (9, 12), (13, 16), (10, 16), (10, 13),
+    (20, 23), (17, 23), (17, 20), (21, 24), (18, 24), (18, 21), (19, 22), (8, 17), (9, 18),
+    (0, 18), (0, 9), (10, 19), (1, 19), (1, 10), (11, 20), (2, 20), (2, 11), (12, 21), (3, 21),
+    (3, 12), (13, 22), (4, 22), (4, 13), (14, 23), (5, 23), (5, 14), (15, 24), (6, 24), (6, 15),
+    (7, 16), (7, 19), (13, 21), (15, 23), (7, 13), (7, 15), (1, 9), (3, 11), (5, 17), (11, 17),
+    (9, 17), (4, 10), (6, 12), (7, 14), (4, 6), (4, 7), (12, 14), (10, 14), (6, 7), (10, 12),
+    (6, 10), (6, 17), (12, 17), (7, 17), (7, 10), (12, 18), (7, 12), (10, 18), (12, 20),
+    (10, 20), (10, 12),
+];
+
+/// The 5×5 median with replicated borders (OpenCV's `medianBlur`, ksize 5): the network run on
+/// whole rows at once (wire k holds every pixel's k-th neighbour). On the inspector's path the
+/// centre keeps its own point where its value is the median.
+fn median5<P: Px>(p: &Plane<P>) -> Plane<P> {
     let (w, h) = (p.w, p.h);
-    let mut out = Plane::zeros(w, h);
-    out.v
-        .par_chunks_mut(w)
-        .zip(out.l.par_chunks_mut(w))
-        .enumerate()
-        .for_each(|(y, (vr, lr))| {
-            let rows: [usize; 5] = std::array::from_fn(|k| {
-                (y as isize + k as isize - 2).clamp(0, h as isize - 1) as usize
-            });
-            let mut win = [(0f32, 0u32); 25];
-            for x in 0..w {
-                let mut n = 0;
-                for &yy in &rows {
-                    for dx in -2isize..=2 {
-                        let xx = (x as isize + dx).clamp(0, w as isize - 1) as usize;
-                        let j = yy * w + xx;
-                        win[n] = (p.v[j], p.l[j]);
-                        n += 1;
+    let mut out = Plane::<P>::empty(w, h);
+    out.d.par_chunks_mut(w).enumerate().for_each_init(
+        || vec![P::make(0.0, NONE); 25 * w],
+        |buf, (y, row)| {
+            for k in 0..25 {
+                let yy = (y as isize + (k / 5) as isize - 2).clamp(0, h as isize - 1) as usize;
+                let src = &p.d[yy * w..(yy + 1) * w];
+                let dx = (k % 5) as isize - 2;
+                let dst = &mut buf[k * w..(k + 1) * w];
+                // The interior as one copy, the two borders replicated.
+                let (a, b) = (2.min(w), w.saturating_sub(2).max(2.min(w)));
+                if b > a {
+                    dst[a..b].copy_from_slice(
+                        &src[(a as isize + dx) as usize..(b as isize + dx) as usize],
+                    );
+                }
+                for x in (0..a).chain(b..w) {
+                    dst[x] = src[(x as isize + dx).clamp(0, w as isize - 1) as usize];
+                }
+            }
+            for &(a, b) in &MEDIAN25 {
+                let (lo, hi) = buf.split_at_mut(b as usize * w);
+                let ra = &mut lo[a as usize * w..(a as usize + 1) * w];
+                for (x, y) in ra.iter_mut().zip(&mut hi[..w]) {
+                    let (m, n) = P::sort2(*x, *y);
+                    *x = m;
+                    *y = n;
+                }
+            }
+            row.copy_from_slice(&buf[12 * w..13 * w]);
+            if P::TRACK {
+                for (x, o) in row.iter_mut().enumerate() {
+                    let c = p.d[y * w + x];
+                    if c.v() == o.v() {
+                        *o = c;
                     }
                 }
-                let (_, m, _) =
-                    win.select_nth_unstable_by(12, |a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-                vr[x] = m.0;
-                // Among equal values the centre keeps its own point.
-                let i = y * w + x;
-                lr[x] = if p.v[i] == m.0 { p.l[i] } else { m.1 };
             }
-        });
+        },
+    );
     out
 }
 
@@ -392,17 +490,37 @@ fn reflect101(i: isize, n: usize) -> usize {
     i as usize
 }
 
+/// `p`'s values with a border of `r` pixels on every side, reflect-101.
+fn padded<P: Px>(p: &Plane<P>, r: usize) -> (Vec<f32>, usize) {
+    let pw = p.w + 2 * r;
+    let mut out = vec![0f32; pw * (p.h + 2 * r)];
+    out.par_chunks_mut(pw).enumerate().for_each(|(yy, row)| {
+        let y = reflect101(yy as isize - r as isize, p.h);
+        let src = &p.d[y * p.w..(y + 1) * p.w];
+        for (o, q) in row[r..r + p.w].iter_mut().zip(src) {
+            *o = q.v();
+        }
+        for xx in (0..r).chain(r + p.w..pw) {
+            row[xx] = src[reflect101(xx as isize - r as isize, p.w)].v();
+        }
+    });
+    (out, pw)
+}
+
 /// OpenCV's float bilateral filter (`bilateralFilter`, d = 5, border reflect-101): the space
 /// weights over the disc of radius 2 without the centre, the colour weight from a 4096-bin
 /// look-up table over the image's range, linearly interpolated, and the centre with weight 1.
-/// A pixel that had no point takes the point of its heaviest neighbour.
-fn bilateral(p: &Plane, sigma_color: f64, sigma_space: f64) -> Plane {
+/// On the inspector's path a pixel that had no point takes the point of its heaviest neighbour.
+fn bilateral<P: Px>(p: &Plane<P>, sigma_color: f64, sigma_space: f64) -> Plane<P> {
     let (w, h) = (p.w, p.h);
-    let (lo, hi) =
-        p.v.iter()
-            .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| {
-                (a.min(v), b.max(v))
-            });
+    let (lo, hi) = p
+        .d
+        .par_iter()
+        .map(|q| (q.v(), q.v()))
+        .reduce(
+            || (f32::INFINITY, f32::NEG_INFINITY),
+            |a, b| (a.0.min(b.0), a.1.max(b.1)),
+        );
     if !(hi - lo).is_finite() || (hi - lo).abs() < f32::EPSILON {
         return p.clone();
     }
@@ -410,8 +528,7 @@ fn bilateral(p: &Plane, sigma_color: f64, sigma_space: f64) -> Plane {
     let gauss_color = -0.5 / (sigma_color * sigma_color);
     let gauss_space = -0.5 / (sigma_space * sigma_space);
     const BINS: usize = 1 << 12;
-    let len = hi - lo;
-    let scale_index = BINS as f32 / len;
+    let scale_index = BINS as f32 / (hi - lo);
     let mut lut = vec![0f32; BINS + 2];
     let mut last = 1f32;
     for (i, e) in lut.iter_mut().enumerate() {
@@ -421,6 +538,7 @@ fn bilateral(p: &Plane, sigma_color: f64, sigma_space: f64) -> Plane {
             last = *e;
         }
     }
+    let (pad, pw) = padded(p, radius as usize);
     let mut space = Vec::new();
     for dy in -radius..=radius {
         for dx in -radius..=radius {
@@ -428,54 +546,58 @@ fn bilateral(p: &Plane, sigma_color: f64, sigma_space: f64) -> Plane {
             if r > radius as f64 || (dy == 0 && dx == 0) {
                 continue;
             }
-            space.push((dy, dx, (r * r * gauss_space).exp() as f32));
+            space.push((dy, dx, dy * pw as isize + dx, (r * r * gauss_space).exp() as f32));
         }
     }
-    let mut out = Plane::zeros(w, h);
-    out.v
-        .par_chunks_mut(w)
-        .zip(out.l.par_chunks_mut(w))
-        .enumerate()
-        .for_each(|(y, (vr, lr))| {
-            for x in 0..w {
-                let i = y * w + x;
-                let centre = p.v[i];
-                let (mut sum, mut wsum) = (0f32, 0f32);
-                let (mut heaviest, mut lab) = (0f32, NONE);
-                for &(dy, dx, ws) in &space {
+    let mut out = Plane::<P>::empty(w, h);
+    out.d.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
+        for (x, o) in row.iter_mut().enumerate() {
+            let c = ((y + 2) * pw + x + 2) as isize;
+            let centre = pad[c as usize];
+            let (mut sum, mut wsum) = (0f32, 0f32);
+            let (mut heaviest, mut lab) = (0f32, NONE);
+            for &(dy, dx, off, ws) in &space {
+                let val = pad[(c + off) as usize];
+                let mut alpha = (val - centre).abs() * scale_index;
+                let idx = (alpha as usize).min(BINS);
+                alpha -= idx as f32;
+                let wgt = ws * (lut[idx] + alpha * (lut[idx + 1] - lut[idx]));
+                wsum += wgt;
+                sum += val * wgt;
+                if P::TRACK && wgt > heaviest {
                     let j = reflect101(y as isize + dy, h) * w + reflect101(x as isize + dx, w);
-                    let val = p.v[j];
-                    let mut alpha = (val - centre).abs() * scale_index;
-                    let idx = (alpha.floor() as usize).min(BINS);
-                    alpha -= idx as f32;
-                    let wgt = ws * (lut[idx] + alpha * (lut[idx + 1] - lut[idx]));
-                    wsum += wgt;
-                    sum += val * wgt;
-                    if p.l[j] != NONE && wgt > heaviest {
+                    if p.d[j].label() != NONE {
                         heaviest = wgt;
-                        lab = p.l[j];
+                        lab = p.d[j].label();
                     }
                 }
-                vr[x] = (sum + centre) / (wsum + 1.0);
-                lr[x] = if p.l[i] != NONE { p.l[i] } else { lab };
             }
-        });
+            let own = p.d[y * w + x].label();
+            *o = P::make(
+                (sum + centre) / (wsum + 1.0),
+                if own != NONE { own } else { lab },
+            );
+        }
+    });
     out
 }
 
 /// OpenCV's 5×5 Gaussian with σ = 0 (its fixed kernel 1, 4, 6, 4, 1 / 16), rows then columns,
-/// border reflect-101. Points are unchanged.
-fn gaussian5(p: &Plane) -> Vec<f32> {
+/// border reflect-101: the blurred values.
+fn gaussian5<P: Px>(p: &Plane<P>) -> Vec<f32> {
     const K: [f32; 5] = [0.0625, 0.25, 0.375, 0.25, 0.0625];
     let (w, h) = (p.w, p.h);
-    let mut rows = vec![0f32; w * h];
-    rows.par_chunks_mut(w).enumerate().for_each(|(y, r)| {
-        for (x, o) in r.iter_mut().enumerate() {
+    let (pad, pw) = padded(p, 2);
+    // Rows (every padded row, so the column pass reads its border from them).
+    let mut rows = vec![0f32; pw * (h + 4)];
+    rows.par_chunks_mut(pw).enumerate().for_each(|(yy, r)| {
+        let src = &pad[yy * pw..(yy + 1) * pw];
+        for x in 0..w {
             let mut s = 0f32;
             for (k, kv) in K.iter().enumerate() {
-                s += kv * p.v[y * w + reflect101(x as isize + k as isize - 2, w)];
+                s += kv * src[x + k];
             }
-            *o = s;
+            r[x + 2] = s;
         }
     });
     let mut out = vec![0f32; w * h];
@@ -483,7 +605,7 @@ fn gaussian5(p: &Plane) -> Vec<f32> {
         for (x, o) in r.iter_mut().enumerate() {
             let mut s = 0f32;
             for (k, kv) in K.iter().enumerate() {
-                s += kv * rows[reflect101(y as isize + k as isize - 2, h) * w + x];
+                s += kv * rows[(y + k) * pw + x + 2];
             }
             *o = s;
         }
@@ -492,65 +614,73 @@ fn gaussian5(p: &Plane) -> Vec<f32> {
 }
 
 /// Per column, the first row holding a value (0 for a column with none, as numpy's argmax).
-fn first_valid_rows(p: &Plane) -> Vec<usize> {
-    (0..p.w)
-        .map(|x| (0..p.h).find(|&y| p.v[y * p.w + x] > EMPTY).unwrap_or(0))
-        .collect()
+fn first_valid_rows<P: Px>(p: &Plane<P>) -> Vec<usize> {
+    let mut top = vec![usize::MAX; p.w];
+    for y in 0..p.h {
+        for (x, t) in top.iter_mut().enumerate() {
+            if *t == usize::MAX && p.d[y * p.w + x].v() > EMPTY {
+                *t = y;
+            }
+        }
+    }
+    top.iter().map(|&t| if t == usize::MAX { 0 } else { t }).collect()
 }
 
 /// Copies each column's first value up to row 0.
-fn extend_to_top(p: &mut Plane) {
+fn extend_to_top<P: Px>(p: &mut Plane<P>) {
     let top = first_valid_rows(p);
     for (x, &t) in top.iter().enumerate() {
-        let (v, l) = (p.v[t * p.w + x], p.l[t * p.w + x]);
+        let v = p.d[t * p.w + x];
         for y in 0..t {
-            p.v[y * p.w + x] = v;
-            p.l[y * p.w + x] = l;
+            p.d[y * p.w + x] = v;
         }
     }
 }
 
 /// True at and below each column's first valid row.
-fn below_top(p: &Plane) -> Vec<bool> {
+fn below_top<P: Px>(p: &Plane<P>) -> Vec<bool> {
     let top = first_valid_rows(p);
     (0..p.w * p.h).map(|i| i / p.w >= top[i % p.w]).collect()
 }
 
-/// Records `stage` for every pixel that holds a value and had none yet.
-fn mark(stages: &mut [u8], p: &Plane, stage: Stage) {
-    for (s, &v) in stages.iter_mut().zip(&p.v) {
-        if *s == Stage::Unfilled as u8 && v > EMPTY {
+/// Records `stage` for every pixel that holds a value and had none yet (the inspector's path).
+fn mark<P: Px>(stages: &mut [u8], p: &Plane<P>, stage: Stage) {
+    if !P::TRACK {
+        return;
+    }
+    for (s, q) in stages.iter_mut().zip(&p.d) {
+        if *s == Stage::Unfilled as u8 && q.v() > EMPTY {
             *s = stage as u8;
         }
     }
 }
 
-/// IP-Basic's output in its working domain, with each pixel's point and first stage.
-struct Filled {
-    plane: Plane,
+/// IP-Basic's output in its working domain, with each pixel's first stage (inspector only).
+struct Filled<P: Px> {
+    plane: Plane<P>,
     stages: Vec<u8>,
 }
 
+fn stages_for<P: Px>(n: usize) -> Vec<u8> {
+    vec![Stage::Unfilled as u8; if P::TRACK { n } else { 0 }]
+}
+
 /// `fill_in_fast` on `d` (inverted depth or disparity, 0 = empty).
-fn fill_fast(mut d: Plane, p: &IpBasicParams) -> Filled {
-    let mut stages = vec![Stage::Unfilled as u8; d.v.len()];
+fn fill_fast<P: Px>(mut d: Plane<P>, p: &IpBasicParams) -> Filled<P> {
+    let mut stages = stages_for::<P>(d.d.len());
     mark(&mut stages, &d, Stage::Point);
-    d = if p.kernel_shape == Shape::Full {
-        dilate_square(&d, p.kernel)
-    } else {
-        morph(&d, &kernel(p.kernel_shape, p.kernel), true)
-    };
+    d = dilate(&d, p.kernel_shape, p.kernel);
     mark(&mut stages, &d, Stage::Dilation);
-    d = morph_square(&dilate_square(&d, 5), 5, false);
+    d = close5(&d);
     mark(&mut stages, &d, Stage::Closing);
-    let grown = dilate_square(&d, 7);
-    let gaps: Vec<bool> = d.v.iter().map(|&v| v < EMPTY).collect();
+    let grown = dilate(&d, Shape::Full, 7);
+    let gaps: Vec<bool> = d.d.iter().map(|q| q.v() < EMPTY).collect();
     take_where(&mut d, &grown, |i| gaps[i]);
     mark(&mut stages, &d, Stage::HoleFill);
     if p.extrapolate {
         extend_to_top(&mut d);
-        let grown = dilate_square(&d, 31);
-        let gaps: Vec<bool> = d.v.iter().map(|&v| v < EMPTY).collect();
+        let grown = dilate(&d, Shape::Full, 31);
+        let gaps: Vec<bool> = d.d.iter().map(|q| q.v() < EMPTY).collect();
         take_where(&mut d, &grown, |i| gaps[i]);
         mark(&mut stages, &d, Stage::Extrapolation);
     }
@@ -560,9 +690,9 @@ fn fill_fast(mut d: Plane, p: &IpBasicParams) -> Filled {
         Blur::Bilateral => d = bilateral(&d, 1.5, 2.0),
         Blur::Gaussian => {
             let g = gaussian5(&d);
-            for (v, g) in d.v.iter_mut().zip(g) {
-                if *v > EMPTY {
-                    *v = g;
+            for (q, g) in d.d.iter_mut().zip(g) {
+                if q.v() > EMPTY {
+                    *q = P::make(g, q.label());
                 }
             }
         }
@@ -572,62 +702,61 @@ fn fill_fast(mut d: Plane, p: &IpBasicParams) -> Filled {
 }
 
 /// `fill_in_multiscale` on the depths `z` (0 = empty).
-fn fill_multiscale(z: &Plane, p: &IpBasicParams) -> Filled {
-    let mut stages = vec![Stage::Unfilled as u8; z.v.len()];
+fn fill_multiscale<P: Px>(z: &Plane<P>, p: &IpBasicParams) -> Filled<P> {
+    let mut stages = stages_for::<P>(z.d.len());
     mark(&mut stages, z, Stage::Point);
     let mut inv = z.clone();
     invert(&mut inv, p.max_depth);
     let mut s = inv.clone();
     // Painted far first, near last, so nearer surfaces win.
-    let bins: [(f32, f32, usize); 3] =
-        [(30.0, f32::INFINITY, 3), (15.0, 30.0, 5), (EMPTY, 15.0, 7)];
+    let bins: [(f32, f32, usize); 3] = [
+        (30.0, f32::INFINITY, 3),
+        (15.0, 30.0, 5),
+        (EMPTY, 15.0, 7),
+    ];
     for (lo, hi, n) in bins {
         let mut sel = inv.clone();
-        for (i, v) in sel.v.iter_mut().enumerate() {
-            let zi = z.v[i];
-            if !(zi > lo && zi <= hi) {
-                *v = 0.0;
-                sel.l[i] = NONE;
+        for (q, zq) in sel.d.iter_mut().zip(&z.d) {
+            if !(zq.v() > lo && zq.v() <= hi) {
+                *q = P::make(0.0, NONE);
             }
         }
-        let grown = morph(&sel, &kernel(Shape::Cross, n), true);
-        take_where(&mut s, &grown, |i| grown.v[i] > EMPTY);
+        let grown = dilate(&sel, Shape::Cross, n);
+        take_where(&mut s, &grown, |i| grown.d[i].v() > EMPTY);
     }
     mark(&mut stages, &s, Stage::Dilation);
-    s = morph_square(&dilate_square(&s, 5), 5, false);
+    s = close5(&s);
     mark(&mut stages, &s, Stage::Closing);
     let med = median5(&s);
-    let has: Vec<bool> = s.v.iter().map(|&v| v > EMPTY).collect();
+    let has: Vec<bool> = s.d.iter().map(|q| q.v() > EMPTY).collect();
     take_where(&mut s, &med, |i| has[i]);
     let below = below_top(&s);
-    let grown = dilate_square(&s, 9);
-    let gaps: Vec<bool> = (0..s.v.len())
-        .map(|i| s.v[i] <= EMPTY && below[i])
-        .collect();
+    let grown = dilate(&s, Shape::Full, 9);
+    let gaps: Vec<bool> = (0..s.d.len()).map(|i| s.d[i].v() <= EMPTY && below[i]).collect();
     take_where(&mut s, &grown, |i| gaps[i]);
     mark(&mut stages, &s, Stage::HoleFill);
     let keep = if p.extrapolate {
         extend_to_top(&mut s);
         mark(&mut stages, &s, Stage::Extrapolation);
-        vec![true; s.v.len()]
+        vec![true; s.d.len()]
     } else {
         below_top(&s)
     };
     for _ in 0..6 {
-        let grown = dilate_square(&s, 5);
-        let gaps: Vec<bool> = (0..s.v.len()).map(|i| s.v[i] < EMPTY && keep[i]).collect();
+        let grown = dilate(&s, Shape::Full, 5);
+        let gaps: Vec<bool> = (0..s.d.len()).map(|i| s.d[i].v() < EMPTY && keep[i]).collect();
         take_where(&mut s, &grown, |i| gaps[i]);
     }
     mark(&mut stages, &s, Stage::LargeHoles);
-    let has: Vec<bool> = (0..s.v.len()).map(|i| s.v[i] > EMPTY && keep[i]).collect();
+    let has: Vec<bool> = (0..s.d.len()).map(|i| s.d[i].v() > EMPTY && keep[i]).collect();
     let med = median5(&s);
     take_where(&mut s, &med, |i| has[i]);
     match p.blur {
         Blur::Gaussian => {
             let g = gaussian5(&s);
-            for i in 0..s.v.len() {
-                if s.v[i] > EMPTY && keep[i] {
-                    s.v[i] = g[i];
+            for (i, q) in s.d.iter_mut().enumerate() {
+                if q.v() > EMPTY && keep[i] {
+                    *q = P::make(g[i], q.label());
                 }
             }
         }
@@ -642,12 +771,12 @@ fn fill_multiscale(z: &Plane, p: &IpBasicParams) -> Filled {
 }
 
 /// z ↦ max_depth − z where z holds a value (> 0.1); empties stay (the reference's `_flip`).
-fn invert(p: &mut Plane, max_depth: f32) {
-    for v in &mut p.v {
-        if *v > EMPTY {
-            *v = max_depth - *v;
+fn invert<P: Px>(p: &mut Plane<P>, max_depth: f32) {
+    p.d.par_iter_mut().for_each(|q| {
+        if q.v() > EMPTY {
+            *q = P::make(max_depth - q.v(), q.label());
         }
-    }
+    });
 }
 
 struct IpBasic {
@@ -674,11 +803,12 @@ impl IpBasic {
         }
     }
 
-    /// The fill: each pixel's value (signal units, NaN = none), C, point and first stage.
-    fn run(&self, signal: &SparseSignal) -> Result<(Expansion, Vec<u32>, Vec<u8>)> {
+    /// The fill on `P` pixels: each pixel's value in the signal's units (NaN = none), and the
+    /// final map with, on the inspector's path, each pixel's point and first stage.
+    fn fill<P: Px>(&self, signal: &SparseSignal) -> Result<(Vec<f32>, Plane<P>, Vec<u8>)> {
         let (w, h) = (signal.width, signal.height);
         let values = self.values();
-        let mut z = Plane::zeros(w, h);
+        let mut z = Plane::<P>::empty(w, h);
         for (k, pt) in signal.points.iter().enumerate() {
             let i = pt.y as usize * w + pt.x as usize;
             let v = match values {
@@ -687,8 +817,11 @@ impl IpBasic {
                     .depth_from_disparity(pt.value as f64)
                     .map_or(0.0, |z| z as f32),
             };
-            z.v[i] = if v.is_finite() && v > 0.0 { v } else { 0.0 };
-            z.l[i] = if z.v[i] > 0.0 { k as u32 } else { NONE };
+            z.d[i] = if v.is_finite() && v > 0.0 {
+                P::make(v, k as u32)
+            } else {
+                P::make(0.0, NONE)
+            };
         }
         let filled = match (self.params.fill, &values) {
             (Fill::Multiscale, Values::RawDisparity) => {
@@ -709,41 +842,48 @@ impl IpBasic {
         if !matches!(values, Values::RawDisparity) {
             invert(&mut plane, self.params.max_depth);
         }
-        let mut value = Map::invalid(w, h);
-        let mut confidence = Map::filled(w, h, 0.0);
-        for i in 0..w * h {
-            let v = plane.v[i];
-            if v <= EMPTY {
-                continue;
-            }
-            let out = match values {
-                Values::Depth | Values::RawDisparity => v,
-                Values::Calibrated(c) => match c.disparity_from_depth(v as f64) {
-                    Some(d) => d as f32,
-                    None => continue,
-                },
-            };
-            value.data[i] = out;
-            let r = match signal.points.get(plane.l[i] as usize) {
-                Some(pt) => {
+        let out: Vec<f32> = plane
+            .d
+            .par_iter()
+            .map(|q| {
+                let v = q.v();
+                if v <= EMPTY {
+                    return f32::NAN;
+                }
+                match values {
+                    Values::Depth | Values::RawDisparity => v,
+                    Values::Calibrated(c) => c
+                        .disparity_from_depth(v as f64)
+                        .map_or(f32::NAN, |d| d as f32),
+                }
+            })
+            .collect();
+        Ok((out, plane, stages))
+    }
+
+    /// The expansion of filled values: C = 1 / (1 + d / falloff), d the distance (px) to the
+    /// pixel's nearest point (the labelled distance transform of `nearest`).
+    fn expansion(&self, signal: &SparseSignal, values: Vec<f32>) -> Expansion {
+        let (w, h) = (signal.width, signal.height);
+        let nearest = super::nearest::nearest_labels(signal);
+        let confidence: Vec<f32> = values
+            .par_iter()
+            .zip(&nearest)
+            .enumerate()
+            .map(|(i, (v, &k))| match signal.points.get(k as usize) {
+                Some(pt) if !v.is_nan() => {
                     let dx = pt.x as f32 - (i % w) as f32;
                     let dy = pt.y as f32 - (i / w) as f32;
-                    (dx * dx + dy * dy).sqrt()
+                    inverse_distance((dx * dx + dy * dy).sqrt(), self.falloff_px)
                 }
-                // A blur-made value next to no carried point: the blur's reach.
-                None => 2.0,
-            };
-            confidence.data[i] = inverse_distance(r, self.falloff_px);
+                _ => 0.0,
+            })
+            .collect();
+        Expansion {
+            value: Map::from_values(w, h, values),
+            confidence: Map::from_values(w, h, confidence),
+            patches: signal.points.len(),
         }
-        Ok((
-            Expansion {
-                value,
-                confidence,
-                patches: signal.points.len(),
-            },
-            plane.l,
-            stages,
-        ))
     }
 }
 
@@ -753,7 +893,8 @@ impl Expander for IpBasic {
     }
     fn expand(&self, image: &RgbImage, signal: &SparseSignal) -> Result<Expansion> {
         check_sizes(image, signal)?;
-        Ok(self.run(signal)?.0)
+        let (values, _, _) = self.fill::<f32>(signal)?;
+        Ok(self.expansion(signal, values))
     }
     fn explain(
         &self,
@@ -763,30 +904,31 @@ impl Expander for IpBasic {
         y: usize,
     ) -> Result<Explanation> {
         check_sizes(image, signal)?;
-        let (e, labels, stages) = self.run(signal)?;
+        // The same stages on tracked pixels: the values (and so C) are the run's.
+        let (values, plane, stages) = self.fill::<Tracked>(signal)?;
+        let e = self.expansion(signal, values);
         let i = y * signal.width + x;
         let v = e.value.data[i];
+        let c = e.confidence.data[i];
         let stage = STAGES
             .get(stages[i] as usize)
             .copied()
             .unwrap_or(Stage::Unfilled);
-        let chosen = (!v.is_nan())
-            .then(|| labels[i] as usize)
+        let carried = (!v.is_nan())
+            .then(|| plane.d[i].l as usize)
             .filter(|&k| k < signal.points.len())
-            .map(|k| (k, e.confidence.data[i]));
-        let mut out = explain_single(self.name(), signal, (x, y), chosen);
+            .map(|k| (k, c));
+        let mut out = explain_single(self.name(), signal, (x, y), carried);
         if !v.is_nan() {
             out.rule = Rule::Filled;
             out.value = Some(v);
-            out.confidence = e.confidence.data[i];
-            out.weighted_sum = out.confidence as f64 * v as f64;
-            out.weight_sum = out.confidence as f64;
-            if let Some(s) = out.sources.first_mut() {
-                s.confidence = out.confidence;
-            }
+            out.confidence = c;
+            out.weighted_sum = c as f64 * v as f64;
+            out.weight_sum = c as f64;
         }
         out.stage = Some(format!(
-            "{}: first filled by {}; its value carried from the source listed",
+            "{}: first filled by {}; the value was carried from the source listed (the blur \
+             averages around it); C by the distance to the nearest point",
             if self.params.fill == Fill::Fast {
                 "fast"
             } else {
@@ -815,42 +957,138 @@ mod tests {
     use super::*;
     use crate::signal::SparsePoint;
 
-    fn plane(w: usize, h: usize, pts: &[(usize, usize, f32)]) -> Plane {
-        let mut p = Plane::zeros(w, h);
+    fn plane(w: usize, h: usize, pts: &[(usize, usize, f32)]) -> Plane<Tracked> {
+        let mut p = Plane::<Tracked>::empty(w, h);
         for (k, &(x, y, v)) in pts.iter().enumerate() {
-            p.v[y * w + x] = v;
-            p.l[y * w + x] = k as u32;
+            p.d[y * w + x] = Tracked { v, l: k as u32 };
         }
         p
     }
 
-    #[test]
-    fn kernels_have_the_references_shapes() {
-        assert_eq!(kernel(Shape::Diamond, 5).len(), 13);
-        assert_eq!(kernel(Shape::Cross, 7).len(), 13);
-        assert_eq!(kernel(Shape::Full, 5).len(), 25);
+    /// The reference's elements by their offsets, for the generic dilation below.
+    fn offsets(shape: Shape, n: usize) -> Vec<(isize, isize)> {
+        let r = (n / 2) as isize;
+        let mut out = Vec::new();
+        for dy in -r..=r {
+            for dx in -r..=r {
+                let keep = match shape {
+                    Shape::Full => true,
+                    Shape::Cross => dx == 0 || dy == 0,
+                    Shape::Diamond => dx.abs() + dy.abs() <= r,
+                };
+                if keep {
+                    out.push((dy, dx));
+                }
+            }
+        }
+        out
     }
 
+    /// Max over the element's offsets inside the image (OpenCV's definition).
+    fn dilate_by_offsets(p: &Plane<Tracked>, offs: &[(isize, isize)]) -> Vec<f32> {
+        (0..p.w * p.h)
+            .map(|i| {
+                let (x, y) = ((i % p.w) as isize, (i / p.w) as isize);
+                offs.iter()
+                    .filter_map(|&(dy, dx)| {
+                        let (xx, yy) = (x + dx, y + dy);
+                        (xx >= 0 && yy >= 0 && xx < p.w as isize && yy < p.h as isize)
+                            .then(|| p.d[yy as usize * p.w + xx as usize].v)
+                    })
+                    .fold(f32::NEG_INFINITY, f32::max)
+            })
+            .collect()
+    }
+
+    /// Every shape and size, decomposed (rows, columns, 3-crosses), equals the dilation by the
+    /// element's offsets, and the max's point comes along.
     #[test]
-    fn square_dilation_equals_the_generic_one_and_carries_the_point() {
-        let p = plane(9, 7, &[(1, 1, 3.0), (6, 4, 5.0), (8, 6, 1.0)]);
-        let a = dilate_square(&p, 5);
-        let b = morph(&p, &kernel(Shape::Full, 5), true);
-        assert_eq!(a.v, b.v);
-        assert_eq!(a.v[3 * 9 + 4], 5.0);
-        assert_eq!(a.l[3 * 9 + 4], 1);
-        assert_eq!(a.v[0], 3.0);
-        assert_eq!(a.l[0], 0);
+    fn decomposed_dilations_equal_the_elements() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let pts: Vec<(usize, usize, f32)> = (0..40)
+            .map(|_| (rng.random_range(0..23), rng.random_range(0..17), rng.random_range(1.0..50.0)))
+            .collect();
+        let p = plane(23, 17, &pts);
+        for shape in [Shape::Full, Shape::Cross, Shape::Diamond] {
+            for n in [3, 5, 7, 9, 15] {
+                let got = dilate(&p, shape, n);
+                let want = dilate_by_offsets(&p, &offsets(shape, n));
+                let vals: Vec<f32> = got.d.iter().map(|q| q.v).collect();
+                assert_eq!(vals, want, "{shape:?} {n}");
+                for q in &got.d {
+                    if q.l != NONE {
+                        assert_eq!(pts[q.l as usize].2, q.v, "the point carried has the value");
+                    }
+                }
+            }
+        }
+    }
+
+    /// The median network selects the median of every 0/1 input of 25 (all 2^25, bit-sliced
+    /// 64 at a time): by the 0-1 principle, of every input.
+    #[test]
+    fn the_median_network_is_exact_on_every_input() {
+        let chunks = 1u64 << 19;
+        // Lanes: the low 6 bits of the input index; want[c]: lanes whose 25 bits hold ≥ 13
+        // ones when the chunk's 19 high bits hold c.
+        let want: Vec<u64> = (0..=19)
+            .map(|c: u32| {
+                (0..64u64)
+                    .filter(|j| j.count_ones() + c >= 13)
+                    .fold(0u64, |m, j| m | 1 << j)
+            })
+            .collect();
+        let lane: [u64; 6] = std::array::from_fn(|k| {
+            (0..64u64).filter(|j| j >> k & 1 == 1).fold(0, |m, j| m | 1 << j)
+        });
+        for chunk in 0..chunks {
+            let mut w = [0u64; 25];
+            for (k, wk) in w.iter_mut().enumerate() {
+                *wk = if k < 6 {
+                    lane[k]
+                } else if chunk >> (k - 6) & 1 == 1 {
+                    u64::MAX
+                } else {
+                    0
+                };
+            }
+            for &(a, b) in &MEDIAN25 {
+                let (x, y) = (w[a as usize], w[b as usize]);
+                w[a as usize] = x & y;
+                w[b as usize] = x | y;
+            }
+            assert_eq!(w[12], want[chunk.count_ones() as usize], "chunk {chunk}");
+        }
     }
 
     #[test]
     fn median_replicates_the_border_and_reflect101_mirrors() {
         // A constant image keeps its value; one outlier in a 5×5 block is removed.
         let mut p = plane(6, 6, &[]);
-        p.v.iter_mut().for_each(|v| *v = 2.0);
-        p.v[2 * 6 + 2] = 50.0;
+        p.d.iter_mut().for_each(|q| q.v = 2.0);
+        p.d[2 * 6 + 2].v = 50.0;
         let m = median5(&p);
-        assert!(m.v.iter().all(|&v| v == 2.0));
+        assert!(m.d.iter().all(|q| q.v == 2.0));
+        // Against a sort, with f32 pixels, on random values.
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let r = Plane::<f32> {
+            w: 11,
+            h: 7,
+            d: (0..77).map(|_| rng.random_range(0.0..10.0)).collect(),
+        };
+        let m = median5(&r);
+        for y in 0..7isize {
+            for x in 0..11isize {
+                let mut win: Vec<f32> = (-2..=2)
+                    .flat_map(|dy| (-2..=2).map(move |dx| (dy, dx)))
+                    .map(|(dy, dx)| r.d[((y + dy).clamp(0, 6) * 11 + (x + dx).clamp(0, 10)) as usize])
+                    .collect();
+                win.sort_by(f32::total_cmp);
+                assert_eq!(m.d[(y * 11 + x) as usize], win[12]);
+            }
+        }
         assert_eq!(reflect101(-1, 5), 1);
         assert_eq!(reflect101(-2, 5), 2);
         assert_eq!(reflect101(5, 5), 3);
@@ -861,20 +1099,49 @@ mod tests {
     #[test]
     fn bilateral_keeps_a_constant_image_and_smooths_within_sigma() {
         let mut p = plane(8, 8, &[]);
-        p.v.iter_mut().for_each(|v| *v = 4.0);
-        assert_eq!(bilateral(&p, 1.5, 2.0).v, p.v);
+        p.d.iter_mut().for_each(|q| q.v = 4.0);
+        assert_eq!(bilateral(&p, 1.5, 2.0).d, p.d);
         // A step of 10 across σ 1.5 is kept; a step of 0.2 is smoothed.
-        let mut s = plane(8, 8, &[]);
-        for (i, v) in s.v.iter_mut().enumerate() {
+        let mut s = Plane::<f32> { w: 8, h: 8, d: vec![0.0; 64] };
+        for (i, v) in s.d.iter_mut().enumerate() {
             *v = if i % 8 < 4 { 10.0 } else { 20.0 };
         }
         let b = bilateral(&s, 1.5, 2.0);
-        assert!((b.v[3 * 8 + 3] - 10.0).abs() < 1e-3);
-        for (i, v) in s.v.iter_mut().enumerate() {
+        assert!((b.d[3 * 8 + 3] - 10.0).abs() < 1e-3);
+        for (i, v) in s.d.iter_mut().enumerate() {
             *v = if i % 8 < 4 { 10.0 } else { 10.2 };
         }
         let b = bilateral(&s, 1.5, 2.0);
-        assert!(b.v[3 * 8 + 3] > 10.02 && b.v[3 * 8 + 3] < 10.18);
+        assert!(b.d[3 * 8 + 3] > 10.02 && b.d[3 * 8 + 3] < 10.18);
+    }
+
+    /// The run's plain pixels and the inspector's tracked ones give the same values, every
+    /// variant.
+    #[test]
+    fn tracked_and_plain_fills_agree() {
+        let (w, h) = (40, 30);
+        let pts: Vec<(u32, u32, f32)> = (0..w as u32 * h as u32)
+            .filter(|i| i % 7 == 0)
+            .map(|i| (i % w as u32, i / w as u32, 3.0 + (i % 37) as f32))
+            .collect();
+        let s = signal(w, h, &pts);
+        for fill in [Fill::Fast, Fill::Multiscale] {
+            for blur in [Blur::Bilateral, Blur::Gaussian] {
+                for extrapolate in [false, true] {
+                    let e = expander(
+                        IpBasicParams { fill, blur, extrapolate, ..Default::default() },
+                        Domain::depth(),
+                    );
+                    let a = e.fill::<f32>(&s).unwrap().0;
+                    let b = e.fill::<Tracked>(&s).unwrap().0;
+                    assert_eq!(
+                        a.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                        b.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                        "{fill:?} {blur:?} {extrapolate}"
+                    );
+                }
+            }
+        }
     }
 
     fn signal(w: usize, h: usize, pts: &[(u32, u32, f32)]) -> SparseSignal {
@@ -916,7 +1183,7 @@ mod tests {
                     blur,
                     ..Default::default()
                 };
-                let e = expander(p, Domain::depth()).run(&s).unwrap().0;
+                let e = expander(p, Domain::depth()).expand(&RgbImage::new(w as u32, h as u32), &s).unwrap();
                 let v = e.value.get(5, 9);
                 assert!((v - 10.0).abs() < 1e-3, "{fill:?} {blur:?}: {v}");
                 assert!((e.value.get(20, 9) - 5.0).abs() < 1e-3);
@@ -946,17 +1213,17 @@ mod tests {
         let s = signal(w, h, &pts);
         let calib = crate::scene::Calib::from_focal_baseline(700.0, 0.5, w, h);
         let with = expander(IpBasicParams::default(), Domain::disparity(Some(calib)));
-        let e = with.run(&s).unwrap().0;
+        let e = with.expand(&RgbImage::new(w as u32, h as u32), &s).unwrap();
         assert!((e.value.get(2, 5) - 40.0).abs() < 1e-2);
         let raw = expander(IpBasicParams::default(), Domain::disparity(None));
-        let e = raw.run(&s).unwrap().0;
+        let e = raw.expand(&RgbImage::new(w as u32, h as u32), &s).unwrap();
         assert!((e.value.get(2, 5) - 40.0).abs() < 1e-3);
         let multi = IpBasicParams {
             fill: Fill::Multiscale,
             ..Default::default()
         };
         let err = expander(multi, Domain::disparity(None))
-            .run(&s)
+            .expand(&RgbImage::new(w as u32, h as u32), &s)
             .unwrap_err();
         assert!(err.to_string().contains("ipbasic_fill"), "{err}");
     }

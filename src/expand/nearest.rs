@@ -108,68 +108,68 @@ pub fn nearest_labels(signal: &SparseSignal) -> Vec<u32> {
         }
     }
     // Row pass: for pixel x, the column q minimising (x − q)² + g(q), g(q) the squared vertical
-    // distance to column q's nearest point (the lower envelope of parabolas).
-    labels
-        .par_chunks_mut(w)
-        .enumerate()
-        .for_each_init(
-            || (Vec::<usize>::with_capacity(w), Vec::<(i128, i128)>::with_capacity(w)),
-            |(v, z), (y, out)| {
-                let g = |q: usize| -> Option<i128> {
-                    let r = col[y * w + q];
-                    (r != NONE).then(|| {
-                        let d = r as i128 - y as i128;
-                        d * d
-                    })
+    // distance to column q's nearest point (the lower envelope of parabolas). i64 holds every
+    // term for images up to 2^20 px a side (far beyond what a scene can be).
+    labels.par_chunks_mut(w).enumerate().for_each_init(
+        || (Vec::<usize>::with_capacity(w), Vec::<(i64, i64)>::with_capacity(w), vec![0i64; w]),
+        |(v, z, g), (y, out)| {
+            let crow = &col[y * w..(y + 1) * w];
+            for (gq, &r) in g.iter_mut().zip(crow) {
+                *gq = if r == NONE {
+                    -1
+                } else {
+                    let d = r as i64 - y as i64;
+                    d * d
                 };
-                let f = |q: usize, gq: i128| gq + (q * q) as i128;
-                v.clear();
-                z.clear();
-                // z[k]: where parabola v[k] starts to be the lowest, as a fraction (num, den > 0);
-                // z[0] = −∞ (den 0 marks it).
-                for q in 0..w {
-                    let Some(gq) = g(q) else { continue };
-                    loop {
-                        let Some(&p) = v.last() else {
-                            v.push(q);
-                            z.push((0, 0));
-                            break;
-                        };
-                        let gp = g(p).unwrap_or(0);
-                        // s = (f(q) − f(p)) / (2(q − p)).
-                        let (num, den) = (f(q, gq) - f(p, gp), 2 * (q as i128 - p as i128));
-                        let (zn, zd) = *z.last().unwrap_or(&(0, 0));
-                        // Pop p while s ≤ z[p] (p is lowest nowhere, or at one tied point).
-                        if zd != 0 && num * zd <= zn * den {
-                            v.pop();
-                            z.pop();
-                            continue;
-                        }
+            }
+            let f = |q: usize| g[q] + (q * q) as i64;
+            v.clear();
+            z.clear();
+            // z[k]: where parabola v[k] starts to be the lowest, as a fraction (num, den > 0);
+            // z[0] = −∞ (den 0 marks it).
+            for q in 0..w {
+                if g[q] < 0 {
+                    continue;
+                }
+                loop {
+                    let Some(&p) = v.last() else {
                         v.push(q);
-                        z.push((num, den));
+                        z.push((0, 0));
                         break;
+                    };
+                    // s = (f(q) − f(p)) / (2(q − p)).
+                    let (num, den) = (f(q) - f(p), 2 * (q as i64 - p as i64));
+                    let (zn, zd) = *z.last().unwrap_or(&(0, 0));
+                    // Pop p while s ≤ z[p] (p is lowest nowhere, or at one tied point).
+                    if zd != 0 && num * zd <= zn * den {
+                        v.pop();
+                        z.pop();
+                        continue;
                     }
+                    v.push(q);
+                    z.push((num, den));
+                    break;
                 }
-                if v.is_empty() {
-                    return;
+            }
+            if v.is_empty() {
+                return;
+            }
+            let d2 = |q: usize, x: usize| {
+                let dx = x as i64 - q as i64;
+                dx * dx + g[q]
+            };
+            let mut k = 0;
+            for (x, o) in out.iter_mut().enumerate() {
+                // The next parabola takes over only where it is strictly lower: a tie keeps
+                // the smaller column.
+                while k + 1 < v.len() && d2(v[k + 1], x) < d2(v[k], x) {
+                    k += 1;
                 }
-                let d2 = |q: usize, x: usize| {
-                    let dx = x as i128 - q as i128;
-                    dx * dx + g(q).unwrap_or(i128::MAX / 4)
-                };
-                let mut k = 0;
-                for (x, o) in out.iter_mut().enumerate() {
-                    // The next parabola takes over only where it is strictly lower: a tie keeps
-                    // the smaller column.
-                    while k + 1 < v.len() && d2(v[k + 1], x) < d2(v[k], x) {
-                        k += 1;
-                    }
-                    let q = v[k];
-                    let r = col[y * w + q] as usize;
-                    *o = at[r * w + q];
-                }
-            },
-        );
+                let q = v[k];
+                *o = at[crow[q] as usize * w + q];
+            }
+        },
+    );
     labels
 }
 
