@@ -95,7 +95,7 @@ fn output_guidance_improves_a_biased_base() {
     assert!((base_avg - 3.0).abs() < 1e-3, "{base_avg}");
     let runs = j["runs"].as_array().unwrap();
     // The sample has a calibration, so GDC runs on the file's D too.
-    assert_eq!(runs.len(), 15, "5 expansions × (none, output, gdc)");
+    assert_eq!(runs.len(), 21, "7 expansions × (none, output, gdc)");
     let gdc = runs
         .iter()
         .find(|r| r["expansion"] == "none" && r["guidance"] == "gdc")
@@ -716,7 +716,7 @@ fn matcher_is_the_default_base_and_gsm_improves_it() {
     let raw = j["base"]["raw_density"].as_f64().unwrap();
     assert!(raw > 0.5 && raw < 1.0, "raw density {raw}");
     let runs = j["runs"].as_array().unwrap();
-    assert_eq!(runs.len(), 20, "5 expansions × (none, output, gsm, gdc)");
+    assert_eq!(runs.len(), 28, "7 expansions × (none, output, gsm, gdc)");
     let gsm = runs
         .iter()
         .find(|r| r["expansion"] == "none" && r["guidance"] == "gsm")
@@ -732,9 +732,10 @@ fn matcher_is_the_default_base_and_gsm_improves_it() {
         .iter()
         .map(|r| r["guidance"].as_str().unwrap())
         .collect();
-    assert_eq!(&order[..5], ["none"; 5]);
-    assert_eq!(&order[10..15], ["gsm"; 5]);
-    assert_eq!(&order[15..], ["gdc"; 5]);
+    let n = runs.len() / 4;
+    assert_eq!(&order[..n], vec!["none"; n]);
+    assert_eq!(&order[2 * n..3 * n], vec!["gsm"; n]);
+    assert_eq!(&order[3 * n..], vec!["gdc"; n]);
     // GDC (the sample has a calibration): the raw points anchor the graph and the correction
     // lowers the matcher's error, also away from the hints (`noguide`).
     let gdc = runs
