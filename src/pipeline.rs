@@ -595,8 +595,12 @@ impl Evaluator {
                 format!("({x}, {y}) is outside the {w}x{h} image"),
             ));
         }
-        let e = make_expander_in(kind, params, &Control::default(), &self.domain())?
-            .explain(&self.scene.left, &self.signal, x, y)?;
+        let e = make_expander_in(kind, params, &Control::default(), &self.domain())?.explain(
+            &self.scene.left,
+            &self.signal,
+            x,
+            y,
+        )?;
         let gt = self.scene.gt.as_ref().map(|g| g.get(x, y));
         Ok(e.with_gt(gt, self.scene.representation))
     }
@@ -663,7 +667,8 @@ impl Evaluator {
         control: &Control,
     ) -> Result<Expansion> {
         control.check()?;
-        make_expander_in(kind, params, control, &self.domain())?.expand(&self.scene.left, &self.signal)
+        make_expander_in(kind, params, control, &self.domain())?
+            .expand(&self.scene.left, &self.signal)
     }
 
     /// One expansion under one guidance, evaluated.

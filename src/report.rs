@@ -9,8 +9,8 @@ use crate::export::table::{cell, Table};
 use crate::guide::GuidanceId;
 use crate::metrics::table::{self, Metric};
 use crate::metrics::MetricSet;
-use crate::scene::Representation;
 use crate::pipeline::{BaseRecord, RunRecord};
+use crate::scene::Representation;
 
 /// Which way a column is better.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -108,10 +108,18 @@ impl ReportTable {
     /// metric columns ([`crate::metrics::table`]) over `all`, two over the `edges` region, the
     /// primary metric against `nearest` under the same guidance, the % of pixels improved
     /// against the base, and the expanded signal's own statistics; the base D first.
-    pub fn comparison(base: Option<&BaseRecord>, runs: &[RunRecord], repr: Representation) -> ReportTable {
+    pub fn comparison(
+        base: Option<&BaseRecord>,
+        runs: &[RunRecord],
+        repr: Representation,
+    ) -> ReportTable {
         use Better::*;
         let unit = repr.unit();
-        let col = |name: String, better, shown| Column { name, better, shown };
+        let col = |name: String, better, shown| Column {
+            name,
+            better,
+            shown,
+        };
         let rank = |m: &Metric| if m.lower_is_better { Lower } else { Higher };
         let primary = table::primary(repr);
         let edges = edge_metrics(repr);
@@ -120,7 +128,11 @@ impl ReportTable {
             col("Guidance".into(), Unranked, true),
             col("Coverage (%)".into(), Unranked, true),
         ];
-        columns.extend(table::all(repr).iter().map(|m| col(m.header(), rank(m), m.core)));
+        columns.extend(
+            table::all(repr)
+                .iter()
+                .map(|m| col(m.header(), rank(m), m.core)),
+        );
         // "Avg edges" / "MAE edges" (the primary's unit is the first metric column's), then
         // "bad-3 edges (%)" / "RMSE edges (mm)".
         for (k, m) in edges.iter().enumerate() {
@@ -131,7 +143,11 @@ impl ReportTable {
             columns.push(col(name, rank(m), true));
         }
         columns.extend([
-            col(format!("Δ{} vs nearest ({})", primary.label, primary.unit), rank(primary), false),
+            col(
+                format!("Δ{} vs nearest ({})", primary.label, primary.unit),
+                rank(primary),
+                false,
+            ),
             col(format!("Improved >1 {unit} (%)"), Higher, false),
             col("Expanded density (%)".into(), Unranked, false),
             col("Conf. density (%)".into(), Unranked, false),
@@ -203,7 +219,9 @@ impl ReportTable {
 
     /// The columns the app's metrics panel shows.
     pub fn shown(&self) -> ReportTable {
-        let keep: Vec<usize> = (0..self.columns.len()).filter(|&j| self.columns[j].shown).collect();
+        let keep: Vec<usize> = (0..self.columns.len())
+            .filter(|&j| self.columns[j].shown)
+            .collect();
         self.keep(&keep)
     }
 

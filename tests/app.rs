@@ -276,8 +276,10 @@ fn the_gsm_trust_threshold_reruns_gsm() {
     let (draft, _) = h.state().state().guide_params(gsm::ID);
     let mut p: superdense::guide::gsm::GsmParams = serde_json::from_value(draft).unwrap();
     p.trust = 1.0;
-    h.state_mut()
-        .apply(Command::GuideDraft(gsm::ID, serde_json::to_value(p).unwrap()));
+    h.state_mut().apply(Command::GuideDraft(
+        gsm::ID,
+        serde_json::to_value(p).unwrap(),
+    ));
     h.run_steps(1);
     h.get_by_label("apply GSM settings").click();
     wait(&mut h, "GSM under the other rule", |a| {

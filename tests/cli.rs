@@ -177,7 +177,12 @@ fn a_depth_scene_table_has_the_depth_completion_columns() {
     let rows: Vec<Vec<String>> = md
         .lines()
         .filter(|l| l.starts_with('|') && !l.starts_with("|--") && !l.starts_with("| --"))
-        .map(|l| l.trim_matches('|').split('|').map(|c| c.trim().to_string()).collect())
+        .map(|l| {
+            l.trim_matches('|')
+                .split('|')
+                .map(|c| c.trim().to_string())
+                .collect()
+        })
         .collect();
     let header = &rows[0];
     let cols = [
@@ -191,7 +196,12 @@ fn a_depth_scene_table_has_the_depth_completion_columns() {
     for (name, _, _) in cols {
         assert!(header.iter().any(|h| h == name), "no {name} in {header:?}");
     }
-    assert!(!header.iter().any(|h| h.starts_with("Avg (") || h.starts_with("bad-")), "{header:?}");
+    assert!(
+        !header
+            .iter()
+            .any(|h| h.starts_with("Avg (") || h.starts_with("bad-")),
+        "{header:?}"
+    );
     let runs = j["runs"].as_array().unwrap();
     assert_eq!(rows.len() - 1, runs.len(), "{md}");
     for (row, run) in rows[1..].iter().zip(runs) {
@@ -200,7 +210,11 @@ fn a_depth_scene_table_has_the_depth_completion_columns() {
             let cell = &row[k];
             match run["metrics"]["all"][key].as_f64() {
                 Some(v) => {
-                    assert_ne!(cell, "–", "{name} of {}: metrics.json has {v}", run["expansion"]);
+                    assert_ne!(
+                        cell, "–",
+                        "{name} of {}: metrics.json has {v}",
+                        run["expansion"]
+                    );
                     let shown: f64 = cell.parse().unwrap();
                     let digits = cell.split('.').nth(1).map_or(0, str::len) as i32;
                     assert!(
@@ -236,7 +250,10 @@ fn compare_without_base_lists_every_expansion() {
         .iter()
         .map(|r| r["expansion"].as_str().unwrap())
         .collect();
-    assert_eq!(names, ["none", "nearest", "adhoc", "slic", "s3", "ipbasic", "fbs"]);
+    assert_eq!(
+        names,
+        ["none", "nearest", "adhoc", "slic", "s3", "ipbasic", "fbs"]
+    );
     let csv = std::fs::read_to_string(out.join("table.csv")).unwrap();
     assert_eq!(csv.lines().count(), 8);
     // Each run carries its confidence analysis; the curves are drawn once per method.

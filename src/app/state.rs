@@ -1170,7 +1170,11 @@ mod tests {
         draft["k"] = 0.into();
         s.apply(Command::GuideDraft(guide::gdc::ID, draft));
         s.apply(Command::ApplyGuide(guide::gdc::ID));
-        assert!(s.error().is_some_and(|e| e.contains("gdc")), "{:?}", s.error());
+        assert!(
+            s.error().is_some_and(|e| e.contains("gdc")),
+            "{:?}",
+            s.error()
+        );
         assert_eq!(s.guide_params(guide::gdc::ID).1.and_then(k), Some(20));
         s.apply(Command::DismissError);
         // A bad setting is named by what it means, not by a CLI flag.

@@ -237,18 +237,18 @@ pub(super) fn bench(a: BenchArgs) -> Result<()> {
     if matches!(a.what, BenchWhat::All | BenchWhat::Expand) {
         let timed = |id| a.expansions.is_empty() || a.expansions.contains(&id);
         if timed(crate::expand::slic::ID) {
-        let slic_params = params
-            .get::<crate::expand::slic::SlicExpandParams>(crate::expand::slic::ID)?
-            .slic();
-        let segments = crate::expand::slic::slic(&scene.left, &slic_params).count;
-        time(
-            &format!("slic segmentation only ({segments} segments)"),
-            points.clone(),
-            &|| {
-                std::hint::black_box(crate::expand::slic::slic(&scene.left, &slic_params));
-                Ok(())
-            },
-        )?;
+            let slic_params = params
+                .get::<crate::expand::slic::SlicExpandParams>(crate::expand::slic::ID)?
+                .slic();
+            let segments = crate::expand::slic::slic(&scene.left, &slic_params).count;
+            time(
+                &format!("slic segmentation only ({segments} segments)"),
+                points.clone(),
+                &|| {
+                    std::hint::black_box(crate::expand::slic::slic(&scene.left, &slic_params));
+                    Ok(())
+                },
+            )?;
         }
         let kinds = if a.expansions.is_empty() {
             crate::expand::all().to_vec()

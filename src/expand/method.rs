@@ -240,7 +240,10 @@ impl<M: Method> DynMethod for M {
         Method::preflight(self, &typed::<_, M::Params>(Method::info(self).id, params)?)
     }
     fn provenance(&self, params: &serde_json::Value) -> Option<(&'static str, serde_json::Value)> {
-        Method::provenance(self, &typed::<_, M::Params>(Method::info(self).id, params).ok()?)
+        Method::provenance(
+            self,
+            &typed::<_, M::Params>(Method::info(self).id, params).ok()?,
+        )
     }
     fn expander(
         &self,
