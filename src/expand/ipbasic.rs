@@ -412,9 +412,9 @@ fn take_where<P: Px>(d: &mut Plane<P>, grown: &Plane<P>, pick: impl Fn(usize) ->
     });
 }
 
-/// A selection network for the median of 25 (Paeth's, 99 compare-exchanges; its correctness
-/// on every input is checked exhaustively by the 0-1 principle in the tests): after it, wire
-/// 12 holds the median.
+/// A selection network for the median of 25 (the published 99-comparator one of N. Devillard's
+/// `opt_med25`; its correctness on every input is checked exhaustively by the 0-1 principle in
+/// the tests): after it, wire 12 holds the median.
 const MEDIAN25: [(u8, u8); 99] = [
     (0, 1), (3, 4), (2, 4), (2, 3), (6, 7), (5, 7), (5, 6), (9, 10), (8, 10), (8, 9), (12, 13),
     (11, 13), (11, 12), (15, 16), (14, 16), (14, 15), (18, 19), (17, 19), (17, 18), (21, 22),
