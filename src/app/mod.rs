@@ -542,11 +542,24 @@ mod tests {
         h.key_press(egui::Key::C);
         h.run_steps(2);
         assert!(h.state().state().settings.columns);
-        h.get_all_by_label("probe")
-            .next()
-            .expect("the column checkbox")
-            .click();
-        h.run_steps(2);
+        // The column checkbox; a finished probe run also puts a "probe" cell in the metrics
+        // table, so each node of that label is tried until the checkbox is hit.
+        let labels = h.get_all_by_label("probe").count();
+        assert!(labels > 0, "the column checkbox");
+        for k in 0..labels {
+            if let Some(node) = h.get_all_by_label("probe").nth(k) {
+                node.click();
+            }
+            h.run_steps(2);
+            if h.state()
+                .state()
+                .settings
+                .column_methods
+                .contains(&expand::probe::ID)
+            {
+                break;
+            }
+        }
         assert!(h
             .state()
             .state()
