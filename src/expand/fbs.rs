@@ -179,8 +179,10 @@ const DIM: usize = 5;
 struct Grid {
     cell_of: Vec<u32>,
     cells: usize,
-    /// Per cell, the cell at −1 and +1 along each axis (`NONE` when unoccupied).
-    neighbours: Vec<[u32; 2 * DIM]>,
+    /// Cell i's occupied neighbours (at −1 and +1 along each axis, in that order) are
+    /// `adjacent[start[i]..start[i + 1]]`.
+    start: Vec<u32>,
+    adjacent: Vec<u32>,
     n: Vec<f64>,
     m: Vec<f64>,
 }
@@ -205,12 +207,20 @@ impl Grid {
         };
         let npx = px.len() / 3;
         let keys: Vec<[i32; DIM]> = (0..npx).into_par_iter().map(key).collect();
-        let mut index: FxHashMap<[i32; DIM], u32> = FxHashMap::default();
+        // Cells are found by their key packed into one integer (24 bits per axis, offset by
+        // one so that a neighbour at −1 packs too): hashing and comparing it is several times
+        // cheaper than the five-int array. The validated σ keep every axis far below 2^24.
+        let pack = |k: &[i32; DIM]| -> u128 {
+            k.iter()
+                .fold(0u128, |a, &c| a << 24 | ((c + 1) as u128 & 0xFF_FFFF))
+        };
+        let mut index: FxHashMap<u128, u32> =
+            FxHashMap::with_capacity_and_hasher(npx / 8, Default::default());
         let mut cell_keys: Vec<[i32; DIM]> = Vec::new();
         let cell_of: Vec<u32> = keys
             .iter()
             .map(|k| {
-                *index.entry(*k).or_insert_with(|| {
+                *index.entry(pack(k)).or_insert_with(|| {
                     cell_keys.push(*k);
                     (cell_keys.len() - 1) as u32
                 })
@@ -225,12 +235,20 @@ impl Grid {
                     for (s, off) in [-1i32, 1].into_iter().enumerate() {
                         let mut nk = *k;
                         nk[d] += off;
-                        out[2 * d + s] = index.get(&nk).copied().unwrap_or(NONE);
+                        out[2 * d + s] = index.get(&pack(&nk)).copied().unwrap_or(NONE);
                     }
                 }
                 out
             })
             .collect();
+        let mut start = Vec::with_capacity(cells + 1);
+        start.push(0u32);
+        let mut adjacent = Vec::with_capacity(cells * 2 * DIM);
+        for nb in &neighbours {
+            adjacent.extend(nb.iter().copied().filter(|&j| j != NONE));
+            start.push(adjacent.len() as u32);
+        }
+        drop(neighbours);
         let mut counts = vec![0f64; cells];
         for &c in &cell_of {
             counts[c as usize] += 1.0;
@@ -238,7 +256,8 @@ impl Grid {
         let mut g = Grid {
             cell_of,
             cells,
-            neighbours,
+            start,
+            adjacent,
             n: vec![1.0; cells],
             m: vec![0.0; cells],
         };
@@ -257,14 +276,18 @@ impl Grid {
         g
     }
 
+    /// Cell i's occupied neighbours.
+    #[inline(always)]
+    fn adjacent(&self, i: usize) -> &[u32] {
+        &self.adjacent[self.start[i] as usize..self.start[i + 1] as usize]
+    }
+
     /// B x: 2·DIM·x plus every neighbour's x.
     fn blur(&self, x: &[f64], out: &mut [f64]) {
         out.par_iter_mut().enumerate().for_each(|(i, o)| {
             let mut s = 2.0 * DIM as f64 * x[i];
-            for &j in &self.neighbours[i] {
-                if j != NONE {
-                    s += x[j as usize];
-                }
+            for &j in self.adjacent(i) {
+                s += x[j as usize];
             }
             *o = s;
         });
@@ -280,71 +303,141 @@ impl Grid {
     }
 }
 
-/// The system `(λ·(D_m − D_n·B·D_n) + diag(data))·y = b`.
-struct System<'a> {
+/// K systems `(λ·(D_m − D_n·B·D_n) + diag(data_k))·y_k = b_k` on one grid, solved together:
+/// one pass over the cells' neighbours serves all K (the grid's random reads are what a solve
+/// costs), each system with its own CG scalars and stop.
+struct Systems<'a, const K: usize> {
     grid: &'a Grid,
     lambda: f64,
-    data: Vec<f64>,
+    data: Vec<[f64; K]>,
 }
 
-impl System<'_> {
-    fn apply(&self, y: &[f64], out: &mut [f64]) {
+impl<const K: usize> Systems<'_, K> {
+    /// `out = A y`; `ny` is scratch (n ⊙ y, read at the neighbours: one load per neighbour
+    /// for all K).
+    fn apply(&self, y: &[[f64; K]], ny: &mut [[f64; K]], out: &mut [[f64; K]]) {
         let g = self.grid;
+        ny.par_iter_mut().zip(y).zip(&g.n).for_each(|((o, y), &n)| {
+            for k in 0..K {
+                o[k] = n * y[k];
+            }
+        });
+        let ny = &*ny;
         out.par_iter_mut().enumerate().for_each(|(i, o)| {
-            let mut b = 2.0 * DIM as f64 * g.n[i] * y[i];
-            for &j in &g.neighbours[i] {
-                if j != NONE {
-                    b += g.n[j as usize] * y[j as usize];
+            let mut b: [f64; K] = std::array::from_fn(|k| 2.0 * DIM as f64 * g.n[i] * y[i][k]);
+            for &j in g.adjacent(i) {
+                let q = &ny[j as usize];
+                for k in 0..K {
+                    b[k] += q[k];
                 }
             }
-            *o = self.lambda * (g.m[i] * y[i] - g.n[i] * b) + self.data[i] * y[i];
+            for k in 0..K {
+                o[k] = self.lambda * (g.m[i] * y[i][k] - g.n[i] * b[k]) + self.data[i][k] * y[i][k];
+            }
         });
     }
 
-    fn diagonal(&self, i: usize) -> f64 {
+    fn diagonal(&self, i: usize, k: usize) -> f64 {
         let g = self.grid;
-        self.lambda * (g.m[i] - 2.0 * DIM as f64 * g.n[i] * g.n[i]) + self.data[i]
+        self.lambda * (g.m[i] - 2.0 * DIM as f64 * g.n[i] * g.n[i]) + self.data[i][k]
     }
 
-    /// Preconditioned conjugate gradients from `y` (Jacobi; stops at `iterations` or a
-    /// residual below 10⁻⁶ of b's norm).
-    fn solve(&self, b: &[f64], y: &mut [f64], iterations: usize) {
+    /// Preconditioned conjugate gradients from `y` (Jacobi; each system stops at `iterations`
+    /// or a residual below 10⁻⁶ of its b's norm). A stopped system's search direction is
+    /// zeroed, so its y, r and z stay as they were.
+    fn solve(&self, b: &[[f64; K]], y: &mut [[f64; K]], iterations: usize) {
         let n = b.len();
-        let inv_diag: Vec<f64> = (0..n).map(|i| 1.0 / self.diagonal(i).max(1e-5)).collect();
-        let mut ay = vec![0f64; n];
-        self.apply(y, &mut ay);
-        let mut r: Vec<f64> = (0..n).map(|i| b[i] - ay[i]).collect();
-        let mut z: Vec<f64> = (0..n).map(|i| r[i] * inv_diag[i]).collect();
+        let inv_diag: Vec<[f64; K]> = (0..n)
+            .map(|i| std::array::from_fn(|k| 1.0 / self.diagonal(i, k).max(1e-5)))
+            .collect();
+        let mut ny = vec![[0f64; K]; n];
+        let mut ay = vec![[0f64; K]; n];
+        self.apply(y, &mut ny, &mut ay);
+        let mut r: Vec<[f64; K]> = (0..n)
+            .map(|i| std::array::from_fn(|k| b[i][k] - ay[i][k]))
+            .collect();
+        let mut z: Vec<[f64; K]> = (0..n)
+            .map(|i| std::array::from_fn(|k| r[i][k] * inv_diag[i][k]))
+            .collect();
         let mut p = z.clone();
-        let dot = |a: &[f64], b: &[f64]| a.par_iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+        let b_norm = dot(b, b).map(|s| s.sqrt().max(1e-300));
         let mut rz = dot(&r, &z);
-        let b_norm = dot(b, b).sqrt().max(1e-300);
-        let mut ap = vec![0f64; n];
+        let mut rr = dot(&r, &r);
+        let mut active = [true; K];
+        let mut ap = vec![[0f64; K]; n];
         for _ in 0..iterations {
-            if dot(&r, &r).sqrt() <= 1e-6 * b_norm {
+            for k in 0..K {
+                active[k] &= rr[k].sqrt() > 1e-6 * b_norm[k];
+            }
+            if !active.contains(&true) {
                 break;
             }
-            self.apply(&p, &mut ap);
+            self.apply(&p, &mut ny, &mut ap);
             let pap = dot(&p, &ap);
-            if !(pap > 0.0) {
+            let mut alpha = [0f64; K];
+            for k in 0..K {
+                active[k] &= pap[k] > 0.0;
+                if active[k] {
+                    alpha[k] = rz[k] / pap[k];
+                }
+            }
+            if !active.contains(&true) {
                 break;
             }
-            let alpha = rz / pap;
-            y.par_iter_mut().zip(&p).for_each(|(y, p)| *y += alpha * p);
-            r.par_iter_mut()
-                .zip(&ap)
-                .for_each(|(r, ap)| *r -= alpha * ap);
-            z.par_iter_mut()
+            // y += α p, r −= α Ap, z = r / diag, with r·z and r·r in the same pass.
+            let (rz_next, rr_next) = y
+                .par_chunks_mut(CHUNK)
+                .zip(r.par_chunks_mut(CHUNK))
+                .zip(z.par_chunks_mut(CHUNK))
                 .enumerate()
-                .for_each(|(i, z)| *z = r[i] * inv_diag[i]);
-            let rz_next = dot(&r, &z);
-            let beta = rz_next / rz;
-            rz = rz_next;
-            p.par_iter_mut()
-                .zip(&z)
-                .for_each(|(p, z)| *p = z + beta * *p);
+                .map(|(c, ((y, r), z))| {
+                    let o = c * CHUNK;
+                    let (mut rz, mut rr) = ([0f64; K], [0f64; K]);
+                    for i in 0..y.len() {
+                        for k in 0..K {
+                            y[i][k] += alpha[k] * p[o + i][k];
+                            r[i][k] -= alpha[k] * ap[o + i][k];
+                            z[i][k] = r[i][k] * inv_diag[o + i][k];
+                            rz[k] += r[i][k] * z[i][k];
+                            rr[k] += r[i][k] * r[i][k];
+                        }
+                    }
+                    (rz, rr)
+                })
+                .reduce(|| ([0.0; K], [0.0; K]), |a, b| (add(a.0, b.0), add(a.1, b.1)));
+            let beta: [f64; K] = std::array::from_fn(|k| if active[k] { rz_next[k] / rz[k] } else { 0.0 });
+            let keep: [f64; K] = std::array::from_fn(|k| if active[k] { 1.0 } else { 0.0 });
+            (rz, rr) = (rz_next, rr_next);
+            p.par_iter_mut().zip(&z).for_each(|(p, z)| {
+                for k in 0..K {
+                    p[k] = keep[k] * (z[k] + beta[k] * p[k]);
+                }
+            });
         }
     }
+}
+
+/// The rows of the CG's fused passes that one task takes.
+const CHUNK: usize = 4096;
+
+fn add<const K: usize>(a: [f64; K], b: [f64; K]) -> [f64; K] {
+    std::array::from_fn(|k| a[k] + b[k])
+}
+
+/// Σ a ⊙ b per system, in chunks.
+fn dot<const K: usize>(a: &[[f64; K]], b: &[[f64; K]]) -> [f64; K] {
+    a.par_chunks(CHUNK)
+        .zip(b.par_chunks(CHUNK))
+        .map(|(a, b)| {
+            let mut s = [0f64; K];
+            for (x, y) in a.iter().zip(b) {
+                for k in 0..K {
+                    s[k] += x[k] * y[k];
+                }
+            }
+            s
+        })
+        .reduce(|| [0.0; K], add)
 }
 
 /// A solve's result: the cells' values and confidences, and the grid with its data weights.
@@ -369,11 +462,6 @@ impl Fbs {
         }
         let data = grid.splat(|i| if target[i].is_nan() { 0.0 } else { 1.0 });
         let b = grid.splat(|i| if target[i].is_nan() { 0.0 } else { target[i] });
-        let system = System {
-            grid: &grid,
-            lambda: p.lambda as f64,
-            data: data.clone(),
-        };
         // The start: each cell's data mean (the reference's), and for a cell without data the
         // mean of its pixels' nearest points (the reference starts those at 0, which sparse
         // points leave far from the answer for many iterations).
@@ -386,33 +474,30 @@ impl Fbs {
                 .map_or(0.0, |p| p.value as f64)
         });
         let counts = grid.splat(|_| 1.0);
-        let mut values: Vec<f64> = (0..grid.cells)
-            .map(|i| {
-                if data[i] > 0.0 {
-                    b[i] / data[i]
-                } else {
-                    fill[i] / counts[i]
-                }
-            })
-            .collect();
-        if total > 0.0 {
-            system.solve(&b, &mut values, p.iterations);
-        }
-        let conf_system = System {
+        // System 0: the values; system 1: the confidence (the same matrix with the prior's
+        // pull towards 0 added to the data term, for a target of 1 at the points).
+        let systems = Systems::<2> {
             grid: &grid,
             lambda: p.lambda as f64,
             data: (0..grid.cells)
-                .map(|i| data[i] + p.prior as f64 * counts[i])
+                .map(|i| [data[i], data[i] + p.prior as f64 * counts[i]])
                 .collect(),
         };
-        let mut confidence: Vec<f64> = (0..grid.cells)
-            .map(|i| data[i] / conf_system.data[i])
+        let mut y: Vec<[f64; 2]> = (0..grid.cells)
+            .map(|i| {
+                let value = if data[i] > 0.0 {
+                    b[i] / data[i]
+                } else {
+                    fill[i] / counts[i]
+                };
+                [value, data[i] / systems.data[i][1]]
+            })
             .collect();
         if total > 0.0 {
-            conf_system.solve(&data, &mut confidence, p.iterations);
+            let rhs: Vec<[f64; 2]> = (0..grid.cells).map(|i| [b[i], data[i]]).collect();
+            systems.solve(&rhs, &mut y, p.iterations);
         }
-        drop(system);
-        drop(conf_system);
+        let (values, confidence) = y.into_iter().map(|[v, c]| (v, c)).unzip();
         Solved {
             grid,
             data,
@@ -470,16 +555,17 @@ impl Expander for Fbs {
             return Ok(e);
         }
         // The adjoint: z = A⁻¹ e_v, every point's weight z at its own cell.
-        let system = System {
+        let system = Systems::<1> {
             grid: &s.grid,
             lambda: self.params.lambda as f64,
-            data: s.data.clone(),
+            data: s.data.iter().map(|&d| [d]).collect(),
         };
         let cell = s.grid.cell_of[i] as usize;
-        let mut unit = vec![0f64; s.grid.cells];
-        unit[cell] = 1.0;
-        let mut z = vec![0f64; s.grid.cells];
+        let mut unit = vec![[0f64]; s.grid.cells];
+        unit[cell] = [1.0];
+        let mut z = vec![[0f64]; s.grid.cells];
         system.solve(&unit, &mut z, self.params.iterations);
+        let z: Vec<f64> = z.into_iter().map(|[z]| z).collect();
         let w = signal.width;
         let mut weights: Vec<(usize, f64)> = signal
             .points

@@ -14,18 +14,22 @@
 //! on depth; the blur averages disparity (σ in px), and `multiscale` is refused there (its bins
 //! are depths).
 //!
-//! **Confidence.** Every stage but the blur picks one value of its neighbourhood (a max, a min,
-//! a median), so each filled pixel carries one sparse point — the one whose value the stages
-//! moved there (the blur keeps the centre's). C = 1 / (1 + r / falloff) with r the distance
-//! (px) from the pixel to that point and the shared falloff: 1 on a point that kept its value,
-//! falling with how far the value travelled. The inspector shows the point and the stage that
-//! first gave the pixel a value.
+//! **Confidence.** C = 1 / (1 + r / falloff) with r the distance (px) from the pixel to its
+//! nearest sparse point (the labelled distance transform of `nearest`) and the shared falloff:
+//! 1 on a point, falling with how far the fill had to reach. Every stage but the blur picks one
+//! value of its neighbourhood (a max, a min, a median), so each filled pixel also carries one
+//! sparse point — the one whose value the stages moved there (the blur keeps the centre's);
+//! the inspector shows that point and the stage that first gave the pixel a value.
 //!
 //! The float morphology, median, bilateral and Gaussian filters below follow OpenCV's (the
 //! reference's library) border rules and, for the bilateral, its look-up table, so the fill
-//! equals the reference's within float rounding (`bench/ipbasic_parity.sh`, `tests/ipbasic.rs`).
+//! equals the reference's within float rounding (`bench/ipbasic_parity.py`, `tests/ipbasic.rs`).
 //! They are written here because imageproc's morphology and median work on 8-bit images and no
-//! crate offers OpenCV's float bilateral.
+//! crate offers OpenCV's float bilateral. For speed each filter runs along whole rows (one pass
+//! per offset, so the compiler vectorises it), the median network is unrolled over eight pixels
+//! per AVX2 register and the bilateral's rows are compiled for AVX2 too, both chosen at run time
+//! when the CPU has it (the same operations, so the same values; a test compares the median with
+//! the plain path).
 
 use image::RgbImage;
 use rayon::prelude::*;
@@ -258,6 +262,10 @@ trait Px: Copy + Send + Sync + 'static {
     fn make(v: f32, label: u32) -> Self;
     /// (lower, higher) by value; on a tie the order stays.
     fn sort2(a: Self, b: Self) -> (Self, Self);
+    /// One row of the 5×5 median: `rows` holds the five padded rows around it (`wp` wide).
+    fn median_row(rows: &[Self], wp: usize, out: &mut [Self]) {
+        median_row_plain(rows, wp, out);
+    }
 }
 
 impl Px for f32 {
@@ -276,7 +284,22 @@ impl Px for f32 {
     }
     #[inline(always)]
     fn sort2(a: f32, b: f32) -> (f32, f32) {
-        (a.min(b), a.max(b))
+        // Written as compares (not f32::min / max, whose NaN rule costs extra instructions)
+        // so they compile to the CPU's min / max; the maps hold no NaN.
+        if b < a {
+            (b, a)
+        } else {
+            (a, b)
+        }
+    }
+    fn median_row(rows: &[f32], wp: usize, out: &mut [f32]) {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked on the line above).
+            unsafe { median_row_avx2(rows, wp, out) };
+            return;
+        }
+        median_row_plain(rows, wp, out);
     }
 }
 
@@ -335,32 +358,59 @@ fn better<P: Px, const MAX: bool>(q: P, best: P) -> bool {
 }
 
 /// Max (`MAX`) or min over a line of 2r + 1 pixels along a row (`H`) or a column, the pixels
-/// outside the image ignored (OpenCV's default border for dilation and erosion); the centre
-/// wins ties, so a value's point comes along.
+/// outside the image ignored (OpenCV's default border for dilation and erosion). The window is
+/// scanned in order (−r … −1, +1 … +r) from the centre, replacing only on a strictly better
+/// value: the first maximum wins, the centre on a tie, so a value's point comes along. Each
+/// offset is one pass over the row (contiguous, so it vectorises).
 fn line<P: Px, const H: bool, const MAX: bool>(p: &Plane<P>, r: usize) -> Plane<P> {
     let (w, h) = (p.w, p.h);
     let mut out = p.d.clone();
     out.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
         if H {
             let src = &p.d[y * w..(y + 1) * w];
-            for (x, o) in row.iter_mut().enumerate() {
-                for &q in &src[x.saturating_sub(r)..(x + r + 1).min(w)] {
-                    if better::<P, MAX>(q, *o) {
-                        *o = q;
-                    }
-                }
+            for k in (1..=r.min(w.saturating_sub(1))).rev() {
+                take_better::<P, MAX>(&mut row[k..], &src[..w - k]);
+            }
+            for k in 1..=r.min(w.saturating_sub(1)) {
+                take_better::<P, MAX>(&mut row[..w - k], &src[k..]);
             }
         } else {
             for k in y.saturating_sub(r)..(y + r + 1).min(h) {
-                if k == y {
-                    continue;
-                }
-                for (o, &q) in row.iter_mut().zip(&p.d[k * w..(k + 1) * w]) {
-                    if better::<P, MAX>(q, *o) {
-                        *o = q;
-                    }
+                if k != y {
+                    take_better::<P, MAX>(row, &p.d[k * w..(k + 1) * w]);
                 }
             }
+        }
+    });
+    Plane { w, h, d: out }
+}
+
+/// `o[i] = q[i]` where `q[i]` is strictly better (written as a select, not a conditional
+/// store, so that it vectorises).
+#[inline(always)]
+fn take_better<P: Px, const MAX: bool>(o: &mut [P], q: &[P]) {
+    for (o, &q) in o.iter_mut().zip(q) {
+        *o = if better::<P, MAX>(q, *o) { q } else { *o };
+    }
+}
+
+/// One dilation (`MAX`) or erosion by the 3-cross in one pass: the centre, then left, right,
+/// up, down, a strictly better value replacing (the same pixel and point as the larger of the
+/// row and column lines of 3, the row's on a tie).
+fn cross3<P: Px, const MAX: bool>(p: &Plane<P>) -> Plane<P> {
+    let (w, h) = (p.w, p.h);
+    let mut out = p.d.clone();
+    out.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
+        let src = &p.d[y * w..(y + 1) * w];
+        if w > 1 {
+            take_better::<P, MAX>(&mut row[1..], &src[..w - 1]);
+            take_better::<P, MAX>(&mut row[..w - 1], &src[1..]);
+        }
+        if y > 0 {
+            take_better::<P, MAX>(row, &p.d[(y - 1) * w..y * w]);
+        }
+        if y + 1 < h {
+            take_better::<P, MAX>(row, &p.d[(y + 1) * w..(y + 2) * w]);
         }
     });
     Plane { w, h, d: out }
@@ -387,7 +437,7 @@ fn morph<P: Px, const MAX: bool>(p: &Plane<P>, shape: Shape, n: usize) -> Plane<
         Shape::Diamond => {
             let mut d = p.clone();
             for _ in 0..r {
-                d = pick::<P, MAX>(line::<P, true, MAX>(&d, 1), &line::<P, false, MAX>(&d, 1));
+                d = cross3::<P, MAX>(&d);
             }
             d
         }
@@ -412,10 +462,35 @@ fn take_where<P: Px>(d: &mut Plane<P>, grown: &Plane<P>, pick: impl Fn(usize) ->
     });
 }
 
-/// A selection network for the median of 25 (the published 99-comparator one of N. Devillard's
-/// `opt_med25`; its correctness on every input is checked exhaustively by the 0-1 principle in
-/// the tests): after it, wire 12 holds the median.
-const MEDIAN25: [(u8, u8); 99] = [
+/// Declares the median network once: the comparator list (`MEDIAN25`, which the tests check)
+/// and the same comparators unrolled over L pixels at once (`median25_lanes`), so that the 25
+/// wires live in registers rather than in memory.
+macro_rules! median_network {
+    ($(($a:literal, $b:literal)),* $(,)?) => {
+        /// A selection network for the median of 25 (the published 99-comparator one of
+        /// N. Devillard's `opt_med25`; its correctness on every input is checked exhaustively
+        /// by the 0-1 principle in the tests): after it, wire 12 holds the median.
+        #[cfg_attr(not(test), allow(dead_code))]
+        const MEDIAN25: [(u8, u8); 99] = [$(($a, $b)),*];
+
+        /// Runs `MEDIAN25` on the wires `$v` (an array of 25) with the compare-exchange
+        /// `$pair` of `$x`, `$y` giving (lower, higher), unrolled, so that the wires can live
+        /// in registers.
+        macro_rules! median25 {
+            ($v:ident, |$x:ident, $y:ident| $pair:expr) => {
+                $({
+                    let $x = $v[$a];
+                    let $y = $v[$b];
+                    let (lo, hi) = $pair;
+                    $v[$a] = lo;
+                    $v[$b] = hi;
+                })*
+            };
+        }
+    };
+}
+
+median_network!(
     (0, 1), (3, 4), (2, 4), (2, 3), (6, 7), (5, 7), (5, 6), (9, 10), (8, 10), (8, 9), (12, 13),
     (11, 13), (11, 12), (15, 16), (14, 16), (14, 15), (18, 19), (17, 19), (17, 18), (21, 22),
     (20, 22), (20, 21), (23, 24), (2, 5), (3, 6), (0, 6), (0, 3), (4, 7), (1, 7), (1, 4),
@@ -427,53 +502,79 @@ const MEDIAN25: [(u8, u8); 99] = [
     (9, 17), (4, 10), (6, 12), (7, 14), (4, 6), (4, 7), (12, 14), (10, 14), (6, 7), (10, 12),
     (6, 10), (6, 17), (12, 17), (7, 17), (7, 10), (12, 18), (7, 12), (10, 18), (12, 20),
     (10, 20), (10, 12),
-];
+);
 
-/// The 5×5 median with replicated borders (OpenCV's `medianBlur`, ksize 5): the network run on
-/// whole rows at once (wire k holds every pixel's k-th neighbour). On the inspector's path the
+/// One row of the median, pixel by pixel: wire k of pixel x is its padded neighbour
+/// (x + k mod 5, k / 5).
+fn median_row_plain<P: Px>(rows: &[P], wp: usize, out: &mut [P]) {
+    for (x, o) in out.iter_mut().enumerate() {
+        let mut v: [P; 25] = std::array::from_fn(|k| rows[(k / 5) * wp + x + k % 5]);
+        median25!(v, |a, b| P::sort2(a, b));
+        *o = v[12];
+    }
+}
+
+/// One row of the f32 median with AVX2, eight pixels per register (`rows` has at least
+/// 7 + 4 columns past the row's last pixel). The same comparisons as [`Px::sort2`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn median_row_avx2(rows: &[f32], wp: usize, out: &mut [f32]) {
+    use std::arch::x86_64::{__m256, _mm256_loadu_ps, _mm256_max_ps, _mm256_min_ps, _mm256_storeu_ps};
+    let w = out.len();
+    for x0 in (0..w).step_by(8) {
+        macro_rules! ld {
+            ($k:expr) => {{
+                let s = ($k / 5) * wp + x0 + $k % 5;
+                let c: &[f32] = &rows[s..s + 8];
+                // SAFETY: `c` holds 8 floats (an unaligned load).
+                unsafe { _mm256_loadu_ps(c.as_ptr()) }
+            }};
+        }
+        let mut v: [__m256; 25] = [
+            ld!(0), ld!(1), ld!(2), ld!(3), ld!(4), ld!(5), ld!(6), ld!(7), ld!(8), ld!(9),
+            ld!(10), ld!(11), ld!(12), ld!(13), ld!(14), ld!(15), ld!(16), ld!(17), ld!(18),
+            ld!(19), ld!(20), ld!(21), ld!(22), ld!(23), ld!(24),
+        ];
+        // min_ps(b, a) = b < a ? b : a and max_ps(a, b) = a > b ? a : b: sort2's pair.
+        median25!(v, |a, b| (_mm256_min_ps(b, a), _mm256_max_ps(a, b)));
+        let mut m = [0f32; 8];
+        // SAFETY: `m` holds 8 floats (an unaligned store).
+        unsafe { _mm256_storeu_ps(m.as_mut_ptr(), v[12]) };
+        let n = 8.min(w - x0);
+        out[x0..x0 + n].copy_from_slice(&m[..n]);
+    }
+}
+
+/// The 5×5 median with replicated borders (OpenCV's `medianBlur`, ksize 5), row by row on a
+/// padded copy whose width is rounded up to whole chunks of lanes. On the inspector's path the
 /// centre keeps its own point where its value is the median.
 fn median5<P: Px>(p: &Plane<P>) -> Plane<P> {
+    const CHUNK: usize = 8;
     let (w, h) = (p.w, p.h);
     let mut out = Plane::<P>::empty(w, h);
-    out.d.par_chunks_mut(w).enumerate().for_each_init(
-        || vec![P::make(0.0, NONE); 25 * w],
-        |buf, (y, row)| {
-            for k in 0..25 {
-                let yy = (y as isize + (k / 5) as isize - 2).clamp(0, h as isize - 1) as usize;
-                let src = &p.d[yy * w..(yy + 1) * w];
-                let dx = (k % 5) as isize - 2;
-                let dst = &mut buf[k * w..(k + 1) * w];
-                // The interior as one copy, the two borders replicated.
-                let (a, b) = (2.min(w), w.saturating_sub(2).max(2.min(w)));
-                if b > a {
-                    dst[a..b].copy_from_slice(
-                        &src[(a as isize + dx) as usize..(b as isize + dx) as usize],
-                    );
-                }
-                for x in (0..a).chain(b..w) {
-                    dst[x] = src[(x as isize + dx).clamp(0, w as isize - 1) as usize];
-                }
-            }
-            for &(a, b) in &MEDIAN25 {
-                let (lo, hi) = buf.split_at_mut(b as usize * w);
-                let ra = &mut lo[a as usize * w..(a as usize + 1) * w];
-                for (x, y) in ra.iter_mut().zip(&mut hi[..w]) {
-                    let (m, n) = P::sort2(*x, *y);
-                    *x = m;
-                    *y = n;
+    if w == 0 || h == 0 {
+        return out;
+    }
+    let wp = w.div_ceil(CHUNK) * CHUNK + 4;
+    let mut pad = vec![P::make(0.0, NONE); wp * (h + 4)];
+    pad.par_chunks_mut(wp).enumerate().for_each(|(yy, row)| {
+        let y = (yy as isize - 2).clamp(0, h as isize - 1) as usize;
+        let src = &p.d[y * w..(y + 1) * w];
+        row[2..2 + w].copy_from_slice(src);
+        row[..2].fill(src[0]);
+        row[2 + w..].fill(src[w - 1]);
+    });
+    out.d.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
+        P::median_row(&pad[y * wp..(y + 5) * wp], wp, row);
+        if P::TRACK {
+            for (x, o) in row.iter_mut().enumerate() {
+                let c = p.d[y * w + x];
+                if c.v() == o.v() {
+                    *o = c;
                 }
             }
-            row.copy_from_slice(&buf[12 * w..13 * w]);
-            if P::TRACK {
-                for (x, o) in row.iter_mut().enumerate() {
-                    let c = p.d[y * w + x];
-                    if c.v() == o.v() {
-                        *o = c;
-                    }
-                }
-            }
-        },
-    );
+        }
+    });
     out
 }
 
@@ -527,9 +628,8 @@ fn bilateral<P: Px>(p: &Plane<P>, sigma_color: f64, sigma_space: f64) -> Plane<P
     let radius = 2isize;
     let gauss_color = -0.5 / (sigma_color * sigma_color);
     let gauss_space = -0.5 / (sigma_space * sigma_space);
-    const BINS: usize = 1 << 12;
     let scale_index = BINS as f32 / (hi - lo);
-    let mut lut = vec![0f32; BINS + 2];
+    let mut lut = Box::new([0f32; BINS + 2]);
     let mut last = 1f32;
     for (i, e) in lut.iter_mut().enumerate() {
         if last > 0.0 {
@@ -546,40 +646,131 @@ fn bilateral<P: Px>(p: &Plane<P>, sigma_color: f64, sigma_space: f64) -> Plane<P
             if r > radius as f64 || (dy == 0 && dx == 0) {
                 continue;
             }
-            space.push((dy, dx, dy * pw as isize + dx, (r * r * gauss_space).exp() as f32));
+            space.push(Tap {
+                dy,
+                dx,
+                off: dy * pw as isize + dx,
+                ws: (r * r * gauss_space).exp() as f32,
+            });
         }
     }
+    let f = Bilateral {
+        pad: &pad,
+        pw,
+        space: &space,
+        lut: &lut,
+        scale_index,
+    };
     let mut out = Plane::<P>::empty(w, h);
-    out.d.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
-        for (x, o) in row.iter_mut().enumerate() {
-            let c = ((y + 2) * pw + x + 2) as isize;
-            let centre = pad[c as usize];
-            let (mut sum, mut wsum) = (0f32, 0f32);
-            let (mut heaviest, mut lab) = (0f32, NONE);
-            for &(dy, dx, off, ws) in &space {
-                let val = pad[(c + off) as usize];
-                let mut alpha = (val - centre).abs() * scale_index;
-                let idx = (alpha as usize).min(BINS);
-                alpha -= idx as f32;
-                let wgt = ws * (lut[idx] + alpha * (lut[idx + 1] - lut[idx]));
-                wsum += wgt;
-                sum += val * wgt;
-                if P::TRACK && wgt > heaviest {
-                    let j = reflect101(y as isize + dy, h) * w + reflect101(x as isize + dx, w);
-                    if p.d[j].label() != NONE {
-                        heaviest = wgt;
-                        lab = p.d[j].label();
-                    }
+    out.d.par_chunks_mut(w).enumerate().for_each_init(
+        || vec![0f32; 2 * w],
+        |acc, (y, row)| {
+            f.row(y, w, acc);
+            for (x, o) in row.iter_mut().enumerate() {
+                let centre = pad[(y + 2) * pw + x + 2];
+                let v = (acc[x] + centre) / (acc[w + x] + 1.0);
+                let own = p.d[y * w + x].label();
+                *o = P::make(v, if !P::TRACK || own != NONE { own } else { f.heaviest(p, x, y) });
+            }
+        },
+    );
+    out
+}
+
+/// The bilateral's colour look-up table's bins.
+const BINS: usize = 1 << 12;
+
+/// One neighbour of the bilateral's disc: its offset and space weight.
+struct Tap {
+    dy: isize,
+    dx: isize,
+    /// The offset in the padded map.
+    off: isize,
+    ws: f32,
+}
+
+/// The bilateral's padded input and weights.
+struct Bilateral<'a> {
+    pad: &'a [f32],
+    pw: usize,
+    space: &'a [Tap],
+    lut: &'a [f32; BINS + 2],
+    scale_index: f32,
+}
+
+impl Bilateral<'_> {
+    /// A neighbour's weight: the space weight times the interpolated colour weight.
+    #[inline(always)]
+    fn weight(&self, val: f32, centre: f32, ws: f32) -> f32 {
+        let alpha = (val - centre).abs() * self.scale_index;
+        // The bin: alpha's integer part, at most BINS (alpha ≥ 0, so floor is the truncation).
+        // Read from the bits of floor + 2^23, which holds the integer in its mantissa: the
+        // same number as a cast, without the cast's saturation checks, which keep the loop
+        // from vectorising.
+        let whole = alpha.floor().min(BINS as f32);
+        // (wrapping: whole ≥ 0, so the bits never fall below 2^23's; no overflow branch.)
+        let idx = (whole + 8_388_608.0)
+            .to_bits()
+            .wrapping_sub(8_388_608f32.to_bits())
+            .min(BINS as u32) as usize;
+        let frac = alpha - whole;
+        ws * (self.lut[idx] + frac * (self.lut[idx + 1] - self.lut[idx]))
+    }
+
+    /// Row y's weighted sums over the neighbours: `acc[..w]` Σ v·wgt, `acc[w..]` Σ wgt, each
+    /// pixel's terms added in the taps' order (one pass per tap, so it vectorises).
+    fn row(&self, y: usize, w: usize, acc: &mut [f32]) {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked on the line above).
+            unsafe { self.row_avx2(y, w, acc) };
+            return;
+        }
+        self.row_plain(y, w, acc);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn row_avx2(&self, y: usize, w: usize, acc: &mut [f32]) {
+        self.row_plain(y, w, acc);
+    }
+
+    #[inline(always)]
+    fn row_plain(&self, y: usize, w: usize, acc: &mut [f32]) {
+        let (sum, wsum) = acc.split_at_mut(w);
+        sum.fill(0.0);
+        wsum.fill(0.0);
+        let base = (y + 2) * self.pw + 2;
+        let centre = &self.pad[base..base + w];
+        for t in self.space {
+            let s = (base as isize + t.off) as usize;
+            let vals = &self.pad[s..s + w];
+            for (((s, ws), &v), &c) in sum.iter_mut().zip(wsum.iter_mut()).zip(vals).zip(centre) {
+                let wgt = self.weight(v, c, t.ws);
+                *ws += wgt;
+                *s += v * wgt;
+            }
+        }
+    }
+
+    /// The point of pixel (x, y)'s heaviest neighbour that has one (the inspector's path).
+    fn heaviest<P: Px>(&self, p: &Plane<P>, x: usize, y: usize) -> u32 {
+        let (w, h) = (p.w, p.h);
+        let c = ((y + 2) * self.pw + x + 2) as isize;
+        let centre = self.pad[c as usize];
+        let (mut heaviest, mut lab) = (0f32, NONE);
+        for t in self.space {
+            let wgt = self.weight(self.pad[(c + t.off) as usize], centre, t.ws);
+            if wgt > heaviest {
+                let j = reflect101(y as isize + t.dy, h) * w + reflect101(x as isize + t.dx, w);
+                if p.d[j].label() != NONE {
+                    heaviest = wgt;
+                    lab = p.d[j].label();
                 }
             }
-            let own = p.d[y * w + x].label();
-            *o = P::make(
-                (sum + centre) / (wsum + 1.0),
-                if own != NONE { own } else { lab },
-            );
         }
-    });
-    out
+        lab
+    }
 }
 
 /// OpenCV's 5×5 Gaussian with σ = 0 (its fixed kernel 1, 4, 6, 4, 1 / 16), rows then columns,

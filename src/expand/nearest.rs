@@ -73,100 +73,110 @@ pub fn nearest_labels(signal: &SparseSignal) -> Vec<u32> {
     for (k, p) in signal.points.iter().enumerate() {
         at[p.y as usize * w + p.x as usize] = k as u32;
     }
-    // Column pass, row by row (cache-friendly): the nearest point above (or on) each pixel,
-    // then below; the nearer wins, the upper one on a tie.
-    let mut col = vec![NONE; w * h];
-    let mut last = vec![NONE; w];
-    for y in 0..h {
-        for x in 0..w {
-            if at[y * w + x] != NONE {
-                last[x] = y as u32;
-            }
-            col[y * w + x] = last[x];
-        }
-    }
-    last.fill(NONE);
-    for y in (0..h).rev() {
-        for x in 0..w {
-            if at[y * w + x] != NONE {
-                last[x] = y as u32;
-            }
-            let below = last[x];
-            let above = col[y * w + x];
-            let pick = match (above, below) {
-                (NONE, b) => b,
-                (a, NONE) => a,
-                (a, b) => {
-                    if (b as usize - y) < (y - a as usize) {
-                        b
-                    } else {
-                        a
+    // Column pass, in blocks of columns in parallel, each block row by row (cache-friendly):
+    // the nearest point above (or on) each pixel, then below; the nearer wins, the upper one
+    // on a tie. Block b's rows are `cols[b]` (the point's row and label), BLOCK wide (the
+    // last may be narrower).
+    const BLOCK: usize = 64;
+    let cols: Vec<Vec<(u32, u32)>> = (0..w.div_ceil(BLOCK))
+        .into_par_iter()
+        .map(|b| {
+            let (x0, bw) = (b * BLOCK, BLOCK.min(w - b * BLOCK));
+            let mut col = vec![(NONE, NONE); bw * h];
+            // Per column of the block, the row and label of the last point passed.
+            let mut last = vec![(NONE, NONE); bw];
+            for y in 0..h {
+                let at_row = &at[y * w + x0..y * w + x0 + bw];
+                for ((l, &a), c) in last.iter_mut().zip(at_row).zip(&mut col[y * bw..(y + 1) * bw]) {
+                    if a != NONE {
+                        *l = (y as u32, a);
                     }
+                    *c = *l;
                 }
-            };
-            col[y * w + x] = pick;
-        }
-    }
-    // Row pass: for pixel x, the column q minimising (x − q)² + g(q), g(q) the squared vertical
-    // distance to column q's nearest point (the lower envelope of parabolas). i64 holds every
-    // term for images up to 2^20 px a side (far beyond what a scene can be).
-    labels.par_chunks_mut(w).enumerate().for_each_init(
-        || (Vec::<usize>::with_capacity(w), Vec::<(i64, i64)>::with_capacity(w), vec![0i64; w]),
-        |(v, z, g), (y, out)| {
-            let crow = &col[y * w..(y + 1) * w];
-            for (gq, &r) in g.iter_mut().zip(crow) {
-                *gq = if r == NONE {
-                    -1
-                } else {
-                    let d = r as i64 - y as i64;
-                    d * d
-                };
             }
-            let f = |q: usize| g[q] + (q * q) as i64;
-            v.clear();
-            z.clear();
-            // z[k]: where parabola v[k] starts to be the lowest, as a fraction (num, den > 0);
-            // z[0] = −∞ (den 0 marks it).
-            for q in 0..w {
-                if g[q] < 0 {
-                    continue;
-                }
-                loop {
-                    let Some(&p) = v.last() else {
-                        v.push(q);
-                        z.push((0, 0));
-                        break;
-                    };
-                    // s = (f(q) − f(p)) / (2(q − p)).
-                    let (num, den) = (f(q) - f(p), 2 * (q as i64 - p as i64));
-                    let (zn, zd) = *z.last().unwrap_or(&(0, 0));
-                    // Pop p while s ≤ z[p] (p is lowest nowhere, or at one tied point).
-                    if zd != 0 && num * zd <= zn * den {
-                        v.pop();
-                        z.pop();
+            last.fill((NONE, NONE));
+            for y in (0..h).rev() {
+                let at_row = &at[y * w + x0..y * w + x0 + bw];
+                for ((l, &a), c) in last.iter_mut().zip(at_row).zip(&mut col[y * bw..(y + 1) * bw]) {
+                    if a != NONE {
+                        *l = (y as u32, a);
+                    }
+                    let (below_row, below) = *l;
+                    let (up_row, up) = *c;
+                    if below == NONE {
                         continue;
                     }
-                    v.push(q);
-                    z.push((num, den));
+                    // NONE above: the point below wins; else the nearer, the upper on a tie.
+                    if up == NONE || (below_row as usize - y) < (y - up_row as usize) {
+                        *c = *l;
+                    }
+                }
+            }
+            col
+        })
+        .collect();
+    // Row pass: for pixel x, the column q minimising (x − q)² + g(q), g(q) the squared vertical
+    // distance to column q's nearest point (the lower envelope of parabolas, kept in arrays:
+    // the columns `v`, their f(q) = g(q) + q² and where each starts to be the lowest, as the
+    // fraction zn / zd with zd > 0, zd = 0 for −∞). i64 holds every term for images up to
+    // 2^20 px a side (far beyond what a scene can be).
+    struct RowBuffers {
+        crow: Vec<(u32, u32)>,
+        v: Vec<usize>,
+        f: Vec<i64>,
+        zn: Vec<i64>,
+        zd: Vec<i64>,
+    }
+    labels.par_chunks_mut(w).enumerate().for_each_init(
+        || RowBuffers {
+            crow: vec![(NONE, NONE); w],
+            v: vec![0; w],
+            f: vec![0; w],
+            zn: vec![0; w],
+            zd: vec![0; w],
+        },
+        |RowBuffers { crow, v, f, zn, zd }, (y, out)| {
+            for (b, col) in cols.iter().enumerate() {
+                let bw = col.len() / h;
+                crow[b * BLOCK..b * BLOCK + bw].copy_from_slice(&col[y * bw..(y + 1) * bw]);
+            }
+            let mut n = 0usize;
+            for (q, &(row, l)) in crow.iter().enumerate() {
+                if l == NONE {
+                    continue;
+                }
+                let dy = row as i64 - y as i64;
+                let fq = dy * dy + (q * q) as i64;
+                loop {
+                    if n == 0 {
+                        (v[0], f[0], zn[0], zd[0]) = (q, fq, 0, 0);
+                        n = 1;
+                        break;
+                    }
+                    let t = n - 1;
+                    // s = (f(q) − f(p)) / (2(q − p)), p the envelope's last column.
+                    let (num, den) = (fq - f[t], 2 * (q - v[t]) as i64);
+                    // Pop p while s ≤ its start (p is lowest nowhere, or at one tied point).
+                    if zd[t] != 0 && num * zd[t] <= zn[t] * den {
+                        n = t;
+                        continue;
+                    }
+                    (v[n], f[n], zn[n], zd[n]) = (q, fq, num, den);
+                    n += 1;
                     break;
                 }
             }
-            if v.is_empty() {
+            if n == 0 {
                 return;
             }
-            let d2 = |q: usize, x: usize| {
-                let dx = x as i64 - q as i64;
-                dx * dx + g[q]
-            };
             let mut k = 0;
             for (x, o) in out.iter_mut().enumerate() {
-                // The next parabola takes over only where it is strictly lower: a tie keeps
-                // the smaller column.
-                while k + 1 < v.len() && d2(v[k + 1], x) < d2(v[k], x) {
+                // The next parabola takes over only where it is strictly lower (x past its
+                // start): a tie keeps the smaller column.
+                while k + 1 < n && zn[k + 1] < x as i64 * zd[k + 1] {
                     k += 1;
                 }
-                let q = v[k];
-                *o = at[crow[q] as usize * w + q];
+                *o = crow[v[k]].1;
             }
         },
     );
