@@ -94,6 +94,16 @@ pub struct Explanation {
 }
 
 impl Explanation {
+    /// Marks the pixel filled by a method's own rule with value `v` at confidence `c` (the
+    /// single-weight sums Eq. 1 would give it).
+    pub fn filled(&mut self, v: f32, c: f32) {
+        self.rule = Rule::Filled;
+        self.value = Some(v);
+        self.confidence = c;
+        self.weighted_sum = c as f64 * v as f64;
+        self.weight_sum = c as f64;
+    }
+
     /// Sources that the GT puts on another surface than the pixel.
     pub fn across_edge(&self) -> impl Iterator<Item = &Source> {
         self.sources
@@ -291,11 +301,7 @@ pub fn explain_output(
     let i = y * run.value.width + x;
     let (v, c) = (run.value.data[i], run.confidence.data[i]);
     if !v.is_nan() {
-        e.rule = Rule::Filled;
-        e.value = Some(v);
-        e.confidence = c;
-        e.weighted_sum = c as f64 * v as f64;
-        e.weight_sum = c as f64;
+        e.filled(v, c);
         e.stage = Some("the method's output (it has no inspector of its own)".into());
     } else {
         e.confidence = c;

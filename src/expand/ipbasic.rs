@@ -35,7 +35,7 @@ use image::RgbImage;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::explain::{explain_single, Explanation, Rule};
+use super::explain::{explain_single, Explanation};
 use super::{
     check_sizes, inverse_distance, Common, Domain, Expander, Expansion, ExpansionId, Method,
     MethodInfo, MethodParams,
@@ -1111,11 +1111,7 @@ impl Expander for IpBasic {
             .map(|k| (k, c));
         let mut out = explain_single(self.name(), signal, (x, y), carried);
         if !v.is_nan() {
-            out.rule = Rule::Filled;
-            out.value = Some(v);
-            out.confidence = c;
-            out.weighted_sum = c as f64 * v as f64;
-            out.weight_sum = c as f64;
+            out.filled(v, c);
         }
         out.stage = Some(format!(
             "{}: first filled by {}; the value was carried from the source listed (the blur \
