@@ -5,6 +5,15 @@ Every seed comes from the repository's own Middlebury 2014 Motorcycle sample (as
 is written here in a format's layout with made-up numbers: no KITTI or NYU file (their terms keep
 them in ../shared) is copied. Crops are small so that the fuzzer runs thousands of inputs a second.
 Run with bench/.venv's python (numpy, pillow): `bench/.venv/bin/python fuzz/seeds.py`.
+
+The evaluation targets (`eval_json`, `frame_record`) take their seeds from a real evaluation of
+the sample, made by the binary and read here (any python 3):
+
+    printf 'id,left,right,gt,calib,scale\nf0,L,R,GT,CALIB,1\nf1,L,R,GT,CALIB,1.2\nbad,/nonexistent.png,,GT,,1\n' > s.csv
+      (L, R, GT, CALIB: assets/sample/motorcycle_{left,right}.png, motorcycle_disp.npz, calib.txt)
+    superdense eval s.csv --seeds 0 --expansions nearest,ipbasic --guidance none,output --scale 0.06 --out ev
+    superdense eval s.csv --seeds 0 --expansions nearest --guidance none --scale 0.06 --shard 1/2 --out ev-shard
+    python3 fuzz/seeds.py --eval ev ev-shard
 """
 import io
 import json
@@ -12,8 +21,11 @@ import struct
 import zipfile
 from pathlib import Path
 
-import numpy as np
-from PIL import Image
+try:  # the sample-derived seeds need them; `--eval` does not
+    import numpy as np
+    from PIL import Image
+except ImportError:
+    np = Image = None
 
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLE = ROOT / "assets" / "sample"
@@ -210,5 +222,47 @@ def main():
     put("settings", "partial.ron", b'(expansion:"adhoc",columns:true)')
 
 
+def model_metadata():
+    """`key=value` lines over the built-in points model's metadata_props (superdense::fuzz)."""
+    put("model_metadata", "unchanged.txt", b"")
+    put("model_metadata", "rate.txt", b"superdense.sample_rate=0.5\n")
+    put("model_metadata", "patch.txt", b"superdense.patch=8\n")
+    put("model_metadata", "no_features.txt", b"superdense.features\n")
+    put("model_metadata", "channels.txt", b"superdense.channels=r,g,b,nearest_value\n")
+    put("model_metadata", "contract1.txt", b"superdense.contract=s3-confidence/1\n")
+    put("model_metadata", "norm.txt", b"superdense.rgb_mean=0.4\nsuperdense.rgb_std=0,1,2\n")
+
+
+def evaluation(folder, shard_folder):
+    """eval.json and frame-record seeds from real evaluation folders (see the module doc)."""
+    ev, sh = Path(folder), Path(shard_folder)
+    put("eval_json", "eval.json", (ev / "eval.json").read_bytes())
+    put("eval_json", "shard.json", (sh / "eval.json").read_bytes())
+    records = {}
+    for f in sorted((ev / "frames").glob("*.json")):
+        r = json.loads(f.read_bytes())
+        records[r["frame"]] = r
+
+    def only(r, keep):
+        r = dict(r)
+        r["runs"] = [x for x in r["runs"] if keep(x["run"])]
+        return json.dumps(r, separators=(",", ":")).encode()
+
+    output = lambda run: run["guidance"] == "output"
+    # Records split by a 0 byte; each seed under libFuzzer's 64 KiB.
+    put("frame_record", "two_frames_output.bin",
+        only(records["f0"], output) + b"\0" + only(records["f1"], output))
+    put("frame_record", "none_and_output.bin", only(
+        records["f0"], lambda run: run["expansion"] == "nearest" or run["guidance"] == "output"))
+    put("frame_record", "failed_and_one.bin",
+        json.dumps(records["bad"]).encode() + b"\0" + only(records["f1"], output))
+
+
 if __name__ == "__main__":
-    main()
+    import sys
+    if sys.argv[1:2] == ["--eval"]:
+        evaluation(sys.argv[2], sys.argv[3])
+        model_metadata()
+    else:
+        main()
+        model_metadata()

@@ -17,15 +17,18 @@ triple="$(rustc -vV | sed -n 's/^host: //p')"
 flags="--cfg fuzzing -Cpasses=sancov-module -Cllvm-args=-sanitizer-coverage-level=4"
 flags+=" -Cllvm-args=-sanitizer-coverage-inline-8bit-counters -Cllvm-args=-sanitizer-coverage-pc-table"
 flags+=" -Cllvm-args=-sanitizer-coverage-trace-compares -Cdebug-assertions -Coverflow-checks"
-# --target keeps the flags off build scripts and proc macros.
-RUSTFLAGS="$flags" cargo build --release --manifest-path fuzz/Cargo.toml --target "$triple"
-bin="$CARGO_TARGET_DIR/$triple/release/superdense-fuzz"
 if [ "$#" -gt 0 ]; then
     targets=("$@")
 else
     targets=()
     for d in fuzz/corpus/*/; do targets+=("$(basename "$d")"); done
 fi
+# The app (egui, wgpu) only for the `settings` target.
+features=(--no-default-features)
+for t in "${targets[@]}"; do [ "$t" = settings ] && features=(); done
+# --target keeps the flags off build scripts and proc macros.
+RUSTFLAGS="$flags" cargo build --release --manifest-path fuzz/Cargo.toml --target "$triple" "${features[@]}"
+bin="$CARGO_TARGET_DIR/$triple/release/superdense-fuzz"
 out=fuzz/last-run.tsv
 printf 'target\tseconds\texecutions\tcorpus\tresult\n' >"$out.partial"
 status=0

@@ -75,6 +75,26 @@ pub const TARGETS: &[Target] = &[
                  (dataset::open, scene::load_scene) on a file tree built from the input",
         run: dataset_folder,
     },
+    Target {
+        name: "eval_json",
+        covers: "an evaluation folder's eval.json (evaluate::store::parse_manifest), compared \
+                 with itself and another as --resume does",
+        run: eval_json,
+    },
+    Target {
+        name: "frame_record",
+        covers: "an evaluation's frame records (evaluate::store::parse_record) against a \
+                 folder's eval.json, then every summary file rendered from every record that \
+                 parses (evaluate::store::render_outputs); 0 bytes separate records",
+        run: frame_record,
+    },
+    Target {
+        name: "model_metadata",
+        covers: "a contract-2 S³ model's metadata_props (key=value lines over the built-in \
+                 points model's), loaded as `--model` loads a file (expand::s3::S3Model) and run \
+                 on a tiny scene when accepted",
+        run: model_metadata,
+    },
     #[cfg(feature = "gui")]
     Target {
         name: "settings",
@@ -229,6 +249,118 @@ fn manifest(data: &[u8]) {
             }
         },
     );
+}
+
+fn eval_json(data: &[u8]) {
+    use crate::evaluate::store;
+    let path = Path::new("fuzz/eval.json");
+    let r = store::parse_manifest(path, data);
+    check(&r, path, |m| {
+        assert!(store::manifest_difference(m, m).is_none(), "differs from itself");
+        let mut other = m.clone();
+        other.shard = match m.shard {
+            Some(_) => None,
+            None => Some(crate::evaluate::Shard { k: 1, n: 2 }),
+        };
+        assert!(store::manifest_difference(m, &other).is_some(), "another shard is the same");
+        for d in &m.datasets {
+            assert_eq!(d.frames, d.frame_ids.len(), "a count that is not its list's");
+            let _ = m.settings_hash(d);
+        }
+    });
+}
+
+/// The folder [`frame_record`] checks records against: dataset `d` of frames 0, 1, 2.
+fn fuzz_manifest() -> crate::evaluate::store::Manifest {
+    use crate::evaluate::store::{DatasetEntry, Manifest};
+    Manifest::new(
+        serde_json::json!({"fuzz": 1}),
+        vec![DatasetEntry::new(
+            "d".into(),
+            PathBuf::from("/fuzz/d"),
+            "scenes".into(),
+            vec!["0".into(), "1".into(), "2".into()],
+        )],
+        None,
+    )
+}
+
+fn frame_record(data: &[u8]) {
+    use crate::evaluate::{store, summary::Region};
+    let m = fuzz_manifest();
+    let h = m.holdings();
+    let mut results = Vec::new();
+    for (i, part) in data.split(|&b| b == 0).take(8).enumerate() {
+        // Records parse under their own name, so that a parsed record is judged on its content.
+        let key = serde_json::from_slice::<serde_json::Value>(part)
+            .ok()
+            .and_then(|v| Some(format!("{}/{}", v.get("dataset")?.as_str()?, v.get("frame")?.as_str()?)))
+            .unwrap_or_else(|| format!("x/{i}"));
+        let path = PathBuf::from("fuzz/frames").join(store::file_name(&key));
+        let r = store::parse_record(&path, part, &h);
+        check(&r, &path, |r| {
+            assert!(store::foreign(&h, &store::file_name(&r.key()), r).is_none());
+        });
+        // Rendered whether or not it belongs here: whatever a record holds, no panic.
+        if let Ok(r) = serde_json::from_slice::<crate::evaluate::FrameResult>(part) {
+            results.push(r);
+        }
+    }
+    for region in [Region::All, Region::Edges, Region::Noguide, Region::Matched] {
+        let _ = store::render_outputs(&results, region);
+    }
+}
+
+fn model_metadata(data: &[u8]) {
+    use prost::Message;
+    let Some(builtin) = crate::expand::s3::builtin_bytes() else {
+        return;
+    };
+    let Ok(text) = std::str::from_utf8(data) else {
+        return;
+    };
+    let path = Path::new("fuzz.onnx");
+    let Ok(mut proto) = crate::model::onnx::decode(path, builtin) else {
+        return;
+    };
+    // Each `key=value` line sets one entry; `key` alone removes it.
+    for line in text.lines() {
+        let (key, value) = match line.split_once('=') {
+            Some((k, v)) => (k, Some(v)),
+            None => (line, None),
+        };
+        proto.metadata_props.retain(|e| e.key != key);
+        if let Some(value) = value {
+            proto.metadata_props.push(tract_onnx::pb::StringStringEntryProto {
+                key: key.into(),
+                value: value.into(),
+            });
+        }
+    }
+    let bytes = proto.encode_to_vec();
+    let loaded = crate::expand::s3::S3Model::from_bytes(path, "fuzz.onnx".into(), &bytes);
+    check(&loaded, path, |model| {
+        let Ok(patch) = model.patch(None) else { return };
+        if patch > 32 {
+            return;
+        }
+        let image = image::RgbImage::from_fn(12, 9, |x, y| image::Rgb([(x * 20) as u8, (y * 25) as u8, 90]));
+        let points = vec![
+            crate::signal::SparsePoint { x: 2, y: 3, value: 10.0 },
+            crate::signal::SparsePoint { x: 9, y: 6, value: 30.0 },
+        ];
+        let signal = crate::signal::SparseSignal {
+            width: 12,
+            height: 9,
+            points: points.clone(),
+            source: "fuzz".into(),
+        };
+        let r = model.predict(&image, &signal, &points, patch, 2, &crate::control::Control::default());
+        check(&r, path, |c| {
+            assert_eq!(c.len(), points.len() * patch * patch, "confidences for every point");
+            assert!(c.iter().all(|v| (0.0..=1.0).contains(v)), "a confidence outside [0, 1]");
+        });
+    });
 }
 
 /// Names of the file tree [`dataset_folder`] builds: what each layout looks for.

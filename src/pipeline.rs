@@ -885,7 +885,7 @@ impl Evaluator {
         let (w, h) = (self.scene.width(), self.scene.height());
         if row >= h || x >= w {
             return Err(Error::param(
-                "row",
+                if row >= h { "row" } else { "x" },
                 format!("({x}, {row}) is outside the {w}x{h} image"),
             ));
         }

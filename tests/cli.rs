@@ -1619,3 +1619,140 @@ fn gdc_with_exact_scan_lines_does_not_raise_the_error() {
         "error at the exact hints: {at_hints}"
     );
 }
+
+/// Every integer flag of the commands that compute on a scene, at 0, 1 and its type's largest
+/// value, through the CLI's own parser and the binary (a build with overflow checks, so a
+/// wrap is a panic): each run ends with a result or a clear error (exit 0 or 2; `eval`: frames
+/// that failed with their reasons, 10 + n), never an internal error, a panic, a signal, or a
+/// run that does not end, and within 8 GiB.
+#[test]
+fn every_integer_flag_at_its_extremes_gives_a_result_or_a_clear_error() {
+    use clap::CommandFactory;
+    use std::any::TypeId;
+    use std::time::{Duration, Instant};
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("o");
+    let o = s(&out);
+    let sd = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/sample");
+    let csv = d.path().join("frames.csv");
+    std::fs::write(
+        &csv,
+        format!(
+            "id,left,right,gt,calib,scale\nf0,{l},{r},{g},{c},0.1\n",
+            l = sd.join("motorcycle_left.png").display(),
+            r = sd.join("motorcycle_right.png").display(),
+            g = sd.join("motorcycle_disp.npz").display(),
+            c = sd.join("calib.txt").display(),
+        ),
+    )
+    .unwrap();
+    let m = s(&csv);
+    let tiny = ["--scale", "0.1"];
+    // Each command with what it needs to run at all (the flag under test comes last and
+    // overrides a value given here).
+    let commands: Vec<(&str, Vec<&str>)> = vec![
+        ("compare", [&tiny[..], &["--out", o]].concat()),
+        ("run", [&tiny[..], &["--expansion", "s3", "--guidance", "gdc", "--out", o]].concat()),
+        ("explain", [&tiny[..], &["--x", "5", "--y", "5", "--out", o]].concat()),
+        ("slice", [&tiny[..], &["--row", "5", "--out", o]].concat()),
+        ("eval", vec![m, "--expansions", "none,adhoc", "--seeds", "0", "--out", o]),
+    ];
+    let big = "18446744073709551615";
+    let window = format!("{big}x{big}");
+    let ints: [(TypeId, [&str; 3]); 8] = [
+        (TypeId::of::<u8>(), ["0", "1", "255"]),
+        (TypeId::of::<u16>(), ["0", "1", "65535"]),
+        (TypeId::of::<u32>(), ["0", "1", "4294967295"]),
+        (TypeId::of::<i32>(), ["0", "1", "2147483647"]),
+        (TypeId::of::<u64>(), ["0", "1", big]),
+        (TypeId::of::<i64>(), ["0", "1", "9223372036854775807"]),
+        (TypeId::of::<usize>(), ["0", "1", big]),
+        // WxH windows (`--census`).
+        (TypeId::of::<(usize, usize)>(), ["0x0", "1x1", &window]),
+    ];
+    let cli = superdense::cli::Cli::command();
+    let mut cases: Vec<Vec<String>> = Vec::new();
+    for (name, base) in &commands {
+        let sub = cli.find_subcommand(name).unwrap();
+        for arg in sub.get_arguments() {
+            let Some(long) = arg.get_long() else { continue };
+            let t = arg.get_value_parser().type_id();
+            let Some((_, values)) = ints.iter().find(|(id, _)| t == *id) else { continue };
+            let flag = format!("--{long}");
+            for v in values {
+                let mut args: Vec<String> = vec![name.to_string()];
+                // The flag's value here replaces the base's.
+                let mut it = base.iter();
+                while let Some(a) = it.next() {
+                    if *a == flag {
+                        it.next();
+                    } else {
+                        args.push(a.to_string());
+                    }
+                }
+                args.extend([flag.clone(), v.to_string()]);
+                cases.push(args);
+            }
+        }
+    }
+    assert!(cases.len() > 60, "{} cases: the flags were not found", cases.len());
+    let failures = std::sync::Mutex::new(Vec::<String>::new());
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    std::thread::scope(|scope| {
+        for t in 0..2 {
+            let (cases, failures, next) = (&cases, &failures, &next);
+            scope.spawn(move || loop {
+                let i = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                let Some(args) = cases.get(i) else { break };
+                // Each case its own output folder.
+                let args: Vec<String> = args
+                    .iter()
+                    .map(|a| if a == o { format!("{o}-{t}-{i}") } else { a.clone() })
+                    .collect();
+                let mut child = std::process::Command::new("sh")
+                    .arg("-c")
+                    .arg("ulimit -v 8388608; exec \"$@\"")
+                    .arg("sh")
+                    .arg(env!("CARGO_BIN_EXE_superdense"))
+                    .args(&args)
+                    .stdout(std::process::Stdio::null())
+                    .stderr(std::process::Stdio::piped())
+                    .spawn()
+                    .unwrap();
+                let t0 = Instant::now();
+                let status = loop {
+                    if let Some(st) = child.try_wait().unwrap() {
+                        break Some(st);
+                    }
+                    if t0.elapsed() > Duration::from_secs(120) {
+                        let _ = child.kill();
+                        let _ = child.wait();
+                        break None;
+                    }
+                    std::thread::sleep(Duration::from_millis(20));
+                };
+                let mut err = String::new();
+                if let Some(mut e) = child.stderr.take() {
+                    use std::io::Read;
+                    let _ = e.read_to_string(&mut err);
+                }
+                let last = err.lines().filter(|l| l.starts_with("error")).last().unwrap_or("").to_string();
+                let verdict = match status.map(|s| s.code()) {
+                    None => Some("did not end in 120 s".to_string()),
+                    Some(None) => Some("killed by a signal".to_string()),
+                    Some(Some(0)) => None,
+                    Some(Some(2)) if !last.is_empty() => None,
+                    // `eval`: frames that failed, each with its reason in the summary.
+                    Some(Some(c)) if args[0] == "eval" && (11..=110).contains(&c) => None,
+                    Some(Some(c)) => Some(format!("exit {c}")),
+                };
+                eprintln!("{:?}: {} {}", &args[args.len() - 2..], verdict.as_deref().unwrap_or("ok"), last);
+                if let Some(v) = verdict {
+                    failures.lock().unwrap().push(format!("{}: {v}: {last}", args.join(" ")));
+                }
+            });
+        }
+    });
+    let failures = failures.into_inner().unwrap();
+    assert!(failures.is_empty(), "{} of {} cases:\n{}", failures.len(), cases.len(), failures.join("\n"));
+}

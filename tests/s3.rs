@@ -551,3 +551,71 @@ fn the_confidence_floor_leaves_low_c_pixels_unexpanded() {
     };
     assert!(S3Expander::new(&p).is_err(), "a floor above 1 is refused");
 }
+
+/// `bytes` with its `confidence` output divided by `by` (0: +inf everywhere, 0.01: values in
+/// (0, 100)), a node added after the network's sigmoid.
+fn confidence_divided(bytes: &[u8], by: f32) -> Vec<u8> {
+    use prost::Message;
+    use tract_onnx::pb;
+    let mut m = decode(Path::new("x"), bytes).expect("decode");
+    let g = m.graph.as_mut().expect("graph");
+    let last = g
+        .node
+        .iter_mut()
+        .find(|n| n.output.iter().any(|o| o == "confidence"))
+        .expect("the confidence node");
+    last.output = vec!["before_division".into()];
+    g.node.push(pb::NodeProto {
+        op_type: "Div".into(),
+        name: "division".into(),
+        input: vec!["before_division".into(), "divisor".into()],
+        output: vec!["confidence".into()],
+        ..Default::default()
+    });
+    g.initializer.push(pb::TensorProto {
+        name: "divisor".into(),
+        data_type: pb::tensor_proto::DataType::Float as i32,
+        raw_data: by.to_le_bytes().to_vec(),
+        ..Default::default()
+    });
+    m.encode_to_vec()
+}
+
+/// A model whose confidences break the contract (+inf, above 1), of either contract, is
+/// refused by `run` with the model, the output and the first bad value, and leaves no output.
+#[test]
+fn a_model_returning_confidences_outside_0_1_is_refused() {
+    #[path = "common/mod.rs"]
+    mod common;
+    let d = tempfile::tempdir().unwrap();
+    let (_, c1) = random_model(4, 3);
+    let (_, c2) = random_points_model(4, 3, 8, false);
+    for (contract, bytes) in [("patches", c1), ("points", c2)] {
+        for (by, word) in [(0.0f32, "gave inf"), (0.01, "gave ")] {
+            let model = d.path().join(format!("{contract}-{by}.onnx"));
+            std::fs::write(&model, confidence_divided(&bytes, by)).unwrap();
+            let out = d.path().join(format!("out-{contract}-{by}"));
+            let o = common::run(&[
+                "run",
+                "--scale",
+                "0.25",
+                "--expansion",
+                "s3",
+                "--model",
+                common::s(&model),
+                "--out",
+                common::s(&out),
+            ]);
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert_eq!(o.status.code(), Some(2), "{contract} / {by}: {err}");
+            assert!(
+                err.contains(&format!("{contract}-{by}.onnx"))
+                    && err.contains("output 'confidence'")
+                    && err.contains(word)
+                    && err.contains("[0, 1]"),
+                "{contract} / {by}: {err}"
+            );
+            assert!(!out.exists(), "{contract} / {by}: an output was left");
+        }
+    }
+}

@@ -104,7 +104,7 @@ impl Browser {
                 .ok_or_else(|| Error::format(&path.join("eval.json"), "names no dataset"))?,
         };
         let mut results: BTreeMap<String, FrameResult> = BTreeMap::new();
-        for r in store::read_frames(path)? {
+        for r in store::read_frames(path, &m)? {
             if r.dataset == entry.name {
                 results.insert(r.frame.clone(), r);
             }

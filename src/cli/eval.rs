@@ -172,6 +172,10 @@ fn run(a: EvalRunArgs) -> Result<()> {
     if a.jobs == 0 || a.jobs > 256 {
         return Err(crate::Error::param("jobs", "must be in 1..=256").into());
     }
+    // Wrong for every frame: said once, before any is loaded.
+    if a.max_disp == Some(0) {
+        return Err(crate::Error::param("max_disp", "must be at least 1").into());
+    }
     let config = pipeline_config(&a.expand, &a.eval, &a.stereo);
     let mut expansions = if a.expansions.is_empty() {
         crate::expand::all().to_vec()
@@ -235,22 +239,27 @@ fn run(a: EvalRunArgs) -> Result<()> {
         Some(s) => s.take(all),
         None => all,
     };
-    let manifest = Manifest {
-        version: env!("CARGO_PKG_VERSION").into(),
-        // What `--resume` and `merge` compare: every setting of the runs and of the frames.
-        plan: serde_json::json!({"runs": plan.record(), "frames": overrides}),
-        datasets: datasets
+    // What `--resume` and `merge` compare: every setting of the runs and of the frames, and
+    // the frames themselves.
+    let manifest = Manifest::new(
+        serde_json::json!({"runs": plan.record(), "frames": overrides}),
+        datasets
             .iter()
-            .map(|d| DatasetEntry {
-                name: d.name.clone(),
-                // Absolute, so the app opens the frames from anywhere.
-                root: d.root.canonicalize().unwrap_or_else(|_| d.root.clone()),
-                kind: d.kind.as_str().into(),
-                frames: jobs.iter().filter(|j| j.dataset == d.name).count(),
+            .map(|d| {
+                DatasetEntry::new(
+                    d.name.clone(),
+                    // Absolute, so the app opens the frames from anywhere.
+                    d.root.canonicalize().unwrap_or_else(|_| d.root.clone()),
+                    d.kind.as_str().into(),
+                    jobs.iter()
+                        .filter(|j| j.dataset == d.name)
+                        .map(|j| j.frame.id.clone())
+                        .collect(),
+                )
             })
             .collect(),
-        shard: a.shard,
-    };
+        a.shard,
+    );
     let store = Store::open(&out, manifest, a.resume)?;
     let done = if a.resume {
         store.done()?

@@ -452,8 +452,11 @@ fn parse_mib(s: &str) -> Result<u64, String> {
         .parse()
         .map_err(|_| format!("'{s}': expected a size such as 2048, 512M or 2G"))?;
     let mib = (v * scale).ceil();
-    if !(1.0..1e12).contains(&mib) {
+    if mib.is_nan() || mib < 1.0 {
         return Err(format!("'{s}': must be at least 1M"));
+    }
+    if mib >= 1e12 {
+        return Err(format!("'{s}': must be less than 1e12 MiB"));
     }
     Ok(mib as u64)
 }
@@ -637,10 +640,12 @@ pub struct ExplainArgs {
     /// Output folder (created if missing).
     #[arg(long)]
     pub out: PathBuf,
-    /// Half-size (px) of the neighbourhood the PNG shows.
+    /// Half-size (px) of the neighbourhood the PNG shows (any size: cut at the image's
+    /// borders).
     #[arg(long, default_value_t = 12)]
     pub window: usize,
-    /// Screen pixels per image pixel in the PNG.
+    /// Screen pixels per image pixel in the PNG: clamped to 1..=64, and lowered so that the
+    /// PNG stays within 4096 px a side.
     #[arg(long, default_value_t = 16)]
     pub zoom: u32,
     #[command(flatten)]

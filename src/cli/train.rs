@@ -2,6 +2,16 @@
 
 use super::*;
 
+/// A build without the training code says so (exit 2) rather than not building.
+#[cfg(not(feature = "train"))]
+pub(super) fn train(_: TrainArgs) -> Result<()> {
+    Err(crate::Error::input(
+        "train",
+        "this build has no training code: build with `--features train` (on by default)",
+    )
+    .into())
+}
+
 #[cfg(feature = "train")]
 pub(super) fn train(a: TrainArgs) -> Result<()> {
     use crate::learn::arch::Arch;

@@ -105,6 +105,11 @@ pub struct FrameResult {
     pub runs: Vec<SeedRun>,
     /// Wall time of the whole frame, ms.
     pub time_ms: f64,
+    /// What it was evaluated with: the hash of the folder's plan and of the frame's dataset
+    /// (name, root, kind) ([`store::Manifest::settings_hash`]; set by
+    /// [`store::Store::write_frame`]).
+    #[serde(default)]
+    pub settings_hash: String,
 }
 
 impl FrameResult {
@@ -126,6 +131,7 @@ impl FrameResult {
             base: Vec::new(),
             runs: Vec::new(),
             time_ms: t0.elapsed().as_secs_f64() * 1000.0,
+            settings_hash: String::new(),
         }
     }
 }
@@ -187,6 +193,7 @@ fn try_frame(
         base: Vec::new(),
         runs: Vec::new(),
         time_ms: 0.0,
+        settings_hash: String::new(),
     };
     let mut first: Option<Evaluator> = None;
     for &seed in &plan.seeds {

@@ -26,9 +26,10 @@ use super::{
 };
 pub use crate::control::Control;
 use crate::model::onnx::{check_contract, decode, split_points_model, ModelInfo};
+#[cfg(feature = "gui")]
+use crate::model::POINTS_SAMPLE_RATE;
 use crate::model::{
     check_patch, extract_patches, image_input, patch_pixel, sample_points, Rect, SparseLookup,
-    POINTS_SAMPLE_RATE,
 };
 use crate::signal::{SparsePoint, SparseSignal};
 use crate::{Error, Result};
@@ -478,7 +479,7 @@ pub fn run_len(n: usize, runs: usize) -> usize {
 }
 
 /// Copies a network call's `confidence` output ([batch, 1, P, P], the last batch padded) into
-/// `dst`, checking its size.
+/// `dst`, checking its size and that every value is a confidence (finite, in [0, 1]).
 fn copy_confidence(path: &Path, out: &TValue, batch: usize, patch: usize, dst: &mut [f32]) -> Result<()> {
     let conf = out
         .to_plain_array_view::<f32>()
@@ -495,7 +496,8 @@ fn copy_confidence(path: &Path, out: &TValue, batch: usize, patch: usize, dst: &
     for (d, c) in dst.iter_mut().zip(conf.iter()) {
         *d = *c;
     }
-    Ok(())
+    // The padded points of a last batch are not copied and not checked.
+    crate::model::check_confidences(path, "confidence", dst, patch)
 }
 
 /// Cached patches of one (model, image, signal, P): point index → P² confidences.

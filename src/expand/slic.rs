@@ -307,7 +307,7 @@ pub struct SlicExpandParams {
     /// SLIC: compactness m.
     #[arg(id = "slic_compactness", long = "slic-compactness", default_value_t = 10.0)]
     pub compactness: f32,
-    /// SLIC: iterations.
+    /// SLIC: iterations, 1..=1000 (it settles in about ten).
     #[arg(id = "slic_iterations", long = "slic-iterations", default_value_t = 10)]
     pub iterations: usize,
 }
@@ -343,12 +343,18 @@ impl MethodParams for SlicExpandParams {
                 "must be a positive number",
             ));
         }
-        if self.iterations == 0 {
-            return Err(Error::param("slic_iterations", "must be at least 1"));
+        if !(1..=MAX_ITERATIONS).contains(&self.iterations) {
+            return Err(Error::param(
+                "slic_iterations",
+                format!("must be in 1..={MAX_ITERATIONS}, got {}", self.iterations),
+            ));
         }
         Ok(())
     }
 }
+
+/// The most `--slic-iterations`: SLIC settles in about ten, and a run must end.
+pub const MAX_ITERATIONS: usize = 1000;
 
 /// `slic`'s declaration.
 pub struct SlicMethod;

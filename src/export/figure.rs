@@ -99,8 +99,14 @@ pub fn render_slice(
     img
 }
 
-/// The contribution inspector's picture: the image around pixel (x, y) (±`window` px) zoomed
-/// `zoom`×, dimmed, with a line from the pixel to every source of its G_exp (width by the weight
+/// The largest `--zoom` of the inspector's picture.
+pub const MAX_ZOOM: u32 = 64;
+/// The inspector's picture is at most this many pixels a side: `zoom` is lowered to fit.
+pub const MAX_FIGURE_SIDE: u32 = 4096;
+
+/// The contribution inspector's picture: the image around pixel (x, y) (±`window` px, cut at
+/// the image's borders) zoomed `zoom`× (clamped to 1..=[`MAX_ZOOM`], and lowered so that the
+/// picture stays within [`MAX_FIGURE_SIDE`] px a side), dimmed, with a line from the pixel to every source of its G_exp (width by the weight
 /// share) and the source as a disc in turbo over `range` (size by share). The disc's ring is
 /// red when the GT puts the source on another surface than the pixel, white when on the same,
 /// grey without GT; the pixel itself is outlined in yellow.
@@ -112,12 +118,19 @@ pub fn render_explanation(
     range: (f32, f32),
 ) -> RgbImage {
     use plotters::prelude::*;
-    let zoom = zoom.clamp(1, 64);
     let (w, h) = (image.width() as usize, image.height() as usize);
-    let x0 = e.x.saturating_sub(window);
-    let y0 = e.y.saturating_sub(window);
-    let x1 = (e.x + window).min(w.saturating_sub(1));
-    let y1 = (e.y + window).min(h.saturating_sub(1));
+    if w == 0 || h == 0 {
+        return RgbImage::new(1, 1);
+    }
+    // The pixel is inside the image (the inspector checks it); the window is cut at the
+    // image's borders, whatever its size.
+    let (ex, ey) = (e.x.min(w - 1), e.y.min(h - 1));
+    let x0 = ex.saturating_sub(window);
+    let y0 = ey.saturating_sub(window);
+    let x1 = ex.saturating_add(window).min(w - 1);
+    let y1 = ey.saturating_add(window).min(h - 1);
+    let side = (x1 + 1 - x0).max(y1 + 1 - y0) as u32;
+    let zoom = zoom.clamp(1, MAX_ZOOM).min((MAX_FIGURE_SIDE / side.max(1)).max(1));
     let (cw, ch) = ((x1 + 1 - x0) as u32 * zoom, (y1 + 1 - y0) as u32 * zoom);
     let mut buf = Vec::with_capacity((cw * ch * 3) as usize);
     for py in 0..ch {

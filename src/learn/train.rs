@@ -841,6 +841,13 @@ pub fn validate(
                 let mut acc = Accumulator::new(w, h);
                 if !centres.is_empty() {
                     let conf = net.values(spec, patch, &s.left, &signal, &centres)?;
+                    // A diverged network (NaN) is an error, not a score.
+                    crate::model::check_confidences(
+                        std::path::Path::new("the network being trained"),
+                        "confidence",
+                        &conf,
+                        patch,
+                    )?;
                     for (pt, cp) in centres.iter().zip(conf.chunks(pp)) {
                         add_patch(&mut acc, pt, cp, patch);
                     }

@@ -463,9 +463,78 @@ pub fn check_patch(patch: usize, trained: usize, multiple: usize) -> Result<()> 
     }
 }
 
+/// Checks what a model returned against the contract: every confidence finite and in
+/// [0, 1]. `values` holds P² values a point (row-major), the points of one call in order;
+/// `model` names the file, `output` the tensor. The error gives the first bad value and
+/// where it is. A confidence outside [0, 1] breaks Eq. 1 and 2: +inf makes C = 1 where
+/// G_exp is inf / inf = NaN, a negative one subtracts a point from its neighbours.
+pub fn check_confidences(model: &std::path::Path, output: &str, values: &[f32], patch: usize) -> Result<()> {
+    let Some(i) = values.iter().position(|c| !(0.0..=1.0).contains(c)) else {
+        return Ok(());
+    };
+    let pp = (patch * patch).max(1);
+    let (k, q) = (i / pp, i % pp);
+    let patch = patch.max(1);
+    Err(Error::format(
+        model,
+        format!(
+            "output '{output}' gave {} for point {k} of a call at patch pixel ({}, {}): the \
+             contract needs every confidence finite and in [0, 1]",
+            values[i],
+            q % patch,
+            q / patch
+        ),
+    ))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Random outputs with bad values (NaN, ±inf, below 0, above 1) put anywhere: refused
+    /// exactly when one is there, the first one named with its place.
+    #[test]
+    fn a_confidence_outside_0_1_is_refused_with_the_first_bad_value() {
+        use proptest::prelude::*;
+        let mut runner = proptest::test_runner::TestRunner::new(ProptestConfig {
+            cases: 256,
+            failure_persistence: None,
+            ..ProptestConfig::default()
+        });
+        let bad = prop_oneof![
+            Just(f32::NAN),
+            Just(f32::INFINITY),
+            Just(f32::NEG_INFINITY),
+            -1e30f32..-1e-7,
+            1.000_001f32..1e30,
+        ];
+        let case = (
+            1usize..5,
+            proptest::collection::vec(0f32..=1.0, 1..80),
+            proptest::collection::vec((any::<proptest::sample::Index>(), bad), 0..3),
+        );
+        runner
+            .run(&case, |(patch, mut values, bads)| {
+                let n = values.len();
+                for (at, v) in &bads {
+                    values[at.index(n)] = *v;
+                }
+                let first = values.iter().position(|c| !(0.0..=1.0).contains(c));
+                let r = check_confidences(std::path::Path::new("m.onnx"), "confidence", &values, patch);
+                match (first, r) {
+                    (None, Ok(())) => {}
+                    (Some(i), Err(e)) => {
+                        let e = e.to_string();
+                        let pp = patch * patch;
+                        prop_assert!(e.contains("m.onnx") && e.contains("'confidence'"), "{e}");
+                        prop_assert!(e.contains(&format!("gave {} for point {} ", values[i], i / pp)), "{e}");
+                    }
+                    (f, r) => prop_assert!(false, "first bad {:?}, result {:?}", f, r),
+                }
+                Ok(())
+            })
+            .unwrap();
+    }
 
     #[test]
     fn patches_are_centred_padded_and_carry_the_sparse_channels() {
