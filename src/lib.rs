@@ -32,6 +32,8 @@ pub mod scene;
 pub mod signal;
 pub mod stereo;
 pub mod sweep;
+#[doc(hidden)]
+pub mod testing;
 pub mod views;
 
 pub use error::{Error, Result};

@@ -102,7 +102,8 @@ fn no_partial_files(dir: &Path, step: usize) {
 #[test]
 fn the_app_survives_a_storm_of_user_actions() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let kitti = common::shared("kitti2015_000046");
+    // Without the KITTI frame the storm runs on the sample and the broken PNG alone.
+    let kitti = common::shared_if_here("kitti2015_000046");
     let d = tempfile::tempdir().unwrap();
     let bad = d.path().join("cut.png");
     let png = std::fs::read(root.join("assets/sample/motorcycle_left.png")).unwrap();

@@ -353,7 +353,7 @@ impl FrameFilter {
 }
 
 /// The shared real data (`../shared/data` beside the clone) in tests, when present; required
-/// (a missing folder fails) when `SUPERDENSE_REQUIRE_SHARED` is set, as scripts/test.sh does.
+/// (a missing folder fails) when `SUPERDENSE_REQUIRE_SHARED` is set, as .ci/run does.
 #[cfg(test)]
 pub(crate) fn shared(rel: &str) -> Option<PathBuf> {
     let root = match std::env::var_os("SUPERDENSE_SHARED_DATA") {
@@ -361,12 +361,11 @@ pub(crate) fn shared(rel: &str) -> Option<PathBuf> {
         None => Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"),
     };
     let p = root.join(rel);
-    assert!(
-        p.exists() || std::env::var_os("SUPERDENSE_REQUIRE_SHARED").is_none(),
-        "SUPERDENSE_REQUIRE_SHARED is set but {} is missing",
-        p.display()
-    );
-    p.exists().then_some(p)
+    if p.exists() {
+        return Some(p);
+    }
+    crate::testing::skipped("superdense", &p);
+    None
 }
 
 #[cfg(test)]

@@ -41,18 +41,24 @@ pub fn shared_root() -> std::path::PathBuf {
 }
 
 /// A real frame of `../shared/data` (KITTI, NYU: their terms keep them outside the repository).
-/// `None` when absent, unless `SUPERDENSE_REQUIRE_SHARED` is set (scripts/test.sh sets it, so
-/// that CI cannot pass by skipping them): then a missing folder fails the test.
+/// `None` when absent, unless `SUPERDENSE_REQUIRE_SHARED` is set (.ci/run sets it, so that CI
+/// cannot pass by skipping them): then a missing folder fails the test. A skip is recorded by
+/// the test's name for scripts/test.sh's closing count ([`superdense::testing::skipped`]).
 pub fn shared(rel: &str) -> Option<std::path::PathBuf> {
     let p = shared_root().join(rel);
     if p.exists() {
         return Some(p);
     }
-    assert!(
-        std::env::var_os("SUPERDENSE_REQUIRE_SHARED").is_none(),
-        "SUPERDENSE_REQUIRE_SHARED is set but {} is missing",
-        p.display()
-    );
-    eprintln!("skipped: {} not present", p.display());
+    superdense::testing::skipped(env!("CARGO_CRATE_NAME"), &p);
+    None
+}
+
+/// [`shared`] for a test that goes on without the frame (recorded as shortened, not skipped).
+pub fn shared_if_here(rel: &str) -> Option<std::path::PathBuf> {
+    let p = shared_root().join(rel);
+    if p.exists() {
+        return Some(p);
+    }
+    superdense::testing::shortened(env!("CARGO_CRATE_NAME"), &p);
     None
 }
