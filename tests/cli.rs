@@ -708,6 +708,19 @@ fn middlebury_and_kitti_folder_layouts_are_detected() {
         j["runs"][0]["metrics"]["all"]["delta1"].is_number(),
         "--focal/--baseline give depth metrics"
     );
+
+    // One KITTI frame by its bare names (the KITTI 2012 frame's folder as it ships), its
+    // calibration read from calib.txt.
+    let Some(k12) = shared("kitti2012_000070") else {
+        return;
+    };
+    let out = d.path().join("k12");
+    ok(&["run", s(&k12), "--expansion", "none", "--out", s(&out)]);
+    let j = json(&out);
+    assert_eq!(j["scene"]["width"], 1241);
+    assert_eq!(j["scene"]["has_right"], true);
+    assert_eq!(j["scene"]["has_calib"], true);
+    assert!(j["runs"][0]["metrics"]["all"]["d1"].is_number(), "{}", j["runs"][0]["metrics"]);
 }
 
 /// The built-in matcher is the default base D; on the sample it beats OpenCV SGBM's hole-filled

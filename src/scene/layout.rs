@@ -173,6 +173,33 @@ pub fn kitti_flat_files(entries: &[PathBuf], left: PathBuf) -> SceneFiles {
     }
 }
 
+/// GT names of a one-frame KITTI folder, in the order taken: all pixels (what KITTI's D1-all
+/// scores), then non-occluded only.
+const KITTI_FRAME_GT: [&str; 4] = ["disp_occ_0", "disp_occ", "disp_noc_0", "disp_noc"];
+
+/// A folder holding one KITTI frame by its bare names: `image_2.png` (left), `image_3.png`,
+/// `disp_occ_0.png` / `disp_occ.png` / `disp_noc_0.png` / `disp_noc.png` (16-bit, value / 256),
+/// `calib.txt` (or `calib_cam_to_cam.txt`), `velodyne.bin`; if it is one.
+pub fn kitti_frame_files(entries: &[PathBuf]) -> Option<SceneFiles> {
+    let stem_is = |n: &str, stem: &str| {
+        Path::new(n).file_stem().is_some_and(|s| s == stem) && is_image_name(n)
+    };
+    let left = find(entries, |n| stem_is(n, "image_2"))?;
+    Some(SceneFiles {
+        layout: "kitti-frame",
+        right: find(entries, |n| stem_is(n, "image_3")),
+        gt: KITTI_FRAME_GT
+            .iter()
+            .find_map(|g| find(entries, |n| n == format!("{g}.png"))),
+        calib: ["calib.txt", "calib_cam_to_cam.txt"]
+            .iter()
+            .find_map(|c| find(entries, |n| n == *c)),
+        lidar: find(entries, |n| n == "velodyne.bin"),
+        left: Some(left),
+        ..Default::default()
+    })
+}
+
 /// Middlebury 2001–2006 scene folders: (left, right, GT) names, then the scale from
 /// `info.txt`'s first line (value = raw / scale).
 const MIDDLEBURY_CLASSIC: [(&str, &str, &[&str]); 3] = [
@@ -221,7 +248,8 @@ pub fn middlebury_classic(dir: &Path) -> Result<Option<SceneFiles>> {
 
 /// Detects a folder layout: Middlebury 2014 (`im0.png`…), Middlebury 2001–2006 (`imL.png`…),
 /// KITTI stereo (`image_2/`…), flat KITTI files (`image_2_*.png`, `velodyne_*.bin`,
-/// `calib_*.txt`) or the sample's (`*_left.png`).
+/// `calib_*.txt`), one KITTI frame by bare names (`image_2.png`, `disp_occ.png`…) or the
+/// sample's (`*_left.png`).
 pub fn detect(dir: &Path, frame: Option<&str>) -> Result<SceneFiles> {
     let entries = sorted_entries(dir)?;
     if dir.join("im0.png").is_file() {
@@ -259,6 +287,9 @@ pub fn detect(dir: &Path, frame: Option<&str>) -> Result<SceneFiles> {
     if let Some(left) = find(&entries, |n| n.starts_with("image_2_") && is_image_name(n)) {
         return Ok(kitti_flat_files(&entries, left));
     }
+    if let Some(files) = kitti_frame_files(&entries) {
+        return Ok(files);
+    }
     if let Some(left) = find(&entries, |n| n.ends_with("_left.png")) {
         let gt = ["_disp.npz", "_disp.npy", "_disp.pfm", "_disp.png"]
             .iter()
@@ -276,8 +307,8 @@ pub fn detect(dir: &Path, frame: Option<&str>) -> Result<SceneFiles> {
         dir,
         "no known scene layout (Middlebury im0.png/im1.png/disp0*.pfm/calib.txt, Middlebury \
          2001-2006 imL.png/imR.png/groundtruth.png/info.txt, KITTI image_2/ image_3/ disp_occ_0/, \
-         image_2_*.png files, or *_left.png/*_right.png/*_disp.npz); name the files with \
-         --left/--right/--gt",
+         image_2_*.png files, image_2.png/image_3.png/disp_occ.png, or \
+         *_left.png/*_right.png/*_disp.npz); name the files with --left/--right/--gt",
     ))
 }
 
@@ -548,6 +579,26 @@ mod tests {
         let (_, hi) = s.gt.as_ref().unwrap().valid_range().unwrap();
         assert!((hi - 59.91 / 2.0).abs() < 0.1, "{hi}");
         assert!((s.calib.as_ref().unwrap().focal_px - 994.978 / 2.0).abs() < 1e-6);
+    }
+
+    /// A folder of one KITTI frame by bare names: the pair, the all-pixels GT before the
+    /// non-occluded one, the calibration and a scan.
+    #[test]
+    fn a_kitti_frame_folder_is_found_by_its_bare_names() {
+        let d = tempfile::tempdir().unwrap();
+        for n in ["image_2.png", "image_3.png", "disp_noc.png", "calib.txt", "velodyne.bin"] {
+            std::fs::write(d.path().join(n), b"x").unwrap();
+        }
+        let f = detect(d.path(), None).unwrap();
+        assert_eq!(f.layout, "kitti-frame");
+        let name = |p: Option<PathBuf>| p.map(|p| file_name(&p));
+        assert_eq!(name(f.left).as_deref(), Some("image_2.png"));
+        assert_eq!(name(f.right).as_deref(), Some("image_3.png"));
+        assert_eq!(name(f.gt).as_deref(), Some("disp_noc.png"));
+        assert_eq!(name(f.calib).as_deref(), Some("calib.txt"));
+        assert_eq!(name(f.lidar).as_deref(), Some("velodyne.bin"));
+        std::fs::write(d.path().join("disp_occ.png"), b"x").unwrap();
+        assert_eq!(name(detect(d.path(), None).unwrap().gt).as_deref(), Some("disp_occ.png"));
     }
 
     #[test]
