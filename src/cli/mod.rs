@@ -644,8 +644,8 @@ pub struct ExplainArgs {
     /// borders).
     #[arg(long, default_value_t = 12)]
     pub window: usize,
-    /// Screen pixels per image pixel in the PNG: clamped to 1..=64, and lowered so that the
-    /// PNG stays within 4096 px a side.
+    /// Screen pixels per image pixel in the PNG: clamped to 1..=64, and lowered (down to 1)
+    /// to keep the PNG within 4096 px a side.
     #[arg(long, default_value_t = 16)]
     pub zoom: u32,
     #[command(flatten)]

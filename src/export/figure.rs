@@ -101,12 +101,14 @@ pub fn render_slice(
 
 /// The largest `--zoom` of the inspector's picture.
 pub const MAX_ZOOM: u32 = 64;
-/// The inspector's picture is at most this many pixels a side: `zoom` is lowered to fit.
+/// The inspector's picture is at most this many pixels a side where a zoom of 1 allows it:
+/// `zoom` is lowered to fit.
 pub const MAX_FIGURE_SIDE: u32 = 4096;
 
 /// The contribution inspector's picture: the image around pixel (x, y) (±`window` px, cut at
-/// the image's borders) zoomed `zoom`× (clamped to 1..=[`MAX_ZOOM`], and lowered so that the
-/// picture stays within [`MAX_FIGURE_SIDE`] px a side), dimmed, with a line from the pixel to every source of its G_exp (width by the weight
+/// the image's borders) zoomed `zoom`× (clamped to 1..=[`MAX_ZOOM`], and lowered, down to 1,
+/// to keep the picture within [`MAX_FIGURE_SIDE`] px a side), dimmed, with a line from the
+/// pixel to every source of its G_exp (width by the weight
 /// share) and the source as a disc in turbo over `range` (size by share). The disc's ring is
 /// red when the GT puts the source on another surface than the pixel, white when on the same,
 /// grey without GT; the pixel itself is outlined in yellow.
