@@ -5,6 +5,18 @@ use std::path::{Path, PathBuf};
 
 use crate::{Error, Result};
 
+/// FNV-1a, 64 bit: a hash of bytes that never changes with a crate's or the compiler's version
+/// (std's `DefaultHasher` may), for ids that outlive the binary (settings hashes, model ids).
+/// Written here because it is five lines.
+pub fn fnv1a64(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in bytes {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
+}
+
 /// Writes a file whole or not at all: into a temporary sibling, then renamed over `path`.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let name = path

@@ -11,6 +11,7 @@
 
 #[cfg(feature = "gui")]
 pub mod app;
+pub mod build_info;
 pub mod cli;
 pub mod control;
 pub mod dataset;

@@ -228,6 +228,8 @@ pub struct BaseRecord {
 /// `metrics.json`.
 #[derive(Clone, Debug, Serialize)]
 pub struct Report {
+    /// The build that made it (version, commit, built-in model).
+    pub superdense: crate::build_info::BuildInfo,
     pub scene: SceneInfo,
     pub sparse: SignalInfo,
     pub base: Option<BaseRecord>,
@@ -824,6 +826,7 @@ impl Evaluator {
 
     pub fn report(&self, expand_params: &ExpandConfig, runs: Vec<RunRecord>) -> Report {
         Report {
+            superdense: crate::build_info::BuildInfo::current(),
             scene: self.scene_info(),
             sparse: self.signal.info(self.scene.gt.as_ref()),
             base: self.base.as_ref().map(|(_, r)| r.clone()),

@@ -1769,3 +1769,27 @@ fn every_integer_flag_at_its_extremes_gives_a_result_or_a_clear_error() {
     let failures = failures.into_inner().unwrap();
     assert!(failures.is_empty(), "{} of {} cases:\n{}", failures.len(), cases.len(), failures.join("\n"));
 }
+
+/// `--version` names the version, the commit the binary was built from and the built-in
+/// model's hash, and every `metrics.json` records the same.
+#[test]
+fn the_version_names_commit_and_model_and_metrics_json_records_them() {
+    let o = ok(&["--version"]);
+    let line = String::from_utf8_lossy(&o.stdout).trim().to_string();
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("v");
+    ok(&["run", "--scale", "0.2", "--expansion", "nearest", "--out", s(&out)]);
+    let b = &json(&out)["superdense"];
+    let (version, commit, model) = (
+        b["version"].as_str().unwrap(),
+        b["commit"].as_str().unwrap(),
+        b["model"].as_str().unwrap(),
+    );
+    assert_eq!(version, env!("CARGO_PKG_VERSION"));
+    assert!(
+        commit == "unknown" || (commit.len() == 12 && commit.chars().all(|c| c.is_ascii_hexdigit())),
+        "{commit}"
+    );
+    assert!(model.contains("s3-pts-rel") && model.contains("fnv1a64:"), "{model}");
+    assert_eq!(line, format!("superdense {version} (commit {commit}, model {model})"));
+}

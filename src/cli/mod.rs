@@ -765,7 +765,15 @@ pub fn message(e: &anyhow::Error) -> String {
 
 /// The `superdense` binary.
 pub fn main() -> std::process::ExitCode {
-    let args = Cli::parse();
+    use clap::{CommandFactory, FromArgMatches};
+    // `--version` names the commit and the built-in model. clap takes a runtime version as a
+    // `&'static str` (without its `string` feature): the one line is leaked, once per process.
+    let version: &'static str = Box::leak(crate::build_info::BuildInfo::current().line().into_boxed_str());
+    let matches = Cli::command().version(version).get_matches();
+    let args = match Cli::from_arg_matches(&matches) {
+        Ok(a) => a,
+        Err(e) => e.exit(),
+    };
     // A panic is a bug of ours: reported as an internal error (exit 3), after unwinding has
     // removed any staged output.
     let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| dispatch(args)))

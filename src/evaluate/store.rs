@@ -30,6 +30,10 @@ use crate::{Error, Result};
 pub struct Manifest {
     /// The superdense version that made it.
     pub version: String,
+    /// The build that made it (commit, built-in model); `--resume` and `merge` compare the
+    /// version only.
+    #[serde(default = "crate::build_info::BuildInfo::current")]
+    pub build: crate::build_info::BuildInfo,
     /// Every setting of the runs ([`super::Plan::record`]).
     pub plan: serde_json::Value,
     /// [`plan_hash`] of `plan`; every frame record carries the hash of it and of its dataset
@@ -45,6 +49,7 @@ impl Manifest {
     pub fn new(plan: serde_json::Value, datasets: Vec<DatasetEntry>, shard: Option<Shard>) -> Self {
         Manifest {
             version: env!("CARGO_PKG_VERSION").into(),
+            build: crate::build_info::BuildInfo::current(),
             plan_hash: plan_hash(&plan),
             plan,
             datasets,
@@ -115,9 +120,8 @@ impl DatasetEntry {
     }
 }
 
-/// The settings hash of a plan: FNV-1a (64 bit) over its JSON text with object keys sorted,
-/// in hex. Written by hand: it is ten lines, and it must not change with a crate's or the
-/// compiler's version (std's `DefaultHasher` may), since records outlive the binary.
+/// The settings hash of a plan: FNV-1a (64 bit, [`crate::io::fnv1a64`]) over its JSON text
+/// with object keys sorted, in hex.
 pub fn plan_hash(plan: &serde_json::Value) -> String {
     fn canonical(v: &serde_json::Value, out: &mut String) {
         match v {
@@ -150,12 +154,7 @@ pub fn plan_hash(plan: &serde_json::Value) -> String {
     }
     let mut text = String::new();
     canonical(plan, &mut text);
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in text.bytes() {
-        h ^= u64::from(b);
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    format!("{h:016x}")
+    format!("{:016x}", crate::io::fnv1a64(text.as_bytes()))
 }
 
 /// The output folder of one evaluation.
