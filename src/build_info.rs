@@ -31,6 +31,9 @@ impl BuildInfo {
 
     /// One line: `0.1.0 (commit 1a2b3c4d5e6f, model built-in … fnv1a64:…)`.
     pub fn line(&self) -> String {
-        format!("{} (commit {}, model {})", self.version, self.commit, self.model)
+        format!(
+            "{} (commit {}, model {})",
+            self.version, self.commit, self.model
+        )
     }
 }

@@ -256,15 +256,25 @@ fn eval_json(data: &[u8]) {
     let path = Path::new("fuzz/eval.json");
     let r = store::parse_manifest(path, data);
     check(&r, path, |m| {
-        assert!(store::manifest_difference(m, m).is_none(), "differs from itself");
+        assert!(
+            store::manifest_difference(m, m).is_none(),
+            "differs from itself"
+        );
         let mut other = m.clone();
         other.shard = match m.shard {
             Some(_) => None,
             None => Some(crate::evaluate::Shard { k: 1, n: 2 }),
         };
-        assert!(store::manifest_difference(m, &other).is_some(), "another shard is the same");
+        assert!(
+            store::manifest_difference(m, &other).is_some(),
+            "another shard is the same"
+        );
         for d in &m.datasets {
-            assert_eq!(d.frames, d.frame_ids.len(), "a count that is not its list's");
+            assert_eq!(
+                d.frames,
+                d.frame_ids.len(),
+                "a count that is not its list's"
+            );
             let _ = m.settings_hash(d);
         }
     });
@@ -294,7 +304,13 @@ fn frame_record(data: &[u8]) {
         // Records parse under their own name, so that a parsed record is judged on its content.
         let key = serde_json::from_slice::<serde_json::Value>(part)
             .ok()
-            .and_then(|v| Some(format!("{}/{}", v.get("dataset")?.as_str()?, v.get("frame")?.as_str()?)))
+            .and_then(|v| {
+                Some(format!(
+                    "{}/{}",
+                    v.get("dataset")?.as_str()?,
+                    v.get("frame")?.as_str()?
+                ))
+            })
             .unwrap_or_else(|| format!("x/{i}"));
         let path = PathBuf::from("fuzz/frames").join(store::file_name(&key));
         let r = store::parse_record(&path, part, &h);
@@ -331,10 +347,12 @@ fn model_metadata(data: &[u8]) {
         };
         proto.metadata_props.retain(|e| e.key != key);
         if let Some(value) = value {
-            proto.metadata_props.push(tract_onnx::pb::StringStringEntryProto {
-                key: key.into(),
-                value: value.into(),
-            });
+            proto
+                .metadata_props
+                .push(tract_onnx::pb::StringStringEntryProto {
+                    key: key.into(),
+                    value: value.into(),
+                });
         }
     }
     let bytes = proto.encode_to_vec();
@@ -344,10 +362,20 @@ fn model_metadata(data: &[u8]) {
         if patch > 32 {
             return;
         }
-        let image = image::RgbImage::from_fn(12, 9, |x, y| image::Rgb([(x * 20) as u8, (y * 25) as u8, 90]));
+        let image = image::RgbImage::from_fn(12, 9, |x, y| {
+            image::Rgb([(x * 20) as u8, (y * 25) as u8, 90])
+        });
         let points = vec![
-            crate::signal::SparsePoint { x: 2, y: 3, value: 10.0 },
-            crate::signal::SparsePoint { x: 9, y: 6, value: 30.0 },
+            crate::signal::SparsePoint {
+                x: 2,
+                y: 3,
+                value: 10.0,
+            },
+            crate::signal::SparsePoint {
+                x: 9,
+                y: 6,
+                value: 30.0,
+            },
         ];
         let signal = crate::signal::SparseSignal {
             width: 12,
@@ -355,10 +383,24 @@ fn model_metadata(data: &[u8]) {
             points: points.clone(),
             source: "fuzz".into(),
         };
-        let r = model.predict(&image, &signal, &points, patch, 2, &crate::control::Control::default());
+        let r = model.predict(
+            &image,
+            &signal,
+            &points,
+            patch,
+            2,
+            &crate::control::Control::default(),
+        );
         check(&r, path, |c| {
-            assert_eq!(c.len(), points.len() * patch * patch, "confidences for every point");
-            assert!(c.iter().all(|v| (0.0..=1.0).contains(v)), "a confidence outside [0, 1]");
+            assert_eq!(
+                c.len(),
+                points.len() * patch * patch,
+                "confidences for every point"
+            );
+            assert!(
+                c.iter().all(|v| (0.0..=1.0).contains(v)),
+                "a confidence outside [0, 1]"
+            );
         });
     });
 }

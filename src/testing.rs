@@ -36,7 +36,11 @@ fn record(suite: &str, missing: &Path, how: &str) {
     eprintln!("{how}: {suite}::{test}: {} not present", missing.display());
     if let Some(log) = std::env::var_os(SKIP_LOG) {
         // Appends of one short line each: whole lines even with tests in parallel.
-        if let Ok(mut f) = std::fs::OpenOptions::new().create(true).append(true).open(log) {
+        if let Ok(mut f) = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(log)
+        {
             let _ = writeln!(f, "{how} {suite}::{test}");
         }
     }

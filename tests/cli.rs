@@ -720,7 +720,11 @@ fn middlebury_and_kitti_folder_layouts_are_detected() {
     assert_eq!(j["scene"]["width"], 1241);
     assert_eq!(j["scene"]["has_right"], true);
     assert_eq!(j["scene"]["has_calib"], true);
-    assert!(j["runs"][0]["metrics"]["all"]["d1"].is_number(), "{}", j["runs"][0]["metrics"]);
+    assert!(
+        j["runs"][0]["metrics"]["all"]["d1"].is_number(),
+        "{}",
+        j["runs"][0]["metrics"]
+    );
 }
 
 /// The built-in matcher is the default base D; on the sample it beats OpenCV SGBM's hole-filled
@@ -1665,10 +1669,23 @@ fn every_integer_flag_at_its_extremes_gives_a_result_or_a_clear_error() {
     // overrides a value given here).
     let commands: Vec<(&str, Vec<&str>)> = vec![
         ("compare", [&tiny[..], &["--out", o]].concat()),
-        ("run", [&tiny[..], &["--expansion", "s3", "--guidance", "gdc", "--out", o]].concat()),
-        ("explain", [&tiny[..], &["--x", "5", "--y", "5", "--out", o]].concat()),
+        (
+            "run",
+            [
+                &tiny[..],
+                &["--expansion", "s3", "--guidance", "gdc", "--out", o],
+            ]
+            .concat(),
+        ),
+        (
+            "explain",
+            [&tiny[..], &["--x", "5", "--y", "5", "--out", o]].concat(),
+        ),
         ("slice", [&tiny[..], &["--row", "5", "--out", o]].concat()),
-        ("eval", vec![m, "--expansions", "none,adhoc", "--seeds", "0", "--out", o]),
+        (
+            "eval",
+            vec![m, "--expansions", "none,adhoc", "--seeds", "0", "--out", o],
+        ),
     ];
     let big = "18446744073709551615";
     let window = format!("{big}x{big}");
@@ -1690,7 +1707,9 @@ fn every_integer_flag_at_its_extremes_gives_a_result_or_a_clear_error() {
         for arg in sub.get_arguments() {
             let Some(long) = arg.get_long() else { continue };
             let t = arg.get_value_parser().type_id();
-            let Some((_, values)) = ints.iter().find(|(id, _)| t == *id) else { continue };
+            let Some((_, values)) = ints.iter().find(|(id, _)| t == *id) else {
+                continue;
+            };
             let flag = format!("--{long}");
             for v in values {
                 let mut args: Vec<String> = vec![name.to_string()];
@@ -1708,7 +1727,11 @@ fn every_integer_flag_at_its_extremes_gives_a_result_or_a_clear_error() {
             }
         }
     }
-    assert!(cases.len() > 60, "{} cases: the flags were not found", cases.len());
+    assert!(
+        cases.len() > 60,
+        "{} cases: the flags were not found",
+        cases.len()
+    );
     let failures = std::sync::Mutex::new(Vec::<String>::new());
     let next = std::sync::atomic::AtomicUsize::new(0);
     std::thread::scope(|scope| {
@@ -1720,7 +1743,13 @@ fn every_integer_flag_at_its_extremes_gives_a_result_or_a_clear_error() {
                 // Each case its own output folder.
                 let args: Vec<String> = args
                     .iter()
-                    .map(|a| if a == o { format!("{o}-{t}-{i}") } else { a.clone() })
+                    .map(|a| {
+                        if a == o {
+                            format!("{o}-{t}-{i}")
+                        } else {
+                            a.clone()
+                        }
+                    })
                     .collect();
                 let mut child = std::process::Command::new("sh")
                     .arg("-c")
@@ -1749,7 +1778,12 @@ fn every_integer_flag_at_its_extremes_gives_a_result_or_a_clear_error() {
                     use std::io::Read;
                     let _ = e.read_to_string(&mut err);
                 }
-                let last = err.lines().filter(|l| l.starts_with("error")).last().unwrap_or("").to_string();
+                let last = err
+                    .lines()
+                    .filter(|l| l.starts_with("error"))
+                    .last()
+                    .unwrap_or("")
+                    .to_string();
                 let verdict = match status.map(|s| s.code()) {
                     None => Some("did not end in 120 s".to_string()),
                     Some(None) => Some("killed by a signal".to_string()),
@@ -1759,15 +1793,29 @@ fn every_integer_flag_at_its_extremes_gives_a_result_or_a_clear_error() {
                     Some(Some(c)) if args[0] == "eval" && (11..=110).contains(&c) => None,
                     Some(Some(c)) => Some(format!("exit {c}")),
                 };
-                eprintln!("{:?}: {} {}", &args[args.len() - 2..], verdict.as_deref().unwrap_or("ok"), last);
+                eprintln!(
+                    "{:?}: {} {}",
+                    &args[args.len() - 2..],
+                    verdict.as_deref().unwrap_or("ok"),
+                    last
+                );
                 if let Some(v) = verdict {
-                    failures.lock().unwrap().push(format!("{}: {v}: {last}", args.join(" ")));
+                    failures
+                        .lock()
+                        .unwrap()
+                        .push(format!("{}: {v}: {last}", args.join(" ")));
                 }
             });
         }
     });
     let failures = failures.into_inner().unwrap();
-    assert!(failures.is_empty(), "{} of {} cases:\n{}", failures.len(), cases.len(), failures.join("\n"));
+    assert!(
+        failures.is_empty(),
+        "{} of {} cases:\n{}",
+        failures.len(),
+        cases.len(),
+        failures.join("\n")
+    );
 }
 
 /// `--version` names the version, the commit the binary was built from and the built-in
@@ -1778,7 +1826,15 @@ fn the_version_names_commit_and_model_and_metrics_json_records_them() {
     let line = String::from_utf8_lossy(&o.stdout).trim().to_string();
     let d = tempfile::tempdir().unwrap();
     let out = d.path().join("v");
-    ok(&["run", "--scale", "0.2", "--expansion", "nearest", "--out", s(&out)]);
+    ok(&[
+        "run",
+        "--scale",
+        "0.2",
+        "--expansion",
+        "nearest",
+        "--out",
+        s(&out),
+    ]);
     let b = &json(&out)["superdense"];
     let (version, commit, model) = (
         b["version"].as_str().unwrap(),
@@ -1787,9 +1843,16 @@ fn the_version_names_commit_and_model_and_metrics_json_records_them() {
     );
     assert_eq!(version, env!("CARGO_PKG_VERSION"));
     assert!(
-        commit == "unknown" || (commit.len() == 12 && commit.chars().all(|c| c.is_ascii_hexdigit())),
+        commit == "unknown"
+            || (commit.len() == 12 && commit.chars().all(|c| c.is_ascii_hexdigit())),
         "{commit}"
     );
-    assert!(model.contains("s3-pts-rel") && model.contains("fnv1a64:"), "{model}");
-    assert_eq!(line, format!("superdense {version} (commit {commit}, model {model})"));
+    assert!(
+        model.contains("s3-pts-rel") && model.contains("fnv1a64:"),
+        "{model}"
+    );
+    assert_eq!(
+        line,
+        format!("superdense {version} (commit {commit}, model {model})")
+    );
 }

@@ -248,7 +248,14 @@ fn three_shards_merged_give_the_summary_of_one_run_and_a_bad_frame_is_counted() 
     assert!(String::from_utf8_lossy(&o.stderr).contains("other settings"));
 }
 
-const TINY: [&str; 6] = ["--expansions", "none,nearest", "--guidance", "none", "--seeds", "0"];
+const TINY: [&str; 6] = [
+    "--expansions",
+    "none,nearest",
+    "--guidance",
+    "none",
+    "--seeds",
+    "0",
+];
 
 fn tiny<'a>(m: &'a Path, out: &'a Path, extra: &[&'a str]) -> Vec<&'a str> {
     let mut v = vec!["eval", s(m), "--out", s(out)];
@@ -282,12 +289,18 @@ fn resume_and_merge_refuse_what_does_not_belong() {
     let a = d.path().join("a");
     ok(&tiny(&m1, &a, &[]));
     let summary_a = summary(&a);
-    refused(&tiny(&m2, &a, &["--resume"]), &["--resume", "dataset frames", "two"]);
+    refused(
+        &tiny(&m2, &a, &["--resume"]),
+        &["--resume", "dataset frames", "two"],
+    );
 
     // Another shard.
     let sh = d.path().join("sh");
     ok(&tiny(&m1, &sh, &["--shard", "1/2"]));
-    refused(&tiny(&m1, &sh, &["--resume", "--shard", "2/2"]), &["shard 1/2 there, shard 2/2 now"]);
+    refused(
+        &tiny(&m1, &sh, &["--resume", "--shard", "2/2"]),
+        &["shard 1/2 there, shard 2/2 now"],
+    );
 
     // A record of a frame the dataset does not have, put into frames/ by hand.
     let rec = std::fs::read_dir(a.join("frames"))
@@ -301,16 +314,27 @@ fn resume_and_merge_refuse_what_does_not_belong() {
     let stray = a.join("frames").join("stray.json");
     std::fs::write(&stray, serde_json::to_vec(&v).unwrap()).unwrap();
     refused(&tiny(&m1, &a, &["--resume"]), &["stray.json", "\"f9\""]);
-    refused(&["eval", "merge", s(&a), "--out", s(&d.path().join("m0"))], &["stray.json"]);
+    refused(
+        &["eval", "merge", s(&a), "--out", s(&d.path().join("m0"))],
+        &["stray.json"],
+    );
     std::fs::remove_file(&stray).unwrap();
     // The other dataset's record of f0, under the very name of a's.
     let c = d.path().join("c");
     ok(&tiny(&m2, &c, &[]));
-    let theirs = std::fs::read_dir(c.join("frames")).unwrap().flatten().next().unwrap().path();
+    let theirs = std::fs::read_dir(c.join("frames"))
+        .unwrap()
+        .flatten()
+        .next()
+        .unwrap()
+        .path();
     let ours = a.join("frames").join(theirs.file_name().unwrap());
     let kept = std::fs::read(&ours).unwrap();
     std::fs::copy(&theirs, &ours).unwrap();
-    refused(&tiny(&m1, &a, &["--resume"]), &[s(&ours), "another dataset behind the name frames"]);
+    refused(
+        &tiny(&m1, &a, &["--resume"]),
+        &[s(&ours), "another dataset behind the name frames"],
+    );
     std::fs::write(&ours, kept).unwrap();
     ok(&tiny(&m1, &a, &["--resume"]));
     assert_eq!(summary(&a), summary_a);
@@ -327,14 +351,21 @@ fn resume_and_merge_refuse_what_does_not_belong() {
     );
     assert!(!merged.join("summary.md").exists());
     // A folder named twice.
-    refused(&["eval", "merge", s(&a), s(&a), "--out", s(&merged)], &["named twice"]);
+    refused(
+        &["eval", "merge", s(&a), s(&a), "--out", s(&merged)],
+        &["named twice"],
+    );
     // One folder merged alone is itself: same summary, same counts.
     ok(&["eval", "merge", s(&a), "--out", s(&merged)]);
     assert_eq!(summary(&merged), summary_a);
     let m: serde_json::Value =
         serde_json::from_slice(&std::fs::read(merged.join("eval.json")).unwrap()).unwrap();
     assert_eq!(m["datasets"][0]["frames"], 2, "{m}");
-    assert_eq!(m["datasets"][0]["frame_ids"], serde_json::json!(["f0", "f1"]), "{m}");
+    assert_eq!(
+        m["datasets"][0]["frame_ids"],
+        serde_json::json!(["f0", "f1"]),
+        "{m}"
+    );
 }
 
 /// The shared real sets by their folders alone: the stereo scenes under GSM, the RGB-D frames

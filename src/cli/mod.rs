@@ -768,7 +768,11 @@ pub fn main() -> std::process::ExitCode {
     use clap::{CommandFactory, FromArgMatches};
     // `--version` names the commit and the built-in model. clap takes a runtime version as a
     // `&'static str` (without its `string` feature): the one line is leaked, once per process.
-    let version: &'static str = Box::leak(crate::build_info::BuildInfo::current().line().into_boxed_str());
+    let version: &'static str = Box::leak(
+        crate::build_info::BuildInfo::current()
+            .line()
+            .into_boxed_str(),
+    );
     let matches = Cli::command().version(version).get_matches();
     let args = match Cli::from_arg_matches(&matches) {
         Ok(a) => a,

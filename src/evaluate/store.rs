@@ -332,7 +332,11 @@ pub fn manifest_difference(old: &Manifest, new: &Manifest) -> Option<String> {
     }
     if old.shard != new.shard {
         let show = |s: Option<Shard>| s.map_or("no shard".to_string(), |s| format!("shard {s}"));
-        return Some(format!("{} there, {} now", show(old.shard), show(new.shard)));
+        return Some(format!(
+            "{} there, {} now",
+            show(old.shard),
+            show(new.shard)
+        ));
     }
     let names = |m: &Manifest| {
         m.datasets
@@ -342,7 +346,11 @@ pub fn manifest_difference(old: &Manifest, new: &Manifest) -> Option<String> {
             .join(", ")
     };
     if old.datasets.len() != new.datasets.len()
-        || old.datasets.iter().zip(&new.datasets).any(|(a, b)| a.name != b.name)
+        || old
+            .datasets
+            .iter()
+            .zip(&new.datasets)
+            .any(|(a, b)| a.name != b.name)
     {
         return Some(format!(
             "it holds the datasets {} there, {} now",
@@ -363,7 +371,10 @@ pub fn manifest_difference(old: &Manifest, new: &Manifest) -> Option<String> {
         }
         if a.frame_ids != b.frame_ids {
             let first = |x: &DatasetEntry, y: &DatasetEntry| {
-                x.frame_ids.iter().find(|f| !y.frame_ids.contains(f)).cloned()
+                x.frame_ids
+                    .iter()
+                    .find(|f| !y.frame_ids.contains(f))
+                    .cloned()
             };
             let detail = match (first(a, b), first(b, a)) {
                 (Some(f), _) => format!("frame {f} there, not now"),
@@ -394,7 +405,11 @@ pub fn parse_manifest(path: &Path, bytes: &[u8]) -> Result<Manifest> {
         let old = serde_json::from_slice::<serde_json::Value>(bytes)
             .ok()
             .filter(|v| v.get("plan").is_some() && v.get("plan_hash").is_none());
-        match old.as_ref().and_then(|v| v.get("version")).and_then(|v| v.as_str()) {
+        match old
+            .as_ref()
+            .and_then(|v| v.get("version"))
+            .and_then(|v| v.as_str())
+        {
             Some(version) => Error::format(
                 path,
                 format!(
@@ -441,7 +456,10 @@ fn check_manifest(path: &Path, m: &Manifest) -> Result<()> {
     let mut names = BTreeSet::new();
     for d in &m.datasets {
         if !names.insert(d.name.as_str()) {
-            return Err(Error::format(path, format!("lists dataset {} twice", d.name)));
+            return Err(Error::format(
+                path,
+                format!("lists dataset {} twice", d.name),
+            ));
         }
         if d.frames != d.frame_ids.len() {
             return Err(Error::format(
@@ -468,7 +486,8 @@ fn check_manifest(path: &Path, m: &Manifest) -> Result<()> {
 /// Why a record stored under `name` does not belong to the folder of `h`, if it does not.
 pub fn foreign(h: &Holdings, name: &str, r: &FrameResult) -> Option<String> {
     let m = h.manifest;
-    let (Some(d), Some(expected)) = (m.dataset(&r.dataset), h.hashes.get(r.dataset.as_str())) else {
+    let (Some(d), Some(expected)) = (m.dataset(&r.dataset), h.hashes.get(r.dataset.as_str()))
+    else {
         return Some(format!(
             "holds a frame of dataset {:?}, which eval.json does not list (it lists {})",
             r.dataset,
@@ -702,7 +721,8 @@ pub fn merge(dirs: &[PathBuf], out: &Path, region: Region) -> Result<Vec<FrameRe
     let datasets: Vec<DatasetEntry> = datasets
         .into_iter()
         .map(|(mut e, _, _)| {
-            e.frame_ids.sort_by(|a, b| crate::dataset::natural_cmp(a, b));
+            e.frame_ids
+                .sort_by(|a, b| crate::dataset::natural_cmp(a, b));
             e.frames = e.frame_ids.len();
             e
         })
@@ -759,8 +779,10 @@ mod tests {
 
     #[test]
     fn the_plan_hash_is_stable_and_ignores_key_order() {
-        let a: serde_json::Value = serde_json::from_str(r#"{"x": 1, "y": [1, {"b": 2, "a": 3}]}"#).unwrap();
-        let b: serde_json::Value = serde_json::from_str(r#"{"y": [1, {"a": 3, "b": 2}], "x": 1}"#).unwrap();
+        let a: serde_json::Value =
+            serde_json::from_str(r#"{"x": 1, "y": [1, {"b": 2, "a": 3}]}"#).unwrap();
+        let b: serde_json::Value =
+            serde_json::from_str(r#"{"y": [1, {"a": 3, "b": 2}], "x": 1}"#).unwrap();
         assert_eq!(plan_hash(&a), plan_hash(&b));
         assert_ne!(plan_hash(&a), plan_hash(&serde_json::json!({"x": 2})));
         // Fixed across builds: FNV-1a of `{"x":1}`.
@@ -775,19 +797,34 @@ mod tests {
         Store::open(&dir, one.clone(), false).unwrap();
         Store::open(&dir, one.clone(), true).unwrap();
         let refused = |m: Manifest, words: &[&str]| {
-            let e = Store::open(&dir, m, true).err().expect("refused").to_string();
+            let e = Store::open(&dir, m, true)
+                .err()
+                .expect("refused")
+                .to_string();
             for w in words {
                 assert!(e.contains(w), "{w:?} not in {e}");
             }
         };
-        refused(manifest(0, &[("b", "/r/a", &["0", "1"])], None), &["datasets a there, b now"]);
-        refused(manifest(0, &[("a", "/r/other", &["0", "1"])], None), &["/r/other"]);
-        refused(manifest(0, &[("a", "/r/a", &["0", "2"])], None), &["frame 1 there"]);
+        refused(
+            manifest(0, &[("b", "/r/a", &["0", "1"])], None),
+            &["datasets a there, b now"],
+        );
+        refused(
+            manifest(0, &[("a", "/r/other", &["0", "1"])], None),
+            &["/r/other"],
+        );
+        refused(
+            manifest(0, &[("a", "/r/a", &["0", "2"])], None),
+            &["frame 1 there"],
+        );
         refused(
             manifest(0, &[("a", "/r/a", &["0", "1"])], Some(Shard { k: 1, n: 2 })),
             &["no shard there, shard 1/2 now"],
         );
-        refused(manifest(1, &[("a", "/r/a", &["0", "1"])], None), &["other settings", "plan"]);
+        refused(
+            manifest(1, &[("a", "/r/a", &["0", "1"])], None),
+            &["other settings", "plan"],
+        );
         let mut newer = one.clone();
         newer.version = "999.0.0".into();
         refused(newer, &["999.0.0"]);
@@ -804,16 +841,25 @@ mod tests {
         let mut edited = m.clone();
         edited.plan = serde_json::json!({"plan": 5});
         std::fs::write(&path, serde_json::to_vec(&edited).unwrap()).unwrap();
-        assert!(read_manifest(d.path()).unwrap_err().to_string().contains("settings hash"));
+        assert!(read_manifest(d.path())
+            .unwrap_err()
+            .to_string()
+            .contains("settings hash"));
         let mut edited = m;
         edited.datasets[0].frames = 7;
         std::fs::write(&path, serde_json::to_vec(&edited).unwrap()).unwrap();
-        assert!(read_manifest(d.path()).unwrap_err().to_string().contains("counts 7"));
+        assert!(read_manifest(d.path())
+            .unwrap_err()
+            .to_string()
+            .contains("counts 7"));
         // A folder of a version before the hashes.
         let old = r#"{"version": "0.1.0", "plan": {}, "datasets": [], "shard": null}"#;
         std::fs::write(&path, old).unwrap();
         let e = read_manifest(d.path()).unwrap_err().to_string();
-        assert!(e.contains("superdense 0.1.0") && e.contains("another --out"), "{e}");
+        assert!(
+            e.contains("superdense 0.1.0") && e.contains("another --out"),
+            "{e}"
+        );
     }
 
     /// A record is one of: (dataset index, 3 = a dataset no folder lists; frame id; whether
@@ -829,11 +875,20 @@ mod tests {
                 Some(d) if hash_ok => m.settings_hash(d),
                 _ => "0".into(),
             };
-            let name = if name_ok { file_name(&r.key()) } else { format!("moved-{i}.json") };
-            std::fs::write(dir.join("frames").join(&name), serde_json::to_vec(&r).unwrap()).unwrap();
+            let name = if name_ok {
+                file_name(&r.key())
+            } else {
+                format!("moved-{i}.json")
+            };
+            std::fs::write(
+                dir.join("frames").join(&name),
+                serde_json::to_vec(&r).unwrap(),
+            )
+            .unwrap();
             let belongs = hash_ok
                 && name_ok
-                && m.dataset(&r.dataset).is_some_and(|d| d.frame_ids.contains(&r.frame));
+                && m.dataset(&r.dataset)
+                    .is_some_and(|d| d.frame_ids.contains(&r.frame));
             files.insert(name, (r, belongs));
         }
         files
@@ -854,14 +909,28 @@ mod tests {
         let case = (
             proptest::collection::vec(proptest::collection::btree_set(0usize..6, 1..5), 1..4),
             proptest::option::of((1usize..3, 2usize..4)),
-            proptest::collection::vec((0usize..4, 0usize..8, proptest::bool::weighted(0.85), proptest::bool::weighted(0.9)), 0..7),
+            proptest::collection::vec(
+                (
+                    0usize..4,
+                    0usize..8,
+                    proptest::bool::weighted(0.85),
+                    proptest::bool::weighted(0.9),
+                ),
+                0..7,
+            ),
         );
         runner
             .run(&case, |(sets, shard, recs)| {
                 let names = ["a", "b", "c"];
-                let lists: Vec<Vec<&str>> = sets.iter().map(|s| s.iter().map(|&i| ids[i]).collect()).collect();
-                let entries: Vec<(&str, &str, &[&str])> =
-                    lists.iter().enumerate().map(|(i, l)| (names[i], "/r", l.as_slice())).collect();
+                let lists: Vec<Vec<&str>> = sets
+                    .iter()
+                    .map(|s| s.iter().map(|&i| ids[i]).collect())
+                    .collect();
+                let entries: Vec<(&str, &str, &[&str])> = lists
+                    .iter()
+                    .enumerate()
+                    .map(|(i, l)| (names[i], "/r", l.as_slice()))
+                    .collect();
                 let shard = shard.map(|(k, n)| Shard { k: k.min(n), n });
                 let m = manifest(0, &entries, shard);
                 let d = tempfile::tempdir().unwrap();
@@ -880,7 +949,9 @@ mod tests {
                         prop_assert!(!all_belong, "{e}");
                         let e = e.to_string();
                         prop_assert!(
-                            files.iter().any(|(name, (_, b))| !b && e.contains(name.as_str())),
+                            files
+                                .iter()
+                                .any(|(name, (_, b))| !b && e.contains(name.as_str())),
                             "{e} names no foreign file"
                         );
                         prop_assert!(!d.path().join("summary.md").exists());
@@ -929,10 +1000,15 @@ mod tests {
                     let dir = d.path().join(format!("f{i}"));
                     let store = Store::open(&dir, m, false).unwrap();
                     for (id, (variant, failed)) in last {
-                        store.write_frame(&record("a", &id.to_string(), variant, failed)).unwrap();
+                        store
+                            .write_frame(&record("a", &id.to_string(), variant, failed))
+                            .unwrap();
                         union.insert(id.to_string());
                         if !failed {
-                            variants.entry(format!("a/{id}")).or_default().insert(variant);
+                            variants
+                                .entry(format!("a/{id}"))
+                                .or_default()
+                                .insert(variant);
                         }
                     }
                     dirs.push(dir);
@@ -945,7 +1021,8 @@ mod tests {
                     Ok(results) => {
                         prop_assert!(ok_expected);
                         let m = read_manifest(&out).unwrap();
-                        let listed: BTreeSet<String> = m.datasets[0].frame_ids.iter().cloned().collect();
+                        let listed: BTreeSet<String> =
+                            m.datasets[0].frame_ids.iter().cloned().collect();
                         prop_assert_eq!(&listed, &union);
                         prop_assert_eq!(m.datasets[0].frames, union.len());
                         prop_assert_eq!(results.len(), union.len());

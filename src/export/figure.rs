@@ -132,7 +132,9 @@ pub fn render_explanation(
     let x1 = ex.saturating_add(window).min(w - 1);
     let y1 = ey.saturating_add(window).min(h - 1);
     let side = (x1 + 1 - x0).max(y1 + 1 - y0) as u32;
-    let zoom = zoom.clamp(1, MAX_ZOOM).min((MAX_FIGURE_SIDE / side.max(1)).max(1));
+    let zoom = zoom
+        .clamp(1, MAX_ZOOM)
+        .min((MAX_FIGURE_SIDE / side.max(1)).max(1));
     let (cw, ch) = ((x1 + 1 - x0) as u32 * zoom, (y1 + 1 - y0) as u32 * zoom);
     let mut buf = Vec::with_capacity((cw * ch * 3) as usize);
     for py in 0..ch {

@@ -468,7 +468,12 @@ pub fn check_patch(patch: usize, trained: usize, multiple: usize) -> Result<()> 
 /// `model` names the file, `output` the tensor. The error gives the first bad value and
 /// where it is. A confidence outside [0, 1] breaks Eq. 1 and 2: +inf makes C = 1 where
 /// G_exp is inf / inf = NaN, a negative one subtracts a point from its neighbours.
-pub fn check_confidences(model: &std::path::Path, output: &str, values: &[f32], patch: usize) -> Result<()> {
+pub fn check_confidences(
+    model: &std::path::Path,
+    output: &str,
+    values: &[f32],
+    patch: usize,
+) -> Result<()> {
     let Some(i) = values.iter().position(|c| !(0.0..=1.0).contains(c)) else {
         return Ok(());
     };
@@ -520,14 +525,18 @@ mod tests {
                     values[at.index(n)] = *v;
                 }
                 let first = values.iter().position(|c| !(0.0..=1.0).contains(c));
-                let r = check_confidences(std::path::Path::new("m.onnx"), "confidence", &values, patch);
+                let r =
+                    check_confidences(std::path::Path::new("m.onnx"), "confidence", &values, patch);
                 match (first, r) {
                     (None, Ok(())) => {}
                     (Some(i), Err(e)) => {
                         let e = e.to_string();
                         let pp = patch * patch;
                         prop_assert!(e.contains("m.onnx") && e.contains("'confidence'"), "{e}");
-                        prop_assert!(e.contains(&format!("gave {} for point {} ", values[i], i / pp)), "{e}");
+                        prop_assert!(
+                            e.contains(&format!("gave {} for point {} ", values[i], i / pp)),
+                            "{e}"
+                        );
                     }
                     (f, r) => prop_assert!(false, "first bad {:?}, result {:?}", f, r),
                 }

@@ -586,7 +586,13 @@ mod tests {
     #[test]
     fn a_kitti_frame_folder_is_found_by_its_bare_names() {
         let d = tempfile::tempdir().unwrap();
-        for n in ["image_2.png", "image_3.png", "disp_noc.png", "calib.txt", "velodyne.bin"] {
+        for n in [
+            "image_2.png",
+            "image_3.png",
+            "disp_noc.png",
+            "calib.txt",
+            "velodyne.bin",
+        ] {
             std::fs::write(d.path().join(n), b"x").unwrap();
         }
         let f = detect(d.path(), None).unwrap();
@@ -598,7 +604,10 @@ mod tests {
         assert_eq!(name(f.calib).as_deref(), Some("calib.txt"));
         assert_eq!(name(f.lidar).as_deref(), Some("velodyne.bin"));
         std::fs::write(d.path().join("disp_occ.png"), b"x").unwrap();
-        assert_eq!(name(detect(d.path(), None).unwrap().gt).as_deref(), Some("disp_occ.png"));
+        assert_eq!(
+            name(detect(d.path(), None).unwrap().gt).as_deref(),
+            Some("disp_occ.png")
+        );
     }
 
     #[test]

@@ -145,7 +145,10 @@ impl StereoParams {
     pub fn validate(&self) -> Result<()> {
         if self.census_w.is_multiple_of(2)
             || self.census_h.is_multiple_of(2)
-            || self.census_w.checked_mul(self.census_h).is_none_or(|n| n > 65)
+            || self
+                .census_w
+                .checked_mul(self.census_h)
+                .is_none_or(|n| n > 65)
         {
             return Err(Error::param(
                 "census",
