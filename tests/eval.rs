@@ -50,11 +50,16 @@ const FAST: [&str; 6] = [
     "0,1",
 ];
 
-fn eval_args<'a>(m: &'a Path, out: &'a Path, extra: &[&'a str]) -> Vec<&'a str> {
+/// `eval M --out OUT` with a method set (`FAST`, `TINY`) and `extra` flags.
+fn eval_with<'a>(set: &[&'a str], m: &'a Path, out: &'a Path, extra: &[&'a str]) -> Vec<&'a str> {
     let mut v = vec!["eval", s(m), "--out", s(out)];
-    v.extend(FAST);
+    v.extend(set);
     v.extend(extra);
     v
+}
+
+fn eval_args<'a>(m: &'a Path, out: &'a Path, extra: &[&'a str]) -> Vec<&'a str> {
+    eval_with(&FAST, m, out, extra)
 }
 
 /// The summary files, which must not depend on how the run was split.
@@ -258,10 +263,7 @@ const TINY: [&str; 6] = [
 ];
 
 fn tiny<'a>(m: &'a Path, out: &'a Path, extra: &[&'a str]) -> Vec<&'a str> {
-    let mut v = vec!["eval", s(m), "--out", s(out)];
-    v.extend(TINY);
-    v.extend(extra);
-    v
+    eval_with(&TINY, m, out, extra)
 }
 
 /// Exit 2, with every word in the message.
