@@ -9,7 +9,7 @@
 # environment (all optional): EXPANSIONS (default "none nearest adhoc slic s3"), MODEL (an ONNX
 # file for s3; default the built-in model), BIN_DIR (a target profile folder holding
 # `superdense` and `examples/synth_scenes` already built; default: build them in release),
-# RUN_FLAGS (more `run` flags for every run, e.g. "--sample-rate 1")
+# RUN_FLAGS (more `run` flags for every run, e.g. "--s3-sample-rate 1")
 set -euo pipefail
 cd "$(dirname "$0")/.."
 count=${1:-16}
@@ -31,7 +31,7 @@ for signal in $signals; do
       for e in $expansions; do
         "$bin" run --left "$scene/left.png" --right "$scene/right.png" --gt "$scene/disp.npy" \
           --max-disp 32 --sample "$signal" --expansion "$e" --guidance gsm --gsm-trust "$trust" \
-          ${model:+--model "$model"} ${RUN_FLAGS:-} --out "$work/runs/$signal/$trust/$(basename "$scene")/$e" >/dev/null
+          ${model:+--s3-model "$model"} ${RUN_FLAGS:-} --out "$work/runs/$signal/$trust/$(basename "$scene")/$e" >/dev/null
       done
     done
     python3 - "$work/runs/$signal/$trust" "$signal" "$trust" "$expansions" <<'PY'

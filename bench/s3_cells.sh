@@ -35,7 +35,7 @@ for signal in uniform:0.15 uniform:0.02 lines:32; do
   for region in all matched; do
     guidance=none,output,gsm
     [ "$region" = matched ] && guidance=none
-    "$bin" eval "${frames[@]}" --expansions nearest,adhoc,slic,s3 ${model:+--model "$model"} \
+    "$bin" eval "${frames[@]}" --expansions nearest,adhoc,slic,s3 ${model:+--s3-model "$model"} \
       --guidance "$guidance" --sample "$signal" --seeds 0,1,2 --region "$region" \
       --out "$out/$set_name-$tag-$region" >"$out/$set_name-$tag-$region.log" 2>&1
   done

@@ -27,7 +27,7 @@ for s in "${settings[@]}"; do
   for g in ${GUIDANCES:-output gsm gdc}; do
     dir=$out/$name-$g
     # shellcheck disable=SC2086
-    "$exe" run "${args[@]}" --expansion s3 ${model:+--model "$model"} --guidance "$g" "$@" \
+    "$exe" run "${args[@]}" --expansion s3 ${model:+--s3-model "$model"} --guidance "$g" "$@" \
       --out "$dir" >"$dir.log" 2>&1 || { echo "| $name | $g | failed: $(tail -n 1 "$dir.log") | |"; continue; }
     grep '^| s3 |' "$dir.log" | head -n 1 |
       awk -F'|' -v n="$name" -v g="$g" '{gsub(/ /,"",$5); gsub(/ /,"",$8); print "| " n " | " g " | " $5 " | " $8 " |"}'

@@ -14,13 +14,16 @@ import sys
 
 # Wall-clock fields: they differ between any two runs.
 TIMES = {"timings_ms", "time_ms", "graph_ms", "solve_ms"}
+# What built the result (version, git commit, model hash): it differs between the two builds
+# by construction.
+BUILD = {"superdense"}
 
 
 def numbers(v, path=""):
     """(path, value) of every number, string and null under v, timing fields skipped."""
     if isinstance(v, dict):
         for k in sorted(v):
-            if k in TIMES:
+            if k in TIMES or (path == "" and k in BUILD):
                 continue
             yield from numbers(v[k], f"{path}.{k}")
     elif isinstance(v, list):

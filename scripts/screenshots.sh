@@ -66,10 +66,10 @@ fi
 # The inspector on the KITTI edge pixel that docs/RESULTS.md traces (when present).
 k=../shared/data/kitti2015_000046
 if [ -d "$k" ]; then
-  "$bin" gui "$k" --expansion s3 --guidance none --sample-rate 1 --inspect 1204,203 \
+  "$bin" gui "$k" --expansion s3 --guidance none --s3-sample-rate 1 --inspect 1204,203 \
     --screenshot screenshots/app_inspector_kitti.png >>/tmp/superdense-gui.log 2>&1
   px=$(mktemp -d)
-  "$bin" explain "$k" --x 1204 --y 203 --expansions nearest,s3 --sample-rate 1 --out "$px/px" \
+  "$bin" explain "$k" --x 1204 --y 203 --expansions nearest,s3 --s3-sample-rate 1 --out "$px/px" \
     >>/tmp/superdense-gui.log 2>&1
   cp "$px/px/explain_s3.png" screenshots/explain_kitti_s3.png
   cp "$px/px/explain_nearest.png" screenshots/explain_kitti_nearest.png

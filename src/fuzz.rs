@@ -91,7 +91,7 @@ pub const TARGETS: &[Target] = &[
     Target {
         name: "model_metadata",
         covers: "a contract-2 S³ model's metadata_props (key=value lines over the built-in \
-                 points model's), loaded as `--model` loads a file (expand::s3::S3Model) and run \
+                 points model's), loaded as `--s3-model` loads a file (expand::s3::S3Model) and run \
                  on a tiny scene when accepted",
         run: model_metadata,
     },

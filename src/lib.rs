@@ -31,6 +31,7 @@ pub mod registry;
 pub mod report;
 pub mod scene;
 pub mod signal;
+pub mod simd;
 pub mod stereo;
 pub mod sweep;
 #[doc(hidden)]

@@ -384,7 +384,7 @@ fn methods_in_columns_on_the_gpu() {
     h.run_steps(3);
     assert!(h.state().state().hovered().is_some());
     let (x, y) = h.state().state().hovered().unwrap();
-    let readout = h.state().state().readout(x, y);
+    let readout = h.state().state().readout(x, y).rows();
     let names: Vec<&str> = readout.iter().map(|(n, _)| n.as_str()).collect();
     assert!(
         names.contains(&"C s3") && names.contains(&"G_exp adhoc"),
@@ -694,6 +694,7 @@ fn the_dataset_browser_evaluates_sorts_and_opens_a_frame() {
     let tab = d.path().join("frames.csv");
     h.state_mut()
         .apply(Command::ExportDatasetTable(tab.clone()));
+    wait(&mut h, "the exports", |a| a.state().files_busy().is_none());
     assert!(std::fs::read_to_string(&fig).unwrap().contains("<svg"));
     let csv = std::fs::read_to_string(&tab).unwrap();
     assert_eq!(csv.lines().count(), 4, "{csv}");
@@ -742,7 +743,7 @@ fn the_browser_reads_an_eval_folder_of_two_datasets() {
     let mut h = harness();
     wait(&mut h, "the first result", |a| a.state().has_result());
     h.state_mut().apply(Command::OpenDataset(out.clone()));
-    h.run_steps(2);
+    wait(&mut h, "the eval folder", |a| a.state().browser().is_some());
     let br = h.state().state().browser().unwrap();
     assert_eq!(br.dataset.name, "first");
     assert_eq!(br.eval_datasets, ["first", "second"]);
@@ -755,6 +756,11 @@ fn the_browser_reads_an_eval_folder_of_two_datasets() {
     h.run_steps(2);
     h.get_by_label("second").click();
     h.run_steps(2);
+    wait(&mut h, "the second dataset", |a| {
+        a.state()
+            .browser()
+            .is_some_and(|b| b.dataset.name == "second")
+    });
     let br = h.state().state().browser().unwrap();
     assert_eq!(br.dataset.name, "second");
     assert_eq!(br.rows().len(), 2);
@@ -963,6 +969,9 @@ fn the_in_window_file_browser_opens_a_folder_a_map_a_model_and_saves_a_table() {
     h.get_by_label("metrics table… (.md/.csv/.tex)").click();
     browse(&mut h, d.path(), None, "Save");
     h.run_steps(1);
+    wait(&mut h, "the table's write", |a| {
+        a.state().files_busy().is_none()
+    });
     let table = std::fs::read_to_string(d.path().join("metrics.md")).expect("metrics.md saved");
     assert!(table.contains("Avg"), "{table}");
 }
@@ -1003,4 +1012,65 @@ fn the_s3_confidence_floor_changes_its_coverage() {
         floored < all && all > 0.99,
         "coverage {floored} with the floor, {all} without"
     );
+}
+
+/// A 10 000-file dataset folder opens on a file thread: the command that asks for it returns
+/// before the folder is walked, frames keep coming while it is, and the browser then lists
+/// every pair. An export writes the same way, and a cancelled open changes nothing.
+#[test]
+fn a_large_folder_opens_and_an_export_writes_without_a_frozen_frame() {
+    let d = tempfile::tempdir().unwrap();
+    let big = d.path().join("big");
+    std::fs::create_dir(&big).unwrap();
+    // NYU-style pairs: the listing reads names only, so empty files are enough.
+    for i in 0..5000 {
+        std::fs::write(big.join(format!("image_{i:05}.png")), b"").unwrap();
+        std::fs::write(big.join(format!("depth_{i:05}.png")), b"").unwrap();
+    }
+    let mut h = harness();
+    wait(&mut h, "the first result", |a| a.state().has_result());
+
+    h.state_mut().apply(Command::OpenDataset(big.clone()));
+    assert!(
+        h.state().state().files_busy().is_some() && h.state().state().browser().is_none(),
+        "the folder was walked inside the command"
+    );
+    let mut frames = 0;
+    let start = Instant::now();
+    while h.state().state().browser().is_none() {
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "the folder never opened"
+        );
+        h.step();
+        frames += 1;
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert!(frames >= 1, "no frame was drawn while the folder opened");
+    let br = h.state().state().browser().unwrap();
+    assert_eq!(br.dataset.frames.len(), 5000);
+    assert!(h.state().state().files_busy().is_none());
+
+    // A cancelled open: its result never replaces the browser shown.
+    let other = d.path().join("other");
+    std::fs::create_dir(&other).unwrap();
+    std::fs::write(other.join("image_1.png"), b"").unwrap();
+    std::fs::write(other.join("depth_1.png"), b"").unwrap();
+    h.state_mut().apply(Command::OpenDataset(other));
+    h.state_mut().apply(Command::CancelFiles);
+    h.run_steps(5);
+    std::thread::sleep(Duration::from_millis(200));
+    h.run_steps(5);
+    assert_eq!(
+        h.state().state().browser().unwrap().dataset.frames.len(),
+        5000
+    );
+
+    // An export: written off the UI thread, then reported.
+    let table = d.path().join("metrics.csv");
+    h.state_mut().apply(Command::ExportTable(table.clone()));
+    assert!(h.state().state().files_busy().is_some());
+    wait(&mut h, "the export", |a| a.state().files_busy().is_none());
+    assert!(std::fs::read_to_string(&table).unwrap().contains("Avg"));
+    assert!(h.state().state().status_line().contains("exported"));
 }

@@ -499,8 +499,8 @@ fn bad_input_names_the_file_exits_2_and_writes_nothing() {
     // The GUI refuses a bad model or sample rate before it opens a window.
     #[cfg(feature = "gui")]
     {
-        expect_bad_input(&["gui", "--model", s(&txt)], &out, "gt.txt");
-        expect_bad_input(&["gui", "--sample-rate", "2"], &out, "--sample-rate");
+        expect_bad_input(&["gui", "--s3-model", s(&txt)], &out, "gt.txt");
+        expect_bad_input(&["gui", "--s3-sample-rate", "2"], &out, "--s3-sample-rate");
     }
     // Output guidance without a base.
     // Output guidance without a base: no right image (so no matcher) and no --base.
@@ -845,7 +845,7 @@ fn s3_expands_with_the_built_in_model_and_refuses_a_bad_one() {
         "--guidance",
         "none",
         "--no-stereo",
-        "--sample-rate",
+        "--s3-sample-rate",
         "0.5",
         "--out",
         s(&out),
@@ -874,9 +874,25 @@ fn s3_expands_with_the_built_in_model_and_refuses_a_bad_one() {
         args.extend_from_slice(extra);
         expect_bad_input(&args, &o, needle);
     };
-    bad(&["--model", s(&junk)], "o1", "junk.onnx");
-    bad(&["--patch", "18"], "o2", "--patch");
-    bad(&["--sample-rate", "0"], "o3", "--sample-rate");
+    bad(&["--s3-model", s(&junk)], "o1", "junk.onnx");
+    bad(&["--s3-patch", "18"], "o2", "--s3-patch");
+    bad(&["--s3-sample-rate", "0"], "o3", "--s3-sample-rate");
+    // The spellings without the method's prefix still run (recorded commands), their errors
+    // name today's flag, and --help lists only the prefixed ones.
+    bad(&["--model", s(&junk)], "o4", "junk.onnx");
+    bad(&["--patch", "18"], "o5", "--s3-patch");
+    bad(&["--sample-rate", "0"], "o6", "--s3-sample-rate");
+    let help = String::from_utf8_lossy(&ok(&["run", "--help"]).stdout).to_string();
+    assert!(
+        help.contains("--s3-sample-rate") && help.contains("--s3-model"),
+        "{help}"
+    );
+    for old in ["--model ", "--patch ", "--sample-rate "] {
+        assert!(
+            !help.contains(&format!("  {old}")),
+            "{old} in --help: {help}"
+        );
+    }
 }
 
 /// Without `--sample-rate` S³ runs at the model's own rate: every point for the built-in points
@@ -915,7 +931,7 @@ fn s3_runs_at_the_models_own_sample_rate() {
             s(&out),
         ];
         if let Some(m) = model {
-            args.extend(["--model", s(m)]);
+            args.extend(["--s3-model", s(m)]);
         }
         ok(&args);
         let j = json(&out);
@@ -940,7 +956,7 @@ fn s3_runs_at_the_models_own_sample_rate() {
             "--expansion",
             "s3",
             "--no-stereo",
-            "--model",
+            "--s3-model",
             s(&bad),
             "--out",
             s(&o),
@@ -1078,7 +1094,7 @@ fn train_writes_a_model_that_run_loads() {
         "run",
         "--expansion",
         "s3",
-        "--model",
+        "--s3-model",
         s(&model),
         "--guidance",
         "none",
@@ -1193,9 +1209,9 @@ fn train_writes_a_points_model_that_run_expands_at_rate_one() {
             "run",
             "--expansion",
             "s3",
-            "--model",
+            "--s3-model",
             s(&model),
-            "--sample-rate",
+            "--s3-sample-rate",
             "1",
             "--guidance",
             "none",

@@ -601,7 +601,7 @@ fn a_model_returning_confidences_outside_0_1_is_refused() {
                 "0.25",
                 "--expansion",
                 "s3",
-                "--model",
+                "--s3-model",
                 common::s(&model),
                 "--out",
                 common::s(&out),

@@ -68,7 +68,10 @@ fn settle(h: &mut Harness<'static, App>) {
 /// a scene is shown or the error says why not.
 fn idle(a: &App) -> bool {
     let s = a.state();
-    s.activity().is_none() && s.wanted().is_empty() && (s.loaded().is_some() || s.error().is_some())
+    s.activity().is_none()
+        && s.files_busy().is_none()
+        && s.wanted().is_empty()
+        && (s.loaded().is_some() || s.error().is_some())
 }
 
 /// Once idle: each shown run is the one the settings ask for, computed on the shown scene.
@@ -184,7 +187,11 @@ fn the_app_survives_a_storm_of_user_actions() {
             frame < Duration::from_secs(3),
             "step {step}: a frame took {frame:?}"
         );
-        no_partial_files(&exports, step);
+        // An export writes on a file thread: a temporary file may exist only while one is in
+        // flight.
+        if h.state().state().files_busy().is_none() {
+            no_partial_files(&exports, step);
+        }
         if step % 40 == 39 {
             settle(&mut h);
             check_consistent(h.state(), step);

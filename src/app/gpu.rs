@@ -2,7 +2,7 @@
 //! a fragment shader colours it with the same look-up tables the CPU exports use (turbo for
 //! values, viridis for confidence, the KITTI error bins), so a range change, a zoom or a pan
 //! costs no CPU work and no upload. Where the app runs without a wgpu render state the views
-//! fall back to CPU-coloured textures ([`super::view::ViewImage::Texture`]).
+//! fall back to CPU-coloured textures (the views' `ViewImage::Texture`).
 //!
 //! egui's own image path cannot do this: it only takes RGBA8 textures, so every range change
 //! would colour ~1.4 M pixels per view on the CPU and upload them again.

@@ -13,9 +13,11 @@ pub mod bench;
 pub mod browser;
 pub mod dataset;
 pub mod dialogs;
+pub mod files;
 pub mod gpu;
 pub mod grid;
 pub mod inspector;
+pub mod marks;
 pub mod panels;
 pub mod plots;
 pub mod queries;
@@ -479,7 +481,10 @@ impl eframe::App for App {
             // A native dialog answers from its thread: look for it now and then.
             ctx.request_repaint_after(std::time::Duration::from_millis(200));
         }
-        if !self.state.wanted().is_empty() || self.state.activity().is_some() {
+        if !self.state.wanted().is_empty()
+            || self.state.activity().is_some()
+            || self.state.files_busy().is_some()
+        {
             ctx.request_repaint_after(std::time::Duration::from_millis(100));
         }
         self.maybe_screenshot(&ctx);

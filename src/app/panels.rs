@@ -113,6 +113,18 @@ pub fn top_ui(ui: &mut egui::Ui, st: &AppState, out: &mut Vec<Command>) {
         });
         ui.separator();
         ui.label(st.status_line());
+        if let Some(what) = st.files_busy() {
+            ui.separator();
+            ui.spinner();
+            ui.label(what);
+            if ui
+                .button("Cancel")
+                .on_hover_text("Forget this file job (its result will not change anything)")
+                .clicked()
+            {
+                out.push(Command::CancelFiles);
+            }
+        }
         if let Some(a) = st.activity() {
             ui.separator();
             match a.control.progress() {
@@ -503,29 +515,28 @@ fn readout_ui(ui: &mut egui::Ui, st: &AppState) {
     ui.monospace(format!("x {x:>5}  y {y:>5}"));
     let unit = st.loaded().map(|l| l.info.unit).unwrap_or("");
     let fmt = |v: Option<f32>| v.map(|v| format!("{v:.3}")).unwrap_or("–".into());
-    let values = st.readout(x, y);
-    let keys = st.shown_keys();
-    if keys.len() == 1 {
-        for (name, v) in values {
-            let u = if name == "C" { "" } else { unit };
-            ui.monospace(format!("{name:<8} {:>9} {u}", fmt(v)));
+    let readout = st.readout(x, y);
+    let unit_of = |name: &str| if name == "C" { "" } else { unit };
+    for (name, v) in readout.scene_rows() {
+        ui.monospace(format!("{name:<8} {:>9} {unit}", fmt(v)));
+    }
+    if let [run] = &readout.runs[..] {
+        for (name, v) in run.rows() {
+            ui.monospace(format!("{name:<8} {:>9} {}", fmt(v), unit_of(name)));
         }
         return;
     }
-    // Scene maps as lines, then one column per method.
-    for (name, v) in &values[..3] {
-        ui.monospace(format!("{name:<8} {:>9} {unit}", fmt(*v)));
-    }
+    // One column per method.
     egui::Grid::new("readout_grid").show(ui, |ui| {
         ui.monospace(unit);
-        for k in &keys {
-            ui.monospace(k.expansion.as_str());
+        for r in &readout.runs {
+            ui.monospace(r.expansion.as_str());
         }
         ui.end_row();
-        for (r, name) in ["G_exp", "C", "D_out", "|error|"].iter().enumerate() {
+        for (i, name) in ["G_exp", "C", "D_out", "|error|"].iter().enumerate() {
             ui.monospace(*name);
-            for m in 0..keys.len() {
-                ui.monospace(fmt(values[3 + 4 * m + r].1));
+            for r in &readout.runs {
+                ui.monospace(fmt(r.rows()[i].1));
             }
             ui.end_row();
         }

@@ -17,46 +17,34 @@ use crate::views::{self, MapRef, ViewId};
 use crate::Map;
 
 impl AppState {
-    /// Every map's value at a pixel, for the readout: the scene's maps, then each shown run's
-    /// (named by method in compare mode).
-    pub fn readout(&self, x: usize, y: usize) -> Vec<(String, Option<f32>)> {
+    /// Every map's value at a pixel, for the readout: the scene's maps, then each shown run's.
+    pub fn readout(&self, x: usize, y: usize) -> Readout {
         let Some(l) = &self.loaded else {
-            return Vec::new();
+            return Readout::default();
         };
         let at = |m: Option<&Map>| m.map(|m| m.get(x, y)).filter(|v| !v.is_nan());
         let gt = at(l.scene.gt.as_ref());
-        let mut out = vec![
-            ("GT".to_string(), gt),
-            ("sparse".to_string(), at(Some(&l.sparse_map))),
-            ("D".to_string(), at(l.base.as_ref().map(|(b, _)| b))),
-        ];
-        let keys = self.shown_keys();
-        let named = keys.len() > 1;
-        for k in keys {
-            let run = self.cache.get(&k.id());
-            let suffix = if named {
-                format!(" {}", k.expansion.as_str())
-            } else {
-                String::new()
-            };
-            let o = at(run.map(|r| &r.output));
-            out.extend([
-                (
-                    format!("G_exp{suffix}"),
-                    at(run.map(|r| &r.expansion.value)),
-                ),
-                (
-                    format!("C{suffix}"),
-                    run.map(|r| r.expansion.confidence.get(x, y)),
-                ),
-                (format!("D_out{suffix}"), o),
-                (
-                    format!("|error|{suffix}"),
-                    gt.zip(o).map(|(g, o)| (o - g).abs()),
-                ),
-            ]);
+        let runs = self
+            .shown_keys()
+            .into_iter()
+            .map(|k| {
+                let run = self.cache.get(&k.id());
+                let output = at(run.map(|r| &r.output));
+                RunReadout {
+                    expansion: k.expansion,
+                    g_exp: at(run.map(|r| &r.expansion.value)),
+                    confidence: run.map(|r| r.expansion.confidence.get(x, y)),
+                    output,
+                    error: gt.zip(output).map(|(g, o)| (o - g).abs()),
+                }
+            })
+            .collect();
+        Readout {
+            gt,
+            sparse: at(Some(&l.sparse_map)),
+            base: at(l.base.as_ref().map(|(b, _)| b)),
+            runs,
         }
-        out
     }
 
     /// The comparison table (the CLI's Table 6 layout) of every cached run of the scene, the
@@ -165,15 +153,28 @@ impl AppState {
 
     /// Writes one view at native resolution as PNG.
     pub fn export_view(&self, v: ViewId, id: &str, path: &Path) -> crate::Result<()> {
+        self.view_writer(v, id, path)?()
+    }
+
+    /// [`Self::export_view`]'s picture, and the write of it (to run off the UI thread).
+    pub fn view_writer(&self, v: ViewId, id: &str, path: &Path) -> crate::Result<Writer> {
         let img = self.render_cell(v, id).ok_or_else(|| {
             crate::Error::input("export", format!("{} is not computed", v.title()))
         })?;
-        write_png(path, &img)
+        let path = path.to_path_buf();
+        Ok(Box::new(move || write_png(&path, &img)))
     }
 
     /// Writes [`Self::figure`] as PNG or SVG (by extension), atomically.
     pub fn export_figure(&self, path: &Path) -> crate::Result<()> {
-        self.figure()?.write(path)
+        self.figure_writer(path)?()
+    }
+
+    /// [`Self::export_figure`]'s figure, and the write of it.
+    pub fn figure_writer(&self, path: &Path) -> crate::Result<Writer> {
+        let figure = self.figure()?;
+        let path = path.to_path_buf();
+        Ok(Box::new(move || figure.write(&path)))
     }
 
     /// The metrics of the cached runs as a table; the format follows the extension.
@@ -195,29 +196,53 @@ impl AppState {
 
     /// The confidence panel as a figure (`.svg` or PNG).
     pub fn export_confidence_figure(&self, path: &Path) -> crate::Result<()> {
-        let curves = self.confidence_curves();
-        if curves.is_empty() {
-            return Err(crate::Error::input(
-                "export",
-                "no shown run has a confidence analysis (it needs GT)",
-            ));
+        self.confidence_figure_writer(path)?()
+    }
+
+    /// [`Self::export_confidence_figure`] to run off the UI thread: the shown runs' analyses
+    /// (shared, not copied) go with the writer, which draws and writes the figure.
+    pub fn confidence_figure_writer(&self, path: &Path) -> crate::Result<Writer> {
+        let runs: Vec<(String, [u8; 3], std::sync::Arc<RunOutput>)> = self
+            .shown_keys()
+            .iter()
+            .filter_map(|k| {
+                let run = self.cache.get(&k.id())?;
+                run.record.confidence_analysis.as_ref()?;
+                let info = k.expansion.info();
+                Some((info.label.to_string(), info.colour, run.clone()))
+            })
+            .collect();
+        if runs.is_empty() {
+            return Err(no_analysis());
         }
-        crate::export::confidence::write_figure(path, &curves)
+        let path = path.to_path_buf();
+        Ok(Box::new(move || {
+            let curves: Vec<crate::export::confidence::Curves> = runs
+                .iter()
+                .filter_map(|(name, colour, run)| {
+                    Some(crate::export::confidence::Curves {
+                        name: name.clone(),
+                        colour: *colour,
+                        analysis: run.record.confidence_analysis.as_ref()?,
+                    })
+                })
+                .collect();
+            crate::export::confidence::write_figure(&path, &curves)
+        }))
     }
 
     /// The confidence panel's curves and scores as CSV.
     pub fn export_confidence_table(&self, path: &Path) -> crate::Result<()> {
+        self.confidence_table_writer(path)?()
+    }
+
+    /// [`Self::export_confidence_table`]'s text, and the write of it.
+    pub fn confidence_table_writer(&self, path: &Path) -> crate::Result<Writer> {
         let curves = self.confidence_curves();
         if curves.is_empty() {
-            return Err(crate::Error::input(
-                "export",
-                "no shown run has a confidence analysis (it needs GT)",
-            ));
+            return Err(no_analysis());
         }
-        write_atomic(
-            path,
-            crate::export::confidence::table(&curves).csv().as_bytes(),
-        )
+        text_writer(path, crate::export::confidence::table(&curves).csv())
     }
 
     /// The inspector's state (its pixel and explanations), if a pixel was clicked.
@@ -231,15 +256,38 @@ impl AppState {
         self.show_confidence
     }
 
+    /// The metrics table as Markdown, CSV or LaTeX (by extension).
     pub fn export_table(&self, path: &Path) -> crate::Result<()> {
+        self.table_writer(path)?()
+    }
+
+    /// [`Self::export_table`]'s text, and the write of it.
+    pub fn table_writer(&self, path: &Path) -> crate::Result<Writer> {
         let t = self.metrics_table().table();
         let text = match path.extension().and_then(|e| e.to_str()) {
             Some("csv") => t.csv(),
             Some("tex") => t.latex(),
             _ => t.markdown(),
         };
-        write_atomic(path, text.as_bytes())
+        text_writer(path, text)
     }
+}
+
+/// An export prepared on the UI thread (its picture, figure or text made, cheap next to the
+/// encoding and the disk): the write that is left, for [`super::files::Files`] to run.
+pub type Writer = Box<dyn FnOnce() -> crate::Result<()> + Send>;
+
+/// The atomic write of `text` to `path`.
+pub fn text_writer(path: &Path, text: String) -> crate::Result<Writer> {
+    let path = path.to_path_buf();
+    Ok(Box::new(move || write_atomic(&path, text.as_bytes())))
+}
+
+fn no_analysis() -> crate::Error {
+    crate::Error::input(
+        "export",
+        "no shown run has a confidence analysis (it needs GT)",
+    )
 }
 
 /// The maps of the shown scene and one of its runs, as the views read them.
@@ -265,5 +313,70 @@ impl views::Maps for ShownMaps<'_> {
             MapRef::Confidence => self.run.map(|r| &r.expansion.confidence),
             MapRef::Output => self.run.map(|r| &r.output),
         }
+    }
+}
+
+/// The maps' values at one pixel (`None`: no value there).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Readout {
+    pub gt: Option<f32>,
+    pub sparse: Option<f32>,
+    /// The base D.
+    pub base: Option<f32>,
+    /// Each shown run's, in the order of the columns.
+    pub runs: Vec<RunReadout>,
+}
+
+/// One shown run's values at the pixel.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunReadout {
+    pub expansion: crate::expand::ExpansionId,
+    pub g_exp: Option<f32>,
+    /// C (Eq. 2).
+    pub confidence: Option<f32>,
+    /// D_out.
+    pub output: Option<f32>,
+    /// |D_out − GT|.
+    pub error: Option<f32>,
+}
+
+impl RunReadout {
+    /// The run's rows: (name, value), in the readout's order.
+    pub fn rows(&self) -> [(&'static str, Option<f32>); 4] {
+        [
+            ("G_exp", self.g_exp),
+            ("C", self.confidence),
+            ("D_out", self.output),
+            ("|error|", self.error),
+        ]
+    }
+}
+
+impl Readout {
+    /// The scene's rows: (name, value).
+    pub fn scene_rows(&self) -> [(&'static str, Option<f32>); 3] {
+        [("GT", self.gt), ("sparse", self.sparse), ("D", self.base)]
+    }
+
+    /// Every row as one list, a run's rows named by its method where several runs show
+    /// (`C s3`).
+    pub fn rows(&self) -> Vec<(String, Option<f32>)> {
+        let named = self.runs.len() > 1;
+        let mut out: Vec<(String, Option<f32>)> = self
+            .scene_rows()
+            .iter()
+            .map(|(n, v)| (n.to_string(), *v))
+            .collect();
+        for r in &self.runs {
+            for (n, v) in r.rows() {
+                let name = if named {
+                    format!("{n} {}", r.expansion.as_str())
+                } else {
+                    n.to_string()
+                };
+                out.push((name, v));
+            }
+        }
+        out
     }
 }

@@ -226,6 +226,8 @@ pub enum Command {
     /// Evaluates the browser's frames in the background with the current settings.
     EvaluateDataset,
     CancelDataset,
+    /// Forgets the file reads and writes in flight (a dataset being opened, an export).
+    CancelFiles,
     ShowDataset(bool),
     /// The guidance the browser's table shows.
     DatasetGuidance(GuidanceId),

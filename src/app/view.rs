@@ -67,7 +67,7 @@ pub fn map_view_ui(
     tf: &mut Transform,
     cross: Option<(usize, usize)>,
     slot: u64,
-    marks: Option<&super::inspector::Marks>,
+    marks: Option<&super::marks::Marks>,
 ) -> ViewEvents {
     let (rect, resp) = ui.allocate_exact_size(size, Sense::click_and_drag());
     // The view's title is its accessible name (screen readers, and the tests' queries), with
@@ -165,7 +165,7 @@ pub fn map_view_ui(
         );
     }
     if let Some(m) = marks {
-        super::inspector::paint(&painter, img_rect, scale, m);
+        super::marks::paint(&painter, img_rect, scale, m);
     }
     let bg = Color32::from_rgba_unmultiplied(0, 0, 0, 170);
     let galley = painter.layout_no_wrap(

@@ -241,233 +241,321 @@ fn load(status: &Status, spec: &LoadSpec) -> Result<(Scene, SparseSignal), Strin
     r.map_err(|e| describe_for_people(&e))
 }
 
+/// A fit of S³ to the served scene: where to write it, the model to start from, the steps.
+#[cfg(feature = "train")]
+type FitJob = (std::path::PathBuf, Option<std::path::PathBuf>, usize);
+
+/// What the worker still has to do for the scene it serves, latest request first.
+#[derive(Default)]
+struct Pending {
+    load: Option<Box<LoadSpec>>,
+    runs: VecDeque<RunKey>,
+    slice: Option<(RunKey, usize, usize)>,
+    explain: Option<(Vec<RunKey>, usize, usize)>,
+    sweep: Option<SweepSpec>,
+    #[cfg(feature = "train")]
+    fit: Option<FitJob>,
+}
+
+impl Pending {
+    fn idle(&self) -> bool {
+        #[cfg(feature = "train")]
+        let fit = self.fit.is_some();
+        #[cfg(not(feature = "train"))]
+        let fit = false;
+        self.runs.is_empty()
+            && self.slice.is_none()
+            && self.sweep.is_none()
+            && self.explain.is_none()
+            && !fit
+    }
+
+    /// Files request `r` for the scene loaded with `spec`; a newer request of a kind replaces
+    /// the older one.
+    fn take(&mut self, r: Request, spec: &LoadSpec) {
+        match r {
+            Request::Load(spec) => self.load = Some(spec),
+            Request::Runs(keys) => self.runs = keys.into(),
+            Request::Slice { key, row, x } => self.slice = Some((key, row, x)),
+            Request::Explain { keys, x, y } => self.explain = Some((keys, x, y)),
+            Request::Sweep {
+                densities,
+                expansions,
+                guidance,
+                params,
+            } => {
+                self.sweep = Some(SweepSpec {
+                    densities,
+                    seed: spec.seed,
+                    expansions,
+                    guidance: vec![guidance],
+                    config: PipelineConfig {
+                        expand: params,
+                        ..spec.config.clone()
+                    },
+                })
+            }
+            #[cfg(feature = "train")]
+            Request::Fit { out, model, steps } => self.fit = Some((out, model, steps)),
+        }
+    }
+}
+
+/// A loaded scene that the worker serves until another one loads.
+struct Served<'a> {
+    ev: Evaluator,
+    scene: Arc<Scene>,
+    signal: Arc<SparseSignal>,
+    spec: LoadSpec,
+    generation: u64,
+    status: &'a Status,
+    send: &'a dyn Fn(Response),
+}
+
+/// Why serving a scene ended.
+enum Ended {
+    /// Another scene loaded.
+    Next(Box<(Scene, SparseSignal, LoadSpec)>),
+    /// The app hung up.
+    Quit,
+}
+
 fn serve(rx: Receiver<Request>, tx: Sender<Response>, status: Status, wake: impl Fn()) {
     let send = |r: Response| {
         let _ = tx.send(r);
         wake();
     };
     let mut generation = 0u64;
-    let mut next: Option<(Scene, SparseSignal, LoadSpec)> = None;
+    let mut next: Option<Box<(Scene, SparseSignal, LoadSpec)>> = None;
     loop {
         // Wait for a scene that loads.
         let (scene, signal, spec) = match next.take() {
-            Some(n) => n,
+            Some(n) => *n,
             None => match rx.recv() {
-                Ok(Request::Load(spec)) => {
-                    let r = load(&status, &spec);
-                    match r {
-                        Ok((sc, sg)) => (sc, sg, *spec),
-                        Err(e) => {
-                            send(Response::Failed(e));
-                            continue;
-                        }
-                    }
-                }
-                Ok(_) => continue,
-                Err(_) => return,
-            },
-        };
-        set(&status, Some("stereo matching"));
-        let (scene, signal) = (Arc::new(scene), Arc::new(signal));
-        let ev = guarded("preparing the scene", || {
-            Evaluator::new(scene.clone(), signal.clone(), &spec.config)
-        });
-        set(&status, None);
-        let ev = match ev {
-            Ok(ev) => ev,
-            Err(e) => {
-                send(Response::Failed(describe_for_people(&e)));
-                continue;
-            }
-        };
-        generation += 1;
-        let (shared_scene, shared_signal) = (scene.clone(), signal.clone());
-        let regions = ev.regions().cloned();
-        let report = ev.report(&spec.config.expand, Vec::new());
-        send(Response::Loaded(Box::new(Loaded {
-            generation,
-            sparse_map: signal.to_map(),
-            info: ev.scene_info(),
-            signal_info: report.sparse.clone(),
-            base: ev.base().cloned().zip(report.base.clone()),
-            regions,
-            display_range: ev.display_range(),
-            guidances: ev.available_guidance(),
-            spec: spec.clone(),
-            scene: shared_scene,
-            signal: shared_signal,
-        })));
-        // Serve this scene until another one loads: a clicked pixel's slices first, then the
-        // wanted runs in order; requests that arrive meanwhile update both.
-        let mut runs: VecDeque<RunKey> = VecDeque::new();
-        let mut slice: Option<(RunKey, usize, usize)> = None;
-        let mut explain: Option<(Vec<RunKey>, usize, usize)> = None;
-        let mut sweep: Option<SweepSpec> = None;
-        #[cfg(feature = "train")]
-        let mut fit: Option<(std::path::PathBuf, Option<std::path::PathBuf>, usize)> = None;
-        #[cfg(not(feature = "train"))]
-        let fit: Option<()> = None;
-        loop {
-            let idle = runs.is_empty()
-                && slice.is_none()
-                && sweep.is_none()
-                && explain.is_none()
-                && fit.is_none();
-            let first = if idle {
-                match rx.recv() {
-                    Ok(r) => Some(r),
-                    Err(_) => return,
-                }
-            } else {
-                None
-            };
-            let mut load_next: Option<Box<LoadSpec>> = None;
-            let mut take = |r: Request| match r {
-                Request::Load(spec) => load_next = Some(spec),
-                Request::Runs(keys) => runs = keys.into(),
-                Request::Slice { key, row, x } => slice = Some((key, row, x)),
-                Request::Explain { keys, x, y } => explain = Some((keys, x, y)),
-                Request::Sweep {
-                    densities,
-                    expansions,
-                    guidance,
-                    params,
-                } => {
-                    sweep = Some(SweepSpec {
-                        densities,
-                        seed: spec.seed,
-                        expansions,
-                        guidance: vec![guidance],
-                        config: PipelineConfig {
-                            expand: params,
-                            ..spec.config.clone()
-                        },
-                    })
-                }
-                #[cfg(feature = "train")]
-                Request::Fit { out, model, steps } => fit = Some((out, model, steps)),
-            };
-            if let Some(r) = first {
-                take(r);
-            }
-            loop {
-                match rx.try_recv() {
-                    Ok(r) => take(r),
-                    Err(TryRecvError::Empty) => break,
-                    Err(TryRecvError::Disconnected) => return,
-                }
-            }
-            if let Some(spec) = load_next {
-                let r = load(&status, &spec);
-                match r {
-                    Ok((sc, sg)) => {
-                        next = Some((sc, sg, *spec));
-                        break;
-                    }
+                Ok(Request::Load(spec)) => match load(&status, &spec) {
+                    Ok((sc, sg)) => (sc, sg, *spec),
                     Err(e) => {
                         send(Response::Failed(e));
                         continue;
                     }
+                },
+                Ok(_) => continue,
+                Err(_) => return,
+            },
+        };
+        let Some(served) = open(scene, signal, spec, &mut generation, &status, &send) else {
+            continue;
+        };
+        match served.serve(&rx) {
+            Ended::Next(n) => next = Some(n),
+            Ended::Quit => return,
+        }
+    }
+}
+
+/// Prepares a loaded scene (the matcher runs here) and tells the app; `None` if that failed
+/// (the app was told why).
+fn open<'a>(
+    scene: Scene,
+    signal: SparseSignal,
+    spec: LoadSpec,
+    generation: &mut u64,
+    status: &'a Status,
+    send: &'a dyn Fn(Response),
+) -> Option<Served<'a>> {
+    set(status, Some("stereo matching"));
+    let (scene, signal) = (Arc::new(scene), Arc::new(signal));
+    let ev = guarded("preparing the scene", || {
+        Evaluator::new(scene.clone(), signal.clone(), &spec.config)
+    });
+    set(status, None);
+    let ev = match ev {
+        Ok(ev) => ev,
+        Err(e) => {
+            send(Response::Failed(describe_for_people(&e)));
+            return None;
+        }
+    };
+    *generation += 1;
+    let report = ev.report(&spec.config.expand, Vec::new());
+    send(Response::Loaded(Box::new(Loaded {
+        generation: *generation,
+        sparse_map: signal.to_map(),
+        info: ev.scene_info(),
+        signal_info: report.sparse.clone(),
+        base: ev.base().cloned().zip(report.base.clone()),
+        regions: ev.regions().cloned(),
+        display_range: ev.display_range(),
+        guidances: ev.available_guidance(),
+        spec: spec.clone(),
+        scene: scene.clone(),
+        signal: signal.clone(),
+    })));
+    Some(Served {
+        ev,
+        scene,
+        signal,
+        spec,
+        generation: *generation,
+        status,
+        send,
+    })
+}
+
+impl Served<'_> {
+    /// Serves this scene until another one loads: a clicked pixel's explanation and slices
+    /// first, then a fit or a sweep, then the wanted runs in order; requests that arrive
+    /// meanwhile update them.
+    fn serve(&self, rx: &Receiver<Request>) -> Ended {
+        let mut todo = Pending::default();
+        loop {
+            if todo.idle() {
+                match rx.recv() {
+                    Ok(r) => todo.take(r, &self.spec),
+                    Err(_) => return Ended::Quit,
                 }
             }
-            if let Some((keys, x, y)) = explain.take() {
-                set(&status, Some("inspecting the pixel"));
-                let items = keys
-                    .into_iter()
-                    .map(|k| {
-                        let r = guarded("the contribution inspector", || {
-                            ev.explain(k.expansion, &k.params, x, y)
-                        });
-                        (k, r.map_err(|e| describe_for_people(&e)))
-                    })
-                    .collect();
-                set(&status, None);
-                send(Response::Explain {
-                    generation,
-                    x,
-                    y,
-                    items,
-                });
-                continue;
-            }
-            if let Some((key, row, x)) = slice.take() {
-                set(&status, Some("cost-volume slices"));
-                let r = guarded("the cost-volume slices", || {
-                    ev.slices(key.expansion, &key.params, row, x)
-                });
-                set(&status, None);
-                match r {
-                    Ok(s) => send(Response::Slice {
-                        generation,
-                        slices: Box::new(s),
-                    }),
-                    Err(e) => send(Response::Failed(describe_for_people(&e))),
+            loop {
+                match rx.try_recv() {
+                    Ok(r) => todo.take(r, &self.spec),
+                    Err(TryRecvError::Empty) => break,
+                    Err(TryRecvError::Disconnected) => return Ended::Quit,
                 }
-                continue;
             }
-            #[cfg(feature = "train")]
-            if let Some((out, model, steps)) = fit.take() {
-                let what = "fitting S³ to this scene".to_string();
-                let control = start(&status, what, FIT_ID.into(), "steps");
-                let r = guarded("fitting S³", || {
-                    let fit = crate::learn::data::Fit {
-                        out: &out,
-                        model,
-                        steps,
-                        seed: spec.seed,
-                    };
-                    crate::learn::data::fit_scene(&scene, &signal, &fit, &control)
-                });
-                set(&status, None);
-                match r {
-                    Ok(report) => send(Response::Fitted {
-                        generation,
-                        path: out,
-                        report,
-                    }),
-                    Err(crate::Error::Cancelled) => {}
-                    Err(e) => send(Response::Failed(format!(
-                        "fit S³: {}",
-                        describe_for_people(&e)
-                    ))),
+            if let Some(spec) = todo.load.take() {
+                match load(self.status, &spec) {
+                    Ok((sc, sg)) => return Ended::Next(Box::new((sc, sg, *spec))),
+                    Err(e) => {
+                        (self.send)(Response::Failed(e));
+                        continue;
+                    }
                 }
-                continue;
             }
-            if let Some(sw) = sweep.take() {
-                let control = start(&status, "density sweep".into(), SWEEP_ID.into(), "runs");
-                let r = guarded("the density sweep", || {
-                    crate::sweep::run(&scene, &sw, &control, &mut |_| {})
-                });
-                set(&status, None);
-                match r {
-                    Ok(rows) => send(Response::Sweep { generation, rows }),
-                    Err(crate::Error::Cancelled) => {}
-                    Err(e) => send(Response::Failed(format!("sweep: {e}"))),
-                }
-                continue;
-            }
-            let Some(key) = runs.pop_front() else {
-                continue;
-            };
-            let what = format!("{} × {}", key.expansion.as_str(), key.guidance.as_str());
-            let control = start(&status, what, key.id(), "patches");
-            let r = guarded("a run", || {
-                ev.run_with(key.expansion, key.guidance, &key.params, &control)
-            });
-            set(&status, None);
-            match r {
-                Ok(output) => send(Response::Run {
-                    generation,
-                    key,
-                    output: Box::new(output),
-                }),
-                Err(crate::Error::Cancelled) => send(Response::Cancelled { generation, key }),
-                Err(e) => send(Response::RunFailed {
-                    generation,
-                    key,
-                    error: describe_for_people(&e),
-                }),
+            if let Some((keys, x, y)) = todo.explain.take() {
+                self.explain(keys, x, y);
+            } else if let Some((key, row, x)) = todo.slice.take() {
+                self.slice(key, row, x);
+            } else if let Some(job) = self.take_fit(&mut todo) {
+                self.fit(job);
+            } else if let Some(sw) = todo.sweep.take() {
+                self.sweep(&sw);
+            } else if let Some(key) = todo.runs.pop_front() {
+                self.run(key);
             }
         }
+    }
+
+    #[cfg(feature = "train")]
+    fn take_fit(&self, todo: &mut Pending) -> Option<FitJob> {
+        todo.fit.take()
+    }
+    #[cfg(not(feature = "train"))]
+    fn take_fit(&self, _: &mut Pending) -> Option<()> {
+        None
+    }
+
+    fn explain(&self, keys: Vec<RunKey>, x: usize, y: usize) {
+        set(self.status, Some("inspecting the pixel"));
+        let items = keys
+            .into_iter()
+            .map(|k| {
+                let r = guarded("the contribution inspector", || {
+                    self.ev.explain(k.expansion, &k.params, x, y)
+                });
+                (k, r.map_err(|e| describe_for_people(&e)))
+            })
+            .collect();
+        set(self.status, None);
+        (self.send)(Response::Explain {
+            generation: self.generation,
+            x,
+            y,
+            items,
+        });
+    }
+
+    fn slice(&self, key: RunKey, row: usize, x: usize) {
+        set(self.status, Some("cost-volume slices"));
+        let r = guarded("the cost-volume slices", || {
+            self.ev.slices(key.expansion, &key.params, row, x)
+        });
+        set(self.status, None);
+        (self.send)(match r {
+            Ok(s) => Response::Slice {
+                generation: self.generation,
+                slices: Box::new(s),
+            },
+            Err(e) => Response::Failed(describe_for_people(&e)),
+        });
+    }
+
+    #[cfg(feature = "train")]
+    fn fit(&self, (out, model, steps): FitJob) {
+        let what = "fitting S³ to this scene".to_string();
+        let control = start(self.status, what, FIT_ID.into(), "steps");
+        let r = guarded("fitting S³", || {
+            let fit = crate::learn::train::Fit {
+                out: &out,
+                model,
+                steps,
+                seed: self.spec.seed,
+            };
+            crate::learn::train::fit_scene(&self.scene, &self.signal, &fit, &control)
+        });
+        set(self.status, None);
+        match r {
+            Ok(report) => (self.send)(Response::Fitted {
+                generation: self.generation,
+                path: out,
+                report,
+            }),
+            Err(crate::Error::Cancelled) => {}
+            Err(e) => (self.send)(Response::Failed(format!(
+                "fit S³: {}",
+                describe_for_people(&e)
+            ))),
+        }
+    }
+    #[cfg(not(feature = "train"))]
+    fn fit(&self, _: ()) {}
+
+    fn sweep(&self, sw: &SweepSpec) {
+        let control = start(self.status, "density sweep".into(), SWEEP_ID.into(), "runs");
+        let r = guarded("the density sweep", || {
+            crate::sweep::run(&self.scene, sw, &control, &mut |_| {})
+        });
+        set(self.status, None);
+        match r {
+            Ok(rows) => (self.send)(Response::Sweep {
+                generation: self.generation,
+                rows,
+            }),
+            Err(crate::Error::Cancelled) => {}
+            Err(e) => (self.send)(Response::Failed(format!("sweep: {e}"))),
+        }
+    }
+
+    fn run(&self, key: RunKey) {
+        let what = format!("{} × {}", key.expansion.as_str(), key.guidance.as_str());
+        let control = start(self.status, what, key.id(), "patches");
+        let r = guarded("a run", || {
+            self.ev
+                .run_with(key.expansion, key.guidance, &key.params, &control)
+        });
+        set(self.status, None);
+        let generation = self.generation;
+        (self.send)(match r {
+            Ok(output) => Response::Run {
+                generation,
+                key,
+                output: Box::new(output),
+            },
+            Err(crate::Error::Cancelled) => Response::Cancelled { generation, key },
+            Err(e) => Response::RunFailed {
+                generation,
+                key,
+                error: describe_for_people(&e),
+            },
+        });
     }
 }

@@ -7,13 +7,13 @@ use anyhow::Result;
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 
-use super::{pipeline_config, EvalArgs, StereoArgs};
+use super::{FrameArgs, PipelineArgs};
 use crate::control::Control;
 use crate::dataset::{self, FrameFilter, Kind, Overrides};
 use crate::evaluate::store::{self, DatasetEntry, Manifest, Store};
 use crate::evaluate::summary::{metrics_of, Method, Region};
 use crate::evaluate::{self, FrameResult, Plan, Shard};
-use crate::expand::{ExpandArgs, ExpansionId};
+use crate::expand::ExpansionId;
 use crate::guide::GuidanceId;
 use crate::scene::Representation;
 use crate::signal::SampleSpec;
@@ -89,37 +89,17 @@ pub struct EvalRunArgs {
     /// The region the summary is computed over.
     #[arg(long, value_enum, default_value_t = Region::All)]
     pub region: Region,
-    /// Every frame's PNG GT scale (value = raw / scale), overriding the layout's.
-    #[arg(long)]
-    pub gt_scale: Option<f32>,
     /// What every frame's GT holds, overriding the layout's.
     #[arg(long, value_enum)]
     pub gt_kind: Option<Representation>,
-    /// One calibration for every frame (Middlebury calib.txt, KITTI calib, a 3×3 K).
-    #[arg(long)]
-    pub calib: Option<PathBuf>,
-    /// Focal length, px, for every frame (with --baseline, or overriding the calib's).
-    #[arg(long)]
-    pub focal: Option<f64>,
-    /// Stereo baseline, m, for every frame.
-    #[arg(long)]
-    pub baseline: Option<f64>,
-    /// Resize every frame by this factor.
-    #[arg(long)]
-    pub scale: Option<f64>,
-    /// Largest disparity for every frame (default: each frame's calib ndisp, else its GT's maximum).
-    #[arg(long)]
-    pub max_disp: Option<u32>,
+    #[command(flatten)]
+    pub frame_args: FrameArgs,
     /// A folder of base estimates D for output guidance, one per frame named by its id
     /// (`<id>.pfm`, `.npy`, `.npz` or `.png`): how RGB-D sets get a D.
     #[arg(long)]
     pub base_dir: Option<PathBuf>,
     #[command(flatten)]
-    pub expand: ExpandArgs,
-    #[command(flatten)]
-    pub eval: EvalArgs,
-    #[command(flatten)]
-    pub stereo: StereoArgs,
+    pub pipeline: PipelineArgs,
 }
 
 /// Some frames could not be evaluated: the others were, and every output was written. Exit
@@ -164,19 +144,9 @@ fn print_summary(dir: &std::path::Path) {
     }
 }
 
-fn run(a: EvalRunArgs) -> Result<()> {
-    let out = a
-        .out
-        .clone()
-        .ok_or_else(|| crate::Error::param("out", "give the output folder"))?;
-    if a.jobs == 0 || a.jobs > 256 {
-        return Err(crate::Error::param("jobs", "must be in 1..=256").into());
-    }
-    // Wrong for every frame: said once, before any is loaded.
-    if a.max_disp == Some(0) {
-        return Err(crate::Error::param("max_disp", "must be at least 1").into());
-    }
-    let config = pipeline_config(&a.expand, &a.eval, &a.stereo);
+/// The runs `a` asks for: expansions and guidances in the registries' order, seeds once each.
+fn plan_of(a: &EvalRunArgs) -> Result<Plan> {
+    let config = a.pipeline.config();
     let mut expansions = if a.expansions.is_empty() {
         crate::expand::all().to_vec()
     } else {
@@ -202,23 +172,16 @@ fn run(a: EvalRunArgs) -> Result<()> {
         seeds,
     };
     plan.validate()?;
+    Ok(plan)
+}
 
-    let overrides = Overrides {
-        gt_scale: a.gt_scale,
-        gt_kind: a.gt_kind,
-        calib: a.calib.clone(),
-        focal: a.focal,
-        baseline: a.baseline,
-        scale: a.scale,
-        max_disp: a.max_disp,
-        base_dir: a.base_dir.clone(),
-    };
-    let mut datasets = Vec::new();
+/// The datasets of `a`'s roots (two roots of the same folder name stay apart), their frames
+/// filtered by `--frames`.
+fn datasets_of(a: &EvalRunArgs, overrides: &Overrides) -> Result<Vec<dataset::Dataset>> {
+    let mut datasets: Vec<dataset::Dataset> = Vec::new();
     for root in &a.roots {
-        let mut d = dataset::open(root, a.kind, &overrides)?;
-        // Two roots of the same folder name stay apart.
-        let taken =
-            |n: &str, ds: &[dataset::Dataset]| ds.iter().any(|x: &dataset::Dataset| x.name == n);
+        let mut d = dataset::open(root, a.kind, overrides)?;
+        let taken = |n: &str, ds: &[dataset::Dataset]| ds.iter().any(|x| x.name == n);
         if taken(&d.name, &datasets) {
             let mut i = 2;
             while taken(&format!("{}-{i}", d.name), &datasets) {
@@ -231,17 +194,19 @@ fn run(a: EvalRunArgs) -> Result<()> {
     if let Some(f) = &a.frames {
         FrameFilter::parse(f)?.select(&mut datasets)?;
     }
-    let all = evaluate::jobs(&datasets);
-    if all.is_empty() {
-        return Err(crate::Error::param("frames", "no frame of the datasets matches").into());
-    }
-    let jobs = match a.shard {
-        Some(s) => s.take(all),
-        None => all,
-    };
-    // What `--resume` and `merge` compare: every setting of the runs and of the frames, and
-    // the frames themselves.
-    let manifest = Manifest::new(
+    Ok(datasets)
+}
+
+/// What `--resume` and `merge` compare: every setting of the runs and of the frames, and the
+/// frames themselves.
+fn manifest_of(
+    plan: &Plan,
+    overrides: &Overrides,
+    datasets: &[dataset::Dataset],
+    jobs: &[evaluate::Job],
+    shard: Option<Shard>,
+) -> Manifest {
+    Manifest::new(
         serde_json::json!({"runs": plan.record(), "frames": overrides}),
         datasets
             .iter()
@@ -258,8 +223,43 @@ fn run(a: EvalRunArgs) -> Result<()> {
                 )
             })
             .collect(),
-        a.shard,
-    );
+        shard,
+    )
+}
+
+fn run(a: EvalRunArgs) -> Result<()> {
+    let out = a
+        .out
+        .clone()
+        .ok_or_else(|| crate::Error::param("out", "give the output folder"))?;
+    if a.jobs == 0 || a.jobs > 256 {
+        return Err(crate::Error::param("jobs", "must be in 1..=256").into());
+    }
+    // Wrong for every frame: said once, before any is loaded.
+    if a.frame_args.max_disp == Some(0) {
+        return Err(crate::Error::param("max_disp", "must be at least 1").into());
+    }
+    let plan = plan_of(&a)?;
+    let overrides = Overrides {
+        gt_scale: a.frame_args.gt_scale,
+        gt_kind: a.gt_kind,
+        calib: a.frame_args.calib.clone(),
+        focal: a.frame_args.focal,
+        baseline: a.frame_args.baseline,
+        scale: a.frame_args.scale,
+        max_disp: a.frame_args.max_disp,
+        base_dir: a.base_dir.clone(),
+    };
+    let datasets = datasets_of(&a, &overrides)?;
+    let all = evaluate::jobs(&datasets);
+    if all.is_empty() {
+        return Err(crate::Error::param("frames", "no frame of the datasets matches").into());
+    }
+    let jobs = match a.shard {
+        Some(s) => s.take(all),
+        None => all,
+    };
+    let manifest = manifest_of(&plan, &overrides, &datasets, &jobs, a.shard);
     let store = Store::open(&out, manifest, a.resume)?;
     let done = if a.resume {
         store.done()?

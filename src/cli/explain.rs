@@ -3,9 +3,40 @@
 //! the GT; the Eq. 1 sums, G_exp, C, GT, error) and a zoomed PNG of the neighbourhood with the
 //! sources drawn.
 
+use super::args::{EvalArgs, SceneArgs};
 use super::*;
 use crate::expand::explain::Explanation;
 use crate::export::figure::render_explanation;
+
+#[derive(Args, Debug)]
+pub struct ExplainArgs {
+    #[command(flatten)]
+    pub scene: SceneArgs,
+    /// The pixel's column.
+    #[arg(long)]
+    pub x: usize,
+    /// The pixel's row.
+    #[arg(long)]
+    pub y: usize,
+    /// Expansions, comma-separated (default: all).
+    #[arg(long, value_enum, value_delimiter = ',')]
+    pub expansions: Vec<ExpansionId>,
+    /// Output folder (created if missing).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Half-size (px) of the neighbourhood the PNG shows (any size: cut at the image's
+    /// borders).
+    #[arg(long, default_value_t = 12)]
+    pub window: usize,
+    /// Screen pixels per image pixel in the PNG: clamped to 1..=64, and lowered (down to 1)
+    /// to keep the PNG within 4096 px a side.
+    #[arg(long, default_value_t = 16)]
+    pub zoom: u32,
+    #[command(flatten)]
+    pub expand: ExpandArgs,
+    #[command(flatten)]
+    pub eval: EvalArgs,
+}
 
 pub(super) fn explain(a: ExplainArgs) -> Result<()> {
     // Expansion only: no matcher, no guidance.

@@ -1,13 +1,40 @@
 //! `superdense slice`: cost-volume slices along a row and cost curves at a pixel.
 
+use super::args::{SceneArgs, StereoArgs};
 use super::*;
+use crate::guide::GuideArgs;
+
+#[derive(Args, Debug)]
+pub struct SliceArgs {
+    #[command(flatten)]
+    pub scene: SceneArgs,
+    /// Image row of the x–d slices.
+    #[arg(long)]
+    pub row: usize,
+    /// Pixel of the cost curves (default: the middle of the row).
+    #[arg(long)]
+    pub x: Option<usize>,
+    /// The expansion that drives the S³-guided volume.
+    #[arg(long, value_enum, default_value_t = crate::expand::adhoc::ID)]
+    pub expansion: ExpansionId,
+    /// Output folder (created if missing).
+    #[arg(long)]
+    pub out: PathBuf,
+    #[command(flatten)]
+    pub expand: ExpandArgs,
+    #[command(flatten)]
+    pub stereo: StereoArgs,
+    /// Every guidance's own flags (GSM's --gsm-*, GDC's --gdc-*), from the registry.
+    #[command(flatten)]
+    pub guide: GuideArgs,
+}
 
 pub(super) fn slice(a: SliceArgs) -> Result<()> {
     let config = PipelineConfig {
         expand: a.expand.config.clone(),
         eval: EvalParams::default(),
         stereo: Some(a.stereo.params().unwrap_or_default()),
-        guide: a.stereo.guide.config.clone(),
+        guide: a.guide.config.clone(),
     };
     config.validate()?;
     let (scene, signal) = a.scene.load()?;

@@ -1,9 +1,34 @@
 //! `superdense sweep`: error against sparse density (paper Fig. 7).
 
+use super::args::{PipelineArgs, SceneArgs};
 use super::*;
 
+#[derive(Args, Debug, Clone)]
+pub struct SweepArgs {
+    #[command(flatten)]
+    pub scene: SceneArgs,
+    /// Uniform densities (fractions of the valid GT pixels), comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "0.002,0.005,0.01,0.03,0.05,0.15"
+    )]
+    pub densities: Vec<f64>,
+    /// Guidance, comma-separated.
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "gsm")]
+    pub guidance: Vec<GuidanceId>,
+    /// Expansions, comma-separated (default: all).
+    #[arg(long, value_enum, value_delimiter = ',')]
+    pub expansions: Vec<ExpansionId>,
+    /// Output folder (created if missing).
+    #[arg(long)]
+    pub out: PathBuf,
+    #[command(flatten)]
+    pub pipeline: PipelineArgs,
+}
+
 pub(super) fn sweep(a: SweepArgs) -> Result<()> {
-    use crate::export::plot::{panels_png, Panel, Series};
+    use crate::export::plot::panels_png;
     if a.scene.sample.is_some() || a.scene.sparse.is_some() || a.scene.lidar.is_some() {
         anyhow::bail!("sweep draws its own uniform signals: drop --sample/--sparse/--lidar");
     }
@@ -16,7 +41,7 @@ pub(super) fn sweep(a: SweepArgs) -> Result<()> {
             a.expansions.clone()
         },
         guidance: a.guidance.clone(),
-        config: pipeline_config(&a.expand, &a.eval, &a.stereo),
+        config: a.pipeline.config(),
     };
     spec.validate()?;
     let scene = Arc::new(load_scene(&a.scene.spec())?);
@@ -39,8 +64,6 @@ pub(super) fn sweep(a: SweepArgs) -> Result<()> {
         .to_vec(),
         rows: Vec::new(),
     };
-    // (guidance, expansion) → (density, Avg, bad-3); the matcher alone as a reference line.
-    type Line = ((String, String), Vec<(f64, f64, f64)>);
     let mut lines: Vec<Line> = Vec::new();
     let bar = ProgressBar::new(spec.runs() as u64);
     bar.set_style(
@@ -83,6 +106,26 @@ pub(super) fn sweep(a: SweepArgs) -> Result<()> {
         }
     })?;
     bar.finish_and_clear();
+    let panels = panels(&a, &scene, &lines);
+    panels_png(&stage.path("sweep.png"), &panels, 760, 520)?;
+    write_atomic(&stage.path("sweep.csv"), table.csv().as_bytes())?;
+    write_atomic(&stage.path("sweep.md"), table.markdown().as_bytes())?;
+    stage.commit()?;
+    println!("{}", table.markdown());
+    eprintln!(
+        "wrote sweep.csv, sweep.md, sweep.png into {}",
+        a.out.display()
+    );
+    Ok(())
+}
+
+/// One line of the figure: (guidance, expansion) → (density, Avg, bad-3); the matcher alone is
+/// the reference line.
+type Line = ((String, String), Vec<(f64, f64, f64)>);
+
+/// The figure's two panels: Avg and bad-3 against density, one line per method.
+fn panels(a: &SweepArgs, scene: &Scene, lines: &[Line]) -> [crate::export::plot::Panel; 2] {
+    use crate::export::plot::{Panel, Series};
     let series = |pick: fn(&(f64, f64, f64)) -> f64| -> Vec<Series> {
         lines
             .iter()
@@ -105,7 +148,7 @@ pub(super) fn sweep(a: SweepArgs) -> Result<()> {
     } else {
         "m"
     };
-    let panels = [
+    [
         Panel {
             title: format!(
                 "{}: Avg error vs density ({})",
@@ -124,15 +167,5 @@ pub(super) fn sweep(a: SweepArgs) -> Result<()> {
             series: series(|p| p.2),
             log_x: true,
         },
-    ];
-    panels_png(&stage.path("sweep.png"), &panels, 760, 520)?;
-    write_atomic(&stage.path("sweep.csv"), table.csv().as_bytes())?;
-    write_atomic(&stage.path("sweep.md"), table.markdown().as_bytes())?;
-    stage.commit()?;
-    println!("{}", table.markdown());
-    eprintln!(
-        "wrote sweep.csv, sweep.md, sweep.png into {}",
-        a.out.display()
-    );
-    Ok(())
+    ]
 }

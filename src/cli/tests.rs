@@ -42,10 +42,14 @@ fn a_registered_method_is_a_cli_choice_with_its_flags() {
         panic!("not run");
     };
     assert_eq!(a.expansion, crate::expand::probe::ID);
-    let p: crate::expand::probe::ProbeParams =
-        a.expand.config.get(crate::expand::probe::ID).unwrap();
+    let p: crate::expand::probe::ProbeParams = a
+        .pipeline
+        .expand
+        .config
+        .get(crate::expand::probe::ID)
+        .unwrap();
     assert_eq!(p.confidence, 0.75);
-    assert!(a.expand.explicit);
+    assert!(a.pipeline.expand.explicit);
     // A bad value is refused naming the flag.
     let e = anyhow::Error::from(crate::Error::param("probe_confidence", "must be in (0, 1]"));
     assert_eq!(message(&e), "--probe-confidence: must be in (0, 1]");

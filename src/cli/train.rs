@@ -1,6 +1,127 @@
 //! `superdense train`: the S³ recipe (feature `train`).
 
+use super::args::parse_window;
 use super::*;
+
+#[derive(Args, Debug, Clone)]
+pub struct TrainArgs {
+    /// The ONNX file to write.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// The network: `unet2`, the patch U-Net (contract 1), or `enchead`, the points model
+    /// (contract 2: an encoder once per image and a light per-point head, for sample rate 1),
+    /// or `enchead-rel`, the points model whose head also weighs a patch down where another
+    /// point is nearer than its centre (channel nearest_distance).
+    #[arg(long, default_value = "unet2", value_parser = ["unet2", "enchead", "enchead-rel"])]
+    pub arch: String,
+    /// Channels at full resolution (4: the built-in default model; 8 and 16: the larger ones);
+    /// with `--arch enchead`, the encoder's feature channels k.
+    #[arg(long, default_value_t = 4)]
+    pub base: usize,
+    /// Patch side P (a multiple of 4).
+    #[arg(long, default_value_t = 16)]
+    pub patch: usize,
+    #[arg(long, default_value_t = 3000)]
+    pub steps: usize,
+    /// Stop after this many minutes even if --steps are not done (the steps done are recorded).
+    #[arg(long, default_value_t = 30.0)]
+    pub max_minutes: f64,
+    /// At most this many expanded points per step.
+    #[arg(long, default_value_t = 256)]
+    pub max_patches: usize,
+    #[arg(long, default_value_t = 1e-3)]
+    pub lr: f64,
+    /// λ1 of L_S3 (Eq. 5): weight of G_exp's own error (trains the relative confidences).
+    #[arg(long, default_value_t = 5.0)]
+    pub lambda1: f64,
+    /// λ2 of L_S3 (Eq. 5), px per unit of C: C stays high only where G_exp helps by more.
+    /// 0 by default: the paper needs it against excessive confidence while its backbone is
+    /// pretrained; here D is a fixed matcher, and any λ2 > 0 tipped the net into C ≡ 0.
+    #[arg(long, default_value_t = 0.0)]
+    pub lambda2: f64,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Synthetic scenes generated and drawn from.
+    #[arg(long, default_value_t = 400)]
+    pub scenes: usize,
+    /// Synthetic scene size, WxH.
+    #[arg(long, default_value = "192x144", value_parser = parse_window)]
+    pub size: (usize, usize),
+    /// Largest synthetic disparity, px.
+    #[arg(long, default_value_t = 24.0)]
+    pub max_disp: f32,
+    /// Share of nearly textureless layers in the synthetic scenes.
+    #[arg(long, default_value_t = 0.1)]
+    pub textureless: f32,
+    /// Share of the synthetic scenes with a road-like ground plane (recipe 2: --ground 0
+    /// --lidar 0 --clip 0).
+    #[arg(long, default_value_t = 0.5)]
+    pub ground: f32,
+    /// Share of the steps with a LiDAR-like signal: every k-th row (k in 2..=7), 5–60 % of each.
+    #[arg(long, default_value_t = 0.3)]
+    pub lidar: f32,
+    /// Clip the global gradient norm to this (0: off, as recipes 1 and 2). The norm is 2–5 on
+    /// most steps with spikes of 30–50; unclipped, one tipped recipe 3's first run to C ≡ 0.
+    #[arg(long, default_value_t = 5.0)]
+    pub clip: f64,
+    /// Keep the learning rate constant (no cosine decay to 0 over the run).
+    #[arg(long)]
+    pub constant_lr: bool,
+    /// Recipe 1: draw each step's patches from the whole scene (at most --max-patches), not
+    /// from a window where they overlap as densely as at inference (recipe 2, the default).
+    #[arg(long)]
+    pub no_window: bool,
+    /// Held-out synthetic scenes scored during and after training.
+    #[arg(long, default_value_t = 8)]
+    pub val_scenes: usize,
+    /// Score the held-out scenes every this many steps (0: only at the end).
+    #[arg(long, default_value_t = 1000)]
+    pub val_every: usize,
+    /// Weight of the GSM term (recipe 4; 0 = recipe 3): the log-likelihood of the true
+    /// disparity under the matcher's cost curve modulated by Eq. 7 with the step's C and G_exp.
+    #[arg(long, default_value_t = 0.0)]
+    pub gsm_loss: f64,
+    /// Real frames to train on beside the synthetic ones: a dataset root (any layout `eval`
+    /// reads) whose frames have a ground truth; repeat for more. Never an evaluation scene.
+    #[arg(long)]
+    pub real: Vec<PathBuf>,
+    /// Frames of the --real datasets kept for validation (ids or dataset/id, comma-separated):
+    /// scored during and after training, never trained on. The split goes into the model.
+    #[arg(long, value_delimiter = ',')]
+    pub val_frames: Vec<String>,
+    /// Share of the steps drawn from the real frames (and self-supervised scenes).
+    #[arg(long, default_value_t = 0.5)]
+    pub real_share: f32,
+    /// Fit to scenes without ground truth (a LiDAR scan, a sparse map): each step a random part
+    /// of a scene's own points is held out as the target of the rest. Starts from the built-in
+    /// model unless --init says otherwise; reports the error on 10 % of the points that training
+    /// never sees, before and after, beside nearest and ad-hoc.
+    #[arg(long, num_args = 1..)]
+    pub self_supervised: Vec<PathBuf>,
+    /// Share of a self-supervised scene's points held out as targets on each step.
+    #[arg(long, default_value_t = 0.2)]
+    pub holdout: f32,
+    /// The share of each step's points that are expanded, in (0, 1]; default: drawn from
+    /// U(0.1, 1) every step. Points models run at 1, so `--step-rate 1` trains them as they run.
+    #[arg(long)]
+    pub step_rate: Option<f64>,
+    /// Weight of the correctness term: binary cross-entropy of each patch pixel's confidence
+    /// against whether the patch's value is within τ (1 px; depth 5 %) of the truth there.
+    /// Default 0; with --self-supervised 1 from a patch model, 0 from a points model.
+    #[arg(long)]
+    pub bce: Option<f64>,
+    /// Start from this model's weights: a file, or `builtin` (the default with
+    /// --self-supervised). Its network size and P replace --base and --patch.
+    #[arg(long)]
+    pub init: Option<String>,
+    /// The network's input channels, comma-separated: r, g, b, gray, sparse_logratio,
+    /// sparse_mask, radius, color_distance (the model file lists them; S³ builds what it says).
+    /// Default: r,g,b,sparse_logratio,sparse_mask,radius; with `--arch enchead`
+    /// r,g,b,nearest_value (the only set it reads), with `enchead-rel`
+    /// r,g,b,nearest_value,nearest_distance.
+    #[arg(long, value_delimiter = ',')]
+    pub channels: Vec<String>,
+}
 
 /// A build without the training code says so (exit 2) rather than not building.
 #[cfg(not(feature = "train"))]

@@ -8,7 +8,7 @@ use crate::signal::{SparsePoint, SparseSignal};
 use crate::Map;
 
 /// Where a patch method puts its C_k values: the Eq. 1 / Eq. 2 [`Accumulator`] of a run, or the
-/// [`super::explain::Recorder`] that keeps one point's patch for the contribution inspector.
+/// contribution inspector's recorder (`explain::Recorder`), which keeps one point's patch.
 /// A method writes its per-point patch once, generic over the sink, so the inspector replays
 /// exactly the run's arithmetic.
 pub trait PatchSink {

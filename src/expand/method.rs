@@ -332,7 +332,10 @@ impl ExpandConfig {
         let common = id.method().map(|m| m.uses_common()).unwrap_or(true);
         let own = self.raw(id);
         if common {
-            format!("{id}|{:?}|{own}", self.common)
+            // The canonical JSON of the shared settings (fields in declaration order), as the
+            // method's own are: a key, not a debug print.
+            let common = serde_json::to_string(&self.common).unwrap_or_default();
+            format!("{id}|{common}|{own}")
         } else {
             format!("{id}|{own}")
         }
@@ -439,5 +442,25 @@ mod tests {
             c.raw(crate::expand::slic::ID),
             crate::expand::slic::METHOD.default_params()
         );
+    }
+
+    /// Every method's own flag carries the method's prefix (`--adhoc-threshold`, `--s3-model`),
+    /// its id the same with underscores, so flags of two methods never meet; `--radius` and
+    /// `--falloff` are the patch methods' common ones. Old spellings may stay as hidden aliases.
+    #[test]
+    fn every_flag_of_a_method_carries_its_prefix() {
+        for m in super::super::registry() {
+            let id = m.info().id.as_str();
+            let cmd = m.augment_args(clap::Command::new("t"));
+            for a in cmd.get_arguments() {
+                let long = a.get_long().unwrap_or_default();
+                assert!(
+                    long.starts_with(&format!("{}-", id.replace('_', "-")))
+                        && a.get_id().as_str().starts_with(&format!("{id}_")),
+                    "{id}: --{long} (id {}) lacks the method's prefix",
+                    a.get_id()
+                );
+            }
+        }
     }
 }

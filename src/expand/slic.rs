@@ -105,134 +105,15 @@ pub fn slic(img: &RgbImage, params: &SlicParams) -> Superpixels {
     } else {
         params.segments.min(n)
     };
-    let step = ((n as f32) / k as f32).sqrt().max(1.0);
-    // Grid of initial centres.
-    let gx = ((w as f32 / step).round() as usize).max(1);
-    let gy = ((h as f32 / step).round() as usize).max(1);
-    let (sx, sy) = (w as f32 / gx as f32, h as f32 / gy as f32);
-    let mut centres: Vec<Centre> = Vec::with_capacity(gx * gy);
-    for j in 0..gy {
-        for i in 0..gx {
-            let x = ((i as f32 + 0.5) * sx).min(w as f32 - 1.0);
-            let y = ((j as f32 + 0.5) * sy).min(h as f32 - 1.0);
-            let p = lab[y as usize * w + x as usize];
-            centres.push(Centre {
-                l: p[0],
-                a: p[1],
-                b: p[2],
-                x,
-                y,
-            });
-        }
-    }
-    let s = sx.max(sy);
+    let grid = Grid::new(w, h, k);
+    let mut centres = grid.centres(&lab);
+    let s = grid.sx.max(grid.sy);
     let spatial = (params.compactness / s).powi(2);
-    // Every pixel starts in the grid cell it lies in.
-    let mut labels: Vec<u32> = (0..n)
-        .map(|i| {
-            let (x, y) = (i % w, i / w);
-            let ci = ((x as f32 / sx) as usize).min(gx - 1);
-            let cj = ((y as f32 / sy) as usize).min(gy - 1);
-            (cj * gx + ci) as u32
-        })
-        .collect();
-    // Buckets of clusters by the grid cell (side s) of their current centre.
-    let bx = ((w as f32 / s).ceil() as usize).max(1);
-    let by = ((h as f32 / s).ceil() as usize).max(1);
+    let mut labels = grid.labels();
     for _ in 0..params.iterations {
-        let mut bucket_start = vec![0u32; bx * by + 1];
-        let cell_of = |c: &Centre| {
-            let i = ((c.x / s) as usize).min(bx - 1);
-            let j = ((c.y / s) as usize).min(by - 1);
-            j * bx + i
-        };
-        for c in &centres {
-            bucket_start[cell_of(c) + 1] += 1;
-        }
-        for i in 0..bx * by {
-            bucket_start[i + 1] += bucket_start[i];
-        }
-        let mut fill = bucket_start.clone();
-        let mut bucket = vec![0u32; centres.len()];
-        for (ki, c) in centres.iter().enumerate() {
-            let cell = cell_of(c);
-            bucket[fill[cell] as usize] = ki as u32;
-            fill[cell] += 1;
-        }
-        // Assignment: each pixel takes the nearest cluster whose ±S window holds it. Per row,
-        // only the clusters in the three bucket rows around it can reach it; each of those
-        // scans its own x-range of the row (the classic SLIC loop, restricted to one row).
-        labels.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
-            let cj = ((y as f32 / s) as usize).min(by - 1);
-            let yf = y as f32;
-            let lab_row = &lab[y * w..(y + 1) * w];
-            let mut best = vec![f32::INFINITY; w];
-            let first = bucket_start[cj.saturating_sub(1) * bx] as usize;
-            let last = bucket_start[((cj + 2).min(by)) * bx] as usize;
-            for &kk in &bucket[first..last] {
-                let c = &centres[kk as usize];
-                let dy = yf - c.y;
-                if dy.abs() > s {
-                    continue;
-                }
-                let x0 = (c.x - s).ceil().max(0.0) as usize;
-                let x1 = ((c.x + s).floor() as usize).min(w - 1);
-                let dyy = dy * dy * spatial;
-                for x in x0..=x1 {
-                    let p = lab_row[x];
-                    let dx = x as f32 - c.x;
-                    let (dl, da, db) = (p[0] - c.l, p[1] - c.a, p[2] - c.b);
-                    let d = dl * dl + da * da + db * db + dx * dx * spatial + dyy;
-                    if d < best[x] {
-                        best[x] = d;
-                        row[x] = kk;
-                    }
-                }
-            }
-        });
-        // Update: centres move to the mean of their pixels (empty clusters stay).
-        let sums = labels
-            .par_chunks(w * 16)
-            .enumerate()
-            .fold(
-                || vec![[0f64; 6]; centres.len()],
-                |mut acc, (chunk, ls)| {
-                    let base = chunk * w * 16;
-                    for (o, &l) in ls.iter().enumerate() {
-                        let i = base + o;
-                        let p = lab[i];
-                        let a = &mut acc[l as usize];
-                        a[0] += p[0] as f64;
-                        a[1] += p[1] as f64;
-                        a[2] += p[2] as f64;
-                        a[3] += (i % w) as f64;
-                        a[4] += (i / w) as f64;
-                        a[5] += 1.0;
-                    }
-                    acc
-                },
-            )
-            .reduce_with(|mut a, b| {
-                for (x, y) in a.iter_mut().zip(b) {
-                    for c in 0..6 {
-                        x[c] += y[c];
-                    }
-                }
-                a
-            })
-            .unwrap_or_default();
-        for (c, s) in centres.iter_mut().zip(sums) {
-            if s[5] > 0.0 {
-                let n = s[5];
-                *c = Centre {
-                    l: (s[0] / n) as f32,
-                    a: (s[1] / n) as f32,
-                    b: (s[2] / n) as f32,
-                    x: (s[3] / n) as f32,
-                    y: (s[4] / n) as f32,
-                };
-            }
-        }
+        let buckets = Buckets::new(&centres, s, w, h);
+        assign(&mut labels, &lab, &centres, &buckets, spatial, w);
+        update(&mut centres, &labels, &lab, w);
     }
     if params.enforce_connectivity {
         let min_size = ((n as f32 / centres.len() as f32) * 0.5) as usize;
@@ -244,6 +125,195 @@ pub fn slic(img: &RgbImage, params: &SlicParams) -> Superpixels {
             height: h,
             labels,
             count,
+        }
+    }
+}
+
+/// The grid of initial centres: `gx × gy` cells of `sx × sy` pixels for about `k` segments.
+struct Grid {
+    w: usize,
+    h: usize,
+    gx: usize,
+    gy: usize,
+    sx: f32,
+    sy: f32,
+}
+
+impl Grid {
+    fn new(w: usize, h: usize, k: usize) -> Grid {
+        let step = (((w * h) as f32) / k as f32).sqrt().max(1.0);
+        let gx = ((w as f32 / step).round() as usize).max(1);
+        let gy = ((h as f32 / step).round() as usize).max(1);
+        Grid {
+            w,
+            h,
+            gx,
+            gy,
+            sx: w as f32 / gx as f32,
+            sy: h as f32 / gy as f32,
+        }
+    }
+
+    /// A centre at the middle of every cell, with its pixel's colour.
+    fn centres(&self, lab: &[[f32; 3]]) -> Vec<Centre> {
+        let mut centres: Vec<Centre> = Vec::with_capacity(self.gx * self.gy);
+        for j in 0..self.gy {
+            for i in 0..self.gx {
+                let x = ((i as f32 + 0.5) * self.sx).min(self.w as f32 - 1.0);
+                let y = ((j as f32 + 0.5) * self.sy).min(self.h as f32 - 1.0);
+                let p = lab[y as usize * self.w + x as usize];
+                centres.push(Centre {
+                    l: p[0],
+                    a: p[1],
+                    b: p[2],
+                    x,
+                    y,
+                });
+            }
+        }
+        centres
+    }
+
+    /// Every pixel in the grid cell it lies in.
+    fn labels(&self) -> Vec<u32> {
+        (0..self.w * self.h)
+            .map(|i| {
+                let (x, y) = (i % self.w, i / self.w);
+                let ci = ((x as f32 / self.sx) as usize).min(self.gx - 1);
+                let cj = ((y as f32 / self.sy) as usize).min(self.gy - 1);
+                (cj * self.gx + ci) as u32
+            })
+            .collect()
+    }
+}
+
+/// The clusters by the grid cell (side `s`) of their current centre: cell c's clusters are
+/// `bucket[start[c]..start[c + 1]]`.
+struct Buckets {
+    s: f32,
+    bx: usize,
+    by: usize,
+    start: Vec<u32>,
+    bucket: Vec<u32>,
+}
+
+impl Buckets {
+    fn new(centres: &[Centre], s: f32, w: usize, h: usize) -> Buckets {
+        let bx = ((w as f32 / s).ceil() as usize).max(1);
+        let by = ((h as f32 / s).ceil() as usize).max(1);
+        let cell_of = |c: &Centre| {
+            let i = ((c.x / s) as usize).min(bx - 1);
+            let j = ((c.y / s) as usize).min(by - 1);
+            j * bx + i
+        };
+        let mut start = vec![0u32; bx * by + 1];
+        for c in centres {
+            start[cell_of(c) + 1] += 1;
+        }
+        for i in 0..bx * by {
+            start[i + 1] += start[i];
+        }
+        let mut fill = start.clone();
+        let mut bucket = vec![0u32; centres.len()];
+        for (ki, c) in centres.iter().enumerate() {
+            let cell = cell_of(c);
+            bucket[fill[cell] as usize] = ki as u32;
+            fill[cell] += 1;
+        }
+        Buckets {
+            s,
+            bx,
+            by,
+            start,
+            bucket,
+        }
+    }
+}
+
+/// Assignment: each pixel takes the nearest cluster whose ±S window holds it. Per row, only
+/// the clusters in the three bucket rows around it can reach it; each of those scans its own
+/// x-range of the row (the classic SLIC loop, restricted to one row).
+fn assign(
+    labels: &mut [u32],
+    lab: &[[f32; 3]],
+    centres: &[Centre],
+    b: &Buckets,
+    spatial: f32,
+    w: usize,
+) {
+    let (s, bx, by) = (b.s, b.bx, b.by);
+    labels.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
+        let cj = ((y as f32 / s) as usize).min(by - 1);
+        let yf = y as f32;
+        let lab_row = &lab[y * w..(y + 1) * w];
+        let mut best = vec![f32::INFINITY; w];
+        let first = b.start[cj.saturating_sub(1) * bx] as usize;
+        let last = b.start[((cj + 2).min(by)) * bx] as usize;
+        for &kk in &b.bucket[first..last] {
+            let c = &centres[kk as usize];
+            let dy = yf - c.y;
+            if dy.abs() > s {
+                continue;
+            }
+            let x0 = (c.x - s).ceil().max(0.0) as usize;
+            let x1 = ((c.x + s).floor() as usize).min(w - 1);
+            let dyy = dy * dy * spatial;
+            for x in x0..=x1 {
+                let p = lab_row[x];
+                let dx = x as f32 - c.x;
+                let (dl, da, db) = (p[0] - c.l, p[1] - c.a, p[2] - c.b);
+                let d = dl * dl + da * da + db * db + dx * dx * spatial + dyy;
+                if d < best[x] {
+                    best[x] = d;
+                    row[x] = kk;
+                }
+            }
+        }
+    });
+}
+
+/// Update: centres move to the mean of their pixels (empty clusters stay).
+fn update(centres: &mut [Centre], labels: &[u32], lab: &[[f32; 3]], w: usize) {
+    let sums = labels
+        .par_chunks(w * 16)
+        .enumerate()
+        .fold(
+            || vec![[0f64; 6]; centres.len()],
+            |mut acc, (chunk, ls)| {
+                let base = chunk * w * 16;
+                for (o, &l) in ls.iter().enumerate() {
+                    let i = base + o;
+                    let p = lab[i];
+                    let a = &mut acc[l as usize];
+                    a[0] += p[0] as f64;
+                    a[1] += p[1] as f64;
+                    a[2] += p[2] as f64;
+                    a[3] += (i % w) as f64;
+                    a[4] += (i / w) as f64;
+                    a[5] += 1.0;
+                }
+                acc
+            },
+        )
+        .reduce_with(|mut a, b| {
+            for (x, y) in a.iter_mut().zip(b) {
+                for c in 0..6 {
+                    x[c] += y[c];
+                }
+            }
+            a
+        })
+        .unwrap_or_default();
+    for (c, s) in centres.iter_mut().zip(sums) {
+        if s[5] > 0.0 {
+            let n = s[5];
+            *c = Centre {
+                l: (s[0] / n) as f32,
+                a: (s[1] / n) as f32,
+                b: (s[2] / n) as f32,
+                x: (s[3] / n) as f32,
+                y: (s[4] / n) as f32,
+            };
         }
     }
 }

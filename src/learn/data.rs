@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::train::Sample;
+use super::sample::Sample;
 use crate::dataset::{self, Overrides};
 use crate::expand::Expander;
 use crate::scene::{load_scene, Representation, Scene, SceneSpec};
@@ -258,7 +258,7 @@ pub fn held_out(o: &OwnScene, method: &str, expander: &dyn Expander) -> Result<H
         let err = (g - p.value).abs();
         sum += err as f64;
         sq += (err as f64).powi(2);
-        within += (err <= super::train::tolerance(o.scene.representation, p.value)) as usize;
+        within += (err <= super::sample::tolerance(o.scene.representation, p.value)) as usize;
         n += 1;
     }
     let m = n.max(1) as f64;
@@ -348,42 +348,6 @@ pub fn held_out_markdown(
         }
     }
     out
-}
-
-/// What *fit S³ to this scene* writes and starts from.
-pub struct Fit<'a> {
-    pub out: &'a std::path::Path,
-    /// The model fine-tuned (`None`: the built-in one).
-    pub model: Option<PathBuf>,
-    /// [`super::train::FIT_STEPS`] in the app; fewer in tests.
-    pub steps: usize,
-    pub seed: u64,
-}
-
-/// Fits S³ to one scene without ground truth (the app's *fit to this scene*): its `signal`
-/// splits into evaluation points and training points, the model is fine-tuned with the
-/// self-supervised recipe ([`super::train::TrainConfig::fit`]) and written to `fit.out`, and
-/// the before / after table ([`held_out_markdown`]) comes back. `control` counts the steps and
-/// cancels (then nothing is written).
-pub fn fit_scene(
-    scene: &Scene,
-    signal: &SparseSignal,
-    fit: &Fit,
-    control: &crate::control::Control,
-) -> Result<String> {
-    use super::train::{train_on, Init, TrainConfig};
-    let own = vec![OwnScene::new(scene.clone(), signal, fit.seed)?];
-    let init = fit.model.clone().map_or(Init::Builtin, Init::File);
-    let command = format!("superdense gui: fit S³ to this scene ({})", scene.name);
-    let cfg = TrainConfig {
-        steps: fit.steps,
-        seed: fit.seed,
-        ..TrainConfig::fit(fit.out.to_path_buf(), init, command)
-    };
-    let before = held_out_table(&own, fit.model.clone())?;
-    train_on(&cfg, &own, control, |_| {})?;
-    let after = held_out_table(&own, Some(fit.out.to_path_buf()))?;
-    Ok(held_out_markdown(&own, &before, &after))
 }
 
 #[cfg(test)]

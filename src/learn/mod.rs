@@ -10,6 +10,8 @@ pub mod data;
 pub mod onnx;
 #[cfg(feature = "train")]
 pub mod points;
+#[cfg(feature = "train")]
+pub mod sample;
 pub mod synth;
 #[cfg(feature = "train")]
 pub mod train;

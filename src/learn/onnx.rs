@@ -248,6 +248,9 @@ pub const FEATURES_TENSOR: &str = "features";
 /// and the table [F, α·ln|n|] of the image padded by P/2 (`features`), then per point the
 /// patch, halfway and centre rows gathered from it (the padding repeats the border, as
 /// contract 1 repeats border colours), the two L1 distances and the head's sigmoid.
+///
+/// One function, not several: it lists the graph's nodes in graph order, each naming the
+/// tensors of the nodes before it, so the order is the documentation of the graph.
 pub fn points_model_bytes(
     arch: &EncHead,
     weights: &Weights,

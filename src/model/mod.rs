@@ -23,7 +23,7 @@ use crate::{Error, Result};
 pub mod meta {
     /// Must equal [`super::CONTRACT`].
     pub const CONTRACT: &str = "superdense.contract";
-    /// The patch side P the model was trained on (the default `--patch`).
+    /// The patch side P the model was trained on (the default `--s3-patch`).
     pub const PATCH: &str = "superdense.patch";
     /// Any P that is a multiple of this works (a fully convolutional model); 0 = only `PATCH`.
     pub const PATCH_MULTIPLE: &str = "superdense.patch_multiple";
@@ -52,7 +52,7 @@ pub mod meta {
     /// Contract 2: the intermediate tensor [H·W, F] that depends on `image` alone; the rest of
     /// the graph (the per-point head) is run on it in batches of points.
     pub const FEATURES: &str = "superdense.features";
-    /// The fraction of the points the model is meant to expand (the default `--sample-rate`),
+    /// The fraction of the points the model is meant to expand (the default `--s3-sample-rate`),
     /// in (0, 1]; absent: [`super::PATCH_SAMPLE_RATE`] for contract 1,
     /// [`super::POINTS_SAMPLE_RATE`] for contract 2.
     pub const SAMPLE_RATE: &str = "superdense.sample_rate";
@@ -441,7 +441,7 @@ pub fn sample_points(n: usize, rate: f32, seed: u64) -> Vec<usize> {
     idx
 }
 
-/// Checks a `--patch` value against a model's metadata.
+/// Checks an `--s3-patch` value against a model's metadata.
 pub fn check_patch(patch: usize, trained: usize, multiple: usize) -> Result<()> {
     let ok = if multiple == 0 {
         patch == trained
@@ -452,12 +452,12 @@ pub fn check_patch(patch: usize, trained: usize, multiple: usize) -> Result<()> 
         Ok(())
     } else if multiple == 0 {
         Err(Error::param(
-            "patch",
+            "s3_patch",
             format!("this model only takes P = {trained}, got {patch}"),
         ))
     } else {
         Err(Error::param(
-            "patch",
+            "s3_patch",
             format!("must be a multiple of {multiple} up to 128 for this model, got {patch}"),
         ))
     }

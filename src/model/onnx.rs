@@ -78,6 +78,9 @@ fn dims_of(v: &pb::ValueInfoProto) -> Option<Vec<Option<i64>>> {
 
 /// Checks `model` against the contract: one f32 input `patches` [N, C, P, P] with C the
 /// declared channels, one f32 output `confidence` [N, 1, P, P], and the metadata keys.
+///
+/// One function, not several: a flat list of checks in the contract's order, each with its
+/// own message, read top to bottom against the README's contract.
 pub fn check_contract(path: &Path, model: &pb::ModelProto) -> Result<ModelInfo> {
     let props: Vec<(String, String)> = model
         .metadata_props

@@ -3,6 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
+use image::RgbImage;
+
 use super::formats::{self, calib, velodyne};
 use super::{Calib, Representation, Scene};
 use crate::{Error, Map, Result};
@@ -334,11 +336,21 @@ fn clean_gt(path: &Path, m: Map) -> Result<Map> {
     Ok(m)
 }
 
-/// Loads the scene a spec names; with no folder and no `--left`, the built-in sample.
-pub fn load_scene(spec: &SceneSpec) -> Result<Scene> {
+/// The files a spec names: explicit flags first, then what the folder's layout found.
+struct Resolved {
+    name: String,
+    left: Option<PathBuf>,
+    right: Option<PathBuf>,
+    gt: Option<PathBuf>,
+    gt_scale: Option<f32>,
+    calib: Option<PathBuf>,
+    lidar: Option<PathBuf>,
+}
+
+/// What `spec` names, its folder's layout detected.
+fn resolve(spec: &SceneSpec) -> Result<Resolved> {
     let mut files = SceneFiles::default();
     let mut name = String::from("scene");
-    let embedded = spec.path.is_none() && spec.left.is_none();
     if let Some(path) = &spec.path {
         if path.is_dir() {
             files = detect(path, spec.frame.as_deref())?;
@@ -356,13 +368,6 @@ pub fn load_scene(spec: &SceneSpec) -> Result<Scene> {
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_else(|| "scene".into());
     }
-    let pick =
-        |explicit: &Option<PathBuf>, found: &Option<PathBuf>| explicit.clone().or(found.clone());
-    let left_path = pick(&spec.left, &files.left);
-    let right_path = pick(&spec.right, &files.right);
-    let gt_path = pick(&spec.gt, &files.gt);
-    let calib_path = pick(&spec.calib, &files.calib);
-    let lidar_path = pick(&spec.lidar, &files.lidar);
     if files.gt_scale_missing && spec.gt.is_none() && spec.gt_scale.is_none() {
         let dir = spec.path.as_deref().unwrap_or(Path::new("."));
         return Err(Error::format(
@@ -370,67 +375,81 @@ pub fn load_scene(spec: &SceneSpec) -> Result<Scene> {
             "missing: its first line gives the GT's scale (value = raw / scale); give --gt-scale",
         ));
     }
-    let gt_scale = if spec.gt.is_some() {
-        spec.gt_scale
-    } else {
-        spec.gt_scale.or(files.gt_scale)
-    };
+    let pick =
+        |explicit: &Option<PathBuf>, found: &Option<PathBuf>| explicit.clone().or(found.clone());
+    Ok(Resolved {
+        name,
+        left: pick(&spec.left, &files.left),
+        right: pick(&spec.right, &files.right),
+        gt: pick(&spec.gt, &files.gt),
+        gt_scale: if spec.gt.is_some() {
+            spec.gt_scale
+        } else {
+            spec.gt_scale.or(files.gt_scale)
+        },
+        calib: pick(&spec.calib, &files.calib),
+        lidar: pick(&spec.lidar, &files.lidar),
+    })
+}
 
-    let (left, right, gt, mut calib);
-    if embedded {
-        name = "motorcycle (built-in sample)".into();
-        left = formats::decode_image(SAMPLE_LEFT, Path::new("<sample>/motorcycle_left.png"))?;
-        right = match &spec.right {
-            Some(p) => Some(formats::read_image(p)?),
-            None => Some(formats::decode_image(
-                SAMPLE_RIGHT,
-                Path::new("<sample>/motorcycle_right.png"),
-            )?),
-        };
-        gt = match &spec.gt {
-            Some(g) => Some(clean_gt(g, formats::read_map(g, spec.gt_scale)?)?),
-            None => {
-                let p = Path::new("<sample>/motorcycle_disp.npz");
-                let m = formats::npy::decode_npz(std::io::Cursor::new(SAMPLE_DISP), p)?;
-                Some(clean_gt(p, m)?)
-            }
-        };
-        calib = match &spec.calib {
-            Some(c) => Some(calib::read(c)?),
-            None => Some(
-                calib::parse(SAMPLE_CALIB)
-                    .map_err(|r| Error::format(Path::new("<sample>/calib.txt"), r))?,
-            ),
-        };
-    } else {
-        let Some(lp) = left_path.as_ref() else {
-            return Err(Error::input(
-                "scene",
-                "no left image: give a scene folder or --left FILE",
-            ));
-        };
-        if name == "scene" {
-            name = lp
-                .file_stem()
-                .map(|s| s.to_string_lossy().into_owned())
-                .unwrap_or(name);
+/// A scene's left and right images, GT and calibration.
+type Images = (RgbImage, Option<RgbImage>, Option<Map>, Option<Calib>);
+
+/// The built-in sample's images, GT and calibration, each replaced by the spec's own file
+/// where it names one.
+fn read_sample(spec: &SceneSpec) -> Result<Images> {
+    let left = formats::decode_image(SAMPLE_LEFT, Path::new("<sample>/motorcycle_left.png"))?;
+    let right = match &spec.right {
+        Some(p) => formats::read_image(p)?,
+        None => formats::decode_image(SAMPLE_RIGHT, Path::new("<sample>/motorcycle_right.png"))?,
+    };
+    let gt = match &spec.gt {
+        Some(g) => clean_gt(g, formats::read_map(g, spec.gt_scale)?)?,
+        None => {
+            let p = Path::new("<sample>/motorcycle_disp.npz");
+            let m = formats::npy::decode_npz(std::io::Cursor::new(SAMPLE_DISP), p)?;
+            clean_gt(p, m)?
         }
-        left = formats::read_image(lp)?;
-        right = right_path.as_deref().map(formats::read_image).transpose()?;
-        gt = match &gt_path {
-            Some(g) => Some(clean_gt(g, formats::read_map(g, gt_scale)?)?),
-            None => None,
-        };
-        calib = calib_path.as_deref().map(calib::read).transpose()?;
+    };
+    let calib = match &spec.calib {
+        Some(c) => calib::read(c)?,
+        None => calib::parse(SAMPLE_CALIB)
+            .map_err(|r| Error::format(Path::new("<sample>/calib.txt"), r))?,
+    };
+    Ok((left, Some(right), Some(gt), Some(calib)))
+}
+
+/// The resolved files' images, GT and calibration (the name taken from the left image when
+/// nothing else named the scene).
+fn read_files(r: &mut Resolved) -> Result<Images> {
+    let Some(lp) = r.left.as_ref() else {
+        return Err(Error::input(
+            "scene",
+            "no left image: give a scene folder or --left FILE",
+        ));
+    };
+    if r.name == "scene" {
+        if let Some(stem) = lp.file_stem() {
+            r.name = stem.to_string_lossy().into_owned();
+        }
     }
-    let size = (left.width() as usize, left.height() as usize);
-    if let (Some(r), Some(p)) = (&right, right_path.as_ref().or(spec.right.as_ref())) {
-        check_size(p, r.width() as usize, r.height() as usize, size)?;
-    }
-    if let (Some(g), Some(p)) = (&gt, gt_path.as_ref()) {
-        check_size(p, g.width, g.height, size)?;
-    }
-    // --focal/--baseline build a calibration or override the loaded one.
+    let left = formats::read_image(lp)?;
+    let right = r.right.as_deref().map(formats::read_image).transpose()?;
+    let gt = match &r.gt {
+        Some(g) => Some(clean_gt(g, formats::read_map(g, r.gt_scale)?)?),
+        None => None,
+    };
+    let calib = r.calib.as_deref().map(calib::read).transpose()?;
+    Ok((left, right, gt, calib))
+}
+
+/// `--focal` / `--baseline` build a calibration or override the loaded one; the result is
+/// checked.
+fn calibrate(
+    spec: &SceneSpec,
+    mut calib: Option<Calib>,
+    size: (usize, usize),
+) -> Result<Option<Calib>> {
     match (spec.focal, spec.baseline, calib.as_mut()) {
         (None, None, _) => {}
         (f, b, Some(c)) => {
@@ -461,25 +480,66 @@ pub fn load_scene(spec: &SceneSpec) -> Result<Scene> {
             ));
         }
     }
-    let lidar = match &lidar_path {
-        Some(p) => {
-            let pts = velodyne::read(p)?;
-            let cal = calib.as_ref().and_then(|c| c.lidar.as_ref());
-            if cal.is_none() {
-                let what = calib_path
-                    .as_ref()
-                    .map(|c| c.display().to_string())
-                    .unwrap_or("--calib".into());
-                return Err(Error::input(
-                    what,
-                    format!(
-                        "projecting {} needs a KITTI calib with P2, R0_rect and Tr_velo_to_cam",
-                        p.display()
-                    ),
-                ));
-            }
-            Some(pts)
-        }
+    Ok(calib)
+}
+
+/// The LiDAR scan at `path`, which needs a calibration that projects it.
+fn read_lidar(
+    path: &Path,
+    calib: Option<&Calib>,
+    calib_path: Option<&PathBuf>,
+) -> Result<Vec<velodyne::VeloPoint>> {
+    let pts = velodyne::read(path)?;
+    if calib.and_then(|c| c.lidar.as_ref()).is_none() {
+        let what = calib_path
+            .map(|c| c.display().to_string())
+            .unwrap_or("--calib".into());
+        return Err(Error::input(
+            what,
+            format!(
+                "projecting {} needs a KITTI calib with P2, R0_rect and Tr_velo_to_cam",
+                path.display()
+            ),
+        ));
+    }
+    Ok(pts)
+}
+
+/// A base estimate from a file: depth must be positive; a disparity of 0 (infinitely far) is a
+/// real estimate.
+fn read_base(p: &Path, size: (usize, usize), representation: Representation) -> Result<Map> {
+    let m = formats::read_map(p, None)?;
+    check_size(p, m.width, m.height, size)?;
+    let m = match representation {
+        Representation::Depth => m.map_valid(|v| if v > 0.0 { v } else { f32::NAN }),
+        Representation::Disparity => m,
+    };
+    if m.count_valid() == 0 {
+        return Err(Error::format(p, "base estimate has no valid pixel"));
+    }
+    Ok(m)
+}
+
+/// Loads the scene a spec names; with no folder and no `--left`, the built-in sample.
+pub fn load_scene(spec: &SceneSpec) -> Result<Scene> {
+    let embedded = spec.path.is_none() && spec.left.is_none();
+    let mut r = resolve(spec)?;
+    let (left, right, gt, calib) = if embedded {
+        r.name = "motorcycle (built-in sample)".into();
+        read_sample(spec)?
+    } else {
+        read_files(&mut r)?
+    };
+    let size = (left.width() as usize, left.height() as usize);
+    if let (Some(im), Some(p)) = (&right, r.right.as_ref().or(spec.right.as_ref())) {
+        check_size(p, im.width() as usize, im.height() as usize, size)?;
+    }
+    if let (Some(g), Some(p)) = (&gt, r.gt.as_ref()) {
+        check_size(p, g.width, g.height, size)?;
+    }
+    let calib = calibrate(spec, calib, size)?;
+    let lidar = match &r.lidar {
+        Some(p) => Some(read_lidar(p, calib.as_ref(), r.calib.as_ref())?),
         None => None,
     };
     let representation = if gt.is_some() || spec.sparse.is_some() {
@@ -493,27 +553,17 @@ pub fn load_scene(spec: &SceneSpec) -> Result<Scene> {
         Some(p) => {
             let m = formats::read_map(p, spec.sparse_scale)?;
             check_size(p, m.width, m.height, size)?;
-            let m = m.map_valid(|v| if v > 0.0 { v } else { f32::NAN });
-            Some(m)
+            Some(m.map_valid(|v| if v > 0.0 { v } else { f32::NAN }))
         }
         None => None,
     };
     let base = match &spec.base {
-        Some(p) => {
-            let m = formats::read_map(p, None)?;
-            check_size(p, m.width, m.height, size)?;
-            // Depth must be positive; a disparity of 0 (infinitely far) is a real estimate.
-            let m = match representation {
-                Representation::Depth => m.map_valid(|v| if v > 0.0 { v } else { f32::NAN }),
-                Representation::Disparity => m,
-            };
-            if m.count_valid() == 0 {
-                return Err(Error::format(p, "base estimate has no valid pixel"));
-            }
-            Some(m)
-        }
+        Some(p) => Some(read_base(p, size, representation)?),
         None => None,
     };
+    if spec.max_disp == Some(0) {
+        return Err(Error::param("max_disp", "must be at least 1"));
+    }
     let max_disp = spec
         .max_disp
         .or(calib.as_ref().and_then(|c| c.ndisp))
@@ -526,18 +576,15 @@ pub fn load_scene(spec: &SceneSpec) -> Result<Scene> {
                 })
                 .flatten()
         });
-    if spec.max_disp == Some(0) {
-        return Err(Error::param("max_disp", "must be at least 1"));
-    }
     let mut scene = Scene {
-        name,
+        name: r.name,
         left,
         right,
         gt,
         representation,
         calib,
         lidar,
-        lidar_name: lidar_path.as_ref().map(|p| file_name(p)),
+        lidar_name: r.lidar.as_ref().map(|p| file_name(p)),
         sparse,
         sparse_name: spec.sparse.as_ref().map(|p| file_name(p)),
         base,

@@ -18,12 +18,12 @@ pub fn census(gray: &[u8], w: usize, h: usize, win_w: usize, win_h: usize) -> Ve
         }
     }
     let mut out = vec![0u64; w * h];
-    let avx2 = super::kernels::has_avx2();
+    let avx2 = crate::simd::Avx2::detect();
     out.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
         let args = (padded.as_slice(), pw, y, win_w, win_h);
         #[cfg(target_arch = "x86_64")]
-        if avx2 {
-            // SAFETY: `avx2` is only true when `has_avx2()` confirmed the CPU supports it.
+        if avx2.is_some() {
+            // SAFETY: an `Avx2` token exists only where `Avx2::detect` found AVX2 on this CPU.
             unsafe { census_row_avx2(args, row) };
             return;
         }

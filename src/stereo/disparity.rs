@@ -3,9 +3,10 @@
 
 use rayon::prelude::*;
 
-use super::kernels::{argmin, has_avx2, right_update};
+use super::kernels::{argmin, right_update};
 use super::Volume;
 use crate::map::flood_fill4;
+use crate::simd::Avx2;
 use crate::Map;
 
 /// Left disparity (sub-pixel when asked) and right disparity (integer, from the same volume:
@@ -14,7 +15,7 @@ use crate::Map;
 /// `second·(100 − u) ≤ best·100`, as OpenCV's uniqueness ratio.
 ///
 /// `parts` are partial sums of the aggregated volume (one volume, or the two halves of
-/// [`super::sgm::aggregate_halves`]), added here pixel by pixel.
+/// the matcher's two-threaded aggregation, `sgm::aggregate_halves`), added here pixel by pixel.
 ///
 /// `right_reference`: the volume is referenced to the right image (`R(x_r, d)` matches left
 /// pixel x_r + d), so a pixel's disparities are limited by the right border instead of the left,
@@ -52,7 +53,7 @@ pub fn wta_block(a: &WtaRow, parts: &[&[u16]], left: &mut [f32], right: &mut [f3
     if w == 0 {
         return;
     }
-    let avx2 = has_avx2();
+    let avx2 = Avx2::detect();
     left.par_chunks_mut(w)
         .zip(right.par_chunks_mut(w))
         .enumerate()
@@ -66,11 +67,17 @@ pub fn wta_block(a: &WtaRow, parts: &[&[u16]], left: &mut [f32], right: &mut [f3
 }
 
 /// [`wta`] of one row: `rows` are the partial sums' rows (`w × n` each), `lrow` and `rrow` its
-/// output; `avx2` from [`has_avx2`].
-pub fn wta_one_row(avx2: bool, a: &WtaRow, rows: &[&[u16]], lrow: &mut [f32], rrow: &mut [f32]) {
+/// output, with AVX2 where the token says this CPU has it.
+pub fn wta_one_row(
+    avx2: Option<Avx2>,
+    a: &WtaRow,
+    rows: &[&[u16]],
+    lrow: &mut [f32],
+    rrow: &mut [f32],
+) {
     #[cfg(target_arch = "x86_64")]
-    if avx2 {
-        // SAFETY: `avx2` is only true when `has_avx2()` confirmed the CPU supports it.
+    if avx2.is_some() {
+        // SAFETY: an `Avx2` token exists only where `Avx2::detect` found AVX2 on this CPU.
         unsafe { wta_row_avx2(a, rows, lrow, rrow) };
         return;
     }

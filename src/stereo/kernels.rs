@@ -1,17 +1,9 @@
 //! The hot loops, compiled twice: for the baseline target and with AVX2 (+ POPCNT), chosen at
 //! run time. The code is the same plain Rust; only the instructions the compiler may use differ.
+//! The safe wrappers take the CPU's feature as a proof token ([`crate::simd`]), so no caller can
+//! choose a variant that this CPU cannot run.
 
-/// True when this CPU can run the AVX2 variants.
-pub fn has_avx2() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("popcnt")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
-}
+use crate::simd::{Avx2, Avx512Popcnt};
 
 /// A cost element: raw costs are `u8`, guided costs `u16`.
 pub trait Cost: Copy + Default + Send + Sync + Into<u16> + 'static {}
@@ -144,7 +136,7 @@ unsafe fn step_avx2<T: Cost, const ASSIGN: bool>(
 #[inline]
 #[allow(clippy::too_many_arguments)]
 pub fn step<T: Cost, const ASSIGN: bool>(
-    avx2: bool,
+    avx2: Option<Avx2>,
     cost: &[T],
     prev: &[u16],
     cur: &mut [u16],
@@ -154,8 +146,8 @@ pub fn step<T: Cost, const ASSIGN: bool>(
     prev_min: u16,
 ) -> u16 {
     #[cfg(target_arch = "x86_64")]
-    if avx2 {
-        // SAFETY: `avx2` is only true when `has_avx2()` confirmed the CPU supports it.
+    if avx2.is_some() {
+        // SAFETY: an `Avx2` token exists only where `Avx2::detect` found AVX2 on this CPU.
         return unsafe { step_avx2::<T, ASSIGN>(cost, prev, cur, sum, p1, p2, prev_min) };
     }
     let _ = avx2;
@@ -239,7 +231,7 @@ unsafe fn vertical_avx2<T: Cost>(
 /// of pixels, so that the steps inline into one loop (a call per step cost about a third of
 /// the step's own time at 128 disparities).
 pub fn vertical_run<T: Cost>(
-    avx2: bool,
+    avx2: Option<Avx2>,
     r: &VerticalRow<'_, T>,
     x0: usize,
     cur: &mut [u16],
@@ -248,8 +240,8 @@ pub fn vertical_run<T: Cost>(
     stride: usize,
 ) {
     #[cfg(target_arch = "x86_64")]
-    if avx2 {
-        // SAFETY: `avx2` is only true when `has_avx2()` confirmed the CPU supports it.
+    if avx2.is_some() {
+        // SAFETY: an `Avx2` token exists only where `Avx2::detect` found AVX2 on this CPU.
         return unsafe { vertical_avx2(r, x0, cur, cur_min, sums, stride) };
     }
     let _ = avx2;
@@ -303,7 +295,7 @@ unsafe fn horizontal_avx2<T: Cost>(
 /// `lines` are two padded curves of `n + 2` to swap between.
 #[allow(clippy::too_many_arguments)]
 pub fn horizontal<T: Cost>(
-    avx2: bool,
+    avx2: Option<Avx2>,
     costs: &[T],
     n: usize,
     gray: &[u8],
@@ -313,8 +305,8 @@ pub fn horizontal<T: Cost>(
     sums: &mut [u16],
 ) {
     #[cfg(target_arch = "x86_64")]
-    if avx2 {
-        // SAFETY: `avx2` is only true when `has_avx2()` confirmed the CPU supports it.
+    if avx2.is_some() {
+        // SAFETY: an `Avx2` token exists only where `Avx2::detect` found AVX2 on this CPU.
         return unsafe { horizontal_avx2(costs, n, gray, left_to_right, p, lines, sums) };
     }
     let _ = avx2;
@@ -348,30 +340,26 @@ unsafe fn hamming_avx512<const SCALE4: bool>(left: u64, right_rev: &[u64], out: 
     hamming_impl::<SCALE4>(left, right_rev, out)
 }
 
-/// Which vector instructions the Hamming kernel may use.
+/// Which vector instructions the Hamming kernel may use. The vector variants carry their
+/// proof tokens, so a `Simd` names only instructions this CPU has.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Simd {
     Base,
-    Avx2,
+    Avx2(Avx2),
     /// AVX-512 with the vector population count.
-    Avx512,
+    Avx512(Avx512Popcnt),
 }
 
 impl Simd {
+    /// The widest level this CPU runs.
     pub fn detect() -> Simd {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::is_x86_feature_detected!("avx512f")
-                && std::is_x86_feature_detected!("avx512bw")
-                && std::is_x86_feature_detected!("avx512vpopcntdq")
-            {
-                return Simd::Avx512;
-            }
-            if has_avx2() {
-                return Simd::Avx2;
-            }
+        if let Some(t) = Avx512Popcnt::detect() {
+            return Simd::Avx512(t);
         }
-        Simd::Base
+        match Avx2::detect() {
+            Some(t) => Simd::Avx2(t),
+            None => Simd::Base,
+        }
     }
 }
 
@@ -381,9 +369,10 @@ impl Simd {
 pub fn hamming<const SCALE4: bool>(simd: Simd, left: u64, right_rev: &[u64], out: &mut [u8]) {
     #[cfg(target_arch = "x86_64")]
     match simd {
-        // SAFETY: `Simd::detect` only returns a level whose features this CPU has.
-        Simd::Avx512 => return unsafe { hamming_avx512::<SCALE4>(left, right_rev, out) },
-        Simd::Avx2 => return unsafe { hamming_avx2::<SCALE4>(left, right_rev, out) },
+        // SAFETY: the variant's token exists only where its `detect` found those features.
+        Simd::Avx512(_) => return unsafe { hamming_avx512::<SCALE4>(left, right_rev, out) },
+        // SAFETY: as above.
+        Simd::Avx2(_) => return unsafe { hamming_avx2::<SCALE4>(left, right_rev, out) },
         Simd::Base => {}
     }
     let _ = simd;
@@ -434,7 +423,7 @@ mod tests {
         // prev L' = [4, 0, 7, 2], padded with sentinels.
         let s = u16::MAX / 2;
         let prev = vec![s, 4, 0, 7, 2, s];
-        for avx2 in [false, has_avx2()] {
+        for avx2 in [None, Avx2::detect()] {
             let mut cur = vec![s; 6];
             let mut sum = vec![100u16; 4];
             let m = step::<u8, false>(avx2, &cost, &prev, &mut cur, &mut sum, 2, 6, 0);
@@ -474,7 +463,7 @@ mod simd_tests {
             prev[0] = u16::MAX / 2;
             prev[n + 1] = u16::MAX / 2;
             let sum0: Vec<u16> = (0..n).map(|d| (d * 13) as u16).collect();
-            for avx2 in [false, has_avx2()] {
+            for avx2 in [None, Avx2::detect()] {
                 for assign in [false, true] {
                     for wide in [false, true] {
                         let c16 = if wide {
@@ -499,7 +488,7 @@ mod simd_tests {
                                 avx2, &cost8, &prev, &mut cur, &mut sum, 7, 90, 11,
                             ),
                         };
-                        let case = format!("n {n}, avx2 {avx2}, assign {assign}, u16 {wide}");
+                        let case = format!("n {n}, avx2 {avx2:?}, assign {assign}, u16 {wide}");
                         assert_eq!(&cur[1..n + 1], &want[..], "{case}");
                         assert_eq!(sum, want_sum, "{case}");
                         assert_eq!(m, want_m, "{case}");
@@ -520,12 +509,11 @@ mod simd_tests {
             want[3],
             (0xDEAD_BEEF_1234_5678u64 ^ right[3]).count_ones() as u8
         );
-        for level in [Simd::Avx2, Simd::Avx512] {
-            if level == Simd::Avx512 && Simd::detect() != Simd::Avx512
-                || level == Simd::Avx2 && !has_avx2()
-            {
-                continue;
-            }
+        let levels = [
+            Avx2::detect().map(Simd::Avx2),
+            Avx512Popcnt::detect().map(Simd::Avx512),
+        ];
+        for level in levels.into_iter().flatten() {
             let mut got = vec![0u8; 100];
             hamming::<false>(level, 0xDEAD_BEEF_1234_5678, &right, &mut got);
             assert_eq!(got, want, "{level:?}");

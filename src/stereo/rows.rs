@@ -1,6 +1,6 @@
 //! A cost volume read one image row at a time: the matcher's stages are written against
 //! [`CostRows`], so the same code runs on a volume held in memory and on one computed row by
-//! row from the census descriptors (the streamed matcher, [`super::stream`]).
+//! row from the census descriptors (the streamed matcher, `stereo::stream`).
 
 use super::kernels::Cost;
 use super::Volume;

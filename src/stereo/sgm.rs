@@ -12,9 +12,10 @@ use std::sync::{Mutex, PoisonError};
 use rayon::prelude::*;
 
 use super::disparity::{wta_one_row, WtaRow};
-use super::kernels::{has_avx2, horizontal, vertical_run, Cost, VerticalRow};
+use super::kernels::{horizontal, vertical_run, Cost, VerticalRow};
 use super::volume::pool;
 use super::{StereoParams, Volume};
+use crate::simd::Avx2;
 use crate::Map;
 
 const SENTINEL: u16 = u16::MAX / 2;
@@ -104,7 +105,7 @@ pub fn aggregate_wta_crossing<T: Cost>(
         .chunks_mut(row_len)
         .map(|r| Mutex::new((false, r)))
         .collect();
-    let avx2 = has_avx2();
+    let avx2 = Avx2::detect();
     let run = |half: Half| {
         let mut s = Sweep::new(gray, w, n, params, half);
         let mut scratch = vec![0u16; row_len];
@@ -268,7 +269,7 @@ pub struct Sweep<'a> {
     left_to_right: bool,
     p1: u16,
     p2t: [u16; 256],
-    avx2: bool,
+    avx2: Option<Avx2>,
     pub state: Lines,
     cur: Lines,
     hprev: Vec<u16>,
@@ -289,7 +290,7 @@ impl<'a> Sweep<'a> {
             left_to_right: half.left_to_right,
             p1: params.p1,
             p2t: p2_table(params.p1, params.p2),
-            avx2: has_avx2(),
+            avx2: Avx2::detect(),
             state: Lines::fresh(w, k, n),
             cur: Lines::fresh(w, k, n),
             hprev: vec![SENTINEL; n + 2],

@@ -14,18 +14,18 @@
 //!    singular and stops it. Where z_i lies outside its neighbours' range (a noisy D has many
 //!    such points) those weights extrapolate, some negative and large, and the correction
 //!    overshoots; α is shrunk until no weight is negative ([`reconstruction_weights`]), so each point is a
-//!    convex combination of its neighbours. Measured on the sample (`docs/BENCHMARKS.md`): raw
-//!    15 % Avg 0.542 → 0.518 px, 32 exact scan lines 1.298 → 1.211 px, half the CG iterations.
-//!    Stored as f32, as are CG's products and vectors (its iterate and sums excepted; [`pcg`]).
+//!    convex combination of its neighbours. On the sample this lowers the error for raw uniform
+//!    and scan-line hints and halves the CG iterations (docs/BENCHMARKS.md, "GDC").
+//!    Stored as f32, as are CG's products and vectors (its iterate and sums excepted; `solve::pcg`).
 //! 4. The correction (Eq. 9): Z' = argmin ‖(I − W)Z'‖² with the hint points fixed, by
 //!    Jacobi-preconditioned conjugate gradient on the normal equations (mixed f32 / f64),
 //!    starting from D; with a leash λ₀ Σ (Z' − D)² over the points without a hint
 //!    (`--gdc-leash`, default 0.001; 0 is Eq. 9 as published). Why: Eq. 9 spreads a hint's
 //!    correction to every point the graph connects, and the graph is built on D. A hint where
 //!    D is wrong (a fattened edge, an occlusion) sits in the graph among the neighbours D gave
-//!    it — the wrong surface — and drags them along: with 32 exact scan lines on the sample,
-//!    78 % of the pixels GDC made wrong by > 3 px lie within 3 px of a GT depth edge, 1–7 rows
-//!    from the nearest line, and had moved 8 px on average from a D that was right (0.48 px).
+//!    it — the wrong surface — and drags them along: with exact scan lines on the sample, most of
+//!    the pixels GDC made wrong lie next to a GT depth edge, a few rows from the nearest line,
+//!    where D was right (docs/BENCHMARKS.md, "The leash").
 //!    The leash lets a correction fade with graph distance from its hints.
 //! 5. The drag itself is cut where the hints say so (`--gdc-relocate`, default 0.2): an anchor
 //!    whose hint is more than that fraction of D away from D, while most of the ten or so
@@ -34,19 +34,19 @@
 //!    on — so it no longer pulls the points of the surface D gave it. Where most nearby anchors
 //!    disagree with D, D is what is wrong there (an occluded or mismatched region), and the
 //!    anchor stays at D so that its correction spreads. Relocating every far anchor regardless
-//!    cost Avg wherever hints are dense (sample, 15 %: 0.515 → 0.803 px at 0.25), because its
-//!    wrong-D neighbours then keep their error; with the vote, the sample's 32 exact scan lines
-//!    give 1.072 px / 5.41 % against the base's 1.206 / 5.54 (1.111 / 5.80 without relocation).
+//!    raises the error wherever hints are dense, because its wrong-D neighbours then keep their
+//!    error; with the vote, exact scan lines on the sample end below the base, and below GDC
+//!    without relocation (docs/BENCHMARKS.md, "Far hints enter the graph at their own depth").
 //!
 //! S³-GDC (Eq. 10) writes every node as y = C'·G_exp + (1 − C')·Z' with C' = 1 at raw points,
 //! C at expanded points and 0 elsewhere, and minimises ‖(I − W)y‖² over Z'. Taken literally y is
 //! unconstrained wherever C' < 1, so its exact minimiser keeps only the C' = 1 points, and what
-//! the expansion changed was only where CG stopped (1 452 iterations on the sample, 15 s). We
+//! the expansion changed was only where CG stopped (at its iteration limit on the sample). We
 //! solve the reading the paper gives in words — "Z' is interpolated to the suggested value
 //! G_exp with confidence C": expanded points are soft anchors,
 //! y = argmin ‖(I − W)y‖² + Σ λ_i (y_i − G_i)², λ_i = C_i / (1 − C_i), raw points fixed.
 //! C → 1 is a fixed point, C → 0 plain GDC, and the system is as well conditioned as GDC's
-//! (8 iterations for ad-hoc's expansion on the sample); CG starts from the Eq. 3 blend.
+//! (a few iterations for ad-hoc's expansion on the sample); CG starts from the Eq. 3 blend.
 //!
 //! Defaults from the official implementation (`mileyan/Pseudo_Lidar_V2`, `gdc/gdc.py` and
 //! `gdc/main_batch.py`): k = 10; W_tol = 1e-5 (used here as the ridge, in m²); CG relative
@@ -55,19 +55,25 @@
 //! in the output. Not taken: the KITTI road box on x/y and the pitch/grid subsampling, which suit
 //! only a car-mounted camera (the subsampling is the reference's speed-up, not part of Eq. 9).
 
-use std::num::NonZero;
 use std::time::Instant;
 
-use kiddo::{ImmutableKdTree, SquaredEuclidean};
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::{Guidance, GuidanceId, GuidanceInfo, Guided, Input, Requires};
 use crate::registry::Params;
-use crate::scene::geometry::back_project;
 use crate::scene::geometry::{calib_3d, depth_of, repr_to_disparity};
 use crate::scene::{Calib, Representation};
 use crate::{Error, Map, Result};
+
+mod graph;
+mod knn;
+mod select;
+mod solve;
+
+pub use self::graph::reconstruction_weights;
+use self::knn::{neighbour_graph, MAX_K};
+use self::select::Nodes;
+use self::solve::solve;
 
 pub const ID: GuidanceId = GuidanceId::declare("gdc");
 
@@ -183,8 +189,8 @@ pub struct GdcParams {
 
 /// See [`GdcParams::leash`]. Chosen on the training scenes only (Middlebury 2001–2003, 4
 /// scenes × `lines:16`, `lines:32`, `uniform:0.15`, `uniform:0.02`; grid 0, 0.001, 0.003, 0.01,
-/// 0.03; docs/BENCHMARKS.md): the smallest value with which GDC raises neither Avg nor bad-3 over
-/// the base in any of the 16 cases (0 raises cones' bad-3 at `lines:16`, 6.45 → 6.68 %).
+/// 0.03; docs/BENCHMARKS.md, "The leash"): the smallest value with which GDC raises neither
+/// Avg nor bad-3 over the base in any of the 16 cases (0 raises one of them).
 pub const DEFAULT_LEASH: f64 = 0.001;
 
 fn default_leash() -> f64 {
@@ -286,285 +292,10 @@ pub struct Hints<'a> {
     pub confidence: &'a Map,
 }
 
-/// Reconstruction weights of `zi` from its neighbours' depths `zn`, written into `w`: the
-/// minimum-norm w = 1/k + α(zn − z̄) with Σw = 1 and w·zn = zi (up to the ridge), with α shrunk
-/// towards 0 until no weight is negative — a convex combination of the neighbours, exact while
-/// `zi` lies within their range (module docs).
-pub fn reconstruction_weights(zi: f64, zn: &[f64], ridge: f64, w: &mut [f64]) {
-    let (mean, alpha) = min_norm_alpha(zi, zn, ridge);
-    let k = zn.len() as f64;
-    // The largest t ≤ 1 with 1/k + t·α(z_j − z̄) ≥ 0 for every j.
-    let t = zn
-        .iter()
-        .map(|z| alpha * (z - mean))
-        .filter(|&d| d < 0.0)
-        .map(|d| (1.0 / k) / -d)
-        .fold(1.0f64, f64::min);
-    for (wj, zj) in w.iter_mut().zip(zn) {
-        *wj = 1.0 / k + t * alpha * (zj - mean);
-    }
-}
-
-/// The mean of `zn` and the α of the minimum-norm weights (the KKT solution; the ridge keeps α
-/// finite where every neighbour shares one depth).
-fn min_norm_alpha(zi: f64, zn: &[f64], ridge: f64) -> (f64, f64) {
-    let k = zn.len() as f64;
-    let mean = zn.iter().sum::<f64>() / k;
-    let spread: f64 = zn.iter().map(|z| (z - mean) * (z - mean)).sum();
-    let denom = spread + ridge;
-    (
-        mean,
-        if denom > 0.0 {
-            (zi - mean) / denom
-        } else {
-            0.0
-        },
-    )
-}
-
-/// W of A = I − W: every row holds its node's k neighbours and their weights (the diagonal 1
-/// of A is implicit), in a fixed-stride layout, so rows are written in place in parallel and
-/// need no row pointers.
-///
-/// Written here rather than with faer's sparse matrices: what CG needs is Aᵀ·(A·x), and with A
-/// and its transpose as two CSR products every iteration read the graph twice and the solve
-/// needed a transpose first; [`Graph::at_a`] reads each row once, computing (A·x)_i and
-/// scattering A_iᵀ·(A·x)_i at once, in row blocks that no two threads scatter into at the same
-/// time. Measured on the sample: docs/BENCHMARKS.md ("GDC").
-struct Graph {
-    n: usize,
-    k: usize,
-    cols: Vec<u32>,
-    weights: Vec<f32>,
-    /// Rows per block of [`Graph::at_a`]: more than twice the farthest column any row reaches
-    /// from its own index, so blocks two apart scatter into disjoint ranges.
-    block: usize,
-}
-
-impl Graph {
-    fn new(n: usize, k: usize, cols: Vec<u32>, weights: Vec<f32>) -> Graph {
-        let span = cols
-            .par_chunks(k.max(1))
-            .enumerate()
-            .map(|(i, row)| {
-                row.iter()
-                    .map(|&j| (j as usize).abs_diff(i))
-                    .max()
-                    .unwrap_or(0)
-            })
-            .max()
-            .unwrap_or(0);
-        Graph {
-            n,
-            k,
-            cols,
-            weights,
-            block: (2 * span + 2).max(8192),
-        }
-    }
-
-    /// out = Aᵀ·A·x. Rows go in blocks of [`Graph::block`]; the even blocks run in parallel,
-    /// then the odd ones, each scattering into its own part of `out` (blocks two apart reach
-    /// disjoint ranges). Every out_j sums its terms in the same order on every run and for any
-    /// number of threads. f32 throughout: CG's vectors are f32 (see [`pcg`]).
-    fn at_a(&self, x: &[f32], out: &mut [f32]) {
-        let k = self.k;
-        out.par_iter_mut().for_each(|o| *o = 0.0);
-        let blocks = self.n.div_ceil(self.block);
-        let half = self.block / 2;
-        for parity in 0..2 {
-            // The scatter range of each block of this parity, carved out of `out` in order.
-            let mut parts: Vec<(usize, &mut [f32], usize)> = Vec::new();
-            let mut rest: &mut [f32] = out;
-            let mut offset = 0usize;
-            for b in (parity..blocks).step_by(2) {
-                let start = b * self.block;
-                let lo = start.saturating_sub(half);
-                let hi = (start + self.block + half).min(self.n);
-                let (_, tail) = std::mem::take(&mut rest).split_at_mut(lo - offset);
-                let (mine, tail) = tail.split_at_mut(hi - lo);
-                rest = tail;
-                offset = hi;
-                parts.push((b, mine, lo));
-            }
-            parts.into_par_iter().for_each(|(b, mine, lo)| {
-                let rows = b * self.block..((b + 1) * self.block).min(self.n);
-                let entries = rows.start * k..rows.end * k;
-                let cols = self.cols[entries.clone()].chunks_exact(k);
-                let wts = self.weights[entries].chunks_exact(k);
-                for (i, (cols, wts)) in rows.zip(cols.zip(wts)) {
-                    let mut wx = 0.0f32;
-                    for (&j, &v) in cols.iter().zip(wts) {
-                        wx += v * x[j as usize];
-                    }
-                    let t = x[i] - wx;
-                    mine[i - lo] += t;
-                    for (&j, &v) in cols.iter().zip(wts) {
-                        mine[j as usize - lo] -= v * t;
-                    }
-                }
-            });
-        }
-    }
-
-    /// diag(Aᵀ·A)_j = Σ_i A_ij², in row order.
-    fn diag_at_a(&self) -> Vec<f64> {
-        let mut d = vec![1.0; self.n];
-        for (&j, &v) in self.cols.iter().zip(&self.weights) {
-            d[j as usize] += v as f64 * v as f64;
-        }
-        d
-    }
-}
-
-/// The normal operator x ↦ S·Aᵀ·A·S·x + Λ·x of the correction, A = I − W, S the mask of the free
-/// nodes, Λ the soft terms' weights.
-struct Normal<'a> {
-    a: &'a Graph,
-    s: &'a [f32],
-    /// The soft terms' weights λ (added as λ·x; 0 elsewhere).
-    lambda: &'a [f32],
-}
-
-/// Elements per chunk of the parallel vector operations: partial sums are taken per chunk and
-/// added in chunk order, so a correction gives the same result on every run and thread count.
-const CHUNK: usize = 8192;
-
-impl Normal<'_> {
-    /// out = S·Aᵀ·A·S·x + Λ·x for an `x` that is 0 at the fixed nodes (where S is 0, so S·x = x;
-    /// CG keeps its iterates and directions so); returns x·out.
-    fn apply(&self, x: &[f32], out: &mut [f32]) -> f64 {
-        self.a.at_a(x, out);
-        let parts: Vec<f64> = out
-            .par_chunks_mut(CHUNK)
-            .zip(x.par_chunks(CHUNK))
-            .zip(self.s.par_chunks(CHUNK).zip(self.lambda.par_chunks(CHUNK)))
-            .map(|((o, x), (s, l))| {
-                let mut xo = 0.0f64;
-                for i in 0..o.len() {
-                    o[i] = o[i] * s[i] + l[i] * x[i];
-                    xo += x[i] as f64 * o[i] as f64;
-                }
-                xo
-            })
-            .collect();
-        parts.iter().sum()
-    }
-}
-
-/// A Jacobi preconditioner for [`Normal`]: 1 / (diag(Aᵀ·A) + λ) at the free nodes, 1 at the
-/// fixed ones.
-fn jacobi(a: &Graph, s: &[f32], lambda: &[f32]) -> Vec<f32> {
-    a.diag_at_a()
-        .into_iter()
-        .zip(s.iter().zip(lambda))
-        .map(|(d, (&s, &l))| {
-            let d = d + l as f64;
-            if s > 0.0 && d > 0.0 {
-                (1.0 / d) as f32
-            } else {
-                1.0
-            }
-        })
-        .collect()
-}
-
-/// a·b in parallel, accumulated in f64 and summed in a fixed order (fixed chunks, then in
-/// sequence), so that a correction gives the same result on every run.
-fn dot(a: &[f32], b: &[f32]) -> f64 {
-    let parts: Vec<f64> = a
-        .par_chunks(CHUNK)
-        .zip(b.par_chunks(CHUNK))
-        .map(|(x, y)| x.iter().zip(y).map(|(&x, &y)| x as f64 * y as f64).sum())
-        .collect();
-    parts.iter().sum()
-}
-
-/// Preconditioned conjugate gradient on `op` from `x` (0 at the fixed nodes, as `b` must be),
-/// until ‖b − op·x‖ ≤ tol·‖b‖ or `max_iters`; returns (iterations, relative residual,
-/// converged).
-///
-/// Mixed precision: the iterate `x` is f64; the residual, the directions and the products are
-/// f32, with every dot product accumulated in f64. The products are bound by the graph's
-/// gathers and scatters, and f32 vectors halve what they and the vector passes move (the
-/// product alone: 2.7 against 3.4 ms on a 370 k-node graph, docs/BENCHMARKS.md "GDC"); f32's
-/// 6e-8 relative rounding lies far below any tolerance CG is run to (5e-4 by default).
-///
-/// Written here rather than taken from faer: faer's `conjugate_gradient` is a block method for
-/// several right-hand sides whose per-iteration dense k×k products (gemm packing, its thread
-/// barrier) cost ~9 ms per iteration on a 370 k-point system here, as much as the operator
-/// itself; this loop is the textbook algorithm, its vector updates fused into two passes per
-/// iteration (the vectors do not fit in cache together with the graph).
-fn pcg(
-    op: &Normal,
-    precond: &[f32],
-    b: &[f32],
-    x: &mut [f64],
-    tol: f64,
-    max_iters: usize,
-) -> (usize, f64, bool) {
-    let n = b.len();
-    let b_norm = dot(b, b).sqrt();
-    if b_norm == 0.0 {
-        return (0, 0.0, true);
-    }
-    let mut q = vec![0.0f32; n];
-    let x0: Vec<f32> = x.par_iter().map(|&v| v as f32).collect();
-    op.apply(&x0, &mut q);
-    drop(x0);
-    let mut r: Vec<f32> = b.par_iter().zip(q.par_iter()).map(|(b, q)| b - q).collect();
-    let mut p: Vec<f32> = r
-        .par_iter()
-        .zip(precond.par_iter())
-        .map(|(r, m)| r * m)
-        .collect();
-    let mut rz = dot(&r, &p);
-    let mut rel = dot(&r, &r).sqrt() / b_norm;
-    for it in 0..max_iters {
-        if rel <= tol {
-            return (it, rel, true);
-        }
-        let pq = op.apply(&p, &mut q);
-        if pq <= 0.0 || !pq.is_finite() {
-            // Only a zero direction (the fixed points' rows) gives this: nothing left to move.
-            return (it, rel, false);
-        }
-        let alpha = rz / pq;
-        // x += α·p, r −= α·q, with r·r and r·z (z = M·r) in the same pass.
-        let parts: Vec<(f64, f64)> = x
-            .par_chunks_mut(CHUNK)
-            .zip(r.par_chunks_mut(CHUNK))
-            .zip(p.par_chunks(CHUNK).zip(q.par_chunks(CHUNK)))
-            .zip(precond.par_chunks(CHUNK))
-            .map(|(((xs, rs), (ps, qs)), ms)| {
-                let (mut rr, mut rzs) = (0.0f64, 0.0f64);
-                for i in 0..xs.len() {
-                    xs[i] += alpha * ps[i] as f64;
-                    let ri = (rs[i] as f64 - alpha * qs[i] as f64) as f32;
-                    rs[i] = ri;
-                    rr += ri as f64 * ri as f64;
-                    rzs += ri as f64 * (ri * ms[i]) as f64;
-                }
-                (rr, rzs)
-            })
-            .collect();
-        let (rr, rz_new) = parts
-            .iter()
-            .fold((0.0, 0.0), |(a, b), &(c, d)| (a + c, b + d));
-        rel = rr.sqrt() / b_norm;
-        let beta = (rz_new / rz) as f32;
-        rz = rz_new;
-        // p = M·r + β·p.
-        p.par_iter_mut()
-            .zip(r.par_iter().zip(precond.par_iter()))
-            .for_each(|(p, (r, m))| *p = r * m + beta * *p);
-    }
-    (max_iters, rel, rel <= tol)
-}
-
 /// Corrects `base` (depth, m) with `hints`; returns the corrected depth map and statistics.
 /// `raw[i]` marks the pixels of the sparse signal itself (C' = 1 there whatever `confidence`
-/// says).
+/// says). The stages: the nodes and their C' (`select`), the relocation vote, each node's k
+/// neighbours and weights (`knn`, `graph`), and the solve of Eq. 9 / Eq. 10 (`solve`).
 pub fn correct(
     base: &Map,
     hints: &Hints,
@@ -588,253 +319,23 @@ pub fn correct(
         k: p.k,
         ..GdcStats::default()
     };
-
-    // Nodes: base pixels in the depth range.
-    let pixels: Vec<usize> = (0..w * h)
-        .filter(|&i| {
-            let z = base.data[i];
-            z.is_finite() && z > p.min_depth && z < p.max_depth
-        })
-        .collect();
-    let n = pixels.len();
+    let nodes = Nodes::select(base, hints, raw, p, &mut stats);
+    let n = nodes.pixels.len();
     stats.points = n;
     let mut out = base.clone();
-    let k = p.k;
-    if n <= k {
+    if n <= p.k {
         // Too few points for a graph: only the hints are written.
         write_hints(&mut out, hints, raw);
         return Ok((out, stats));
     }
-    // C' per node, the fixed part f = C'·G and the scale s = 1 − C'.
-    let mut f = vec![0.0f64; n];
-    let mut s = vec![1.0f64; n];
-    for (node, &i) in pixels.iter().enumerate() {
-        let g = hints.depth.data[i];
-        let c = if raw[i] {
-            1.0
-        } else {
-            hints.confidence.data[i].clamp(0.0, 1.0)
-        };
-        if !g.is_finite() || !(c > 0.0) {
-            continue;
-        }
-        if (g - base.data[i]).abs() >= p.gate {
-            stats.gated += 1;
-            continue;
-        }
-        let c = c as f64;
-        if c >= 1.0 - 1e-6 {
-            stats.anchors += 1;
-            f[node] = g as f64;
-            s[node] = 0.0;
-        } else {
-            stats.soft += 1;
-            f[node] = c * g as f64;
-            s[node] = 1.0 - c;
-        }
-    }
-    let z: Vec<f64> = pixels.iter().map(|&i| base.data[i] as f64).collect();
-    // The depth each node enters the graph with: D, or an anchor's hint where the hint is far
-    // from D and most of the anchors nearest to it in the image agree with D
-    // ([`GdcParams::relocate`], [`anchors_agree`]).
-    let far = |node: usize| {
-        p.relocate > 0.0
-            && s[node] == 0.0
-            && (f[node] - z[node]).abs() > p.relocate as f64 * z[node]
-    };
-    // Per pixel: +1 an anchor that agrees with D, −1 one far from it, 0 no anchor.
-    let mut vote = vec![0i8; w * h];
-    for (node, &i) in pixels.iter().enumerate() {
-        if s[node] == 0.0 {
-            vote[i] = if far(node) { -1 } else { 1 };
-        }
-    }
-    let zg: Vec<f64> = (0..n)
-        .map(|node| {
-            if !far(node) {
-                return z[node];
-            }
-            if anchors_agree(&vote, w, h, pixels[node]) {
-                stats.relocated += 1;
-                f[node]
-            } else {
-                z[node]
-            }
-        })
-        .collect();
-    drop(vote);
-    let pts: Vec<[f32; 3]> = pixels
-        .iter()
-        .zip(&zg)
-        .map(|(&i, &zi)| {
-            let q = back_project(calib, (i % w) as f64, (i / w) as f64, zi);
-            [q[0] as f32, q[1] as f32, q[2] as f32]
-        })
-        .collect();
-    // Every pixel's 3D point (x, y and z planes; NaN where it is no node) and node index
-    // (u32::MAX: none), on the image grid, for the image-window neighbour search.
-    let mut planes = [
-        vec![f32::NAN; w * h],
-        vec![f32::NAN; w * h],
-        vec![f32::NAN; w * h],
-    ];
-    let mut node_of = vec![u32::MAX; w * h];
-    for (node, &i) in pixels.iter().enumerate() {
-        node_of[i] = node as u32;
-        for (plane, &c) in planes.iter_mut().zip(&pts[node]) {
-            plane[i] = c;
-        }
-    }
-    // The global k-d tree, built only if some node's window holds fewer than k nodes.
-    let tree: std::sync::OnceLock<ImmutableKdTree<f32, 3>> = std::sync::OnceLock::new();
-    let qty = NonZero::new(k + 1).unwrap_or(NonZero::<usize>::MIN);
-    let grid = Grid {
-        w,
-        h,
-        node_of: &node_of,
-        xyz: [&planes[0], &planes[1], &planes[2]],
-    };
-
-    if n * (k + 1) >= u32::MAX as usize || w * h >= u32::MAX as usize {
-        return Err(Error::input(
-            "gdc",
-            format!("{n} points of a {w}x{h} image are too many for one graph"),
-        ));
-    }
-    // Rows of W: the k neighbours and their weights; every row has k entries, so the rows are
-    // written in place, in parallel.
-    let mut col_idx = vec![0u32; n * k];
-    // The weights are stored as f32: half the memory and the memory traffic of each product,
-    // far below the CG tolerance in precision.
-    let mut vals = vec![0.0f32; n * k];
-    let short = std::sync::atomic::AtomicBool::new(false);
-    // Nodes go in runs of LANES: a run of consecutive pixels on one row, their windows inside
-    // the image, is searched at once where the CPU has AVX2 ([`Grid::nearest_lanes`]); any
-    // other node alone.
-    let lanes = Grid::lanes(k);
-    col_idx
-        .par_chunks_mut(LANES * k)
-        .zip(vals.par_chunks_mut(LANES * k))
-        .enumerate()
-        .for_each(|(run, (cols, vs))| {
-            // Per node: fixed-size buffers on the stack (k ≤ 64), no allocation.
-            let first = run * LANES;
-            let nodes = first..first + cols.len() / k;
-            let mut idx = [[0u32; MAX_K]; LANES];
-            let found = match lanes {
-                Some(search) if grid.is_run(&pixels[nodes.clone()]) => {
-                    search(&grid, pixels[first], &mut idx)
-                }
-                _ => {
-                    let mut found = [false; LANES];
-                    for ((f, out), &pixel) in
-                        found.iter_mut().zip(&mut idx).zip(&pixels[nodes.clone()])
-                    {
-                        *f = grid.nearest(pixel, k, out);
-                    }
-                    found
-                }
-            };
-            for (((i, idx), found), (cols, vs)) in nodes
-                .zip(&mut idx)
-                .zip(found)
-                .zip(cols.chunks_exact_mut(k).zip(vs.chunks_exact_mut(k)))
-            {
-                if !found {
-                    let tree = tree.get_or_init(|| ImmutableKdTree::new_from_slice(&pts));
-                    let nn = tree.nearest_n::<SquaredEuclidean>(&pts[i], qty);
-                    let mut found: Vec<u32> = nn.iter().map(|m| m.item as u32).collect();
-                    // Self is excluded; where duplicates hide it, the farthest neighbour goes.
-                    match found.iter().position(|&j| j as usize == i) {
-                        Some(pos) => {
-                            found.remove(pos);
-                        }
-                        None => {
-                            found.pop();
-                        }
-                    }
-                    if found.len() < k {
-                        short.store(true, std::sync::atomic::Ordering::Relaxed);
-                        return;
-                    }
-                    idx[..k].copy_from_slice(&found[..k]);
-                }
-                let mut zn = [0.0f64; MAX_K];
-                for (zj, &j) in zn.iter_mut().zip(&idx[..k]) {
-                    *zj = zg[j as usize];
-                }
-                let mut wts = [0.0f64; MAX_K];
-                reconstruction_weights(zg[i], &zn[..k], p.ridge, &mut wts[..k]);
-                cols.copy_from_slice(&idx[..k]);
-                for (v, &wj) in vs.iter_mut().zip(&wts[..k]) {
-                    *v = wj as f32;
-                }
-            }
-        });
-    if short.load(std::sync::atomic::Ordering::Relaxed) {
-        return Err(Error::input(
-            "gdc",
-            "the kNN search returned too few neighbours",
-        ));
-    }
-    let graph = Graph::new(n, k, col_idx, vals);
-
+    let zg = nodes.graph_depths(w, h, p, &mut stats);
+    let graph = neighbour_graph(&nodes.pixels, &zg, (w, h), calib, p)?;
     stats.graph_ms = t0.elapsed().as_secs_f64() * 1e3;
 
     let t1 = Instant::now();
-    // Eq. 9 with anchors and Eq. 10's expanded points as soft anchors (module docs): minimise
-    // ‖A·y‖² + Σ λ_i (y_i − G_i)², λ = C / (1 − C), over every node but the fixed ones; with
-    // no expanded point it is plain GDC.
-    let mask: Vec<f32> = s
-        .par_iter()
-        .map(|&v| if v > 0.0 { 1.0 } else { 0.0 })
-        .collect();
-    let fixed: Vec<f32> = (0..n)
-        .into_par_iter()
-        .map(|i| if s[i] > 0.0 { 0.0 } else { f[i] as f32 })
-        .collect();
-    // λ and the target of each soft term: an expanded point's G (λ = C / (1 − C)); a point
-    // with no hint its own D (λ = the leash).
-    let (lambda, target): (Vec<f64>, Vec<f64>) = (0..n)
-        .into_par_iter()
-        .map(|i| {
-            let v = s[i];
-            if v > 0.0 && v < 1.0 {
-                ((1.0 - v) / v, f[i] / (1.0 - v))
-            } else if v >= 1.0 && p.leash > 0.0 {
-                (p.leash, z[i])
-            } else {
-                (0.0, 0.0)
-            }
-        })
-        .unzip();
-    let mut ataf = vec![0.0f32; n];
-    graph.at_a(&fixed, &mut ataf);
-    let rhs: Vec<f32> = (0..n)
-        .into_par_iter()
-        .map(|i| (-(mask[i] * ataf[i]) as f64 + lambda[i] * target[i]) as f32)
-        .collect();
-    drop((ataf, target));
-    let lambda: Vec<f32> = lambda.into_par_iter().map(|l| l as f32).collect();
-    let op = Normal {
-        a: &graph,
-        s: &mask,
-        lambda: &lambda,
-    };
-    // Start from D, and at expanded points from the Eq. 3 blend C·G + (1 − C)·D.
-    let mut x: Vec<f64> = (0..n)
-        .into_par_iter()
-        .map(|i| if s[i] > 0.0 { f[i] + s[i] * z[i] } else { 0.0 })
-        .collect();
-    let precond = jacobi(&graph, &mask, &lambda);
-    let (iters, rel, converged) = pcg(&op, &precond, &rhs, &mut x, p.tolerance, p.max_iters);
-    stats.cg_iterations = iters;
-    stats.cg_rel_residual = rel;
-    stats.converged = converged;
+    let y = solve(&graph, &nodes, p, &mut stats);
     stats.solve_ms = t1.elapsed().as_secs_f64() * 1e3;
-
-    for (node, &i) in pixels.iter().enumerate() {
-        let y = fixed[node] as f64 + mask[node] as f64 * x[node];
+    for (&i, y) in nodes.pixels.iter().zip(y) {
         out.data[i] = if y.is_finite() && y > 0.0 {
             y as f32
         } else {
@@ -843,262 +344,6 @@ pub fn correct(
     }
     write_hints(&mut out, hints, raw);
     Ok((out, stats))
-}
-
-/// How many anchors nearest in the image vote on whether D is right around a far anchor.
-const VOTERS: usize = 10;
-
-/// How far (pixels, Chebyshev) the vote looks for them.
-const VOTE_RADIUS: usize = 32;
-
-/// Whether more of the [`VOTERS`] other anchors nearest to `pixel` in the image (rings of
-/// growing Chebyshev radius, whole rings, up to [`VOTE_RADIUS`]) agree with D (+1 in `vote`)
-/// than are far from it (−1).
-fn anchors_agree(vote: &[i8], w: usize, h: usize, pixel: usize) -> bool {
-    let (x, y) = ((pixel % w) as isize, (pixel / w) as isize);
-    let at = |xx: isize, yy: isize| -> i8 {
-        if xx >= 0 && yy >= 0 && (xx as usize) < w && (yy as usize) < h {
-            vote[yy as usize * w + xx as usize]
-        } else {
-            0
-        }
-    };
-    let (mut seen, mut sum) = (0usize, 0i32);
-    for r in 1..=VOTE_RADIUS as isize {
-        let ring = (-r..=r)
-            .flat_map(|d| [at(x + d, y - r), at(x + d, y + r)])
-            .chain((1 - r..r).flat_map(|d| [at(x - r, y + d), at(x + r, y + d)]));
-        for v in ring.filter(|&v| v != 0) {
-            seen += 1;
-            sum += v as i32;
-        }
-        if seen >= VOTERS {
-            break;
-        }
-    }
-    sum > 0
-}
-
-/// Half-width and half-height of the image window searched for a node's neighbours.
-const WINDOW: (usize, usize) = (5, 3);
-
-/// Pixels in that window.
-const WINDOW_NODES: usize = (2 * WINDOW.0 + 1) * (2 * WINDOW.1 + 1);
-
-/// The largest k ([`GdcParams::validate`]): the per-node buffers are this long.
-const MAX_K: usize = 64;
-
-/// The nodes on the image grid, for the neighbour search.
-struct Grid<'a> {
-    w: usize,
-    h: usize,
-    /// Node of every pixel (u32::MAX: none).
-    node_of: &'a [u32],
-    /// The x, y and z planes of every pixel's 3D point (NaN where it is no node).
-    xyz: [&'a [f32]; 3],
-}
-
-/// The squared distance of `p` from `q`: the one formula of both window searches, so that they
-/// see the same bits.
-#[inline(always)]
-fn squared_distance(q: &[f32; 3], p: [f32; 3]) -> f32 {
-    (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)
-}
-
-/// Nodes per run of [`Grid::nearest_lanes`]: four 64-bit keys fill an AVX2 register.
-const LANES: usize = 4;
-
-/// A search of [`LANES`] nodes at once ([`Grid::lanes`]).
-type LaneSearch = fn(&Grid, usize, &mut [[u32; MAX_K]; LANES]) -> [bool; LANES];
-
-impl Grid<'_> {
-    /// The k nodes nearest in 3D to the node at `pixel` among the nodes in an 11 × 7 image
-    /// window around it (self excluded; ties by node index), written into `out[..k]` nearest
-    /// first; false when the window holds fewer than k. A dense depth map samples each surface
-    /// on the pixel grid, so a point's nearest 3D neighbours are its image neighbours: measured
-    /// on the sample and KITTI 000046, this gives the global k-d tree's accuracy
-    /// (docs/BENCHMARKS.md) at a fraction of its time.
-    ///
-    /// Every pixel of the window is one integer key: the squared distance's bits (a
-    /// non-negative f32 orders as its bits do) over the pixel index, u64::MAX where there is no
-    /// node or it is the node itself. The k smallest keys are the k nearest nodes, ties to the
-    /// lower pixel, which is the lower node. For the default k they are kept by a branchless
-    /// chain of compare-exchanges ([`Grid::nearest_chain`]); any other k selects.
-    fn nearest(&self, pixel: usize, k: usize, out: &mut [u32; MAX_K]) -> bool {
-        match k {
-            10 => self.nearest_chain::<10>(pixel, out),
-            _ => self.nearest_select(pixel, k, out),
-        }
-    }
-
-    /// The keys of `pixel`'s window in row order and how many pixels it holds (fewer where the
-    /// image border clips it; u64::MAX after them).
-    fn window_keys(&self, pixel: usize) -> ([u64; WINDOW_NODES], usize) {
-        let mut keys = [u64::MAX; WINDOW_NODES];
-        let mut m = 0;
-        let (rx, ry) = WINDOW;
-        let (x, y) = (pixel % self.w, pixel / self.w);
-        let q = self.xyz.map(|c| c[pixel]);
-        let (x0, x1) = (x.saturating_sub(rx), (x + rx + 1).min(self.w));
-        for yy in y.saturating_sub(ry)..(y + ry + 1).min(self.h) {
-            for j in yy * self.w + x0..yy * self.w + x1 {
-                let d = squared_distance(&q, self.xyz.map(|c| c[j]));
-                keys[m] = if d.is_nan() || j == pixel {
-                    u64::MAX
-                } else {
-                    ((d.to_bits() as u64) << 32) | j as u64
-                };
-                m += 1;
-            }
-        }
-        (keys, m)
-    }
-
-    /// [`Grid::nearest`] for a k known when compiling: the K smallest keys so far, ascending,
-    /// and each new key passed down the list by min / max, without a branch. A quickselect over
-    /// the 77 keys mispredicts about every other comparison; measured here this chain takes a
-    /// third of its time (docs/BENCHMARKS.md, "GDC").
-    fn nearest_chain<const K: usize>(&self, pixel: usize, out: &mut [u32; MAX_K]) -> bool {
-        let (keys, _) = self.window_keys(pixel);
-        let mut best = [u64::MAX; K];
-        for &key in &keys {
-            let mut key = key;
-            for b in best.iter_mut() {
-                let lo = (*b).min(key);
-                key = (*b).max(key);
-                *b = lo;
-            }
-        }
-        self.write_nodes(&best, out)
-    }
-
-    /// The search of [`LANES`] nodes at once for this k on this CPU, if there is one: k = 10
-    /// with AVX2. Elsewhere the lanes would compile to scalar code no faster than one node at a
-    /// time.
-    fn lanes(k: usize) -> Option<LaneSearch> {
-        #[cfg(target_arch = "x86_64")]
-        if k == 10 && crate::stereo::kernels::has_avx2() {
-            return Some(|grid, pixel, out| {
-                // SAFETY: chosen only where `has_avx2()` found the CPU supports AVX2.
-                let best = unsafe { grid.nearest_lanes_avx2(pixel) };
-                grid.write_lanes(&best, out)
-            });
-        }
-        let _ = k;
-        None
-    }
-
-    /// True when `pixels` are [`LANES`] consecutive pixels of one row whose windows all lie
-    /// inside the image.
-    fn is_run(&self, pixels: &[usize]) -> bool {
-        let (rx, ry) = WINDOW;
-        let (Some(&first), Some(&last)) = (pixels.first(), pixels.last()) else {
-            return false;
-        };
-        let (x, y) = (first % self.w, first / self.w);
-        pixels.len() == LANES
-            && last == first + LANES - 1
-            && x >= rx
-            && x + LANES - 1 + rx < self.w
-            && y >= ry
-            && y + ry < self.h
-    }
-
-    /// [`Grid::nearest_chain`] for the [`LANES`] pixels `pixel..pixel + LANES` of a run
-    /// ([`Grid::is_run`]) at once: the same keys (as i64: every node's key is below 2⁶³,
-    /// i64::MAX stands for u64::MAX) through the same chain, lane beside lane, so that the
-    /// compiler turns each step into vector instructions across the lanes. The node itself,
-    /// the window's centre, is left out. Measured: the window keys and chain of the sample's
-    /// 370 k nodes in 29 against 73 ms (docs/BENCHMARKS.md "GDC").
-    #[inline(always)]
-    fn nearest_lanes<const K: usize>(&self, pixel: usize) -> [[i64; LANES]; K] {
-        let (rx, ry) = WINDOW;
-        let mut q = [[0.0f32; 3]; LANES];
-        for (l, q) in q.iter_mut().enumerate() {
-            *q = self.xyz.map(|c| c[pixel + l]);
-        }
-        let mut best = [[i64::MAX; LANES]; K];
-        for yy in pixel / self.w - ry..=pixel / self.w + ry {
-            let row = yy * self.w + pixel % self.w - rx;
-            for j in row..=row + 2 * rx {
-                if j == pixel {
-                    continue;
-                }
-                let [xs, ys, zs] = self.xyz.map(|c| &c[j..j + LANES]);
-                let mut key = [0i64; LANES];
-                for (l, key) in key.iter_mut().enumerate() {
-                    let d = squared_distance(&q[l], [xs[l], ys[l], zs[l]]);
-                    *key = if d.is_nan() {
-                        i64::MAX
-                    } else {
-                        ((d.to_bits() as i64) << 32) | (j + l) as i64
-                    };
-                }
-                for b in best.iter_mut() {
-                    for (b, key) in b.iter_mut().zip(key.iter_mut()) {
-                        let lo = (*b).min(*key);
-                        *key = (*b).max(*key);
-                        *b = lo;
-                    }
-                }
-            }
-        }
-        best
-    }
-
-    /// [`Grid::nearest_lanes`] compiled with AVX2.
-    ///
-    /// # Safety
-    /// The CPU must support AVX2.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn nearest_lanes_avx2(&self, pixel: usize) -> [[i64; LANES]; 10] {
-        self.nearest_lanes::<10>(pixel)
-    }
-
-    /// Each lane of [`Grid::nearest_lanes`]' result as [`Grid::write_nodes`] writes one node.
-    fn write_lanes<const K: usize>(
-        &self,
-        best: &[[i64; LANES]; K],
-        out: &mut [[u32; MAX_K]; LANES],
-    ) -> [bool; LANES] {
-        let mut found = [false; LANES];
-        for (l, (found, out)) in found.iter_mut().zip(out).enumerate() {
-            let keys: [u64; K] = best.map(|b| {
-                if b[l] == i64::MAX {
-                    u64::MAX
-                } else {
-                    b[l] as u64
-                }
-            });
-            *found = self.write_nodes(&keys, out);
-        }
-        found
-    }
-
-    /// [`Grid::nearest`] for any k: every key of the window, the k smallest selected, then
-    /// sorted (the same order as the chain's).
-    fn nearest_select(&self, pixel: usize, k: usize, out: &mut [u32; MAX_K]) -> bool {
-        let (mut keys, m) = self.window_keys(pixel);
-        let keys = &mut keys[..m.max(k)];
-        if keys.len() > k {
-            keys.select_nth_unstable(k - 1);
-        }
-        let best = &mut keys[..k];
-        best.sort_unstable();
-        self.write_nodes(best, out)
-    }
-
-    /// The nodes of the k smallest keys `best` (ascending) into `out`; false if one is no node.
-    fn write_nodes(&self, best: &[u64], out: &mut [u32; MAX_K]) -> bool {
-        if best.last().is_none_or(|&key| key == u64::MAX) {
-            return false;
-        }
-        for (o, &key) in out.iter_mut().zip(best) {
-            *o = self.node_of[(key & 0xffff_ffff) as usize];
-        }
-        true
-    }
 }
 
 /// Every raw hint pixel takes its hint value (as the reference writes its LiDAR back).
@@ -1113,7 +358,10 @@ fn write_hints(out: &mut Map, hints: &Hints, raw: &[bool]) {
 
 #[cfg(test)]
 mod tests {
+    use super::graph::min_norm_alpha;
+    use super::knn::{Grid, LANES, WINDOW};
     use super::*;
+    use crate::guide::gdc::graph::Graph;
 
     fn calib() -> Calib {
         Calib::from_focal_baseline(100.0, 0.5, 32, 24)
