@@ -181,15 +181,22 @@ impl AppState {
     /// The shown runs that carry a confidence analysis (computed in the worker with the run),
     /// each with its name and method colour: what the confidence panel draws and exports.
     pub fn confidence_curves(&self) -> Vec<crate::export::confidence::Curves<'_>> {
+        curves(
+            self.confidence_runs()
+                .into_iter()
+                .map(|(name, colour, run)| (name, colour, &**run)),
+        )
+    }
+
+    /// The shown runs that carry a confidence analysis: name, method colour, run.
+    fn confidence_runs(&self) -> Vec<(String, [u8; 3], &std::sync::Arc<RunOutput>)> {
         self.shown_keys()
             .iter()
             .filter_map(|k| {
                 let run = self.cache.get(&k.id())?;
-                Some(crate::export::confidence::Curves {
-                    name: k.expansion.info().label.to_string(),
-                    colour: k.expansion.info().colour,
-                    analysis: run.record.confidence_analysis.as_ref()?,
-                })
+                run.record.confidence_analysis.as_ref()?;
+                let info = k.expansion.info();
+                Some((info.label.to_string(), info.colour, run))
             })
             .collect()
     }
@@ -203,30 +210,16 @@ impl AppState {
     /// (shared, not copied) go with the writer, which draws and writes the figure.
     pub fn confidence_figure_writer(&self, path: &Path) -> crate::Result<Writer> {
         let runs: Vec<(String, [u8; 3], std::sync::Arc<RunOutput>)> = self
-            .shown_keys()
-            .iter()
-            .filter_map(|k| {
-                let run = self.cache.get(&k.id())?;
-                run.record.confidence_analysis.as_ref()?;
-                let info = k.expansion.info();
-                Some((info.label.to_string(), info.colour, run.clone()))
-            })
+            .confidence_runs()
+            .into_iter()
+            .map(|(name, colour, run)| (name, colour, run.clone()))
             .collect();
         if runs.is_empty() {
             return Err(no_analysis());
         }
         let path = path.to_path_buf();
         Ok(Box::new(move || {
-            let curves: Vec<crate::export::confidence::Curves> = runs
-                .iter()
-                .filter_map(|(name, colour, run)| {
-                    Some(crate::export::confidence::Curves {
-                        name: name.clone(),
-                        colour: *colour,
-                        analysis: run.record.confidence_analysis.as_ref()?,
-                    })
-                })
-                .collect();
+            let curves = curves(runs.iter().map(|(n, c, r)| (n.clone(), *c, &**r)));
             crate::export::confidence::write_figure(&path, &curves)
         }))
     }
@@ -281,6 +274,21 @@ pub type Writer = Box<dyn FnOnce() -> crate::Result<()> + Send>;
 pub fn text_writer(path: &Path, text: String) -> crate::Result<Writer> {
     let path = path.to_path_buf();
     Ok(Box::new(move || write_atomic(&path, text.as_bytes())))
+}
+
+/// The confidence curves of `runs` (name, colour, run); a run without an analysis has none.
+fn curves<'a>(
+    runs: impl IntoIterator<Item = (String, [u8; 3], &'a RunOutput)>,
+) -> Vec<crate::export::confidence::Curves<'a>> {
+    runs.into_iter()
+        .filter_map(|(name, colour, run)| {
+            Some(crate::export::confidence::Curves {
+                name,
+                colour,
+                analysis: run.record.confidence_analysis.as_ref()?,
+            })
+        })
+        .collect()
 }
 
 fn no_analysis() -> crate::Error {
